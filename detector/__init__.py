@@ -1,0 +1,30 @@
+"""tangle-viz's detector: Parmar's method as pure functions on numpy arrays.
+
+    from detector import detect, Params
+    result = detect(bgr_image, Params(colors=("red",)))
+
+It never imports rerun; pass `trace=` (see `detector.trace`) to see every intermediate result.
+"""
+
+from __future__ import annotations
+
+from . import paper
+from .params import Params
+from .result import Result, Tangle
+
+METHODS = {paper.NAME: paper.detect}
+DEFAULT_METHOD = paper.NAME
+
+
+def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None) -> Result:
+    """Find the tangles in `image` (BGR uint8; grayscale, BGRA and 16-bit are converted).
+
+    `mask` (HxW, non-zero = wire) replaces the colour filter. Raises ValueError on bad input.
+    """
+    name = method or DEFAULT_METHOD
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}: choose from {', '.join(METHODS)}")
+    return METHODS[name](image, params or Params(), trace=trace, mask=mask)
+
+
+__all__ = ["detect", "Params", "Result", "Tangle", "METHODS", "DEFAULT_METHOD"]

@@ -1,0 +1,45 @@
+"""Section IV, eqs. 2-5: Otsu's threshold on an 8-bit edge map.
+
+For every candidate T the pixels split into a background class (< T) and an object class
+(>= T); the chosen T maximises the between-class variance n_B n_O (mu_B - mu_O)^2, which is
+the same as minimising the within-class variance of eq. 2 (eq. 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def otsu_threshold_from_histogram(hist: np.ndarray) -> int:
+    """The T in 1..N-1 maximising the between-class variance; pixels >= T are foreground."""
+    p = np.asarray(hist, np.float64)
+    total = p.sum()
+    if total <= 0:
+        return 1
+    p = p / total
+    levels = np.arange(len(p), dtype=np.float64)
+    n_b = np.cumsum(p)[:-1]  # eq. 3: weight of levels 0..T-1, for T = 1..N-1
+    n_o = 1.0 - n_b  # eq. 4
+    m_b = np.cumsum(p * levels)[:-1]
+    mu_total = (p * levels).sum()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu_b = m_b / n_b
+        mu_o = (mu_total - m_b) / n_o
+        between = n_b * n_o * (mu_b - mu_o) ** 2
+    between = np.nan_to_num(between, nan=-1.0)
+    return int(np.argmax(between)) + 1
+
+
+def otsu_threshold(image: np.ndarray) -> int:
+    """Otsu's T for a uint8 image (pixels >= T are edges)."""
+    hist = np.bincount(image.ravel(), minlength=256)
+    return otsu_threshold_from_histogram(hist)
+
+
+def threshold(edge_map: np.ndarray) -> tuple[int, np.ndarray]:
+    """(T, binary) with binary = edge_map >= T. A flat map (no edges at all) gives no pixels."""
+    t = otsu_threshold(edge_map)
+    binary = edge_map >= t
+    if edge_map.max() == 0:
+        binary[:] = False
+    return t, binary

@@ -1,0 +1,46 @@
+"""Section III as one step: wire of interest (colour or external mask), grayscale, blur."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .blur import gaussian_blur
+from .color import apply_mask, color_mask
+
+
+@dataclass(frozen=True)
+class Prepared:
+    image: np.ndarray  # BGR uint8 input
+    mask: np.ndarray  # bool HxW: pixels of the wire(s) of interest
+    filtered: np.ndarray  # BGR, non-matching pixels black
+    blurred: np.ndarray  # uint8 gray after eq. 1
+
+
+def select(image: np.ndarray, params, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(mask, filtered): an external mask wins, then the colours; with neither, everything."""
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.ndim == 3:
+            m = m.max(axis=2)
+        if m.shape != image.shape[:2]:
+            raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
+        m = m > 0
+    elif params.colors:
+        m = color_mask(image, params.colors, params)
+    else:
+        return np.ones(image.shape[:2], bool), image
+    return m, apply_mask(image, m)
+
+
+def prepare(image: np.ndarray, params, mask=None, trace=None) -> Prepared:
+    m, filtered = select(image, params, mask)
+    if trace is not None:
+        trace("color", filtered=filtered, mask=m)
+    gray = cv2.cvtColor(filtered, cv2.COLOR_BGR2GRAY)
+    blurred = gaussian_blur(gray, params.blur_sigma, params.blur_ksize)
+    if trace is not None:
+        trace("blur", image=blurred)
+    return Prepared(image, m, filtered, blurred)

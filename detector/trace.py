@@ -1,0 +1,41 @@
+"""The trace interface: how the detector reports what it computes.
+
+A trace is any callable `trace(event, **data)`. The detector calls it only when one is given
+(`if trace is not None`), and builds the data of per-window events only then, so running with
+no trace costs nothing. `detector` never imports rerun: `tangle_viz.recording` turns these
+events into Rerun entities.
+
+Events, in the order they are emitted (arrays are numpy; points are (x, y) in image px):
+
+- `input`      image (BGR uint8)
+- `color`      filtered (BGR, non-matching pixels black), mask (bool HxW)
+- `blur`       image (uint8 gray, blurred)
+- `pass_begin` pass_index, direction, mask (3x3 int kernel)
+- `edges`      pass_index, direction, edge_map (uint8), threshold (float), binary (bool)
+- `window`     pass_index, direction, window_index, box (x0, y0, x1, y1), n_patches
+               (emitted for every window position, also empty ones)
+- `patches`    pass_index, window_index, patches: list of `Patch` (see `detector.fit`)
+- `crossing`   pass_index, window_index, decision: `Decision` (see `detector.decide`)
+- `tangles`    tangles: tuple of `Tangle` (final, after merging)
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+
+class Trace(Protocol):
+    def __call__(self, event: str, **data: Any) -> None: ...
+
+
+class Recorder:
+    """A trace that keeps every event in a list; handy in tests and notebooks."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, dict[str, Any]]] = []
+
+    def __call__(self, event: str, **data: Any) -> None:
+        self.events.append((event, data))
+
+    def of(self, event: str) -> list[dict[str, Any]]:
+        return [d for e, d in self.events if e == event]

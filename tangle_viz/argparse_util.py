@@ -1,0 +1,22 @@
+"""An ArgumentParser whose errors become UsageError (one line, exit code 2)."""
+
+from __future__ import annotations
+
+import argparse
+
+from .errors import UsageError
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would print usage and exit itself
+        raise UsageError(message)
+
+
+def add_params_options(p: argparse.ArgumentParser) -> None:
+    """The options every command that runs the detector shares."""
+    p.add_argument("--color", action="append", default=[], metavar="C",
+                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
+    p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire) instead of colours")
+    p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
+    p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")

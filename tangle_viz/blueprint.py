@@ -1,0 +1,53 @@
+"""The default layout every recording opens with, built in one place."""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+from detector.compass import DIRECTIONS
+
+
+def overlay_view(prefix: str = "", name: str = "current window over the input") -> rrb.Spatial2DView:
+    p = f"{prefix}/" if prefix else ""
+    return rrb.Spatial2DView(
+        name=name,
+        origin="/",
+        contents=[f"/{p}input/image", f"/{p}passes/*/window/**", f"/{p}tangles/**", f"/truth/**"],
+    )
+
+
+def detector_blueprint() -> rrb.Blueprint:
+    """Left: the window scanning the input, with contours, curves and crosshair; the final
+    tangles. Right: the eight edge maps and binary images at a glance. Bottom: the decision
+    log and the confidence of every decision, one colour per pass."""
+    edges = rrb.Grid(*[rrb.Spatial2DView(name=f"{d} edges", origin=f"/passes/{d}",
+                                         contents=[f"/passes/{d}/edges", f"/passes/{d}/window/**"])
+                       for d in DIRECTIONS], grid_columns=4, name="edge maps")
+    binaries = rrb.Grid(*[rrb.Spatial2DView(name=f"{d} binary", origin=f"/passes/{d}",
+                                            contents=[f"/passes/{d}/binary", f"/passes/{d}/window/**"])
+                          for d in DIRECTIONS], grid_columns=4, name="Otsu binary")
+    inputs = rrb.Tabs(
+        rrb.Spatial2DView(name="filtered colour", origin="/input", contents=["/input/filtered"]),
+        rrb.Spatial2DView(name="wire mask", origin="/input", contents=["/input/image", "/input/mask"]),
+        rrb.Spatial2DView(name="blurred", origin="/input", contents=["/input/blurred"]),
+        rrb.TextDocumentView(name="parameters", origin="/params"),
+        name="input stages",
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Vertical(overlay_view(), inputs, row_shares=[3, 1]),
+                rrb.Vertical(edges, binaries),
+                column_shares=[1, 1],
+            ),
+            rrb.Horizontal(
+                rrb.TextLogView(name="decisions", origin="/decisions"),
+                rrb.TimeSeriesView(name="confidence per decision", origin="/plots/confidence"),
+                rrb.TimeSeriesView(name="Otsu threshold per pass", origin="/plots/threshold"),
+                column_shares=[2, 1, 1],
+            ),
+            row_shares=[4, 1],
+        ),
+        rrb.TimePanel(state="expanded", timeline="step"),
+        collapse_panels=False,
+    )
