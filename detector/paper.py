@@ -47,7 +47,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
                 continue
             if trace is None:
                 _, comps = components(binary[y0:y1, x0:x1], params.min_patch_pixels)
-                if not 2 <= len(comps) <= params.max_patches_per_window:
+                if len(comps) < 2:  # the same test window_patches' result gets below
                     continue
             patches = window_patches(binary, box, params)
             if trace is not None:

@@ -41,6 +41,10 @@ class Params:
     window_stride: int = _knob(32, "px", "step between window positions (< size = overlapping)", lo=1, hi=4096)
     # --- Section V.B: patches ---------------------------------------------------------------
     min_patch_pixels: int = _knob(12, "px", "edge patches smaller than this are noise and ignored", lo=1, hi=100000)
+    max_border_fraction: float = _knob(
+        0.5, "0..1", "patches with more of their contour on the window's border are slivers cut off an edge outside it",
+        lo=0, hi=1,
+    )
     max_patches_per_window: int = _knob(
         8, "count", "windows with more patches are clutter, not a crossing, and are skipped", lo=2, hi=1000
     )

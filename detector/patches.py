@@ -27,5 +27,17 @@ def window_patches(binary: np.ndarray, box, params) -> list[Patch]:
     for label, area, (bx, by, bw, bh) in comps:
         comp = labels[by:by + bh, bx:bx + bw] == label
         contour = find_contours(comp) + (x0 + bx, y0 + by)
+        if border_fraction(contour, box) > params.max_border_fraction:
+            continue
         out.append(make_patch(contour, area, params))
     return out
+
+
+def border_fraction(contour: np.ndarray, box) -> float:
+    """Share of the contour's points lying on the window's border.
+
+    A patch that is mostly border is a sliver the window cut off an edge outside it: its
+    mid-points follow the window's side, not the strand."""
+    x0, y0, x1, y1 = box
+    on = (contour[:, 0] == x0) | (contour[:, 0] == x1 - 1) | (contour[:, 1] == y0) | (contour[:, 1] == y1 - 1)
+    return float(on.mean())
