@@ -11,6 +11,7 @@ from pathlib import Path
 import rerun as rr
 
 from .blueprint import detector_blueprint
+from .imageio import current_umask
 from .logging_rr import ImageLogger, log_static_styling
 
 APP_ID = "tangle-viz"
@@ -54,6 +55,7 @@ class Stream:
         if self.tmp is None:
             return None
         if keep:
+            os.chmod(self.tmp, 0o666 & ~current_umask())
             os.replace(self.tmp, self.save)
             return self.save
         self.tmp.unlink(missing_ok=True)

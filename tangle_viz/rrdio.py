@@ -1,0 +1,32 @@
+"""Read a saved recording back into plain Python (used by tests and tools).
+
+`read_entities(path)` -> {entity_path: [row, ...]}, each row a dict of column name -> value
+(timeline columns by name, e.g. "step"; components as "Archetype:field"; every component
+value is a list). Wall-clock `log_time` is left out.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import rerun.chunk as rc
+
+
+def read_entities(path, content: str | None = None) -> dict[str, list[dict]]:
+    reader = rc.RrdReader(str(path))
+    store = reader.recordings()[0]
+    stream = reader.stream(store=store)
+    if content:
+        stream = stream.filter(content=content)
+    out: dict[str, list[dict]] = defaultdict(list)
+    for chunk in stream.to_chunks():
+        rb = chunk.to_record_batch()
+        cols = [n for n in rb.schema.names if n not in ("log_time", "rerun.controls.RowId")]
+        data = {n: rb.column(n).to_pylist() for n in cols}
+        for i in range(rb.num_rows):
+            out[chunk.entity_path].append({n: data[n][i] for n in cols})
+    return dict(out)
+
+
+def has_blueprint(path) -> bool:
+    return bool(rc.RrdReader(str(path)).blueprints())

@@ -1,0 +1,114 @@
+"""The visual debugger: a recording holds every stage, and what it shows is what the JSON says."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import detector
+from detector.compass import DIRECTIONS
+from tangle_viz import draw
+from tangle_viz.recording import write_recording
+from tangle_viz.rrdio import has_blueprint, read_entities
+
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+@pytest.fixture(scope="module")
+def x_recording(tmp_path_factory):
+    scene = draw.x_crossing()
+    path = tmp_path_factory.mktemp("rec") / "x.rrd"
+    result = write_recording(path, scene.image, detector.Params())
+    return path, result, read_entities(path), scene
+
+
+def test_rrd_verify_passes(x_recording):
+    path = x_recording[0]
+    out = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+
+
+def test_no_temporary_file_left(x_recording):
+    path = x_recording[0]
+    assert sorted(p.name for p in path.parent.iterdir()) == [path.name]
+
+
+def test_every_stage_is_logged(x_recording):
+    _, _, ents, _ = x_recording
+    for e in ("/input/image", "/input/filtered", "/input/mask", "/input/blurred", "/params", "/decisions",
+              "/tangles/crosshair", "/tangles/over", "/tangles/under"):
+        assert e in ents, e
+    for d in DIRECTIONS:
+        for part in ("edges", "binary", "window/box", "window/patches/contours", "window/patches/midpoints",
+                     "window/patches/means", "window/patches/curves"):
+            assert f"/passes/{d}/{part}" in ents, (d, part)
+        assert f"/plots/threshold/{d}" in ents
+    # a crossing was decided in several passes, each with its crosshair and decision text
+    decided = [d for d in DIRECTIONS if f"/passes/{d}/window/crossing/crosshair" in ents]
+    assert len(decided) >= 3
+    assert any(k.startswith("/plots/confidence/") for k in ents)
+
+
+def test_every_window_moves_the_box(x_recording):
+    """Scrubbing shows the raster scan: one box per window position, empty windows too."""
+    _, _, ents, scene = x_recording
+    h, w = scene.image.shape[:2]
+    from detector.window import window_boxes
+
+    p = detector.Params()
+    n = len(window_boxes(w, h, p.window_width, p.window_height, p.window_stride))
+    for d in DIRECTIONS:
+        rows = ents[f"/passes/{d}/window/box"]
+        assert len(rows) == n
+        assert [r["window"] for r in rows] == list(range(n))
+    steps = [r["step"] for d in DIRECTIONS for r in ents[f"/passes/{d}/window/box"]]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)  # one step per window, all passes
+
+
+def test_final_crosshair_is_the_json_tangle(x_recording):
+    _, result, ents, scene = x_recording
+    assert len(result.tangles) == 1
+    t = result.tangles[0].to_json()
+    strips = ents["/tangles/crosshair"][-1]["LineStrips2D:strips"]
+    (hx0, hy), (hx1, _) = strips[0]
+    cx, cy = (hx0 + hx1) / 2 - 0.5, hy - 0.5  # Rerun puts pixel centres at +0.5
+    assert abs(cx - t["x"]) < 0.01 and abs(cy - t["y"]) < 0.01
+    label = ents["/tangles/over"][-1]["LineStrips2D:labels"][0]
+    assert f"{t['confidence']:.2f}" in label
+
+
+def test_deciding_window_shows_what_led_there(x_recording):
+    _, result, ents, _ = x_recording
+    t = result.tangles[0]
+    base = f"/passes/{t.pass_name}/window"
+
+    def at(entity):
+        return [r for r in ents.get(entity, []) if r["window"] == t.window]
+
+    assert at(f"{base}/patches/contours") and at(f"{base}/patches/curves")
+    cross = at(f"{base}/crossing/crosshair")
+    assert cross, "the deciding window logged its intersection"
+    (x0, y), (x1, _) = cross[0]["LineStrips2D:strips"][0]
+    assert abs((x0 + x1) / 2 - 0.5 - t.x) < 25 and abs(y - 0.5 - t.y) < 25
+    text = at(f"{base}/crossing/decision")[0]["TextDocument:text"][0]
+    assert f"confidence {t.confidence:.3f}" in text
+    assert len(at(f"{base}/patches/contours")[0]["LineStrips2D:strips"]) >= 2
+
+
+def test_blueprint_is_embedded(x_recording):
+    assert has_blueprint(x_recording[0])
+
+
+def test_detect_cli_save(tmp_path):
+    import cv2
+
+    img = tmp_path / "x.png"
+    cv2.imwrite(str(img), draw.x_crossing().image)
+    out = tmp_path / "sub" / "x.rrd"
+    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(img), "--save", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert out.exists() and "/passes/NW/edges" in read_entities(out)
