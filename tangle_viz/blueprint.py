@@ -7,12 +7,12 @@ import rerun.blueprint as rrb
 from detector.compass import DIRECTIONS
 
 
-def overlay_view(prefix: str = "", name: str = "current window over the input") -> rrb.Spatial2DView:
+def overlay_view(prefix: str = "", name: str = "current window over the input", extra=()) -> rrb.Spatial2DView:
     p = f"{prefix}/" if prefix else ""
     return rrb.Spatial2DView(
         name=name,
         origin="/",
-        contents=[f"/{p}input/image", f"/{p}passes/*/window/**", f"/{p}tangles/**", f"/truth/**"],
+        contents=[f"/{p}input/image", f"/{p}passes/*/window/**", f"/{p}tangles/**", f"/truth/**", *extra],
     )
 
 
@@ -48,6 +48,35 @@ def detector_blueprint() -> rrb.Blueprint:
             ),
             row_shares=[4, 1],
         ),
-        rrb.TimePanel(state="expanded", timeline="step"),
-        collapse_panels=False,
+        rrb.TimePanel(state="collapsed", timeline="step"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def compare_blueprint(name_a: str = "a", name_b: str = "b") -> rrb.Blueprint:
+    """Two runs of one image side by side (`tangle-viz compare`): run a's overlay left, run b's
+    right, both on the same `step` timeline, with the tangles only one of them found
+    (`a/only`, `b/only`) ringed; below, the summary of differences and both confidence plots."""
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                overlay_view("a", name=f"a: {name_a}", extra=["/a/only/**"]),
+                overlay_view("b", name=f"b: {name_b}", extra=["/b/only/**"]),
+            ),
+            rrb.Horizontal(
+                rrb.Tabs(
+                    rrb.TextDocumentView(name="differences", origin="/compare"),
+                    rrb.TextDocumentView(name="a parameters", origin="/a/params"),
+                    rrb.TextDocumentView(name="b parameters", origin="/b/params"),
+                ),
+                rrb.TimeSeriesView(name="a: confidence per decision", origin="/a/plots/confidence"),
+                rrb.TimeSeriesView(name="b: confidence per decision", origin="/b/plots/confidence"),
+                column_shares=[2, 1, 1],
+            ),
+            row_shares=[3, 1],
+        ),
+        rrb.TimePanel(state="collapsed", timeline="step"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
+import signal
 import sys
+import threading
 
-from .errors import InputError, UsageError
+from .errors import InputError, Terminated, UsageError
 
 # name -> (module, function, one-line help). Modules are imported only when used.
 COMMANDS = {
@@ -13,6 +17,10 @@ COMMANDS = {
     "view": ("tangle_viz.view_cmd", "main", "open or serve a saved recording in the Rerun viewer"),
     "demo": ("tangle_viz.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
     "params": ("tangle_viz.params_cmd", "main", "print every parameter (or --write FILE.toml)"),
+    "eval": ("tangle_viz.evaluate", "eval_main", "measure the detector on a labelled data set (table, JSON, recordings)"),
+    "review": ("tangle_viz.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
+    "sweep": ("tangle_viz.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
+    "compare": ("tangle_viz.compare", "compare_main", "run two parameter files on one image, side by side in one recording"),
 }
 
 
@@ -34,19 +42,47 @@ def main(argv=None) -> int:
         return 2
     module, func, _ = COMMANDS[name]
     try:
-        return int(getattr(importlib.import_module(module), func)(rest) or 0)
+        with _signals_as_interrupts():
+            return int(getattr(importlib.import_module(module), func)(rest) or 0)
     except UsageError as e:
         print(f"tangle-viz {name}: error: {e}", file=sys.stderr)
         return 2
     except InputError as e:
         print(f"tangle-viz {name}: error: {e}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"tangle-viz {name}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = e.signum if isinstance(e, Terminated) else signal.SIGINT
+        print(f"tangle-viz {name}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
     except BrokenPipeError:
+        # the reader went away (e.g. `| head`): stop quietly, and keep Python from
+        # complaining when it flushes stdout at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as e:  # the file system refused an output (disk full, read-only, ...)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"tangle-viz {name}: error: {where}{(e.strerror or str(e)).lower()}", file=sys.stderr)
         return 1
 
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """Turn SIGTERM and SIGHUP into `Terminated` (a KeyboardInterrupt) while a command runs,
+    so that `kill` cleans up like Ctrl-C does. The previous handlers come back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+
+    def interrupt(signum, frame):
+        raise Terminated(signum)
+
+    wanted = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {sig: signal.signal(sig, interrupt) for sig in wanted}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 if __name__ == "__main__":
     sys.exit(main())

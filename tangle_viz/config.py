@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import tomllib
 from pathlib import Path
 
 from detector import Params
+from detector.params import range_text
 
 from .errors import UsageError
 
@@ -20,51 +22,69 @@ def parse_value(text: str):
 
 def load_config(path) -> dict:
     p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{path}: is a directory, not a config file")
+    if p.exists() and not p.is_file():  # a FIFO or a device would block or never end
+        raise UsageError(f"{path}: not a regular file")
     try:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:
         raise UsageError(f"{path}: config file not found") from None
     except (OSError, UnicodeDecodeError) as e:
-        raise UsageError(f"{path}: cannot read config ({e})") from None
+        why = e.strerror.lower() if isinstance(e, OSError) and e.strerror else str(e)
+        raise UsageError(f"{path}: cannot read config ({why})") from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{path}: malformed TOML ({e})") from None
-    if "params" in data and isinstance(data["params"], dict):
+    if "params" in data:
+        if not isinstance(data["params"], dict):
+            raise UsageError(f"{path}: 'params' must be a table ([params]), got {type(data['params']).__name__}")
         data = {**{k: v for k, v in data.items() if k != "params"}, **data["params"]}
+    for key, value in data.items():
+        if isinstance(value, dict):  # e.g. [params.blur_sigma] or a misspelt [parms]
+            raise UsageError(f"{path}: [{key}] is a table, expected 'key = value' lines under [params]")
     return data
 
 
 def build_params(config=None, sets=(), colors=()) -> Params:
-    """Defaults, then the config file, then `--set` pairs, then `--color` options."""
-    values = {}
-    source = "config"
+    """Defaults, then the config file, then `--set` pairs, then `--color` options.
+
+    Each layer is validated on its own, so an error names the layer it came from."""
+    params = Params()
+    if config:
+        try:
+            params = params.with_updates(**load_config(config))
+        except ValueError as e:
+            raise UsageError(f"{config}: {e}") from None
+    overrides = {}
+    for item in sets:
+        key, eq, raw = item.partition("=")
+        if not eq or not key.strip():
+            raise UsageError(f"--set {item!r}: expected KEY=VALUE")
+        overrides[key.strip()] = parse_value(raw.strip())
     try:
-        if config:
-            values.update(load_config(config))
-        source = "--set"
-        for item in sets:
-            if "=" not in item:
-                raise UsageError(f"--set {item!r}: expected KEY=VALUE")
-            key, _, raw = item.partition("=")
-            values[key.strip()] = parse_value(raw.strip())
-        if colors:
-            values["colors"] = list(colors)
-        return Params.from_dict(values)
+        params = params.with_updates(**overrides)
     except ValueError as e:
-        where = f"{config}" if source == "config" else source
-        raise UsageError(f"{where}: {e}") from None
+        raise UsageError(f"--set: {e}") from None
+    if colors:
+        try:
+            params = params.with_updates(colors=list(colors))
+        except ValueError as e:
+            raise UsageError(f"--color: {e}") from None
+    return params
 
 
 def to_toml(params: Params) -> str:
-    """Every knob as TOML, with its unit and meaning as a comment."""
+    """Every knob as TOML, with its meaning, unit and allowed range as a comment."""
     lines = ["# tangle-viz parameters (tangle-viz params --write FILE.toml)", "[params]"]
     for f in Params.knobs():
         v = getattr(params, f.name)
         if isinstance(v, tuple):
-            text = "[" + ", ".join(f'"{c}"' for c in v) + "]"
+            text = "[" + ", ".join(json.dumps(c) for c in v) + "]"
         elif isinstance(v, str):
-            text = f'"{v}"'
+            text = json.dumps(v)  # a JSON string is a valid TOML basic string
         else:
             text = repr(v)
-        lines.append(f"# {f.metadata['meaning']} [{f.metadata['unit']}]")
+        unit = f"unit {f.metadata['unit']}; " if f.metadata["unit"] not in ("", "-") else ""
+        lines.append(f"# {f.metadata['meaning']} ({unit}allowed {range_text(f)})")
         lines.append(f"{f.name} = {text}")
     return "\n".join(lines) + "\n"

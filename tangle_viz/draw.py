@@ -194,29 +194,39 @@ def _tube_profile(pts, r, window, box, want_surface=False):
     z = np.zeros_like(alpha)
     along = np.zeros_like(alpha) if want_surface else None
     across = np.zeros_like(alpha) if want_surface else None
-    # exact distance to the polyline on the piece's bounding box
-    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-    d = np.full(xx.shape, np.inf, np.float32)
+    # exact distance to the polyline, all segments at once (float64 like the per-segment
+    # formula with float64 end points, then stored as float32), but only on the pixels near
+    # the centre line: a thick polyline with a spare margin marks them; elsewhere the tube
+    # has neither coverage nor z, as if the distance were infinite
+    near = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    fixed = np.round((pts - [x0, y0]) * 16).astype(np.int32)  # 4 fractional bits
+    cv2.polylines(near, [fixed.reshape(-1, 1, 2)], False, 1, int(2 * math.ceil(r + 3) + 1), cv2.LINE_8, 4)
+    rows, cols = np.nonzero(near)
+    yy = (rows + y0).astype(np.float32)
+    xx = (cols + x0).astype(np.float32)
     a, b = pts[:-1], pts[1:]
     if len(pts) == 1:
         a, b = pts, pts
+    ax, ay = a[:, 0], a[:, 1]
+    dx, dy = b[:, 0] - ax, b[:, 1] - ay
+    ll = dx * dx + dy * dy
+    px = xx[:, None] - ax  # (pixels, segments)
+    py = yy[:, None] - ay
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ll > 0, np.clip((px * dx + py * dy) / ll, 0, 1), 0.0)
+    dist = np.hypot(px - t * dx, py - t * dy)
+    nearest = np.argmin(dist, axis=-1)[:, None]
+    d = np.full((y1 - y0, x1 - x0), np.inf, np.float32)
+    d[rows, cols] = np.take_along_axis(dist, nearest, axis=-1)[:, 0]
     if want_surface:
-        s_best = np.zeros(xx.shape, np.float32)
-        v_best = np.zeros(xx.shape, np.float32)
-        s0 = 0.0
-    for (ax, ay), (bx, by) in zip(a, b):
-        dx, dy = bx - ax, by - ay
-        ll = dx * dx + dy * dy
-        t = np.clip(((xx - ax) * dx + (yy - ay) * dy) / ll, 0, 1) if ll > 0 else 0.0
-        dist = np.hypot(xx - ax - t * dx, yy - ay - t * dy)
-        if want_surface:
-            seg = math.sqrt(ll)
-            closer = dist < d
-            s_best[closer] = (s0 + t * seg)[closer] if ll > 0 else s0
-            side = ((xx - ax) * dy - (yy - ay) * dx) / seg if ll > 0 else np.zeros_like(xx)
-            v_best[closer] = np.where(side >= 0, 1.0, -1.0)[closer] * dist[closer]
-            s0 += seg
-        np.minimum(d, dist, out=d)
+        seg = np.sqrt(ll)
+        s_start = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        k = nearest[:, 0]
+        s_best = np.zeros_like(d)
+        s_best[rows, cols] = s_start[k] + np.take_along_axis(t, nearest, axis=-1)[:, 0] * seg[k]
+        side = np.take_along_axis(px * dy - py * dx, nearest, axis=-1)[:, 0]
+        v_best = np.zeros_like(d)
+        v_best[rows, cols] = np.where(side >= 0, 1.0, -1.0) * d[rows, cols]
     inner = np.s_[y0 - wy0 : y1 - wy0, x0 - wx0 : x1 - wx0]
     alpha[inner] = np.clip(r + 0.5 - d, 0, 1)
     z[inner] = np.sqrt(np.clip(1 - (d / r) ** 2, 0, 1))
@@ -271,18 +281,19 @@ def piece_hits(pieces):
 
     Neighbouring pieces of one strand share an end point and are skipped.
     """
-    lo = [p[2].min(axis=0) for p in pieces]
-    hi = [p[2].max(axis=0) for p in pieces]
-    for i in range(len(pieces)):
-        for j in range(i + 1, len(pieces)):
-            si, pi, P = pieces[i]
-            sj, pj, Q = pieces[j]
-            if si == sj and abs(pi - pj) <= 1:
-                continue  # neighbours share an end point
-            if (lo[i] > hi[j]).any() or (lo[j] > hi[i]).any():
-                continue  # boxes apart: no intersection possible
-            for x, y, ai, aj in _polyline_hits(P, Q):
-                yield i, j, x, y, ai, aj
+    if not pieces:
+        return
+    lo = np.array([p[2].min(axis=0) for p in pieces])
+    hi = np.array([p[2].max(axis=0) for p in pieces])
+    # only pieces whose bounding boxes touch can cross
+    touch = ((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :])).all(axis=-1)
+    for i, j in zip(*np.nonzero(np.triu(touch, k=1))):
+        si, pi, P = pieces[i]
+        sj, pj, Q = pieces[j]
+        if si == sj and abs(pi - pj) <= 1:
+            continue  # neighbours share an end point
+        for x, y, ai, aj in _polyline_hits(P, Q):
+            yield int(i), int(j), x, y, ai, aj
 
 
 def _polyline_hits(P, Q):

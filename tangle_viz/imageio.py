@@ -40,7 +40,7 @@ def _read_regular_file(path, max_bytes: int | None) -> bytes:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as e:
         raise _stat_error(path, e) from None
-    with os.fdopen(fd, "rb") as fh:
+    try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
             raise InputError(f"{path}: is a directory, not an image")
@@ -49,10 +49,14 @@ def _read_regular_file(path, max_bytes: int | None) -> bytes:
             raise InputError(f"{path}: not a regular file ({kind})")
         if max_bytes is not None and st.st_size > max_bytes:
             raise InputError(f"{path}: file is {st.st_size / 1e6:.0f} MB, too big for an image under the pixel limit")
-        try:
-            return fh.read()
-        except OSError as e:
-            raise InputError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
+        chunks = []
+        while chunk := os.read(fd, 1 << 20):
+            chunks.append(chunk)
+        return b"".join(chunks)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
+    finally:
+        os.close(fd)
 
 
 def header_size(data: bytes) -> tuple[str, int, int] | None:
@@ -126,7 +130,7 @@ def _decoder_note(text: str) -> str:
     """The first thing the decoder complained about, as a short phrase ('' for nothing)."""
     for line in text.splitlines():
         line = _OPENCV_LOG_PREFIX.sub("", line.strip()).strip()
-        if line:
+        if line and "OpenCV(" not in line:  # an internal assertion's source path says nothing to a user
             return line if len(line) <= 120 else line[:117] + "..."
     return ""
 
@@ -155,11 +159,13 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     note = _decoder_note(said[0] if said else "")
     kind = header[0] if header else None
     if img is None:
+        if kind == "JPEG" and b"\xff\xd9" not in data[-16:]:
+            raise InputError(f"{path}: truncated JPEG (no end-of-image marker)")
         if kind:
             raise InputError(f"{path}: truncated or corrupt {kind}" + (f" ({note})" if note else ""))
         raise InputError(f"{path}: not an image OpenCV can decode")
     if kind == "JPEG" and "premature end" in note:  # libjpeg pads a cut-off scan with grey
-        raise InputError(f"{path}: truncated JPEG ({note})")
+        raise InputError(f"{path}: truncated or corrupt JPEG ({note})")
     if max_megapixels is not None and img.shape[0] * img.shape[1] > max_megapixels * 1e6:
         raise _pixel_limit_error(path, img.shape[1], img.shape[0], max_megapixels)
     if note and warnings is not None:
@@ -175,7 +181,7 @@ def atomic_path(path):
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; the result is an ordinary file
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes it private; the result is an ordinary file
         yield Path(tmp)
         os.replace(tmp, target)
     finally:
@@ -183,7 +189,8 @@ def atomic_path(path):
             os.unlink(tmp)
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process umask (reading it means setting it, so it is put straight back)."""
     mask = os.umask(0o022)
     os.umask(mask)
     return mask

@@ -7,6 +7,7 @@ that playing `step` walks the eight passes window by window.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -19,6 +20,13 @@ from . import style
 _WINDOW_PARTS = ("patches", "crossing")
 
 
+def _binary_png(mask: np.ndarray) -> rr.EncodedImage:
+    """A bool map as a lossless 1-channel PNG: a few kB, and every viewer backend draws it
+    (the web viewer's software renderer showed SegmentationImages empty)."""
+    ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    return rr.EncodedImage(contents=png.tobytes(), media_type="image/png")
+
+
 def _crosshair(x: float, y: float, r: float) -> list[list[list[float]]]:
     return [[[x - r, y], [x + r, y]], [[x, y - r], [x, y + r]]]
 
@@ -29,23 +37,44 @@ def _direction_segment(x, y, angle_deg, half_len):
     return [[x - d[0], y - d[1]], [x + d[0], y + d[1]]]
 
 
-def log_static_styling(rec: rr.RecordingStream) -> None:
-    """Annotation contexts and series styles, logged once as static data."""
+class _Prefixed:
+    """A RecordingStream that puts every entity it logs under `prefix/` (e.g. `a/input/image`),
+    so that two runs can share one recording; everything else goes to the stream unchanged."""
+
+    def __init__(self, rec: rr.RecordingStream, prefix: str):
+        self._rec, self._prefix = rec, prefix.strip("/")
+
+    def log(self, path: str, *args, **kwargs):
+        path = path.strip("/")
+        return self._rec.log(f"{self._prefix}/{path}" if path else self._prefix, *args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._rec, name)
+
+
+def _under(rec: rr.RecordingStream, prefix: str):
+    return _Prefixed(rec, prefix) if prefix.strip("/") else rec
+
+
+def log_static_styling(rec: rr.RecordingStream, prefix: str = "") -> None:
+    """Annotation contexts and series styles, logged once as static data (under `prefix/`)."""
+    rec = _under(rec, prefix)
     rec.log("/", rr.AnnotationContext(style.ANNOTATIONS), static=True)
-    rec.log("input/mask", rr.AnnotationContext(style.MASK_ANNOTATIONS), static=True)
-    for d in DIRECTIONS:
-        rec.log(f"passes/{d}/binary", rr.AnnotationContext(style.EDGE_ANNOTATIONS), static=True)
     for d in DIRECTIONS:
         rec.log(f"plots/confidence/{d}", rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d],
                                                          markers="circle", marker_sizes=[3.0]), static=True)
-        rec.log(f"plots/threshold/{d}", rr.SeriesLines(colors=[style.PASS_COLORS[d]], names=[d]), static=True)
+        rec.log(f"plots/threshold/{d}", rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d],
+                                                        markers="diamond", marker_sizes=[5.0]), static=True)
 
 
 class ImageLogger:
-    """The trace for one image: call it as `trace(event, **data)` (see `detector.trace`)."""
+    """The trace for one image: call it as `trace(event, **data)` (see `detector.trace`).
 
-    def __init__(self, rec: rr.RecordingStream, image_index: int, first_step: int, name: str = ""):
-        self.rec = rec
+    With `prefix` ("a"), every entity goes under it (`a/input/image`, `a/tangles/...`)."""
+
+    def __init__(self, rec: rr.RecordingStream, image_index: int, first_step: int, name: str = "",
+                 prefix: str = ""):
+        self.rec = _under(rec, prefix)
         self.image_index = image_index
         self.first_step = first_step
         self.step = first_step
@@ -78,7 +107,7 @@ class ImageLogger:
     def on_color(self, filtered, mask):
         self._at_image_start()
         self.rec.log("input/filtered", rr.Image(filtered, color_model="BGR").compress(jpeg_quality=90))
-        self.rec.log("input/mask", rr.SegmentationImage(mask.astype(np.uint8) * style.WIRE))
+        self.rec.log("input/mask", _binary_png(mask))
 
     def on_blur(self, image):
         self._at_image_start()
@@ -92,8 +121,11 @@ class ImageLogger:
     def on_edges(self, pass_index, direction, edge_map, threshold, binary):
         self._at(pass_index, 0)
         base = f"passes/{direction}"
-        self.rec.log(f"{base}/edges", rr.Image(edge_map, color_model="L").compress(jpeg_quality=85))
-        self.rec.log(f"{base}/binary", rr.SegmentationImage(binary.astype(np.uint8) * style.EDGE))
+        # shown contrast-stretched (strongest response white); the threshold scalar is in map units
+        gain = 255.0 / max(int(edge_map.max()), 1)
+        shown = cv2.convertScaleAbs(edge_map, alpha=gain)
+        self.rec.log(f"{base}/edges", rr.Image(shown, color_model="L").compress(jpeg_quality=85))
+        self.rec.log(f"{base}/binary", _binary_png(binary))
         self.rec.log(f"plots/threshold/{direction}", rr.Scalars(threshold))
 
     def on_window(self, pass_index, direction, window_index, box, n_patches):

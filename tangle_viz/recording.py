@@ -98,9 +98,14 @@ class Sinks:
         if serve or spawn:
             from . import webview
 
-            self.viewer = webview.serve_live(bind=bind) if serve else webview.spawn_native()
-            url = self.viewer.grpc_url
-            print(f"viewer: {self.viewer.url}", file=sys.stderr)
+            if serve:
+                self.viewer = webview.serve_live(bind=bind)
+                url = self.viewer.grpc_url
+                print(f"viewer: {self.viewer.url}", file=sys.stderr)
+            else:
+                port = webview.free_ports("127.0.0.1", 1)[0]
+                rr.spawn(port=port, connect=False)  # the native viewer, listening on loopback
+                url = f"rerun+http://127.0.0.1:{port}/proxy"
         self.shared = Stream(save, url) if (save or url) else None
 
     def begin(self, index: int, path: str) -> ImageRecording | None:
@@ -110,6 +115,13 @@ class Sinks:
         if self.shared:
             return ImageRecording(self.shared, str(path), self.params, self.method, own_stream=False)
         return None
+
+    def discard(self) -> None:
+        """The run was interrupted: drop the unfinished shared recording and stop any viewer."""
+        if self.shared:
+            self.shared.discard()
+        if self.viewer:
+            self.viewer.stop()
 
     def close(self) -> None:
         if self.shared:

@@ -6,9 +6,6 @@ import rerun as rr
 
 from detector.compass import DIRECTIONS
 
-WIRE = 1  # class id in input/mask
-EDGE = 1  # class id in passes/*/binary
-
 CROSSHAIR = (255, 230, 0)  # yellow, as in the paper's Fig. 11
 OVER = (0, 230, 120)  # strand on top: bold green
 UNDER = (255, 80, 200)  # strand below: thin magenta
@@ -30,8 +27,3 @@ _PATCH_COLORS = [(255, 99, 71), (30, 144, 255), (50, 205, 50), (255, 215, 0), (2
 ANNOTATIONS = [rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))] + [
     rr.AnnotationInfo(id=i + 1, label=f"patch {i + 1}", color=c) for i, c in enumerate(_PATCH_COLORS)
 ]
-# binary maps and the wire mask use id 1 too: white edges read well over the edge map
-EDGE_ANNOTATIONS = [rr.AnnotationInfo(id=0, label="no edge", color=(0, 0, 0, 0)),
-                    rr.AnnotationInfo(id=EDGE, label="edge", color=(255, 255, 255, 255))]
-MASK_ANNOTATIONS = [rr.AnnotationInfo(id=0, label="not the wire", color=(0, 0, 0, 0)),
-                    rr.AnnotationInfo(id=WIRE, label="wire of interest", color=(0, 200, 255, 140))]

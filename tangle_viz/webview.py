@@ -168,6 +168,10 @@ class ServedViewer:
             pass
         shutil.rmtree(self.workdir, ignore_errors=True)
 
+    def wait(self) -> None:
+        """Block until the server exits (or Ctrl-C)."""
+        self.process.wait()
+
     def __enter__(self) -> ServedViewer:
         return self
 
@@ -234,14 +238,15 @@ def serve_recording(
     bind: str = "127.0.0.1",
     start_timeout_s: float = 30.0,
 ) -> ServedViewer:
-    """Serve `rrd_path` to the web viewer; returns once the viewer page answers.
+    """Serve `rrd_path` to the web viewer (None: serve live, for an SDK to stream into
+    `.grpc_url`); returns once the viewer page answers.
 
     `port` is the gRPC port the recording is streamed from, `web_port` the HTTP port of the
     viewer page; free ports are picked when None. Binding anything but loopback makes the
     recording reachable from the network, so that prints a warning.
     """
-    rrd = Path(rrd_path)
-    if not rrd.is_file():
+    rrd = None if rrd_path is None else Path(rrd_path)
+    if rrd is not None and not rrd.is_file():
         raise FileNotFoundError(f"no such recording: {rrd}")
     if not is_loopback(bind):
         print(f"warning: the web viewer binds {bind}, so the recording is reachable from the network",
@@ -255,8 +260,9 @@ def serve_recording(
     workdir = Path(tempfile.mkdtemp(prefix="tangle-viz-webview-"))
     env = dict(os.environ, **_private_rerun_config(workdir))
     env["BROWSER"] = shutil.which("true") or "/bin/true"  # the CLI would open a browser window
-    cmd = [str(rerun_executable()), "--web-viewer", "--bind", bind, "--port", str(port),
-           "--web-viewer-port", str(web_port), str(rrd)]
+    # a file: the viewer serves it; no file: a live gRPC proxy that the SDK streams into
+    source = ["--web-viewer", str(rrd)] if rrd is not None else ["--serve-web"]
+    cmd = [str(rerun_executable()), *source, "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port)]
     with open(workdir / "rerun.log", "wb") as log:
         process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                                    env=env, start_new_session=True)
@@ -275,6 +281,11 @@ def serve_recording(
         viewer.stop()
         raise
     return viewer
+
+
+def serve_live(bind: str = "127.0.0.1", port: int | None = None, web_port: int | None = None) -> ServedViewer:
+    """A web viewer with an empty live gRPC proxy: stream a recording to `.grpc_url`."""
+    return serve_recording(None, port=port, web_port=web_port, bind=bind)
 
 
 def _wait_until_serving(viewer: ServedViewer, host: str, timeout_s: float) -> None:
