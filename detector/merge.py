@@ -5,10 +5,17 @@ sees other boundaries of the two tubes, so their intersections lie around the tr
 (at the corners of the rhombus the four boundaries make). Decisions are grouped by single
 linkage: two decisions closer than `merge_radius_px` belong to the same tangle, and so does
 everything linked to them through such neighbours. A tangle's position is the
-confidence-weighted mean of its decisions' intersections; its over/under decision, angles,
-pass and confidence are those of its most confident decision (ties: the earliest in raster
-order). Groups seen by fewer than `min_passes` of the eight passes are dropped: a real
-crossing shows in several passes, a chance meeting of two edge fragments rarely does.
+confidence-weighted mean of its decisions' intersections.
+
+Which strand is on top: the paper keeps the single most confident decision. With
+overlapping windows a crossing gets dozens of decisions, and a short patch whose mean happens
+to fall on the intersection can win with the wrong answer. So the decisions vote, each with
+its confidence, for one of the two readings (this direction on top of that one, or the
+reverse); the reported pass, window, angles and confidence are those of the most confident
+decision of the winning reading (ties: the earliest in raster order).
+
+Groups seen by fewer than `min_passes` of the eight passes are dropped: a real crossing
+shows in several passes, a chance meeting of two edge fragments rarely does.
 """
 
 from __future__ import annotations
@@ -50,6 +57,39 @@ def _groups(xy: np.ndarray, radius: float) -> list[list[int]]:
     return list(groups.values())
 
 
+def _angle_diff(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def _strand_directions(members: list[Vote]) -> tuple[float, float]:
+    """The two strand directions of a crossing: the two strongest peaks of a confidence-
+    weighted histogram of every decision's over and under angles (5-degree bins, smoothed)."""
+    angles = np.array([a for v in members for a in (v.over_angle_deg, v.under_angle_deg)]) % 180.0
+    weights = np.repeat([v.confidence for v in members], 2)
+    hist = np.bincount((angles // 5).astype(int) % 36, weights=weights, minlength=36)
+    smooth = hist + 0.5 * (np.roll(hist, 1) + np.roll(hist, -1))
+    first = int(np.argmax(smooth))
+    apart = np.array([_angle_diff(5 * k, 5 * first) >= 20 for k in range(36)])
+    second = int(np.argmax(np.where(apart, smooth, -1)))
+    return 5 * first + 2.5, 5 * second + 2.5
+
+
+def _winner(members: list[Vote]) -> Vote:
+    """The most confident decision of the reading (which direction is on top) with the most
+    confidence behind it."""
+    a, b = _strand_directions(members)
+    a_on_top = [_angle_diff(v.over_angle_deg, a) < _angle_diff(v.over_angle_deg, b) for v in members]
+    support_a = sum(v.confidence for v, t in zip(members, a_on_top) if t)
+    support_b = sum(v.confidence for v, t in zip(members, a_on_top) if not t)
+    side = support_a >= support_b
+    top, other = (a, b) if side else (b, a)
+    chosen = [v for v, t in zip(members, a_on_top) if t == side]
+    # prefer decisions whose under strand is the crossing's other direction, not a stray fragment
+    tidy = [v for v in chosen if _angle_diff(v.under_angle_deg, other) < _angle_diff(v.under_angle_deg, top)]
+    return max(tidy or chosen, key=lambda v: v.confidence)  # max keeps the first of equals
+
+
 def merge(votes: list[Vote], radius: float, min_passes: int = 1, order=()) -> tuple[Tangle, ...]:
     """Merge window decisions (in raster order) into tangles, sorted top to bottom."""
     rank = {d: i for i, d in enumerate(order)}
@@ -62,7 +102,7 @@ def merge(votes: list[Vote], radius: float, min_passes: int = 1, order=()) -> tu
             continue
         w = np.array([max(v.confidence, 1e-6) for v in members])
         x, y = (xy[g] * w[:, None]).sum(0) / w.sum()
-        b = members[int(np.argmax([v.confidence for v in members]))]
+        b = _winner(members)
         out.append(Tangle(float(x), float(y), b.confidence, b.over_angle_deg, b.under_angle_deg, b.pass_name,
                           b.window, passes, len(members)))
     out.sort(key=lambda t: (t.y, t.x))

@@ -29,10 +29,19 @@ def select(image: np.ndarray, params, mask: np.ndarray | None = None) -> tuple[n
             raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
         m = m > 0
     elif params.colors:
-        m = color_mask(image, params.colors, params)
+        m = close_mask(color_mask(image, params.colors, params), params.color_close_px)
     else:
         return np.ones(image.shape[:2], bool), image
     return m, apply_mask(image, m)
+
+
+def close_mask(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Morphological closing with a disc: a specular highlight or a dark rim inside a wire fails
+    the colour test, and the holes it leaves would trace as edges of their own."""
+    if radius <= 0:
+        return mask
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_CLOSE, disc).view(bool)
 
 
 def prepare(image: np.ndarray, params, mask=None, trace=None) -> Prepared:
