@@ -52,7 +52,8 @@ class Curve:
         """Direction of the curve at u, in image coordinates, [0, 180)."""
         slope = float(P.polyval(u / self.scale, P.polyder(self.coeffs))) / self.scale
         d = self.axis + slope * self.normal
-        return math.degrees(math.atan2(d[1], d[0])) % 180.0
+        a = math.degrees(math.atan2(d[1], d[0])) % 180.0
+        return a if a < 180.0 else 0.0  # a tiny negative angle % 180 rounds to 180.0
 
     def project(self, xy) -> float:
         """u of the point of the curve's axis nearest to `xy`."""

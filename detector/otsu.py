@@ -7,6 +7,7 @@ the same as minimising the within-class variance of eq. 2 (eq. 5).
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 
@@ -32,14 +33,23 @@ def otsu_threshold_from_histogram(hist: np.ndarray) -> int:
 
 def otsu_threshold(image: np.ndarray) -> int:
     """Otsu's T for a uint8 image (pixels >= T are edges)."""
-    hist = np.bincount(image.ravel(), minlength=256)
-    return otsu_threshold_from_histogram(hist)
+    return otsu_threshold_from_histogram(histogram(image))
+
+
+def histogram(image: np.ndarray) -> np.ndarray:
+    """Counts of the 256 levels of a uint8 image. OpenCV's histogram is several times faster
+    than np.bincount (which widens every pixel to int64); it counts in float32, exact up to
+    2**24 pixels, so larger images use bincount."""
+    if image.dtype == np.uint8 and image.ndim == 2 and image.size < 2**24:
+        return cv2.calcHist([image], [0], None, [256], [0, 256]).ravel().astype(np.int64)
+    return np.bincount(image.ravel(), minlength=256)
 
 
 def threshold(edge_map: np.ndarray) -> tuple[int, np.ndarray]:
-    """(T, binary) with binary = edge_map >= T. A flat map (no edges at all) gives no pixels."""
+    """(T, binary) with binary = edge_map >= T. A flat map (one level only: nothing to
+    separate) gives no pixels."""
     t = otsu_threshold(edge_map)
     binary = edge_map >= t
-    if edge_map.max() == 0:
+    if edge_map.max() == edge_map.min():
         binary[:] = False
     return t, binary

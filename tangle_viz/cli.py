@@ -33,6 +33,8 @@ def usage() -> str:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if sys.stderr is None:  # started with stderr closed: messages must not land in the JSON on stdout
+        sys.stderr = open(os.devnull, "w")
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
         return 0 if argv else 2

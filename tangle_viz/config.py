@@ -23,9 +23,9 @@ def parse_value(text: str):
 def load_config(path) -> dict:
     p = Path(path)
     if p.is_dir():
-        raise UsageError(f"{path}: is a directory, not a config file")
+        raise UsageError(f"{path}: cannot read config (is a directory)")
     if p.exists() and not p.is_file():  # a FIFO or a device would block or never end
-        raise UsageError(f"{path}: not a regular file")
+        raise UsageError(f"{path}: cannot read config (not a regular file)")
     try:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:

@@ -53,15 +53,14 @@ def main(argv) -> int:
     if args.save:
         _check_output(args.save, "--save")
 
-    if args.save or args.record or args.serve or args.spawn or args.connect:
-        from . import recording  # rerun is imported only when a recording is wanted
-
-        sinks = recording.sinks_from_args(args, params, method)
-    else:
-        sinks = _NoRecording()
     failed = 0
+    sinks = _NoRecording()
     rec = None
     try:
+        if args.save or args.record or args.serve or args.spawn or args.connect:
+            from . import recording  # rerun is imported only when a recording is wanted
+
+            sinks = recording.sinks_from_args(args, params, method)
         with _json_out(args.json) as out:
             for index, path in enumerate(args.images):
                 notes = []  # warnings about this image
@@ -90,13 +89,13 @@ def main(argv) -> int:
                     record["warnings"] = record.get("warnings", []) + notes
                 out.write(dumps(record) + "\n")
                 out.flush()
+        sinks.close()  # the shared recording appears under its name here
     except BaseException:
         # interrupted (Ctrl-C, SIGTERM) or failed: no recording may appear half-written
         if rec:
             rec.abandon()
         sinks.discard()
         raise
-    sinks.close()
     return 1 if failed else 0
 
 

@@ -111,7 +111,12 @@ def _quiet_stderr(out: list):
     Their warnings would otherwise appear on the user's stderr next to our own one-line error;
     we turn the useful part of them into that message instead."""
     sys.stderr.flush()
-    saved = os.dup(2)
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to keep clean
+        out.append("")
+        yield
+        return
     with tempfile.TemporaryFile() as sink:
         os.dup2(sink.fileno(), 2)
         try:
@@ -151,14 +156,14 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     header = header_size(data)
     if header and max_megapixels is not None and header[1] * header[2] > max_megapixels * 1e6:
         raise _pixel_limit_error(path, header[1], header[2], max_megapixels)
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
-        raise InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
     said: list[str] = []
     with _quiet_stderr(said):
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     note = _decoder_note(said[0] if said else "")
     kind = header[0] if header else None
-    if img is None:
+    if img is None:  # name the likely cause: a file cut short lacks its closing marker
+        if kind == "PNG" and b"IEND" not in data[-16:]:
+            raise InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
         if kind == "JPEG" and b"\xff\xd9" not in data[-16:]:
             raise InputError(f"{path}: truncated JPEG (no end-of-image marker)")
         if kind:

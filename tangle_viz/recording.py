@@ -21,7 +21,7 @@ RECORDINGS = Path("recordings")
 class Stream:
     """A RecordingStream plus the temporary file it writes, renamed into place by `close`."""
 
-    def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None):
+    def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
         self.save = Path(save) if save else None
         self.tmp = None
@@ -34,11 +34,16 @@ class Stream:
             os.close(fd)
             self.tmp = Path(tmp)
             sinks.append(rr.FileSink(str(self.tmp)))
-        if grpc_url:
-            sinks.append(rr.GrpcSink(grpc_url))
-        bp = blueprint if blueprint is not None else detector_blueprint()
-        self.rec.set_sinks(*sinks, default_blueprint=bp)
-        log_static_styling(self.rec)
+        try:
+            if grpc_url:
+                sinks.append(rr.GrpcSink(grpc_url))
+            bp = blueprint if blueprint is not None else detector_blueprint()
+            self.rec.set_sinks(*sinks, default_blueprint=bp)
+            if styling:  # the detector's annotation contexts and series styles; not for sweep plots
+                log_static_styling(self.rec)
+        except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
+            self.discard()
+            raise
 
     def logger(self, name: str) -> ImageLogger:
         log = ImageLogger(self.rec, self.images, self.next_step, name)

@@ -1,0 +1,265 @@
+"""The whole `paper` pipeline on drawn tubes whose crossings are known exactly.
+
+`tangle_viz.draw` paints shaded tubes, the upper one casting a soft shadow on the lower one,
+and returns the true crossing: position, which strand is on top and both strands' directions.
+"""
+
+import functools
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import detector
+from detector import Params
+from detector.convert import as_bgr8
+from detector.trace import Recorder
+from detector.window import window_boxes
+from tangle_viz import draw
+
+REPO = Path(__file__).resolve().parents[1]
+POSITION_TOLERANCE_PX = 5.0
+ANGLE_TOLERANCE_DEG = 12.0
+
+
+def angle_error(a: float, b: float) -> float:
+    """Difference of two undirected directions, 0..90 degrees."""
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def rot90_point(x: float, y: float, width: int) -> tuple[float, float]:
+    """Where pixel (x, y) of a `width`-wide image lands after np.rot90 (a quarter turn
+    counter-clockwise on screen): column y, row width - 1 - x."""
+    return y, width - 1 - x
+
+
+def rot90_angle(a: float) -> float:
+    """A direction after np.rot90: (dx, dy) becomes (dy, -dx), i.e. 90 degrees less."""
+    return (a - 90.0) % 180.0
+
+
+@functools.lru_cache(maxsize=None)
+def scene(kind: str):
+    if kind == "x":
+        return draw.x_crossing()
+    if kind == "x_swapped":  # the same two tubes, the other one on top
+        return draw.x_crossing(angles=(125.0, 30.0))
+    if kind == "vertical_over_horizontal":
+        return draw.x_crossing(angles=(0.0, 90.0))
+    if kind == "horizontal_over_vertical":
+        return draw.x_crossing(angles=(90.0, 0.0))
+    if kind == "straight":
+        return draw.render([draw.Strand(draw.line((320, 240), 20.0, 420.0), 16.0, (40, 160, 220))])
+    if kind == "curved":
+        return draw.curved_wire()
+    raise KeyError(kind)
+
+
+@functools.lru_cache(maxsize=None)
+def detected(kind: str):
+    return detector.detect(scene(kind).image)
+
+
+def assert_matches(tangle, truth, what=""):
+    """`tangle` is within tolerance of the true crossing, with the right strand on top."""
+    d = math.hypot(tangle.x - truth.x, tangle.y - truth.y)
+    over_err = angle_error(tangle.over_angle_deg, truth.over_angle_deg)
+    swapped_err = angle_error(tangle.over_angle_deg, truth.under_angle_deg)
+    info = (f"{what}: tangle at ({tangle.x:.1f}, {tangle.y:.1f}) over {tangle.over_angle_deg:.1f} "
+            f"under {tangle.under_angle_deg:.1f}; truth ({truth.x:.1f}, {truth.y:.1f}) over "
+            f"{truth.over_angle_deg:.1f} under {truth.under_angle_deg:.1f}")
+    assert d <= POSITION_TOLERANCE_PX, f"{d:.1f} px off. {info}"
+    assert over_err <= ANGLE_TOLERANCE_DEG, f"over angle {over_err:.1f} deg off. {info}"
+    assert over_err < swapped_err, f"the strand below was taken for the one on top. {info}"
+    assert 0.0 < tangle.confidence <= 1.0
+
+
+# --- crossings and non-crossings ----------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", ["x", "x_swapped"])
+def test_one_x_crossing_gives_one_tangle_with_the_right_strand_on_top(kind):
+    sc = scene(kind)
+    (truth,) = sc.crossings
+    result = detected(kind)
+    assert (result.width, result.height, result.method) == (640, 480, "paper")
+    assert len(result.tangles) == 1, result.tangles
+    assert_matches(result.tangles[0], truth, kind)
+    t = result.tangles[0]
+    assert len(t.passes) >= Params().min_passes and t.pass_name in t.passes
+    assert 0 <= t.over_angle_deg < 180 and 0 <= t.under_angle_deg < 180
+
+
+def test_the_two_orders_put_different_strands_on_top():
+    a, b = detected("x").tangles[0], detected("x_swapped").tangles[0]
+    # the drawings differ only in which tube is painted last: the answer must follow it
+    assert angle_error(a.over_angle_deg, 125.0) < angle_error(a.over_angle_deg, 30.0)
+    assert angle_error(b.over_angle_deg, 30.0) < angle_error(b.over_angle_deg, 125.0)
+
+
+@pytest.mark.parametrize("kind", ["straight", "curved"])
+def test_a_single_wire_gives_no_tangle(kind):
+    assert scene(kind).crossings == []
+    assert detected(kind).tangles == ()
+
+
+def test_x_rotated_by_90_degrees_gives_the_rotated_answer():
+    sc = scene("x")
+    (truth,) = sc.crossings
+    width = sc.image.shape[1]
+    rotated = np.rot90(sc.image)  # a view with negative strides: the detector must cope
+    result = detector.detect(rotated)
+    assert (result.width, result.height) == (sc.image.shape[0], sc.image.shape[1])
+    assert len(result.tangles) == 1, result.tangles
+    x, y = rot90_point(truth.x, truth.y, width)
+    truth_r = draw.Crossing(x, y, truth.over, truth.under, rot90_angle(truth.over_angle_deg),
+                            rot90_angle(truth.under_angle_deg))
+    got = result.tangles[0]
+    assert_matches(got, truth_r, "rotated")
+    assert angle_error(got.under_angle_deg, truth_r.under_angle_deg) <= ANGLE_TOLERANCE_DEG
+    # Not bit-for-bit the unrotated answer rotated: edge maps, thresholds and (here, 640 and 480
+    # being multiples of the stride) the window grid rotate exactly (see test_compass), but each
+    # contour starts at its patch's first pixel in raster order, which a rotation moves, so the
+    # mid-point pairs and the votes differ by a few px.
+
+
+@pytest.mark.parametrize("kind", ["vertical_over_horizontal", "horizontal_over_vertical"])
+def test_vertical_strand_crossing_a_horizontal_one(kind):
+    sc = scene(kind)
+    (truth,) = sc.crossings
+    result = detected(kind)
+    assert len(result.tangles) == 1, result.tangles
+    assert_matches(result.tangles[0], truth, kind)
+
+
+@pytest.mark.parametrize("colors", [("red", "#1e78c8"), ("red", "blue")], ids=["exact-hex", "named"])
+def test_x_with_both_wires_selected_by_colour_gives_the_same_single_tangle(colors):
+    # #1e78c8 is the drawn blue tube's own colour; "blue" is what a person would type
+    sc = scene("x")
+    (truth,) = sc.crossings
+    result = detector.detect(sc.image, Params(colors=colors))
+    assert len(result.tangles) == 1, [(round(t.x), round(t.y)) for t in result.tangles]
+    assert_matches(result.tangles[0], truth, f"colours {colors}")
+
+
+# --- input formats ---------------------------------------------------------------------------------
+
+def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
+    img = scene("x").image
+    reference = detected("x").tangles
+    assert reference
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    alpha = np.random.default_rng(0).integers(0, 256, img.shape[:2], dtype=np.uint8)  # ignored
+    # with no colour the detector works on the grey image, so the grey version loses nothing
+    for name, version in {"gray": gray, "BGRA": np.dstack([img, alpha]),
+                          "uint16": img.astype(np.uint16) * 257}.items():
+        assert detector.detect(version).tangles == reference, name
+    # the other layouts convert to exactly the same input (cheaper to check than to run)
+    np.testing.assert_array_equal(as_bgr8(gray[:, :, None]), as_bgr8(gray))
+    np.testing.assert_array_equal(as_bgr8(gray.astype(np.uint16) * 257), as_bgr8(gray))
+    near = np.minimum(img.astype(np.int64) * 257 + 100, 65535).astype(np.uint16)
+    np.testing.assert_array_equal(as_bgr8(near), img)  # 16-bit levels round to the nearest 8-bit one
+    np.testing.assert_array_equal(as_bgr8(img[:, ::-1])[:, ::-1], img)
+    assert as_bgr8(img[:, ::-1]).flags.c_contiguous
+
+
+@pytest.mark.parametrize("bad,why", [
+    ([[0, 1], [2, 3]], "numpy array"),
+    (np.zeros(100, np.uint8), "shape"),
+    (np.zeros((40, 40, 2), np.uint8), "shape"),
+    (np.zeros((40, 40, 5), np.uint8), "shape"),
+    (np.zeros((4, 40, 40, 3), np.uint8), "shape"),
+    (np.zeros((0, 40, 3), np.uint8), "empty"),
+    (np.zeros((2, 40, 3), np.uint8), "thin"),
+    (np.zeros((40, 40, 3), np.float32), "dtype"),
+    (np.zeros((40, 40, 3), np.int32), "dtype"),
+    (np.zeros((40, 40), np.int64), "dtype"),
+])
+def test_bad_arrays_raise_value_error(bad, why):
+    with pytest.raises(ValueError, match=why):
+        detector.detect(bad)
+
+
+def test_too_large_image_unknown_method_and_wrong_mask_raise_value_error():
+    img = np.zeros((200, 200, 3), np.uint8)
+    with pytest.raises(ValueError, match="max_megapixels|Mpx"):
+        detector.detect(img, Params(max_megapixels=0.01))
+    with pytest.raises(ValueError, match="unknown method"):
+        detector.detect(img, method="nosuch")
+    with pytest.raises(ValueError, match="mask"):
+        detector.detect(img, mask=np.ones((10, 10), np.uint8))
+
+
+def test_external_mask_selects_the_wires():
+    sc = scene("x")
+    result = detector.detect(sc.image, mask=(sc.owner >= 0).astype(np.uint8) * 255)
+    (truth,) = sc.crossings
+    assert len(result.tangles) == 1
+    assert math.hypot(result.tangles[0].x - truth.x, result.tangles[0].y - truth.y) <= POSITION_TOLERANCE_PX
+    # an empty mask leaves nothing to find
+    assert detector.detect(sc.image, mask=np.zeros(sc.image.shape[:2], bool)).tangles == ()
+
+
+def test_flat_and_tiny_images_give_no_tangles():
+    assert detector.detect(np.full((120, 160, 3), 90, np.uint8)).tangles == ()
+    assert detector.detect(np.full((3, 3), 200, np.uint8)).tangles == ()
+    strip = scene("x").image[225:255]  # lower than one window: one clipped row of windows
+    assert detector.detect(strip).width == 640
+
+
+# --- no rerun, and the trace --------------------------------------------------------------------------
+
+def test_detector_never_imports_rerun(tmp_path):
+    np.save(tmp_path / "x.npy", scene("x").image)
+    code = (
+        "import sys, numpy as np, detector\n"
+        "from detector.trace import Recorder\n"
+        f"img = np.load({str(tmp_path / 'x.npy')!r})\n"
+        "r = detector.detect(img)\n"
+        "detector.detect(img[200:280, 280:360], trace=Recorder())\n"
+        "assert r.tangles, 'nothing found'\n"
+        "bad = sorted(m for m in sys.modules if m == 'rerun' or m.startswith(('rerun.', 'rerun_')))\n"
+        "assert not bad, bad\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120,
+                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
+
+
+def _documented_events() -> list[str]:
+    doc = (REPO / "detector" / "trace.py").read_text()
+    return re.findall(r"^- `(\w+)`", doc, flags=re.M)
+
+
+def test_trace_sees_every_event_and_changes_nothing():
+    img = scene("x").image
+    rec = Recorder()
+    with_trace = detector.detect(img, trace=rec)
+    assert with_trace == detected("x")  # same tangles, warnings, size: tracing changes nothing
+    kinds = [e for e, _ in rec.events]
+    documented = _documented_events()
+    assert len(documented) >= 9
+    assert set(kinds) == set(documented)
+    # in the documented order, once per image / per pass / per window position
+    assert kinds[0] == "input" and kinds[-1] == "tangles"
+    first = {k: kinds.index(k) for k in documented}
+    assert [first[k] for k in documented[:5]] == sorted(first[k] for k in documented[:5])
+    n_windows = len(window_boxes(640, 480, Params().window_width, Params().window_height, Params().window_stride))
+    assert kinds.count("pass_begin") == kinds.count("edges") == 8
+    assert kinds.count("window") == 8 * n_windows
+    assert rec.of("tangles")[0]["tangles"] == with_trace.tangles
+    edges = rec.of("edges")
+    assert [e["direction"] for e in edges] == list(detector.paper.DIRECTIONS)
+    assert all(e["binary"].shape == img.shape[:2] and e["binary"].dtype == bool for e in edges)
+    # every decision that made the final tangle was traced
+    t = with_trace.tangles[0]
+    decisions = [(c["pass_index"], c["window_index"]) for c in rec.of("crossing")]
+    assert (detector.paper.DIRECTIONS.index(t.pass_name), t.window) in decisions
+

@@ -1,0 +1,168 @@
+"""Outputs are whole or absent: recordings and JSON appear under their final name only when
+complete (and pass `rerun rrd verify`); an interrupted run (SIGINT, SIGTERM, SIGKILL) leaves no
+file under the final name; servers stay on loopback unless asked; output is deterministic."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import pytest
+
+from tangle_viz import draw
+
+REPO = Path(__file__).resolve().parents[1]
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def cli(*args) -> list[str]:
+    return [sys.executable, "-m", "tangle_viz.cli", *map(str, args)]
+
+
+def env() -> dict:
+    return dict(os.environ, PYTHONPATH=str(REPO))
+
+
+def run_cli(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=env())
+
+
+def rrd_verify(path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    d = tmp_path_factory.mktemp("images")
+    small = d / "small_x.png"
+    cv2.imwrite(str(small), draw.x_crossing(size=(200, 160), length=150, widths=(12.0, 12.0)).image)
+    demo = d / "demo.png"
+    cv2.imwrite(str(demo), draw.demo_scene().image)
+    return small, demo
+
+
+def test_saved_recording_and_json_are_complete(images, tmp_path):
+    small, _ = images
+    out, js = tmp_path / "out" / "run.rrd", tmp_path / "out" / "run.jsonl"
+    proc = run_cli("detect", small, small, "--save", out, "--json", js)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.parent.iterdir()) == ["run.jsonl", "run.rrd"]  # no temporary left
+    check = rrd_verify(out)
+    assert check.returncode == 0, check.stdout + check.stderr
+    records = [json.loads(line) for line in js.read_text().splitlines()]
+    assert len(records) == 2 and all(r["tangles"] for r in records)
+    assert proc.stdout == ""  # the JSON went to the file
+
+
+def test_per_image_recordings_skip_bad_images(images, tmp_path):
+    """--record writes recordings/<name>.rrd per image; a bad image gets none, and no temp file stays."""
+    small, _ = images
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(small.read_bytes()[:300])
+    proc = run_cli("detect", small, bad, "--record", cwd=tmp_path)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+    written = sorted(p.name for p in (tmp_path / "recordings").iterdir())
+    assert written == ["small_x.rrd"]
+    assert rrd_verify(tmp_path / "recordings" / "small_x.rrd").returncode == 0
+
+
+# --- interrupted runs -----------------------------------------------------------------------
+
+def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, Path]:
+    """Start a long recording run; once the recording has data, send `sig`."""
+    _, demo = images
+    out = tmp_path / "final" / "run.rrd"
+    js = tmp_path / "final" / "run.jsonl"
+    proc = subprocess.Popen(cli("detect", *[demo] * 8, "--save", out, "--json", js), cwd=REPO, env=env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        partial = list(out.parent.glob(".run.rrd.*.tmp")) if out.parent.exists() else []
+        if partial and partial[0].stat().st_size > 20_000:  # the first image is being recorded
+            break
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("the recording never started")
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    return proc, err, out
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupt_leaves_nothing(images, tmp_path, sig, code):
+    """Ctrl-C and kill: cleanup runs, so neither the final files nor temporary files remain."""
+    proc, err, out = _start_and_interrupt(images, tmp_path, sig)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1] == f"tangle-viz detect: interrupted ({signal.Signals(sig).name})"
+    assert list(out.parent.iterdir()) == []
+
+
+def test_sigkill_leaves_no_file_under_the_final_name(images, tmp_path):
+    """SIGKILL cannot be caught, so the temporary files stay behind; but they are hidden
+    dot-files and nothing truncated carries the final names."""
+    proc, _, out = _start_and_interrupt(images, tmp_path, signal.SIGKILL)
+    assert proc.returncode == -signal.SIGKILL
+    names = sorted(p.name for p in out.parent.iterdir())
+    assert "run.rrd" not in names and "run.jsonl" not in names
+    assert names and all(n.startswith(".run.") and n.endswith(".tmp") for n in names), names
+
+
+# --- servers stay local ----------------------------------------------------------------------
+
+def test_bind_without_serve_is_refused(images):
+    proc = run_cli("detect", images[0], "--bind", "0.0.0.0")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "tangle-viz detect: error: --bind 0.0.0.0: only used with --serve"
+
+
+def test_binding_beyond_loopback_warns(images):
+    """The warning comes before anything starts; a bad --set then stops the run, so no server
+    ever opens here (tests must not listen beyond loopback)."""
+    proc = run_cli("detect", images[0], "--serve", "--bind", "0.0.0.0", "--set", "no_such_knob=1")
+    assert proc.returncode == 2
+    warning, error = proc.stderr.strip().splitlines()
+    assert warning.startswith("tangle-viz detect: warning: --bind 0.0.0.0") and "other machines" in warning
+    assert "no_such_knob" in error
+
+
+def test_loopback_needs_no_warning(images):
+    for bind in ("127.0.0.1", "::1", "localhost"):
+        proc = run_cli("detect", images[0], "--serve", "--bind", bind, "--set", "no_such_knob=1")
+        assert proc.returncode == 2
+        assert "warning" not in proc.stderr, (bind, proc.stderr)
+
+
+def test_default_bind_is_loopback():
+    from tangle_viz.detect_cmd import parser
+
+    assert parser().parse_args(["x.png", "--serve"]).bind == "127.0.0.1"
+
+
+# --- deterministic output ----------------------------------------------------------------------
+
+ELAPSED = re.compile(r'"elapsed_ms": [0-9.]+')
+
+
+def test_same_input_gives_byte_identical_json(images, tmp_path):
+    small, demo = images
+    runs = []
+    for i in range(2):
+        js = tmp_path / f"run{i}.jsonl"
+        proc = run_cli("detect", demo, small, "--json", js)
+        assert proc.returncode == 0, proc.stderr
+        runs.append(js.read_bytes())
+    assert b"elapsed_ms" in runs[0] and b'"tangles": [{' in runs[0]
+    first, second = (ELAPSED.sub('"elapsed_ms": _', r.decode()) for r in runs)
+    assert first == second
