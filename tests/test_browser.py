@@ -21,7 +21,9 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from detector import Params
 from tangle_viz.draw import demo_scene
+from tangle_viz.recording import write_recording
 from tangle_viz.webview import CHROMIUM, _group_members, _alive, is_loopback, screenshot_recording, serve_recording
 
 # --- fixture-free helpers --------------------------------------------------------------------------
@@ -111,9 +113,10 @@ def shown_tube_fraction(shot: np.ndarray, image: np.ndarray, match: Match, refer
     return float(shown / expected)
 
 
-def assert_shows_image(shot: np.ndarray, image: np.ndarray, tube_colours, min_score=0.8) -> Match:
+def assert_shows_image(shot: np.ndarray, image: np.ndarray, tube_colours, min_score=0.8,
+                       scales=np.geomspace(0.2, 3.0, 48)) -> Match:
     """The screenshot contains `image` (found by template search) and its tubes in their colours."""
-    match = find_image(shot, image)
+    match = find_image(shot, image, scales)
     assert match.score >= min_score, f"input image not found in the screenshot: {match}"
     for colour in tube_colours:
         fraction = shown_tube_fraction(shot, image, match, colour)
@@ -127,29 +130,36 @@ RED, BLUE = (45, 45, 205), (205, 110, 35)  # demo_scene's red and blue tubes, BG
 
 
 @pytest.mark.browser
-def test_web_viewer_shows_the_logged_image(tmp_path):
+def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path):
+    """The product's own recording (every stage of the detector, its blueprint) opens in the
+    web viewer with the input image on screen, not an empty viewer."""
     require_chromium()
     scene = demo_scene()
-    rrd = tmp_path / "image.rrd"
-    write_image_recording(rrd, scene.image)
+    rrd = tmp_path / "demo.rrd"
+    write_recording(rrd, scene.image, Params())
     red_in_input = int(tube_colour_mask(scene.image, RED).sum())
     assert red_in_input > 3000  # the checks below mean something only if the input has red tube
 
-    def red_tube_visible(shot):  # stop polling as soon as the image is drawn at a similar size
-        return tube_colour_mask(shot, RED).sum() >= 0.5 * red_in_input
+    # the main view shows the input large (crosshairs and labels drawn over it); the small
+    # "filtered colour" view is a copy too, so only large scales count
+    large = np.geomspace(0.5, 3.0, 40)
+
+    def input_drawn_large(shot):  # stop polling as soon as the main view shows the input
+        return (tube_colour_mask(shot, RED).sum() >= 0.5 * red_in_input
+                and find_image(shot, scene.image, large).score >= 0.8)
 
     t0 = time.monotonic()
-    shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=75, ready=red_tube_visible)
+    shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=150, ready=input_drawn_large)
     print(f"screenshot took {time.monotonic() - t0:.1f} s")
 
-    match = assert_shows_image(shot, scene.image, [RED, BLUE])
+    match = assert_shows_image(shot, scene.image, [RED, BLUE], scales=large)
     assert 0.5 < match.scale < 3.0
 
     # the same check rejects a viewer that shows no image: blank the found region
     empty = shot.copy()
     empty[match.region(scene.image.shape)] = (17, 16, 13)
     with pytest.raises(AssertionError):
-        assert_shows_image(empty, scene.image, [RED, BLUE])
+        assert_shows_image(empty, scene.image, [RED, BLUE], scales=large)
 
 
 def test_served_viewer_answers_and_stops_completely(tmp_path):
