@@ -17,6 +17,7 @@ COMMANDS = {
     "view": ("tangle_viz.view_cmd", "main", "open or serve a saved recording in the Rerun viewer"),
     "demo": ("tangle_viz.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
     "params": ("tangle_viz.params_cmd", "main", "print every parameter (or --write FILE.toml)"),
+    "synth": ("tangle_viz.synth", "synth_main", "generate a TANGLED-style synthetic data set with exact ground truth"),
     "eval": ("tangle_viz.evaluate", "eval_main", "measure the detector on a labelled data set (table, JSON, recordings)"),
     "review": ("tangle_viz.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
     "sweep": ("tangle_viz.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),

@@ -27,6 +27,7 @@ class Strand:
     plies: int = 3  # plies wound around the axis ("plied" only)
     ply_pitch: float = 0.0  # px along the axis per full turn of a ply; 0 = 2.5 x width
 
+
 @dataclass(frozen=True)
 class Crossing:
     x: float
