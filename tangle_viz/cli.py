@@ -22,6 +22,7 @@ COMMANDS = {
     "review": ("tangle_viz.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
     "sweep": ("tangle_viz.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
     "compare": ("tangle_viz.compare", "compare_main", "run two parameter files on one image, side by side in one recording"),
+    "bench": ("tangle_viz.bench", "bench_main", "time the detector per stage and per image on one core (--json, --batch)"),
 }
 
 

@@ -27,6 +27,16 @@ def _binary_png(mask: np.ndarray) -> rr.EncodedImage:
     return rr.EncodedImage(contents=png.tobytes(), media_type="image/png")
 
 
+class _PassRows:
+    """What one pass logged per window, kept until the pass ends."""
+
+    def __init__(self, pass_index: int, direction: str):
+        self.pass_index, self.direction = pass_index, direction
+        self.windows: list = []  # (step, window, box, n_patches)
+        self.patches: list = []  # (step, window, patches)
+        self.crossings: list = []  # (step, window, decision)
+
+
 def _crosshair(x: float, y: float, r: float) -> list[list[list[float]]]:
     return [[[x - r, y], [x + r, y]], [[x, y - r], [x, y + r]]]
 
@@ -47,6 +57,10 @@ class _Prefixed:
     def log(self, path: str, *args, **kwargs):
         path = path.strip("/")
         return self._rec.log(f"{self._prefix}/{path}" if path else self._prefix, *args, **kwargs)
+
+    def send_columns(self, path: str, *args, **kwargs):
+        path = path.strip("/")
+        return self._rec.send_columns(f"{self._prefix}/{path}" if path else self._prefix, *args, **kwargs)
 
     def __getattr__(self, name):
         return getattr(self._rec, name)
@@ -80,6 +94,7 @@ class ImageLogger:
         self.step = first_step
         self.name = name
         self.image_size = (0, 0)
+        self._pass = None  # the current pass's windows, sent together by _flush
 
     # --- time ------------------------------------------------------------------------------
     def _at(self, pass_index=None, window=None):
@@ -114,6 +129,7 @@ class ImageLogger:
         self.rec.log("input/blurred", rr.Image(image, color_model="L").compress(jpeg_quality=90))
 
     def on_pass_begin(self, pass_index, direction, mask):
+        self._flush()
         self._at(pass_index, 0)
         text = "\n".join(" ".join(f"{v:3d}" for v in row) for row in mask)
         self.rec.log(f"passes/{direction}/mask", rr.TextDocument(f"{direction} mask\n\n{text}"))
@@ -128,46 +144,110 @@ class ImageLogger:
         self.rec.log(f"{base}/binary", _binary_png(binary))
         self.rec.log(f"plots/threshold/{direction}", rr.Scalars(threshold))
 
+    # Per-window data is kept for the whole pass and sent as columns, one call per entity
+    # (a few dozen calls per image instead of a dozen per window): same entities, same
+    # timelines, same values as logging each window on its own.
     def on_window(self, pass_index, direction, window_index, box, n_patches):
         self.step += 1
-        self._at(pass_index, window_index)
-        x0, y0, x1, y1 = box
-        base = f"passes/{direction}/window"
-        self.rec.log(f"{base}/box", rr.Boxes2D(array=[[x0, y0, x1, y1]], array_format=rr.Box2DFormat.XYXY,
-                                                colors=[style.PASS_COLORS[direction]],
-                                                labels=[f"{direction} #{window_index}: {n_patches} patches"]))
-        for part in _WINDOW_PARTS:  # the next events of this window log them again
-            self.rec.log(f"{base}/{part}", rr.Clear(recursive=True))
+        if self._pass is None or self._pass.pass_index != pass_index:
+            self._flush()
+            self._pass = _PassRows(pass_index, direction)
+        self._pass.windows.append((self.step, window_index, box, n_patches))
         if window_index == 0 and pass_index > 0:  # the previous pass's window leaves the overlay
+            self._at(pass_index, window_index)
             self.rec.log(f"passes/{DIRECTIONS[pass_index - 1]}/window", rr.Clear(recursive=True))
 
     def on_patches(self, pass_index, window_index, patches):
-        self._at(pass_index, window_index)
-        base = f"passes/{DIRECTIONS[pass_index]}/window/patches"
-        ids = [i + 1 for i in range(len(patches))]
-        contours = [np.vstack([p.contour, p.contour[:1]]).astype(np.float32) + 0.5 for p in patches]
-        self.rec.log(f"{base}/contours", rr.LineStrips2D(contours, class_ids=ids, radii=rr.Radius.ui_points(1.0)))
-        mids = [p.midpoints for p in patches]
-        self.rec.log(f"{base}/midpoints", rr.Points2D(np.vstack(mids) + 0.5,
-                                                       class_ids=np.repeat(ids, [len(m) for m in mids]),
-                                                       radii=rr.Radius.ui_points(2.0)))
-        self.rec.log(f"{base}/means", rr.Points2D([p.mean + 0.5 for p in patches], class_ids=ids,
-                                                   radii=rr.Radius.ui_points(5.0),
-                                                   labels=[f"patch {i}" for i in ids]))
-        strips, labels, cids = [], [], []
-        for i, p in zip(ids, patches):
-            if p.curve is None:
-                continue
-            c = p.curve
-            u = np.linspace(c.u_min, c.u_max, 48)
-            strips.append(c.points(u) + 0.5)
-            labels.append(f"patch {i}: degree {c.degree}, rms {c.rms:.2f} px")
-            cids.append(i)
-        if strips:
-            self.rec.log(f"{base}/curves", rr.LineStrips2D(strips, class_ids=cids, labels=labels,
-                                                            radii=rr.Radius.ui_points(2.0)))
+        self._pass.patches.append((self.step, window_index, patches))
 
     def on_crossing(self, pass_index, window_index, decision):
+        self._pass.crossings.append((self.step, window_index, decision))
+
+    def on_tangles(self, tangles):
+        self._flush()
+        self.log_tangles("tangles", tangles)
+
+    def flush(self) -> None:
+        """Send what is kept of the current pass (done by the next pass and by `tangles`)."""
+        self._flush()
+
+    def _times(self, pass_index, steps, windows):
+        n = len(steps)
+        return [rr.TimeColumn("image", sequence=np.full(n, self.image_index)),
+                rr.TimeColumn("step", sequence=np.asarray(steps, np.int64)),
+                rr.TimeColumn("pass", sequence=np.full(n, pass_index)),
+                rr.TimeColumn("window", sequence=np.asarray(windows, np.int64))]
+
+    def _flush(self) -> None:
+        rows, self._pass = self._pass, None
+        if rows is None or not rows.windows:
+            return
+        pi, d = rows.pass_index, rows.direction
+        base = f"passes/{d}/window"
+        steps, wins, boxes, counts = zip(*rows.windows)
+        times = self._times(pi, steps, wins)
+        n = len(steps)
+        # the clears first: at a window's own step, its patches (sent later) are newer and show
+        for part in _WINDOW_PARTS:
+            self.rec.send_columns(f"{base}/{part}", indexes=times, columns=rr.Clear.columns(is_recursive=[True] * n))
+        b = np.asarray(boxes, np.float64)
+        self.rec.send_columns(f"{base}/box", indexes=times, columns=rr.Boxes2D.columns(
+            centers=(b[:, :2] + b[:, 2:]) / 2, half_sizes=(b[:, 2:] - b[:, :2]) / 2,
+            colors=[style.PASS_COLORS[d]] * n,
+            labels=[f"{d} #{w}: {k} patches" for w, k in zip(wins, counts)]))
+        if rows.patches:
+            self._send_patches(pi, f"{base}/patches", rows.patches)
+        for step, window_index, decision in rows.crossings:
+            self.step, saved = step, self.step
+            self._log_crossing(pi, window_index, decision)
+            self.step = saved
+
+    def _send_patches(self, pass_index, base, entries):
+        steps, wins, lists = zip(*entries)
+        times = self._times(pass_index, steps, wins)
+        n_rows = len(steps)
+        contours, ids, mids, mid_ids, means, mean_labels, per_row, mids_per_row = [], [], [], [], [], [], [], []
+        curve_rows, curves, curve_ids, curve_labels, curves_per_row = [], [], [], [], []
+        for r, patches in enumerate(lists):
+            per_row.append(len(patches))
+            count_mid = 0
+            n_curves = 0
+            for i, p in enumerate(patches, 1):
+                contours.append(np.vstack([p.contour, p.contour[:1]]).astype(np.float32) + 0.5)
+                ids.append(i)
+                mids.append(p.midpoints + 0.5)
+                mid_ids.append(np.full(len(p.midpoints), i))
+                count_mid += len(p.midpoints)
+                means.append(p.mean + 0.5)
+                mean_labels.append(f"patch {i}")
+                if p.curve is not None:
+                    c = p.curve
+                    curves.append(c.points(np.linspace(c.u_min, c.u_max, 48)) + 0.5)
+                    curve_ids.append(i)
+                    curve_labels.append(f"patch {i}: degree {c.degree}, rms {c.rms:.2f} px")
+                    n_curves += 1
+            mids_per_row.append(count_mid)
+            if n_curves:
+                curve_rows.append(r)
+                curves_per_row.append(n_curves)
+        one_each = [1] * n_rows
+        self.rec.send_columns(f"{base}/contours", indexes=times, columns=[
+            *rr.LineStrips2D.columns(strips=contours, class_ids=ids).partition(per_row),
+            *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(1.0)] * n_rows).partition(one_each)])
+        self.rec.send_columns(f"{base}/midpoints", indexes=times, columns=[
+            *rr.Points2D.columns(positions=np.vstack(mids), class_ids=np.concatenate(mid_ids)).partition(mids_per_row),
+            *rr.Points2D.columns(radii=[rr.Radius.ui_points(2.0)] * n_rows).partition(one_each)])
+        self.rec.send_columns(f"{base}/means", indexes=times, columns=[
+            *rr.Points2D.columns(positions=np.array(means), class_ids=ids, labels=mean_labels).partition(per_row),
+            *rr.Points2D.columns(radii=[rr.Radius.ui_points(5.0)] * n_rows).partition(one_each)])
+        if curve_rows:
+            times = self._times(pass_index, [steps[r] for r in curve_rows], [wins[r] for r in curve_rows])
+            self.rec.send_columns(f"{base}/curves", indexes=times, columns=[
+                *rr.LineStrips2D.columns(strips=curves, class_ids=curve_ids, labels=curve_labels).partition(curves_per_row),
+                *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(2.0)] * len(curve_rows)).partition(
+                    [1] * len(curve_rows))])
+
+    def _log_crossing(self, pass_index, window_index, decision):
         self._at(pass_index, window_index)
         direction = DIRECTIONS[pass_index]
         base = f"passes/{direction}/window/crossing"
@@ -182,9 +262,6 @@ class ImageLogger:
         self.rec.log(f"{base}/decision", rr.TextDocument(text))
         self.rec.log("decisions", rr.TextLog(text, level="INFO"))
         self.rec.log(f"plots/confidence/{direction}", rr.Scalars(d.confidence))
-
-    def on_tangles(self, tangles):
-        self.log_tangles("tangles", tangles)
 
     def log_tangles(self, base, tangles, color=style.OVER, under_color=style.UNDER):
         """Final tangles, shown from the image's first step on so they are always visible."""
