@@ -14,6 +14,7 @@ beside the result:
 - ``review/wrong_top``  matched crossings with the wrong strand on top (violet ring)
 - ``review/summary``    what went wrong, as text
 
+`write_failure_picture` saves the same as a picture (JPEG or PNG) (truth left, detector right) for the index.
 `write_index` writes ``index.json`` and ``index.md`` sorted worst first (most missed + false +
 wrong-top errors, then lowest F1). `review_main` is ``tangle-viz review DIR``.
 """
@@ -158,6 +159,73 @@ def summary_markdown(truth, tangles, score) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _bgr(rgb):
+    return tuple(int(v) for v in rgb[::-1])
+
+
+def failure_picture(image, truth, tangles, score, max_width: int = 1400) -> np.ndarray:
+    """The input twice, side by side: left the ground truth, right the detector's tangles;
+    rings mark missed (red), false (orange) and wrong-top (violet) crossings. BGR uint8."""
+    import cv2
+
+    from . import style
+    from detector.convert import as_bgr8
+
+    base = as_bgr8(image, 1e4)
+    h, w = base.shape[:2]
+    k = max(1.0, math.hypot(w, h) / 800.0)
+    half, thick, thin = 30 * k, max(2, round(4 * k)), max(1, round(1.5 * k))
+    left, right = (cv2.addWeighted(base, 0.75, np.zeros_like(base), 0.25, 0) for _ in range(2))
+
+    def seg(img, x, y, a, color, width):
+        (x0, y0), (x1, y1) = _segment(x, y, a, half)
+        cv2.line(img, (round(x0), round(y0)), (round(x1), round(y1)), color, width, cv2.LINE_AA)
+
+    for t in truth:
+        x, y = _get(t, "x"), _get(t, "y")
+        if _get(t, "over") is not None and _get(t, "over_angle_deg") is not None:
+            seg(left, x, y, _get(t, "under_angle_deg"), _bgr(style.TRUTH), thin)
+            seg(left, x, y, _get(t, "over_angle_deg"), _bgr(style.TRUTH), thick)
+        else:
+            for a in _branch_angles(t):
+                seg(left, x, y, a, _bgr(style.TRUTH), thin)
+        cv2.circle(left, (round(x), round(y)), round(score.radius_px), _bgr(style.TRUTH), 1, cv2.LINE_AA)
+    for d in tangles:
+        seg(right, d.x, d.y, d.under_angle_deg, _bgr(style.UNDER), thin)
+        seg(right, d.x, d.y, d.over_angle_deg, _bgr(style.OVER), thick)
+        cv2.putText(right, f"{d.confidence:.2f}", (round(d.x + 8 * k), round(d.y - 8 * k)),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45 * k, _bgr(style.CROSSHAIR), max(1, round(k)), cv2.LINE_AA)
+    ring = round(score.radius_px * 1.2)
+    marks = ([(_get(truth[i], "x"), _get(truth[i], "y"), MISSED) for i in score.missed]
+             + [(tangles[j].x, tangles[j].y, FALSE) for j in score.false]
+             + [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y"), WRONG_TOP) for m in score.wrong_top])
+    for img in (left, right):
+        for x, y, color in marks:
+            cv2.circle(img, (round(x), round(y)), ring, _bgr(color), thick, cv2.LINE_AA)
+    for img, text in ((left, "ground truth"), (right, "detector")):
+        cv2.putText(img, text, (round(10 * k), round(28 * k)), cv2.FONT_HERSHEY_SIMPLEX, 0.8 * k,
+                    (255, 255, 255), max(1, round(2 * k)), cv2.LINE_AA)
+    pair = np.hstack([left, np.full((h, max(2, round(4 * k)), 3), 255, np.uint8), right])
+    if pair.shape[1] > max_width:
+        f = max_width / pair.shape[1]
+        pair = cv2.resize(pair, (max_width, round(pair.shape[0] * f)), interpolation=cv2.INTER_AREA)
+    return pair
+
+
+def write_failure_picture(path, image, truth, tangles, score) -> None:
+    import cv2
+
+    from .imageio import atomic_path
+
+    suffix = Path(path).suffix.lower()
+    quality = [cv2.IMWRITE_JPEG_QUALITY, 85] if suffix in (".jpg", ".jpeg") else []
+    ok, data = cv2.imencode(suffix, failure_picture(image, truth, tangles, score), quality)
+    if not ok:
+        raise OSError(f"cannot encode {path}")
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data.tobytes())
+
+
 def write_review_recording(path, image, name: str, params, method, truth, score, tangles) -> bool:
     """Write the full trace of one image plus its ground truth to `path` (atomically).
 
@@ -200,17 +268,18 @@ def write_index(review_dir, rows: list[dict], meta: dict) -> list[dict]:
     entries = [{
         "rank": k + 1, "recording": r["review"], "image": r["image"], "errors": r["errors"],
         "missed": r["fn"], "false": r["fp"], "wrong_top": r["wrong_top"], "true_crossings": r["n_truth"],
-        "tangles": r["n_tangles"], "f1": r["f1"],
+        "tangles": r["n_tangles"], "f1": r["f1"], "picture": r.get("picture"),
     } for k, r in enumerate(failures)]
     old = d / INDEX_JSON
     if old.is_file():
         try:
-            stale = {e["recording"] for e in json.loads(old.read_text()).get("failures", [])}
+            stale = {e.get(k) for e in json.loads(old.read_text()).get("failures", [])
+                     for k in ("recording", "picture")}
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             stale = set()
-        for name in stale - {e["recording"] for e in entries}:
-            if Path(name).name == name and name.endswith(".rrd"):  # never outside the folder
-                (d / name).unlink(missing_ok=True)
+        for name in stale - {e.get(k) for e in entries for k in ("recording", "picture")}:
+            if isinstance(name, str) and Path(name).name == name and name.endswith((".rrd", ".png", ".jpg")):
+                (d / name).unlink(missing_ok=True)  # only files of our own earlier index, in the folder
     write_text_atomic(d / INDEX_JSON, json.dumps({**meta, "failures": entries}, indent=1) + "\n")
     write_text_atomic(d / INDEX_MD, index_markdown(entries, meta))
     return entries
@@ -238,6 +307,12 @@ def index_markdown(entries, meta) -> str:
         lines.append(f"| {e['rank']} | {e['errors']} | {e['missed']} | {e['false']} | {e['wrong_top']} | "
                      f"{e['true_crossings']} | {e['tangles']} | {f1} | `{e['image']}` | [{e['recording']}]"
                      f"({e['recording']}) |")
+    pictures = [e for e in entries if e.get("picture")]
+    if pictures:
+        lines += ["", "## Pictures (truth left, detector right)", ""]
+        for e in pictures:
+            lines += [f"### {e['rank']}. `{Path(e['image']).name}`: {e['missed']} missed, {e['false']} false, "
+                      f"{e['wrong_top']} wrong top", "", f"![{e['image']}]({e['picture']})", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -297,7 +372,7 @@ def review_main(argv) -> int:
             print(f"[{e['rank']}/{len(data['failures'])}] {e['image']}: {viewer.url}", flush=True)
             last = k == len(failures) - 1
             try:
-                answer = input("Enter: stop" if last else "Enter: next, q: quit > ")
+                answer = input("Enter: stop > " if last else "Enter: next, q: quit > ")
             except EOFError:
                 answer = "q"
         if answer.strip().lower().startswith("q"):

@@ -1,0 +1,163 @@
+"""`tangle-viz eval` and `tangle-viz review` end to end on three drawn images."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+
+from tangle_viz import draw
+from tangle_viz.cli import main as cli_main
+from tangle_viz.rrdio import read_entities
+
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def _write_set(folder: Path) -> list[draw.Scene]:
+    """Three drawn images with their truth in the synthetic set's JSON layout."""
+    small = (320, 240)  # small images keep the traced review runs quick
+    scenes = [
+        draw.x_crossing(small, length=180, widths=(10, 10)),  # an easy crossing
+        draw.curved_wire(small, width=10),  # no crossing at all
+        draw.x_crossing(small, angles=(10.0, 25.0), length=180, widths=(10, 10)),  # shallow: hard
+    ]
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, s in enumerate(scenes):
+        name = f"img{i:04d}.png"
+        cv2.imwrite(str(folder / name), s.image)
+        truth = {
+            "image": name, "width": s.image.shape[1], "height": s.image.shape[0],
+            "strands": [{"id": k + 1} for k in range(len(s.strands))],
+            "crossings": [{"x": c.x, "y": c.y, "over": c.over + 1, "under": c.under + 1,
+                           "over_angle_deg": c.over_angle_deg, "under_angle_deg": c.under_angle_deg,
+                           "self": c.over == c.under} for c in s.crossings],
+        }
+        (folder / f"img{i:04d}.json").write_text(json.dumps(truth))
+    return scenes
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two runs over the same set: in two worker processes with a zero matching radius (so
+    every true crossing is missed and has a review recording), and in this process."""
+    root = tmp_path_factory.mktemp("eval")
+    scenes = _write_set(root / "set")
+    strict = cli_main(["eval", str(root / "set"), "--jobs", "2", "--match-radius", "0", "--no-progress",
+                       "--json", str(root / "strict.json"), "--review", str(root / "review"),
+                       "--record", str(root / "metrics.rrd")])
+    default = cli_main(["eval", str(root / "set"), "--no-progress", "--json", str(root / "default.json")])
+    return {
+        "root": root, "scenes": scenes, "codes": (strict, default),
+        "strict": json.loads((root / "strict.json").read_text()),
+        "default": json.loads((root / "default.json").read_text()),
+    }
+
+
+def test_json_report_adds_up(runs):
+    assert runs["codes"] == (0, 0)
+    for report in (runs["strict"], runs["default"]):
+        rows, t = report["rows"], report["totals"]
+        assert [Path(r["image"]).name for r in rows] == ["img0000.png", "img0001.png", "img0002.png"]
+        assert [r["n_truth"] for r in rows] == [len(s.crossings) for s in runs["scenes"]] == [1, 0, 1]
+        assert t["images"] == 3 and t["true_crossings"] == 2
+        pc = t["per_crossing"]
+        assert pc["tp"] == sum(r["tp"] for r in rows) and pc["fp"] == sum(r["fp"] for r in rows)
+        assert pc["fn"] == sum(r["fn"] for r in rows)
+        assert pc["tp"] + pc["fn"] == 2 and pc["tp"] + pc["fp"] == t["tangles"]
+        assert pc["tn"] == sum(r["n_truth"] == 0 and r["n_tangles"] == 0 for r in rows)
+        assert all(r["time_ms"] > 0 for r in rows) and t["time_ms_per_image"]["mean"] > 0
+        assert t["per_window"]["tp"] + t["per_window"]["fn"] > 0  # the crossings' windows
+    # a zero radius can match nothing; the default one finds the easy crossing
+    assert runs["strict"]["totals"]["per_crossing"]["tp"] == 0
+    easy = runs["default"]["rows"][0]
+    assert easy["tp"] == 1 and easy["matches"][0]["distance_px"] <= easy["match_radius_px"]
+    assert easy["matches"][0]["top"] == "right"
+
+
+def test_parallel_run_finds_what_the_serial_run_finds(runs):
+    serial = [r["tangles"] for r in runs["default"]["rows"]]
+    parallel = [r["tangles"] for r in runs["strict"]["rows"]]
+    assert serial == parallel
+
+
+def test_review_has_a_verified_recording_per_failure_worst_first(runs):
+    review = runs["root"] / "review"
+    index = json.loads((review / "index.json").read_text())
+    failing = {r["image"] for r in runs["strict"]["rows"] if r["errors"]}
+    assert {e["image"] for e in index["failures"]} == failing
+    assert len(failing) >= 2  # both crossings are missed with a zero radius
+    errors = [e["errors"] for e in index["failures"]]
+    assert errors == sorted(errors, reverse=True)
+    md = (review / "index.md").read_text()
+    assert "| rank |" in md
+    for e in index["failures"]:  # truth beside the result, linked from the index
+        picture = cv2.imread(str(review / e["picture"]))
+        assert picture is not None and picture.shape[1] > 2 * 320 and f"]({e['picture']})" in md
+    files = [review / e["recording"] for e in index["failures"]]
+    done = subprocess.run([str(RERUN), "rrd", "verify", *map(str, files)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    first = next(e for e in index["failures"] if e["image"].endswith("img0000.png"))
+    ents = read_entities(review / first["recording"])
+    truth = runs["scenes"][0].crossings[0]
+    x, y = ents["/truth/crossings"][0]["Points2D:positions"][0]
+    assert (x, y) == pytest.approx((truth.x + 0.5, truth.y + 0.5), abs=0.01)
+    assert "/truth/over" in ents and "/review/missed" in ents
+    assert "/passes/N/edges" in ents and "/input/image" in ents  # the detector's full trace
+
+
+def test_metrics_recording_has_per_image_series_and_totals(runs):
+    path = runs["root"] / "metrics.rrd"
+    done = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    ents = read_entities(path)
+    missed = sorted((r for r in ents["/metrics/image/counts/fn"] if r.get("Scalars:scalars")),
+                    key=lambda r: r["image"])
+    assert [r["image"] for r in missed] == [0, 1, 2]
+    assert [r["Scalars:scalars"][0] for r in missed] == [1.0, 0.0, 1.0]  # zero radius: every crossing missed
+    assert "per crossing" in ents["/metrics/totals"][0]["TextDocument:text"][0]
+    assert "/metrics/confidence/right" in ents
+
+
+def test_review_command_lists_the_failures(runs, capsys):
+    assert cli_main(["review", str(runs["root"] / "review"), "--list"]) == 0
+    out = capsys.readouterr().out
+    assert "img0000.png" in out and "tangle-viz view" in out
+
+
+@pytest.mark.parametrize("argv, code, words", [
+    (["eval", "/nonexistent/set"], 1, "no such data set"),
+    (["eval", "{set}", "--jobs", "0"], 2, "--jobs"),
+    (["eval", "{set}", "--set", "window_width=2"], 2, "window_width"),
+    (["review", "/nonexistent/review"], 1, "no such folder"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, capsys, argv, code, words):
+    out = tmp_path / "out.json"
+    argv = [a.replace("{set}", str(runs["root"] / "set")) for a in argv]
+    if argv[0] == "eval":
+        argv += ["--json", str(out), "--no-progress"]
+    assert cli_main(argv) == code
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_an_image_that_does_not_fit_its_truth_is_left_out(tmp_path):
+    from tangle_viz.datasets import Sample, Truth, TruthCrossing
+    from tangle_viz.evaluate import evaluate
+
+    scene = draw.x_crossing((320, 240), length=180, widths=(10, 10))
+    path = tmp_path / "a.png"
+    cv2.imwrite(str(path), scene.image)
+    c = scene.crossings[0]
+    crossing = TruthCrossing(c.x, c.y, c.over + 1, c.under + 1, c.over_angle_deg, c.under_angle_deg, False)
+    fits = Sample(str(path), Truth(320, 240, (crossing,)))
+    turned = Sample(str(path), Truth(240, 320, (crossing,)))  # as a JPEG whose orientation tag was ignored
+    report = evaluate([fits, turned], None, progress=False)
+    assert "error" not in report["rows"][0]
+    assert "240x320" in report["rows"][1]["error"]
+    assert report["totals"]["images"] == 1 and report["totals"]["failed_images"] == 1
