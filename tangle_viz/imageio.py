@@ -156,11 +156,14 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     header = header_size(data)
     if header and max_megapixels is not None and header[1] * header[2] > max_megapixels * 1e6:
         raise _pixel_limit_error(path, header[1], header[2], max_megapixels)
+    kind = header[0] if header else None
+    # JPEGs are 8-bit without alpha: decode them as colour, which applies the EXIF orientation
+    # (a camera's portrait photo is stored sideways); everything else exactly as stored
+    flags = cv2.IMREAD_COLOR if kind == "JPEG" else cv2.IMREAD_UNCHANGED
     said: list[str] = []
     with _quiet_stderr(said):
-        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     note = _decoder_note(said[0] if said else "")
-    kind = header[0] if header else None
     if img is None:  # name the likely cause: a file cut short lacks its closing marker
         if kind == "PNG" and b"IEND" not in data[-16:]:
             raise InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
