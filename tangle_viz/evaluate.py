@@ -163,8 +163,14 @@ class Progress:
 
 # --- a data set ---------------------------------------------------------------------------------
 
+def truth_colors(truth) -> list[str]:
+    """The colours of an image's strands where its ground truth knows them (synthetic sets)."""
+    extra = _get(truth, "extra", None) or {}
+    return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
+
+
 def evaluate(samples, params, method=None, jobs: int = 1, progress: bool = True, review_dir=None,
-             radius: float = M.DEFAULT_RADIUS, bins: int = 10) -> dict:
+             radius: float = M.DEFAULT_RADIUS, bins: int = 10, colors_from_truth: bool = False) -> dict:
     """Run and score every sample (objects with `image_path` and `truth`); see the module doc.
 
     Returns {"method", "params", "match_radius_at_640x480", "jobs", "totals", "rows"}. Rows are
@@ -179,8 +185,14 @@ def evaluate(samples, params, method=None, jobs: int = 1, progress: bool = True,
         raise ValueError("jobs must be at least 1")
     if review_dir is not None:
         Path(review_dir).mkdir(parents=True, exist_ok=True)
-    work = [_Job(i, str(_get(s, "image_path")), _get(s, "truth"), params, method, float(radius),
-                 None if review_dir is None else str(review_dir)) for i, s in enumerate(samples)]
+
+    def params_for(truth):
+        # the paper's setting: the wires of interest are known by their colours
+        cols = truth_colors(truth) if colors_from_truth else []
+        return params.with_updates(colors=cols) if cols else params
+
+    work = [_Job(i, str(_get(s, "image_path")), _get(s, "truth"), params_for(_get(s, "truth")), method,
+                 float(radius), None if review_dir is None else str(review_dir)) for i, s in enumerate(samples)]
     bar = Progress(len(work), progress)
     results = [None] * len(work)
     t0 = time.perf_counter()
@@ -483,6 +495,9 @@ def parser():
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--color", action="append", default=[], metavar="C",
                    help="colour of a wire of interest (#rrggbb or a name); repeat for several")
+    p.add_argument("--colors-from-truth", action="store_true",
+                   help="select each image's wires by the colours its ground truth gives (synthetic sets): "
+                        "the paper's setting, where the wires of interest are known by colour")
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     return p
@@ -522,7 +537,7 @@ def eval_main(argv) -> int:
     if not samples:
         raise InputError(f"{args.dataset}: no images")
     report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
-                      review_dir=args.review, radius=args.match_radius)
+                      review_dir=args.review, radius=args.match_radius, colors_from_truth=args.colors_from_truth)
     report["dataset"] = str(args.dataset)
     print(format_table(report, str(args.dataset)))
     for row in report["rows"]:
