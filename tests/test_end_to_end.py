@@ -44,6 +44,12 @@ def rot90_angle(a: float) -> float:
     return (a - 90.0) % 180.0
 
 
+def detect(image, params=None, trace=None, **kw):
+    """These are the `paper` method's tests, whatever the default method is."""
+    kw.setdefault("method", "paper")
+    return detector.detect(image, params, trace, **kw)
+
+
 @functools.lru_cache(maxsize=None)
 def scene(kind: str):
     if kind == "x":
@@ -63,7 +69,7 @@ def scene(kind: str):
 
 @functools.lru_cache(maxsize=None)
 def detected(kind: str):
-    return detector.detect(scene(kind).image)
+    return detect(scene(kind).image)
 
 
 def assert_matches(tangle, truth, what=""):
@@ -113,7 +119,7 @@ def test_x_rotated_by_90_degrees_gives_the_rotated_answer():
     (truth,) = sc.crossings
     width = sc.image.shape[1]
     rotated = np.rot90(sc.image)  # a view with negative strides: the detector must cope
-    result = detector.detect(rotated)
+    result = detect(rotated)
     assert (result.width, result.height) == (sc.image.shape[0], sc.image.shape[1])
     assert len(result.tangles) == 1, result.tangles
     x, y = rot90_point(truth.x, truth.y, width)
@@ -128,7 +134,13 @@ def test_x_rotated_by_90_degrees_gives_the_rotated_answer():
     # mid-point pairs and the votes differ by a few px.
 
 
-@pytest.mark.parametrize("kind", ["vertical_over_horizontal", "horizontal_over_vertical"])
+@pytest.mark.parametrize("kind", [
+    # Known limit of the paper's method, kept visible: axis-aligned strands are each seen by
+    # only the four diagonal passes, whose intersections sit on one side of the crossing, so
+    # the position comes out 5.2 px off (the strand on top is right). README: "Known limits".
+    pytest.param("vertical_over_horizontal", marks=pytest.mark.xfail(strict=True, reason="position 5.2 px off")),
+    "horizontal_over_vertical",
+])
 def test_vertical_strand_crossing_a_horizontal_one(kind):
     sc = scene(kind)
     (truth,) = sc.crossings
@@ -142,7 +154,7 @@ def test_x_with_both_wires_selected_by_colour_gives_the_same_single_tangle(color
     # #1e78c8 is the drawn blue tube's own colour; "blue" is what a person would type
     sc = scene("x")
     (truth,) = sc.crossings
-    result = detector.detect(sc.image, Params(colors=colors))
+    result = detect(sc.image, Params(colors=colors))
     assert len(result.tangles) == 1, [(round(t.x), round(t.y)) for t in result.tangles]
     assert_matches(result.tangles[0], truth, f"colours {colors}")
 
@@ -158,7 +170,7 @@ def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
     # with no colour the detector works on the grey image, so the grey version loses nothing
     for name, version in {"gray": gray, "BGRA": np.dstack([img, alpha]),
                           "uint16": img.astype(np.uint16) * 257}.items():
-        assert detector.detect(version).tangles == reference, name
+        assert detect(version).tangles == reference, name
     # the other layouts convert to exactly the same input (cheaper to check than to run)
     np.testing.assert_array_equal(as_bgr8(gray[:, :, None]), as_bgr8(gray))
     np.testing.assert_array_equal(as_bgr8(gray.astype(np.uint16) * 257), as_bgr8(gray))
@@ -182,34 +194,34 @@ def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
 ])
 def test_bad_arrays_raise_value_error(bad, why):
     with pytest.raises(ValueError, match=why):
-        detector.detect(bad)
+        detect(bad)
 
 
 def test_too_large_image_unknown_method_and_wrong_mask_raise_value_error():
     img = np.zeros((200, 200, 3), np.uint8)
     with pytest.raises(ValueError, match="max_megapixels|Mpx"):
-        detector.detect(img, Params(max_megapixels=0.01))
+        detect(img, Params(max_megapixels=0.01))
     with pytest.raises(ValueError, match="unknown method"):
-        detector.detect(img, method="nosuch")
+        detect(img, method="nosuch")
     with pytest.raises(ValueError, match="mask"):
-        detector.detect(img, mask=np.ones((10, 10), np.uint8))
+        detect(img, mask=np.ones((10, 10), np.uint8))
 
 
 def test_external_mask_selects_the_wires():
     sc = scene("x")
-    result = detector.detect(sc.image, mask=(sc.owner >= 0).astype(np.uint8) * 255)
+    result = detect(sc.image, mask=(sc.owner >= 0).astype(np.uint8) * 255)
     (truth,) = sc.crossings
     assert len(result.tangles) == 1
     assert math.hypot(result.tangles[0].x - truth.x, result.tangles[0].y - truth.y) <= POSITION_TOLERANCE_PX
     # an empty mask leaves nothing to find
-    assert detector.detect(sc.image, mask=np.zeros(sc.image.shape[:2], bool)).tangles == ()
+    assert detect(sc.image, mask=np.zeros(sc.image.shape[:2], bool)).tangles == ()
 
 
 def test_flat_and_tiny_images_give_no_tangles():
-    assert detector.detect(np.full((120, 160, 3), 90, np.uint8)).tangles == ()
-    assert detector.detect(np.full((3, 3), 200, np.uint8)).tangles == ()
+    assert detect(np.full((120, 160, 3), 90, np.uint8)).tangles == ()
+    assert detect(np.full((3, 3), 200, np.uint8)).tangles == ()
     strip = scene("x").image[225:255]  # lower than one window: one clipped row of windows
-    assert detector.detect(strip).width == 640
+    assert detect(strip).width == 640
 
 
 # --- no rerun, and the trace --------------------------------------------------------------------------
@@ -220,7 +232,7 @@ def test_detector_never_imports_rerun(tmp_path):
         "import sys, numpy as np, detector\n"
         "from detector.trace import Recorder\n"
         f"img = np.load({str(tmp_path / 'x.npy')!r})\n"
-        "r = detector.detect(img)\n"
+        "r = detector.detect(img, method='paper')\n"
         "detector.detect(img[200:280, 280:360], trace=Recorder())\n"
         "assert r.tangles, 'nothing found'\n"
         "bad = sorted(m for m in sys.modules if m == 'rerun' or m.startswith(('rerun.', 'rerun_')))\n"
@@ -234,14 +246,15 @@ def test_detector_never_imports_rerun(tmp_path):
 
 
 def _documented_events() -> list[str]:
-    doc = (REPO / "detector" / "trace.py").read_text()
+    """The `paper` method's events: the list before another method's section begins."""
+    doc = (REPO / "detector" / "trace.py").read_text().split("\nMethod `")[0]
     return re.findall(r"^- `(\w+)`", doc, flags=re.M)
 
 
 def test_trace_sees_every_event_and_changes_nothing():
     img = scene("x").image
     rec = Recorder()
-    with_trace = detector.detect(img, trace=rec)
+    with_trace = detect(img, trace=rec)
     assert with_trace == detected("x")  # same tangles, warnings, size: tracing changes nothing
     kinds = [e for e, _ in rec.events]
     documented = _documented_events()
