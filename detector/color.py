@@ -59,7 +59,13 @@ def _lab(bgr: np.ndarray) -> np.ndarray:
 def color_mask(image: np.ndarray, colors, params) -> np.ndarray:
     """Boolean HxW mask of the pixels whose colour matches any of `colors`."""
     mask = np.zeros(image.shape[:2], bool)
-    lab = _lab(image) if params.color_mode == "hue" else None
+    if params.color_mode == "hue":
+        # the Lab planes and the chroma once for all colours, each plane contiguous (fast to scan)
+        lum, a, b_ = (plane.astype(np.float32) for plane in cv2.split(cv2.cvtColor(image, cv2.COLOR_BGR2LAB)))
+        a -= 128.0  # as _lab does
+        b_ -= 128.0
+        chroma = np.hypot(a, b_)
+        colourful = chroma >= params.min_chroma
     for spec in colors:
         r, g, b = parse_color(spec)
         if params.color_mode == "rgb":
@@ -68,18 +74,17 @@ def color_mask(image: np.ndarray, colors, params) -> np.ndarray:
             mask |= diff <= params.rgb_tolerance
             continue
         tl = _lab(np.array([[[b, g, r]]], np.uint8))[0, 0]
-        chroma = np.hypot(lab[..., 1], lab[..., 2])
         t_chroma = float(np.hypot(tl[1], tl[2]))
         if t_chroma < params.min_chroma:  # a grey target: no hue to compare
-            mask |= (chroma < params.min_chroma) & (np.abs(lab[..., 0] - tl[0]) <= params.lightness_tolerance)
+            mask |= ~colourful & (np.abs(lum - tl[0]) <= params.lightness_tolerance)
             continue
-        cos_d = (lab[..., 1] * tl[1] + lab[..., 2] * tl[2]) / np.maximum(chroma * t_chroma, 1e-6)
-        mask |= (chroma >= params.min_chroma) & (cos_d >= np.cos(np.radians(params.hue_tolerance_deg)))
+        cos_d = (a * tl[1] + b_ * tl[2]) / np.maximum(chroma * t_chroma, 1e-6)
+        mask |= colourful & (cos_d >= np.cos(np.radians(params.hue_tolerance_deg)))
     return mask
 
 
 def apply_mask(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Keep the pixels under `mask`, paint the rest black."""
-    out = image.copy()
-    out[~mask] = 0
-    return out
+    m = np.ascontiguousarray(mask)
+    m = m.view(np.uint8) if m.dtype == bool else (m != 0).astype(np.uint8)
+    return cv2.bitwise_and(image, image, mask=m)  # much faster than out[~mask] = 0

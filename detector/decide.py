@@ -57,6 +57,8 @@ def decide(patches: list[Patch], box, params, image_size) -> Decision | None:
     d = tuple(dist(p.mean, pt) if p.curve is not None else float("inf") for p in patches)
     region = expand(box, params.intersection_margin)
     through = [i for i in fitted if distance_to_curve(patches[i].curve, pt, region) <= params.on_curve_tolerance_px]
+    if len(through) < 2:  # a small on-curve tolerance can leave no strand on top and below
+        return None
     over = min(through, key=lambda i: (d[i], i))
     a_over = angle_at(patches[over].curve, pt)
     others = [i for i in through if i != over]

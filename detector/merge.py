@@ -39,22 +39,50 @@ class Vote:
 
 
 def _groups(xy: np.ndarray, radius: float) -> list[list[int]]:
-    parent = list(range(len(xy)))
+    """Single-linkage groups (connected components of "closer than `radius`"), each sorted,
+    ordered by their first member. Neighbours are looked up in a grid of radius-sized cells,
+    so a cluttered image with thousands of decisions costs no n x n matrix."""
+    n = len(xy)
+    if n == 0:
+        return []
+    i, j = _close_pairs(xy, radius)
+    label = np.arange(n)
+    while len(i):  # every point takes the smallest label among its neighbours, until none changes
+        low = np.minimum(label[i], label[j])
+        new = label.copy()
+        np.minimum.at(new, i, low)
+        np.minimum.at(new, j, low)
+        new = new[new]  # jump to the label's own label
+        if np.array_equal(new, label):
+            break
+        label = new
+    order = np.argsort(label, kind="stable")
+    cuts = np.flatnonzero(np.diff(label[order])) + 1
+    return [g.tolist() for g in np.split(order, cuts)]
 
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
 
-    if len(xy):
-        d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-        for i, j in zip(*np.nonzero(np.triu(d <= radius, 1))):
-            parent[root(i)] = root(j)
-    groups: dict[int, list[int]] = {}
-    for i in range(len(xy)):
-        groups.setdefault(root(i), []).append(i)
-    return list(groups.values())
+def _close_pairs(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs i < j with hypot(xy[i] - xy[j]) <= radius."""
+    cell = np.floor(xy / (radius if radius > 0 else 1.0)).astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = int(cell[:, 1].max()) + 3
+    key = cell[:, 0] * span + cell[:, 1] + 1
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    ii, jj = [], []
+    for dx in (-1, 0, 1):  # the 3 x 3 cells around each point's cell
+        lo = np.searchsorted(sorted_key, key + dx * span - 1, "left")
+        hi = np.searchsorted(sorted_key, key + dx * span + 1, "right")
+        cnt = hi - lo
+        a = np.repeat(np.arange(len(xy)), cnt)
+        b = order[np.repeat(lo, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        keep = a < b
+        ii.append(a[keep])
+        jj.append(b[keep])
+    i, j = np.concatenate(ii), np.concatenate(jj)
+    d = np.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1])
+    close = d <= radius
+    return i[close], j[close]
 
 
 def _angle_diff(a: float, b: float) -> float:

@@ -1,71 +1,252 @@
-"""The `paper` method: Parmar's pipeline, Sections III to VI, end to end."""
+"""The `paper` method: Parmar's pipeline, Sections III to VI, end to end, made fast.
+
+The steps and their results are those of `detector.reference` (every window cropped,
+labelled, traced, fitted and decided on its own); this implementation gets the same tangles
+with far less work, by doing each step for all windows of all eight passes at once:
+
+1. four correlations give the eight edge maps (opposite masks are negatives, `compass`), and
+   a pass and its opposite share one histogram pass for Otsu's thresholds (`otsu_binaries`);
+2. one border-following call per pass finds the components of its whole binary image; those
+   too small to be a patch anywhere are erased (`patches.pass_components`);
+3. without looking at any window on its own, a window is dropped when it cannot hold two
+   components (Euler number plus holes, from summed-area tables: `patches.component_bound`)
+   or certainly holds more than `max_patches_per_window` patches (components lying inside it);
+4. the remaining windows' crops are traced together, one call for all (`patches.find_patches`);
+5. windows with fewer than two patches that can be fitted, or more than
+   `max_patches_per_window`, are dropped; a patch that several overlapping windows capture
+   whole is fitted once; all fits are done together (`batch_fit`);
+6. all windows' decisions are made together (`batch_decide`), and merged as before.
+
+With a trace, the same computation runs (step 3 keeps every window that can hold one patch)
+and its results are reported window by window in the order `detector.trace` documents, so
+tracing changes nothing. `detect(..., timings={})` adds the seconds spent per stage.
+"""
 
 from __future__ import annotations
 
+import time
+from dataclasses import fields
+
+import cv2
 import numpy as np
 
+from .batch_decide import Decisions, decide_batch
+from .batch_fit import fit_batch
 from .compass import DIRECTIONS, MASKS, edge_maps
 from .convert import as_bgr8
-from .decide import decide
 from .merge import Vote, merge
-from .otsu import threshold
-from .patches import components, window_patches
+from .otsu import otsu_threshold_from_histogram, threshold
+from .patches import component_bound, count_inside, find_patches, pass_components
 from .preprocess import prepare
 from .result import Result
-from .window import window_boxes
+from .window import _starts, window_boxes
 
 NAME = "paper"
 
 
-def detect(image, params, trace=None, mask=None) -> Result:
+def coverage_warnings(wire_mask, params, mask=None) -> tuple[str, ...]:
+    """A warning when the wire filter (colours or a given mask) let most of the image through:
+    the edge maps then trace the background, and the result is not to be trusted."""
+    coverage = float(wire_mask.mean())
+    if coverage > 0.5 and (params.colors or mask is not None):
+        return (f"the wire filter passed {coverage:.0%} of the image",)
+    return ()
+
+
+def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
+    """`otsu.threshold` of all eight edge maps: (passes x H x W uint8 0/1, thresholds).
+
+    A pass and its opposite share one joint histogram (one of the two is 0 at every pixel),
+    whose two marginals are their histograms: four histogram passes instead of eight, the
+    threshold from `otsu_threshold_from_histogram` and the flat-map rule as in `threshold`."""
+    first = maps[DIRECTIONS[0]]
+    h, w = first.shape
+    out = np.empty((len(DIRECTIONS), h, w), np.uint8)
+    thresholds = [0] * len(DIRECTIONS)
+    if h * w >= 2**24 or first.dtype != np.uint8:  # float32 counts would no longer be exact
+        for pi, d in enumerate(DIRECTIONS):
+            thresholds[pi], binary = threshold(maps[d])
+            out[pi] = binary
+        return out, thresholds
+    half = len(DIRECTIONS) // 2
+    for pi in range(half):
+        a, b = maps[DIRECTIONS[pi]], maps[DIRECTIONS[pi + half]]
+        joint = cv2.calcHist([a, b], [0, 1], None, [256, 256], [0, 256, 0, 256])
+        for qi, m, hist in ((pi, a, joint.sum(axis=1)), (pi + half, b, joint.sum(axis=0))):
+            t = otsu_threshold_from_histogram(hist.astype(np.int64))
+            thresholds[qi] = t
+            if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
+                out[qi] = 0
+            else:
+                np.greater_equal(m, t, out=out[qi].view(bool))
+    return out, thresholds
+
+
+def _boxes(w: int, h: int, params) -> np.ndarray:
+    """window.window_boxes as an (n, 4) array, built without a Python loop over the windows."""
+    xs = np.array(_starts(w, params.window_width, params.window_stride), np.int64)
+    ys = np.array(_starts(h, params.window_height, params.window_stride), np.int64)
+    x0 = np.tile(xs, len(ys))
+    y0 = np.repeat(ys, len(xs))
+    return np.stack([x0, y0, np.minimum(x0 + params.window_width, w), np.minimum(y0 + params.window_height, h)], axis=1)
+
+
+def window_edge_counts(binaries: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """(passes, windows): edge pixels of every pass inside every window box."""
+    out = np.empty((len(binaries), len(boxes)), np.int64)
+    x0, y0, x1, y1 = boxes.T
+    for pi, b in enumerate(binaries):
+        sat = cv2.integral(b, sdepth=cv2.CV_32S)
+        out[pi] = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
+    return out
+
+
+def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
+    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
+    clock = _Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
     prep = prepare(img, params, mask, trace)
-    warnings = []
-    coverage = float(prep.mask.mean())
-    if coverage > 0.5 and (params.colors or mask is not None):
-        warnings.append(f"the wire filter passed {coverage:.0%} of the image")
-    boxes = window_boxes(w, h, params.window_width, params.window_height, params.window_stride)
+    warnings = coverage_warnings(prep.mask, params, mask)
+    clock.lap("preprocess")
+    boxes = _boxes(w, h, params)
     maps = edge_maps(prep.blurred)
+    clock.lap("compass")
+    binaries, thresholds = otsu_binaries(maps)
+    clock.lap("otsu")
+    stages = _windows(binaries, boxes, params, (w, h), trace is not None, clock)
     votes = []
-    for pi, direction in enumerate(DIRECTIONS):
-        t, binary = threshold(maps[direction])
-        if trace is not None:
-            trace("pass_begin", pass_index=pi, direction=direction, mask=MASKS[direction])
-            trace("edges", pass_index=pi, direction=direction, edge_map=maps[direction], threshold=float(t),
-                  binary=binary)
-        # a summed-area table tells cheaply which windows hold too few edge pixels for two patches
-        sat = np.pad(binary, ((1, 0), (1, 0))).cumsum(0, dtype=np.int32).cumsum(1, dtype=np.int32)
-        for wi, box in enumerate(boxes):
-            x0, y0, x1, y1 = box
-            edge_px = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
-            if edge_px < 2 * params.min_patch_pixels:
-                if trace is not None:
-                    trace("window", pass_index=pi, direction=direction, window_index=wi, box=box, n_patches=0)
-                continue
-            if trace is None:
-                _, comps = components(binary[y0:y1, x0:x1], params.min_patch_pixels)
-                if len(comps) < 2:  # the same test window_patches' result gets below
-                    continue
-            patches = window_patches(binary, box, params)
-            if trace is not None:
-                trace("window", pass_index=pi, direction=direction, window_index=wi, box=box,
-                      n_patches=len(patches))
-                if patches:
-                    trace("patches", pass_index=pi, window_index=wi, patches=patches)
-            if not 2 <= len(patches) <= params.max_patches_per_window:
-                continue
-            dec = decide(patches, box, params, (w, h))
-            if dec is None:
-                continue
-            if trace is not None:
-                trace("crossing", pass_index=pi, window_index=wi, decision=dec)
-            if dec.confidence >= params.min_confidence:
-                votes.append(Vote(dec.x, dec.y, dec.confidence, dec.over_angle_deg, dec.under_angle_deg,
-                                  direction, wi))
+    for c in np.flatnonzero(stages.valid):
+        pi, wi = int(stages.cand_pass[c]), int(stages.cand_window[c])
+        if stages.confidence[c] >= params.min_confidence:
+            votes.append(Vote(float(stages.x[c]), float(stages.y[c]), float(stages.confidence[c]),
+                              float(stages.over_angle[c]), float(stages.under_angle[c]), DIRECTIONS[pi], wi))
     tangles = merge(votes, params.merge_radius_px, params.min_passes, DIRECTIONS)
+    clock.lap("merge")
     if trace is not None:
+        _report(trace, stages, maps, binaries, thresholds,
+                window_boxes(w, h, params.window_width, params.window_height, params.window_stride))
         trace("tangles", tangles=tangles)
-    return Result(w, h, NAME, tangles, tuple(warnings))
+        clock.lap("trace")
+    return Result(w, h, NAME, tangles, warnings)
+
+
+class _Clock:
+    """Adds the time since the previous lap to timings[stage]; does nothing without a dict."""
+
+    def __init__(self, timings):
+        self.timings = timings
+        self.last = time.perf_counter() if timings is not None else 0.0
+
+    def lap(self, stage: str) -> None:
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
+            self.last = now
+
+
+class _Stages:
+    """What `_windows` found, per candidate window c (pass cand_pass[c], window cand_window[c])."""
+
+
+def _windows(binaries, boxes, params, image_size, want_all: bool, clock) -> _Stages:
+    st = _Stages()
+    clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
+    comps = [pass_components(b, params.min_patch_pixels, in_place=True) for b in clean]  # specks erased
+    if want_all:  # every window that can hold a patch, so that the trace sees them all
+        counts = window_edge_counts(clean, boxes)
+        st.cand_pass, st.cand_window = np.nonzero(counts >= params.min_patch_pixels)
+    else:
+        # windows that can hold two patches, and not more than max_patches_per_window for
+        # certain: a component that lies inside a window, off its border, is one of its patches
+        maybe = component_bound(clean, boxes, [c.holes for c in comps]) >= 2
+        whole = count_inside(boxes, [c.big for c in comps], margin=1)
+        st.cand_pass, st.cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window))
+    found = find_patches(clean, boxes, st.cand_pass, st.cand_window, params)
+    nc = len(st.cand_pass)
+    kept = np.flatnonzero(found.kept)
+    k_cand = found.cand[kept]
+    fittable = (found.length[kept] - 1) // 2 + 1 >= max(params.min_fit_points, 2)
+    st.n_patches = np.bincount(k_cand, minlength=nc)
+    n_fittable = np.bincount(k_cand[fittable], minlength=nc)
+    to_decide = (st.n_patches >= 2) & (st.n_patches <= params.max_patches_per_window) & (n_fittable >= 2)
+    clock.lap("windows+patches")
+    rows = kept if want_all else kept[to_decide[k_cand]]
+    # a patch that overlapping windows capture whole has the same contour in each: fit it once
+    fit_of, firsts = _same_contours(found, rows, st.cand_pass[found.cand[rows]], *image_size)
+    fb = fit_batch(found.points, found.start[firsts], found.length[firsts], params)
+    fit_of_row = np.full(len(found.cand), -1, np.int64)
+    fit_of_row[rows] = fit_of
+    # decisions of the windows with two to max_patches_per_window patches, two of them fitted
+    dec_rows = kept[to_decide[k_cand]]
+    dec_cands, ent_window = np.unique(found.cand[dec_rows], return_inverse=True)
+    dec = _decide_in_chunks(fb, boxes[st.cand_window[dec_cands]], ent_window.astype(np.int64),
+                            fit_of_row[dec_rows], params, image_size)
+    clock.lap("fit+decide")
+    st.valid = np.zeros(nc, bool)
+    st.valid[dec_cands] = dec.valid
+    for name in ("x", "y", "confidence", "over_angle", "under_angle"):
+        col = np.zeros(nc)
+        col[dec_cands] = getattr(dec, name)
+        setattr(st, name, col)
+    st.found, st.fits, st.fit_of_row, st.kept_rows = found, fb, fit_of_row, kept
+    st.dec, st.dec_cands, st.dec_rows, st.ent_window = dec, dec_cands, dec_rows, ent_window
+    return st
+
+
+_DECIDE_CHUNK = 512  # windows decided together: bounds the memory of the sampled curves
+
+
+def _decide_in_chunks(fb, boxes, ent_window, ent_patch, params, image_size):
+    """decide_batch over groups of windows (each window's decision is its own), joined."""
+    if len(boxes) <= _DECIDE_CHUNK:
+        return decide_batch(fb, boxes, ent_window, ent_patch, params, image_size)
+    parts = []
+    for a in range(0, len(boxes), _DECIDE_CHUNK):
+        b = min(a + _DECIDE_CHUNK, len(boxes))
+        lo, hi = np.searchsorted(ent_window, [a, b])
+        parts.append(decide_batch(fb, boxes[a:b], ent_window[lo:hi] - a, ent_patch[lo:hi], params, image_size))
+    return Decisions(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Decisions)))
+
+
+def _same_contours(found, rows: np.ndarray, pass_of: np.ndarray, width: int, height: int):
+    """Group patch rows that are the same patch: (group of each row, first row of each group).
+
+    A patch off its window's border is a whole component of its pass's image (were it cut,
+    it would touch the border), so two such rows of one pass with the same first pixel are the
+    same component, with the same contour. Patches on the border are each their own group."""
+    head = found.points[found.start[rows]].astype(np.int64)
+    key = (pass_of * height + head[:, 1]) * width + head[:, 0]
+    key = np.where(found.whole[rows], key, -1 - np.arange(len(rows)))  # border patches: unique keys
+    _, first, group = np.unique(key, return_index=True, return_inverse=True)
+    return group.astype(np.int64), rows[first]
+
+
+def _report(trace, st: _Stages, maps, binaries, thresholds, box_list) -> None:
+    """Send the trace events of the eight passes, window by window, as `detector.trace` lists them."""
+    n_windows = len(box_list)
+    cand_index = np.full((len(DIRECTIONS), n_windows), -1, np.int64)
+    cand_index[st.cand_pass, st.cand_window] = np.arange(len(st.cand_pass))
+    found, fb = st.found, st.fits
+    rows_of = {}
+    for r in st.kept_rows.tolist():
+        rows_of.setdefault(int(found.cand[r]), []).append(r)
+    dec_of = {int(c): k for k, c in enumerate(st.dec_cands)}
+    for pi, direction in enumerate(DIRECTIONS):
+        trace("pass_begin", pass_index=pi, direction=direction, mask=MASKS[direction])
+        trace("edges", pass_index=pi, direction=direction, edge_map=maps[direction], threshold=float(thresholds[pi]),
+              binary=binaries[pi].view(bool))
+        for wi, box in enumerate(box_list):
+            c = int(cand_index[pi, wi])
+            rows = rows_of.get(c, []) if c >= 0 else []
+            trace("window", pass_index=pi, direction=direction, window_index=wi, box=box, n_patches=len(rows))
+            if not rows:
+                continue
+            patches = [fb.patch(int(st.fit_of_row[r]), int(found.area[r]), found.contour(r).copy()) for r in rows]
+            trace("patches", pass_index=pi, window_index=wi, patches=patches)
+            if st.valid[c]:
+                k = dec_of[c]
+                entries = np.flatnonzero(st.ent_window == k)
+                trace("crossing", pass_index=pi, window_index=wi, decision=st.dec.decision(k, entries))

@@ -1,0 +1,284 @@
+"""Section VI's decision for many windows at once: `decide.decide` as array operations.
+
+`decide.py` (with `intersect.py`) defines the decision; this module computes the same thing
+for every window of an image together:
+
+- every fitted patch is sampled over every window region it is asked about, as
+  `intersect.sample` does (96 points; 192 for the on-curve test);
+- pairs of straight fits (degree 1, one direction everywhere) that are closer to parallel
+  than `min_crossing_angle_deg` are dropped: decide's angle test rejects all their hits;
+- the polylines of every other pair are intersected with `intersect.intersect`'s formula, but only
+  for segment pairs that can meet: a segment of the second curve is tested against the few
+  segments of the first whose stretch along the first curve's axis and across it overlaps
+  its own (a conservative cut, widened by a margin far above rounding, so no hit is lost);
+- the nearest intersection to the window centre, the d_j, the on-curve test and the
+  over/under choice follow with grouped reductions in the order `decide` uses, so ties are
+  broken the same way.
+
+The per-window answers agree with `decide.decide` to rounding (checked by
+tests/test_fast_matches_reference.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .batch_fit import FitBatch, _derivative, _horner
+from .decide import Decision
+
+_SAMPLES = 96  # intersect.sample's default
+_ON_CURVE_SAMPLES = 192  # intersect.distance_to_curve's
+
+
+@dataclass
+class Decisions:
+    """One row per window asked about; `valid` where decide() gives a Decision."""
+
+    valid: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    over: np.ndarray  # rank of the patch on top within its window
+    under: np.ndarray
+    d_w: np.ndarray
+    confidence: np.ndarray
+    over_angle: np.ndarray
+    under_angle: np.ndarray
+    distances: np.ndarray  # per entry (see decide_batch): d_j, inf for patches without a curve
+
+    def decision(self, w: int, entry_rows: np.ndarray) -> Decision:
+        return Decision(float(self.x[w]), float(self.y[w]), int(self.over[w]), int(self.under[w]),
+                        tuple(float(v) for v in self.distances[entry_rows]), float(self.d_w[w]),
+                        float(self.confidence[w]), float(self.over_angle[w]), float(self.under_angle[w]))
+
+
+def _regions(boxes: np.ndarray, margin: float) -> np.ndarray:
+    """intersect.expand for every box (float)."""
+    b = boxes.astype(float)
+    mx = margin * (b[:, 2] - b[:, 0])
+    my = margin * (b[:, 3] - b[:, 1])
+    return np.stack([b[:, 0] - mx, b[:, 1] - my, b[:, 2] + mx, b[:, 3] + my], axis=1)
+
+
+def _sample(fb: FitBatch, patch: np.ndarray, region: np.ndarray, n: int):
+    """intersect.sample(curve of `patch[k]`, `region[k]`, n) for every k: (u, points)."""
+    o, a, nrm = fb.origin[patch], fb.axis[patch], fb.normal[patch]
+    cx = region[:, [0, 2, 0, 2]]
+    cy = region[:, [1, 1, 3, 3]]
+    us = (cx - o[:, :1]) * a[:, :1] + (cy - o[:, 1:]) * a[:, 1:]
+    u = np.linspace(us.min(axis=1), us.max(axis=1), n, axis=1)
+    v = _horner(fb.coeffs[patch], u / fb.scale[patch][:, None])
+    pts = o[:, None, :] + u[..., None] * a[:, None, :] + v[..., None] * nrm[:, None, :]
+    return u, pts
+
+
+def _angles(fb: FitBatch, patch: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """intersect.angle_at(curve of patch[k], (x[k], y[k])) for every k, degrees in [0, 180)."""
+    o, a, nrm = fb.origin[patch], fb.axis[patch], fb.normal[patch]
+    u = (x - o[:, 0]) * a[:, 0] + (y - o[:, 1]) * a[:, 1]
+    scale = fb.scale[patch]
+    slope = _horner(_derivative(fb.coeffs[patch]), (u / scale)[:, None])[:, 0] / scale
+    dx = a[:, 0] + slope * nrm[:, 0]
+    dy = a[:, 1] + slope * nrm[:, 1]
+    ang = np.degrees(np.arctan2(dy, dx)) % 180.0
+    return np.where(ang < 180.0, ang, 0.0)
+
+
+def _crossing_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.abs(a - b) % 180.0
+    return np.minimum(d, 180.0 - d)
+
+
+def _group_first(group: np.ndarray, *keys) -> np.ndarray:
+    """Row index of the first row of each group after sorting by `keys` (first key first)."""
+    order = np.lexsort(tuple(reversed(keys)) + (group,))
+    g = group[order]
+    first = np.ones(len(g), bool)
+    first[1:] = g[1:] != g[:-1]
+    return order[first]
+
+
+def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_patch: np.ndarray,
+                 params, image_size) -> Decisions:
+    """decide.decide for windows `boxes` (n, 4); entries (ent_window, ent_patch) list each
+    window's patches in the window's order (rows grouped by window, ascending)."""
+    nw = len(boxes)
+    ne = len(ent_window)
+    W, H = image_size
+    rank = np.arange(ne) - np.searchsorted(ent_window, ent_window)  # position within the window
+    out = Decisions(np.zeros(nw, bool), np.zeros(nw), np.zeros(nw), np.zeros(nw, np.int64),
+                    np.zeros(nw, np.int64), np.hypot(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]).astype(float),
+                    np.zeros(nw), np.zeros(nw), np.zeros(nw), np.full(ne, np.inf))
+    if ne == 0:
+        return out
+    region = _regions(boxes, params.intersection_margin)
+    # --- slots: one fitted patch in one window --------------------------------------------------
+    slot = np.flatnonzero(fb.fitted[ent_patch])
+    s_win, s_patch = ent_window[slot], ent_patch[slot]
+    # --- pairs (a, b), a before b in the window, in decide's loop order --------------------------
+    counts = np.bincount(s_win, minlength=nw)
+    first_slot = (np.cumsum(counts) - counts).astype(np.int64)
+    pa, pb = [], []
+    for k in np.unique(counts[counts >= 2]):
+        wins = np.flatnonzero(counts == k)
+        ia, ib = np.triu_indices(int(k), 1)
+        pa.append((first_slot[wins][:, None] + ia[None]).ravel())
+        pb.append((first_slot[wins][:, None] + ib[None]).ravel())
+    if not pa:
+        return out
+    pa, pb = np.concatenate(pa), np.concatenate(pb)
+    order = np.lexsort((pb, pa))  # pairs of one window by (a, b); windows in slot order
+    pa, pb = pa[order], pb[order]
+    # a straight fit (degree 1) has one direction everywhere: two that meet at less than
+    # min_crossing_angle_deg fail decide's angle test at every intersection, so skip them
+    straight = fb.degree[s_patch] == 1
+    if straight.any():
+        direction = np.zeros(len(s_patch))
+        at = np.flatnonzero(straight)
+        direction[at] = _angles(fb, s_patch[at], fb.origin[s_patch[at], 0], fb.origin[s_patch[at], 1])
+        parallel = straight[pa] & straight[pb] & (
+            _crossing_angle(direction[pa], direction[pb]) < params.min_crossing_angle_deg)
+        pa, pb = pa[~parallel], pb[~parallel]
+        if not len(pa):
+            return out
+    # sample the curves of the slots some pair still needs
+    needed = np.unique(np.concatenate([pa, pb]))
+    row = np.empty(len(s_patch), np.int64)
+    row[needed] = np.arange(len(needed))
+    u_s, pts = _sample(fb, s_patch[needed], region[s_win[needed]], _SAMPLES)
+    hits = _pair_hits(fb, s_patch[needed], u_s, pts, row[pa], row[pb], region[s_win[pa]])
+    pair_id, hx, hy, hit_order = hits
+    win = s_win[pa[pair_id]]
+    ok = (hx >= 0) & (hx < W) & (hy >= 0) & (hy < H)
+    pair_id, hx, hy, hit_order, win = pair_id[ok], hx[ok], hy[ok], hit_order[ok], win[ok]
+    ang_a = _angles(fb, s_patch[pa[pair_id]], hx, hy)
+    ang_b = _angles(fb, s_patch[pb[pair_id]], hx, hy)
+    ok = _crossing_angle(ang_a, ang_b) >= params.min_crossing_angle_deg
+    pair_id, hx, hy, hit_order, win = pair_id[ok], hx[ok], hy[ok], hit_order[ok], win[ok]
+    if not len(win):
+        return out
+    b = boxes[win].astype(float)
+    key = np.hypot(hx - (b[:, 0] + b[:, 2]) / 2, hy - (b[:, 1] + b[:, 3]) / 2)
+    best = _group_first(win, key, hit_order)
+    bw, bx, by = win[best], hx[best], hy[best]
+    # --- d_j, on-curve test, over and under --------------------------------------------------------
+    px = np.full(nw, np.nan)
+    py = np.full(nw, np.nan)
+    px[bw], py[bw] = bx, by
+    has = ~np.isnan(px[ent_window])
+    e = np.flatnonzero(has)
+    dist = np.full(ne, np.inf)
+    fitted_e = fb.fitted[ent_patch[e]]
+    ef = e[fitted_e]
+    dist[ef] = np.hypot(fb.mean[ent_patch[ef], 0] - px[ent_window[ef]], fb.mean[ent_patch[ef], 1] - py[ent_window[ef]])
+    out.distances = dist
+    _, near = _sample(fb, ent_patch[ef], region[ent_window[ef]], _ON_CURVE_SAMPLES)
+    gap = np.hypot(near[..., 0] - px[ent_window[ef]][:, None], near[..., 1] - py[ent_window[ef]][:, None]).min(axis=1)
+    through = ef[gap <= params.on_curve_tolerance_px]
+    if not len(through):
+        return out
+    tw = ent_window[through]
+    over_rows = through[_group_first(tw, dist[through], rank[through])]
+    ow = ent_window[over_rows]
+    a_over = np.full(nw, np.nan)
+    a_over[ow] = _angles(fb, ent_patch[over_rows], px[ow], py[ow])
+    is_over = np.zeros(ne, bool)
+    is_over[over_rows] = True
+    others = through[~is_over[through]]
+    if not len(others):
+        return out
+    otw = ent_window[others]
+    a_oth = _angles(fb, ent_patch[others], px[otw], py[otw])
+    cross = _crossing_angle(a_over[otw], a_oth)
+    pick = _group_first(otw, -cross, rank[others])  # max angle, then the lowest index
+    under_rows, uw, a_under = others[pick], otw[pick], a_oth[pick]
+    good = _crossing_angle(a_over[uw], a_under) >= params.min_crossing_angle_deg
+    uw, under_rows, a_under = uw[good], under_rows[good], a_under[good]
+    over_of = np.full(nw, -1)
+    over_of[ow] = over_rows
+    orows = over_of[uw]
+    out.valid[uw] = True
+    out.x[uw], out.y[uw] = px[uw], py[uw]
+    out.over[uw], out.under[uw] = rank[orows], rank[under_rows]
+    out.over_angle[uw], out.under_angle[uw] = a_over[uw], a_under
+    d_w = out.d_w[uw]
+    out.confidence[uw] = np.clip((d_w - dist[orows]) / d_w, 0.0, 1.0)
+    return out
+
+
+_PAIR_CHUNK = 2048  # pairs handled together: keeps the (pairs x samples) arrays in cache
+
+
+def _pair_hits(fb, s_patch, u_s, pts, pa, pb, region):
+    """intersect.intersect for every pair (slot pa[k], slot pb[k]) over region[k]: the hits as
+    (pair index, x, y, order), order sorting them as decide meets them."""
+    # polylines whose bounding boxes are apart cannot meet
+    lo, hi = pts.min(axis=1), pts.max(axis=1)
+    margin = 1e-6 * (1.0 + np.abs(lo).max(axis=1) + np.abs(hi).max(axis=1))
+    gap = margin[pa] + margin[pb]
+    near = np.flatnonzero(((lo[pa] <= hi[pb] + gap[:, None]) & (lo[pb] <= hi[pa] + gap[:, None])).all(axis=1))
+    parts = []
+    for a in range(0, len(near), _PAIR_CHUNK):
+        k = near[a:a + _PAIR_CHUNK]
+        cp, x, y, order = _pair_hits_chunk(fb, s_patch, u_s, pts, pa[k], pb[k], region[k])
+        parts.append((k[cp], x, y, k[cp] * (_SAMPLES - 1) ** 2 + order))
+    if not parts:
+        return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+
+def _pair_hits_chunk(fb, s_patch, u_s, pts, pa, pb, region):
+    """_pair_hits for one chunk; `order` sorts hits within a pair as intersect finds them."""
+    n = _SAMPLES
+    A, B = pts[pa], pts[pb]  # (P, n, 2)
+    oA, axA, nA = fb.origin[s_patch[pa]], fb.axis[s_patch[pa]], fb.normal[s_patch[pa]]
+    # B's points in A's frame; A's polyline has exactly A's sample u along its axis and v across
+    rel = B - oA[:, None, :]
+    tB = rel[..., 0] * axA[:, None, 0] + rel[..., 1] * axA[:, None, 1]
+    nB = rel[..., 0] * nA[:, None, 0] + rel[..., 1] * nA[:, None, 1]
+    uA = u_s[pa]
+    relA = A - oA[:, None, :]
+    vA = relA[..., 0] * nA[:, None, 0] + relA[..., 1] * nA[:, None, 1]
+    size = np.maximum(np.abs(tB).max(axis=1), np.abs(nB).max(axis=1))
+    size = np.maximum(size, np.maximum(np.abs(uA).max(axis=1), np.abs(vA).max(axis=1)))
+    eps = 1e-6 * (1.0 + size)  # far above rounding of these coordinates, far below a segment
+    t_lo = np.minimum(tB[:, :-1], tB[:, 1:]) - eps[:, None]
+    t_hi = np.maximum(tB[:, :-1], tB[:, 1:]) + eps[:, None]
+    n_lo = np.minimum(nB[:, :-1], nB[:, 1:]) - eps[:, None]
+    n_hi = np.maximum(nB[:, :-1], nB[:, 1:]) + eps[:, None]
+    keep = ((n_hi >= vA.min(axis=1)[:, None]) & (n_lo <= vA.max(axis=1)[:, None])
+            & (t_hi >= uA[:, :1]) & (t_lo <= uA[:, -1:]))
+    p_idx, j = np.nonzero(keep)
+    if not len(p_idx):
+        return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
+    u0 = uA[p_idx, 0]
+    du = (uA[p_idx, -1] - u0) / (n - 1)
+    du = np.where(du > 0, du, 1.0)
+    i_lo = np.clip(np.floor((t_lo[p_idx, j] - u0) / du) - 1, 0, n - 2).astype(np.int64)
+    i_hi = np.clip(np.floor((t_hi[p_idx, j] - u0) / du) + 1, 0, n - 2).astype(np.int64)
+    span = i_hi - i_lo + 1
+    cp = np.repeat(p_idx, span)
+    cj = np.repeat(j, span)
+    ci = np.repeat(i_lo, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+    # A's segment i must overlap B's segment across A's axis as well
+    va0, va1 = vA[cp, ci], vA[cp, ci + 1]
+    near = (np.maximum(va0, va1) + eps[cp] >= n_lo[cp, cj]) & (np.minimum(va0, va1) - eps[cp] <= n_hi[cp, cj])
+    cp, ci, cj = cp[near], ci[near], cj[near]
+    # intersect.intersect's arithmetic, element for element
+    p = A[cp, ci]
+    r = A[cp, ci + 1] - p
+    q = B[cp, cj]
+    s = B[cp, cj + 1] - q
+    denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
+    qp = q - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qp[:, 0] * s[:, 1] - qp[:, 1] * s[:, 0]) / denom
+        w = (qp[:, 0] * r[:, 1] - qp[:, 1] * r[:, 0]) / denom
+    hit = (denom != 0) & (t >= 0) & (t < 1) & (w >= 0) & (w < 1)
+    cp, ci, cj, t, p, r = cp[hit], ci[hit], cj[hit], t[hit], p[hit], r[hit]
+    xy = p + t[:, None] * r
+    rg = region[cp]
+    inside = (rg[:, 0] <= xy[:, 0]) & (xy[:, 0] <= rg[:, 2]) & (rg[:, 1] <= xy[:, 1]) & (xy[:, 1] <= rg[:, 3])
+    cp, ci, cj, xy = cp[inside], ci[inside], cj[inside], xy[inside]
+    return cp, xy[:, 0], xy[:, 1], ci * (n - 1) + cj  # intersect's (i, j) order

@@ -1,0 +1,417 @@
+"""`tangle-viz bench`: how fast the detector runs on one core, stage by stage, and what a
+recording costs; with `--batch`, how batch evaluation scales.
+
+Everything is measured in the same run, on images drawn here (`tangle_viz.draw`), as the
+median of repeated runs, with OpenCV held to one thread:
+
+- every method of `detector.METHODS` on the demo scene at 640x480 and 1280x720: time per image,
+  and for methods that report them (`paper`) the time per stage;
+- the straightforward implementation (`detector.reference`) on the same 640x480 image, and
+  how many times slower it is;
+- a recording of every intermediate result of that image: time and size;
+- the cliff case: an orange wire on a floor of nearly the same colour with wood grain, where
+  the colour filter passes most of the image and the edge maps fill it: time, against the
+  typical (demo) time of the same size, and the warning in the result;
+- `--batch`: `tangle-viz eval` on synthetic images with one worker and with `--jobs N`, and
+  the peak memory over a small and a large set (slow: it draws the images first).
+
+The machine (CPU model from /proc/cpuinfo, cores, load average) is part of the report,
+because the numbers mean little without it. `--json OUT` writes all of it, `--markdown OUT`
+the table for the README.
+"""
+
+from __future__ import annotations
+
+import os
+
+# one core: numpy's BLAS must not spread over threads either (read when numpy loads)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import inspect  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+import detector  # noqa: E402
+from detector import reference  # noqa: E402
+from detector.blur import gaussian_blur  # noqa: E402
+from detector.preprocess import select  # noqa: E402
+
+from . import draw  # noqa: E402
+from .argparse_util import Parser  # noqa: E402
+from .errors import UsageError  # noqa: E402
+from .imageio import write_text_atomic  # noqa: E402
+
+SIZES = ((640, 480), (1280, 720))
+STAGES = ("colour", "blur", "compass", "otsu", "windows+patches", "fit+decide", "merge")
+CLIFF_COLORS = ("orange",)
+
+
+# --- the images ------------------------------------------------------------------------------------
+
+def clutter_scene(size=(640, 480), seed: int = 0) -> np.ndarray:
+    """Two orange wires crossing on a wood-grain floor of nearly their colour: the colour
+    filter passes most of the image and the edge maps fill it with grain."""
+    from . import synth
+
+    rng = np.random.default_rng(seed)
+    grain = synth.make_background(rng, "wood", size)
+    lum = cv2.cvtColor(grain.astype(np.uint8), cv2.COLOR_BGR2GRAY).astype(np.float32)
+    lum = (lum - lum.mean()) / max(float(lum.std()), 1e-3)
+    floor = np.array([105, 140, 235], np.float32) * (1 + 0.35 * lum[..., None])  # BGR, a salmon-orange
+    w, h = size
+    strands = [draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14 * w / 640, (30, 130, 240)),
+               draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12 * w / 640, (40, 120, 230))]
+    return draw.render(strands, size, np.clip(floor, 0, 255)).image
+
+
+# --- the machine -------------------------------------------------------------------------------------
+
+def machine() -> dict:
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "load_average": [round(v, 2) for v in os.getloadavg()],
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "opencv_threads": cv2.getNumThreads(),
+        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
+
+
+# --- timing ------------------------------------------------------------------------------------------
+
+def _median_ms(values) -> float:
+    return round(statistics.median(values) * 1000.0, 3)
+
+
+def time_runs(fn, repeat: int, warmup: int = 1) -> list[float]:
+    """Wall seconds of `repeat` calls of fn(), after `warmup` unmeasured ones."""
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _reports_stages(method: str) -> bool:
+    return "timings" in inspect.signature(detector.METHODS[method]).parameters
+
+
+def bench_method(method: str, image: np.ndarray, params, repeat: int) -> dict:
+    """Median time per image and, where the method reports them, per stage (ms)."""
+    fn = detector.METHODS[method]
+    stages = _reports_stages(method)
+    totals, cpu, laps = [], [], []
+    fn(image, params)  # warm-up
+    for _ in range(repeat):
+        t = {} if stages else None
+        c0, t0 = time.process_time(), time.perf_counter()
+        result = fn(image, params, timings=t) if stages else fn(image, params)
+        totals.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        laps.append(t)
+    row = {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
+           "ms_per_image": _median_ms(totals), "ms_min": round(min(totals) * 1000, 3),
+           "cpu_ms_per_image": _median_ms(cpu),
+           "tangles": len(result.tangles), "warnings": list(result.warnings)}
+    if stages:
+        row["stages_ms"] = _stage_medians(image, params, laps, repeat)
+    return row
+
+
+def _stage_medians(image, params, laps, repeat) -> dict:
+    """The method's own laps; its preprocessing lap split into colour and blur by timing the
+    two calls it makes (preprocess.select, then grayscale and Gaussian blur) on their own."""
+    out = {}
+    colour = time_runs(lambda: select(image, params), repeat)
+    filtered = select(image, params)[1]
+    blur = time_runs(lambda: gaussian_blur(cv2.cvtColor(filtered, cv2.COLOR_BGR2GRAY), params.blur_sigma,
+                                           params.blur_ksize), repeat)
+    out["colour"], out["blur"] = _median_ms(colour), _median_ms(blur)
+    out["preprocess (colour+blur, in the run)"] = _median_ms([t.get("preprocess", 0.0) for t in laps])
+    for name in STAGES[2:]:
+        out[name] = _median_ms([t.get(name, 0.0) for t in laps])
+    return out
+
+
+def bench_recording(image, params, repeat: int) -> dict:
+    from .recording import write_recording
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.rrd"
+        runs = time_runs(lambda: write_recording(path, image, params), repeat)
+        size = path.stat().st_size
+    return {"size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat, "s_per_image": round(statistics.median(runs), 3),
+            "mb": round(size / 1e6, 3)}
+
+
+def bench_reference(image, params, repeat: int, fast_ms: float) -> dict:
+    runs = time_runs(lambda: reference.detect(image, params), repeat, warmup=0)
+    ms = _median_ms(runs)
+    same = reference.detect(image, params).tangles == detector.paper.detect(image, params).tangles
+    return {"size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat, "ms_per_image": ms,
+            "times_slower_than_paper": round(ms / fast_ms, 1) if fast_ms else None, "same_tangles_bitwise": same}
+
+
+# --- batch ---------------------------------------------------------------------------------------------
+
+def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path) -> dict:
+    """`tangle-viz eval` on the first n images in a fresh process: wall time, evaluate's own
+    wall time and the peak RSS of the process and of its largest worker."""
+    out = workdir / f"eval_{n}_{jobs}.json"
+    usage = workdir / f"rusage_{n}_{jobs}.json"
+    code = (
+        "import json, resource, sys\n"
+        "from tangle_viz.cli import main\n"
+        "rc = main(sys.argv[1:-1])\n"
+        "me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+        "json.dump({'rc': rc, 'self_kb': me.ru_maxrss, 'children_kb': kids.ru_maxrss,\n"
+        "           'cpu_s': me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime},\n"
+        "          open(sys.argv[-1], 'w'))\n"
+    )
+    argv = ["eval", dataset, "--limit", str(n), "--jobs", str(jobs), "--no-progress", "--json", str(out)]
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code, *argv, str(usage)], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    wall = time.perf_counter() - t0
+    if done.returncode not in (0, 1) or not usage.exists():
+        raise RuntimeError(f"eval failed: {done.stderr.strip()[-500:]}")
+    ru = json.loads(usage.read_text())
+    report = json.loads(out.read_text())
+    return {"images": n, "jobs": jobs, "wall_s": round(wall, 2), "eval_wall_s": report["totals"]["wall_s"],
+            "cpu_s": round(ru["cpu_s"], 2), "cores_busy": round(ru["cpu_s"] / wall, 2),
+            "load_average_after": round(os.getloadavg()[0], 2),
+            "peak_rss_mb": round(ru["self_kb"] / 1024, 1), "peak_worker_rss_mb": round(ru["children_kb"] / 1024, 1)}
+
+
+def free_cores(n: int, seconds: float = 2.0) -> float:
+    """How many cores n busy processes get right now (sum of their CPU shares): on a shared
+    machine, the most a speed-up with n workers can show."""
+    code = ("import time\nt = time.perf_counter(); c = time.process_time()\n"
+            f"while time.perf_counter() - t < {seconds}: pass\n"
+            "print((time.process_time() - c) / (time.perf_counter() - t))\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(n)]
+    return round(sum(float(p.communicate()[0]) for p in procs), 2)
+
+
+def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: int) -> dict:
+    from . import synth
+
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        if dataset is None:
+            dataset = str(work / "synth")
+            t0 = time.perf_counter()
+            synth.generate(dataset, max(small, large), seed)
+            made = round(time.perf_counter() - t0, 1)
+        else:
+            made = None
+        cores_before = free_cores(jobs)
+        one = _eval_in_child(dataset, small, 1, work)
+        many = _eval_in_child(dataset, small, jobs, work)
+        cores_after = free_cores(jobs)
+        big = _eval_in_child(dataset, large, jobs, work) if large > small else None
+    out = {"dataset": "generated" if made is not None else dataset, "generated_s": made,
+           "speed": {"jobs_1": one, f"jobs_{jobs}": many,
+                     "cores_free_for_the_workers": [cores_before, cores_after],
+                     "speedup_eval_wall": round(one["eval_wall_s"] / many["eval_wall_s"], 2),
+                     "speedup_process_wall": round(one["wall_s"] / many["wall_s"], 2)}}
+    if big:
+        out["memory"] = {"small": many, "large": big,
+                         "peak_rss_ratio": round(big["peak_rss_mb"] / many["peak_rss_mb"], 3),
+                         "peak_worker_rss_ratio": round(big["peak_worker_rss_mb"] / max(many["peak_worker_rss_mb"], 1e-9), 3)}
+    return out
+
+
+# --- the whole benchmark -----------------------------------------------------------------------------------
+
+def bench_photos(repeat: int, per_size: int) -> dict:
+    """`paper` on synthetic photos (tangle_viz.synth, seed 0, each with its strands' colours as
+    the filter): the median over the images of each one's median time, per size."""
+    from . import synth
+
+    out = {}
+    for size in SIZES:
+        times, cpu = [], []
+        for i in range(per_size):
+            image, _, truth = synth.make_image(np.random.default_rng([0, i]), size, True)
+            params = detector.Params(colors=tuple(s["color"] for s in truth["strands"]))
+            row = bench_method(detector.paper.NAME, image, params, repeat)
+            times.append(row["ms_per_image"])
+            cpu.append(row["cpu_ms_per_image"])
+        out[f"{size[0]}x{size[1]}"] = {"images": per_size, "ms_per_image": statistics.median(times),
+                                       "cpu_ms_per_image": statistics.median(cpu), "ms_each": times}
+    return out
+
+
+def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None, log=print,
+        photos: int = 3) -> dict:
+    cv2.setNumThreads(1)
+    report = {"machine": machine(), "repeat": repeat, "methods": [], "note":
+              "wall time, median of repeated runs, one OpenCV thread; the machine is shared, see load_average"}
+    params = detector.Params()
+    images = {size: draw.demo_scene(size).image for size in SIZES}
+    for method in detector.METHODS:
+        for size in SIZES:
+            row = bench_method(method, images[size], params, repeat)
+            report["methods"].append(row)
+            log(f"  {method:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image")
+    typical = {(r["method"], r["size"]): r["ms_per_image"] for r in report["methods"]}
+    for method in detector.METHODS:
+        small, large = typical[(method, "640x480")], typical[(method, "1280x720")]
+        report.setdefault("size_ratio_1280x720_to_640x480", {})[method] = round(large / small, 2)
+    fast = typical[(detector.paper.NAME, "640x480")]
+    report["reference"] = bench_reference(images[SIZES[0]], params, ref_repeat, fast)
+    log(f"  reference 640x480: {report['reference']['ms_per_image']:.0f} ms per image")
+    report["recording"] = bench_recording(images[SIZES[0]], params, rec_repeat)
+    log(f"  recording 640x480: {report['recording']['s_per_image']:.2f} s, {report['recording']['mb']:.2f} MB")
+    report["photos"] = bench_photos(max(3, repeat // 3), photos)
+    for size, row in report["photos"].items():
+        log(f"  synthetic photos {size}: {row['ms_per_image']:.0f} ms per image (median of {row['images']})")
+    cliff_params = detector.Params(colors=CLIFF_COLORS)
+    report["cliff"] = []
+    cpu_typical = {r["size"]: r["cpu_ms_per_image"] for r in report["methods"] if r["method"] == detector.paper.NAME}
+    for size in SIZES:
+        row = bench_method(detector.paper.NAME, clutter_scene(size), cliff_params, max(3, repeat // 3))
+        row["times_typical"] = round(row["ms_per_image"] / typical[(detector.paper.NAME, row["size"])], 1)
+        row["times_typical_cpu"] = round(row["cpu_ms_per_image"] / cpu_typical[row["size"]], 1)
+        if row["size"] in report["photos"]:
+            row["times_typical_photo"] = round(row["ms_per_image"] / report["photos"][row["size"]]["ms_per_image"], 1)
+        report["cliff"].append(row)
+        log(f"  cliff {row['size']}: {row['ms_per_image']:.0f} ms = {row['times_typical']}x the demo scene")
+    if batch is not None:
+        log("  batch: drawing images and running tangle-viz eval (this takes a while) ...")
+        report["batch"] = bench_batch(**batch)
+    report["machine"]["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
+    return report
+
+
+def markdown(report: dict) -> str:
+    """The README table."""
+    m = report["machine"]
+    lines = [f"Machine: {m['cpu']}, {m['cores']} cores (shared; load average {m['load_average'][0]} at the start, "
+             f"{m.get('load_average_after', ['?'])[0]} at the end), Python {m['python']}, numpy {m['numpy']}, "
+             f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs.", ""]
+    head = ["method", "image"] + list(STAGES) + ["per image", "CPU per image"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in report["methods"]:
+        st = r.get("stages_ms", {})
+        cells = [r["method"], r["size"]] + [f"{st[s]:.1f}" if s in st else "–" for s in STAGES]
+        lines.append("| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |")
+    lines.append("")
+    lines.append("Demo scene (`tangle_viz.draw.demo_scene`, three tubes, no colour filter). \"CPU\" is the"
+                 " process's own CPU time: on a shared machine the wall time also holds the waits for a core.")
+    lines.append("")
+    lines.append("Times in ms. " + "; ".join(f"{k}: 1280x720 takes {v}x the 640x480 time"
+                                               for k, v in report["size_ratio_1280x720_to_640x480"].items()) + ".")
+    ref = report["reference"]
+    lines.append(f"The straightforward implementation (`detector.reference`, window by window) takes "
+                 f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one.")
+    rec = report["recording"]
+    lines.append(f"Recording every intermediate result of the 640x480 image: {rec['s_per_image']:.2f} s, "
+                 f"{rec['mb']:.2f} MB.")
+    for size, ph in report.get("photos", {}).items():
+        lines.append(f"Synthetic photos ({ph['images']} at {size}, their strands' colours as the filter): "
+                     f"median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms).")
+    for c in report["cliff"]:
+        lines.append(f"Cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "
+                     f"{c['ms_per_image']:.0f} ms (CPU {c['cpu_ms_per_image']:.0f} ms): {c['times_typical']}x the demo "
+                     f"scene's time (CPU: {c['times_typical_cpu']}x), {c.get('times_typical_photo', '?')}x the synthetic "
+                     f"photos'; warning: "
+                     f"\"{'; '.join(c['warnings']) or 'none'}\".")
+    b = report.get("batch")
+    if b:
+        sp = b["speed"]
+        jobs = [k for k in sp if k.startswith("jobs_") and k != "jobs_1"][0]
+        lines.append(f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
+                     f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}: {sp['speedup_eval_wall']}x "
+                     f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
+                     f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after).")
+        if "memory" in b:
+            mem = b["memory"]
+            lines.append(f"Peak memory, {mem['small']['images']} vs {mem['large']['images']} images: "
+                         f"{mem['small']['peak_rss_mb']} vs {mem['large']['peak_rss_mb']} MB (main process), "
+                         f"{mem['small']['peak_worker_rss_mb']} vs {mem['large']['peak_worker_rss_mb']} MB (largest worker).")
+    return "\n".join(lines) + "\n"
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def parser() -> Parser:
+    p = Parser(prog="tangle-viz bench", description="Time the detector per stage and per image on one core.")
+    p.add_argument("--repeat", type=_positive, default=15, metavar="N", help="runs per measurement (default 15)")
+    p.add_argument("--ref-repeat", type=_positive, default=3, metavar="N",
+                   help="runs of the straightforward implementation (default 3; it is slow)")
+    p.add_argument("--rec-repeat", type=_positive, default=3, metavar="N", help="recordings written (default 3)")
+    p.add_argument("--photos", type=_positive, default=3, metavar="N",
+                   help="synthetic photos per size for the typical time (default 3)")
+    p.add_argument("--json", metavar="OUT", help="write the whole report as JSON")
+    p.add_argument("--markdown", metavar="OUT", help="write the README table as markdown")
+    g = p.add_argument_group("batch evaluation (slow)")
+    g.add_argument("--batch", action="store_true", help="also time tangle-viz eval with 1 and --jobs workers")
+    g.add_argument("--batch-dir", metavar="DIR", help="a tangle-viz synth folder to use (default: draw one)")
+    g.add_argument("--batch-images", type=_positive, default=100, metavar="N", help="images for the speed-up (100)")
+    g.add_argument("--batch-large", type=_positive, default=1000, metavar="N",
+                   help="images for the memory check against --batch-images (1000)")
+    g.add_argument("--jobs", type=_positive, default=2, metavar="N", help="workers for the speed-up (2)")
+    return p
+
+
+def bench_main(argv) -> int:
+    args = parser().parse_args(argv)
+    for path, what in ((args.json, "--json"), (args.markdown, "--markdown")):
+        if path and Path(path).is_dir():
+            raise UsageError(f"{what} {path}: is a directory")
+    if args.batch_dir and not Path(args.batch_dir, "dataset.json").is_file():
+        raise UsageError(f"--batch-dir {args.batch_dir}: not a tangle-viz synth folder (no dataset.json)")
+    batch = None
+    if args.batch:
+        batch = {"dataset": args.batch_dir, "small": args.batch_images, "large": args.batch_large,
+                 "jobs": args.jobs, "seed": 0}
+    print(f"machine: {machine()['cpu']}, {os.cpu_count()} cores", file=sys.stderr)
+    report = run(args.repeat, args.ref_repeat, args.rec_repeat, batch,
+                 log=lambda s: print(s, file=sys.stderr), photos=args.photos)
+    table = markdown(report)
+    print(table)
+    if args.json:
+        write_text_atomic(args.json, json.dumps(report, indent=1) + "\n")
+        print(f"report written: {args.json}", file=sys.stderr)
+    if args.markdown:
+        write_text_atomic(args.markdown, table)
+        print(f"table written: {args.markdown}", file=sys.stderr)
+    return 0
+
+
+def main(argv=None) -> int:
+    return bench_main(sys.argv[1:] if argv is None else argv)

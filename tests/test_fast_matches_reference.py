@@ -1,0 +1,228 @@
+"""The fast `paper` implementation finds what the straightforward one finds, tangle for tangle.
+
+`detector.reference` does the paper's steps window by window (crop, label, trace with
+`contour.trace_boundary`, fit, decide, merge). `detector.paper` skips windows without labelling
+them, traces all windows in one call and fits and decides in batches. The speed work must not
+change a result: same tangles at the same positions (within 1e-6 px, i.e. rounding), the same
+strand on top, the same passes; and the same window-by-window trace.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import cv2
+import numpy as np
+import pytest
+
+from detector import Params, paper, reference
+from detector.batch_fit import fit_batch
+from detector.compass import DIRECTIONS, edge_maps
+from detector.fit import make_patch
+from detector.otsu import threshold
+from detector.patches import _pixels, component_bound, count_inside, find_patches, pass_components
+from detector.trace import Recorder
+from detector.window import window_boxes
+from tangle_viz import draw, synth
+
+TOL_PX = 1e-6
+TOL_DEG = 1e-6
+SYNTH_SEED = 7
+SYNTH = (0, 2, 3, 4, 6, 7, 9, 15)  # 320x240 photos of seed 7: cloth, concrete, wood, grass, gradient, tiles
+
+
+def clutter_image(size=(256, 192), seed=3):  # see also tangle_viz.bench.clutter_scene
+    """An orange wire crossing another on a floor of about the same colour, with wood grain:
+    the colour filter passes most of the image and the edge maps fill it."""
+    rng = np.random.default_rng(seed)
+    grain = synth.make_background(rng, "wood", size)
+    lum = cv2.cvtColor(grain.astype(np.uint8), cv2.COLOR_BGR2GRAY).astype(np.float32)
+    lum = (lum - lum.mean()) / max(float(lum.std()), 1e-3)
+    floor = np.array([105, 140, 235], np.float32) * (1 + 0.35 * lum[..., None])
+    w, h = size
+    strands = [draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14, (30, 130, 240)),
+               draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12, (40, 120, 230))]
+    return draw.render(strands, size, np.clip(floor, 0, 255)).image
+
+
+@functools.lru_cache(maxsize=None)
+def case(name: str):
+    """(image, params) of a named test image."""
+    if name == "demo":
+        return draw.demo_scene().image, Params()
+    if name == "x":
+        return draw.x_crossing().image, Params()
+    if name == "clutter":
+        return clutter_image(), Params(colors=("orange",))
+    i = int(name.removeprefix("synth"))
+    image, _, truth = synth.make_image(np.random.default_rng([SYNTH_SEED, i]), (320, 240), True)
+    return image, Params(colors=tuple(s["color"] for s in truth["strands"]))
+
+
+CASES = ["demo", "x", "clutter"] + [f"synth{i}" for i in SYNTH]
+
+
+@functools.lru_cache(maxsize=None)
+def traced(name: str):
+    """(fast result, reference result, fast trace, reference trace)."""
+    image, params = case(name)
+    fast_rec, slow_rec = Recorder(), Recorder()
+    return paper.detect(image, params, fast_rec), reference.detect(image, params, slow_rec), fast_rec, slow_rec
+
+
+def results(name: str):
+    return traced(name)[:2]
+
+
+def angle_diff(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def assert_same_tangles(fast, slow):
+    assert (fast.width, fast.height, fast.method, fast.warnings) == (slow.width, slow.height, slow.method,
+                                                                     slow.warnings)
+    assert len(fast.tangles) == len(slow.tangles), (fast.tangles, slow.tangles)
+    for k, (a, b) in enumerate(zip(fast.tangles, slow.tangles)):
+        where = f"tangle {k}: fast {a} / reference {b}"
+        assert abs(a.x - b.x) <= TOL_PX and abs(a.y - b.y) <= TOL_PX, where
+        assert angle_diff(a.over_angle_deg, b.over_angle_deg) <= TOL_DEG, where  # same strand on top
+        assert angle_diff(a.under_angle_deg, b.under_angle_deg) <= TOL_DEG, where
+        assert a.passes == b.passes and a.votes == b.votes, where
+        # the reported window is the most confident decision's: two windows that see the same
+        # crossing through the same patches can tie to the last bit in one implementation and
+        # differ by rounding in the other, so only its confidence and angles must agree
+        assert abs(a.confidence - b.confidence) <= 1e-9, where
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_fast_path_finds_the_reference_tangles(name):
+    fast, slow = results(name)
+    assert_same_tangles(fast, slow)
+
+
+def test_the_cases_are_not_trivial():
+    # the comparison means something only if there is something to compare
+    found = {name: len(results(name)[1].tangles) for name in CASES}
+    assert sum(found.values()) >= 2 * len(CASES), found
+    assert results("clutter")[1].warnings, "the clutter image should pass the colour filter almost everywhere"
+
+
+def test_trace_reports_the_reference_windows_patches_and_decisions():
+    image, params = case("synth7")
+    fast, slow, fast_rec, slow_rec = traced("synth7")
+    assert fast == paper.detect(image, params)  # tracing changes nothing
+    assert_same_tangles(fast, slow)
+    assert [e for e, _ in fast_rec.events] == [e for e, _ in slow_rec.events]
+    for kind in ("window", "pass_begin"):
+        assert [{k: v for k, v in d.items() if k != "mask"} for d in fast_rec.of(kind)] == \
+               [{k: v for k, v in d.items() if k != "mask"} for d in slow_rec.of(kind)]
+    for fe, se in zip(fast_rec.of("edges"), slow_rec.of("edges")):
+        np.testing.assert_array_equal(fe["edge_map"], se["edge_map"])
+        np.testing.assert_array_equal(fe["binary"], se["binary"])
+        assert fe["threshold"] == se["threshold"]
+    fast_patches, slow_patches = fast_rec.of("patches"), slow_rec.of("patches")
+    assert len(fast_patches) == len(slow_patches) > 0
+    for fp, sp in zip(fast_patches, slow_patches):
+        assert (fp["pass_index"], fp["window_index"]) == (sp["pass_index"], sp["window_index"])
+        for a, b in zip(fp["patches"], sp["patches"], strict=True):
+            assert a.pixels == b.pixels
+            np.testing.assert_array_equal(a.contour, b.contour)  # same start, same order
+            np.testing.assert_array_equal(a.midpoints, b.midpoints)
+            assert (a.curve is None) == (b.curve is None)
+            if a.curve is not None:
+                assert a.curve.degree == b.curve.degree
+                u = np.linspace(b.curve.u_min, b.curve.u_max, 9)
+                pts = b.curve.points(u)
+                mine = a.curve.points([a.curve.project(p) for p in pts])
+                np.testing.assert_allclose(mine, pts, atol=1e-7)
+    fast_dec, slow_dec = fast_rec.of("crossing"), slow_rec.of("crossing")
+    assert len(fast_dec) == len(slow_dec) > 0
+    for fd, sd in zip(fast_dec, slow_dec):
+        a, b = fd["decision"], sd["decision"]
+        assert (fd["pass_index"], fd["window_index"], a.over, a.under) == (sd["pass_index"], sd["window_index"],
+                                                                           b.over, b.under)
+        assert abs(a.x - b.x) <= TOL_PX and abs(a.y - b.y) <= TOL_PX
+        np.testing.assert_allclose(a.distances, b.distances, atol=1e-6)
+
+
+# --- the shortcuts, one by one -------------------------------------------------------------------
+
+def _binaries(image, params):
+    from detector.preprocess import prepare
+
+    maps = edge_maps(prepare(image, params).blurred)
+    return np.stack([threshold(maps[d])[1] for d in DIRECTIONS]).view(np.uint8), maps
+
+
+def test_otsu_of_a_pass_pair_equals_otsu_of_each_map():
+    image, params = case("clutter")
+    binaries, maps = _binaries(image, params)
+    fast, thresholds = paper.otsu_binaries(maps)
+    np.testing.assert_array_equal(fast, binaries)
+    assert thresholds == [threshold(maps[d])[0] for d in DIRECTIONS]
+
+
+def test_pixel_counts_from_borders_equal_labelled_areas():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        m = (rng.random(tuple(rng.integers(2, 40, 2))) < rng.uniform(0.1, 0.9)).astype(np.uint8)
+        if rng.random() < 0.5:  # rings, with holes and islands
+            m = cv2.dilate(m, np.ones((2, 2), np.uint8)) ^ cv2.erode(m, np.ones((3, 3), np.uint8))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+        contours, hierarchy = cv2.findContours(m, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            continue
+        length = np.array([len(c) for c in contours])
+        head = np.concatenate([[0], np.cumsum(length)[:-1]])
+        pts = np.concatenate(contours).reshape(-1, 2)
+        area = _pixels(pts, head, length, hierarchy[0][:, 3])
+        for k in np.flatnonzero(hierarchy[0][:, 3] < 0):
+            x, y = pts[head[k]]
+            assert area[k] == stats[labels[y, x], cv2.CC_STAT_AREA]
+
+
+def test_component_bound_never_undercounts_and_specks_change_no_patch():
+    image, params = case("clutter")
+    binaries, _ = _binaries(image, params)
+    h, w = binaries.shape[1:]
+    boxes = np.array(window_boxes(w, h, params.window_width, params.window_height, params.window_stride))
+    comps = [pass_components(b, params.min_patch_pixels) for b in binaries]
+    clean = np.stack([c.binary for c in comps])
+    bound = component_bound(clean, boxes, [c.holes for c in comps])
+    whole = count_inside(boxes, [c.big for c in comps], margin=1)
+    cand_pass, cand_window = np.nonzero(np.ones_like(bound, bool))
+    found = find_patches(clean, boxes, cand_pass, cand_window, params)
+    kept = np.bincount(found.cand[found.kept], minlength=len(cand_pass)).reshape(bound.shape)
+    for p in range(len(DIRECTIONS)):
+        for wi, (x0, y0, x1, y1) in enumerate(boxes):
+            n_all = cv2.connectedComponents(np.ascontiguousarray(clean[p, y0:y1, x0:x1]), connectivity=8)[0] - 1
+            assert bound[p, wi] >= n_all
+            patches = reference.patches_in_window(binaries[p].view(bool), (x0, y0, x1, y1), params)
+            assert kept[p, wi] == len(patches)  # erasing the specks lost no patch
+            assert whole[p, wi] <= len(patches)  # a component inside a window is one of its patches
+    assert (bound >= 2).sum() < bound.size  # and it does reject windows
+
+
+def test_batch_fit_equals_make_patch():
+    image, params = case("clutter")
+    rec = Recorder()
+    reference.detect(image, params, rec)
+    contours = [p.contour for d in rec.of("patches") for p in d["patches"]][:800]
+    assert len(contours) > 300
+    length = np.array([len(c) for c in contours])
+    start = np.concatenate([[0], np.cumsum(length)[:-1]])
+    fb = fit_batch(np.concatenate(contours), start, length, params)
+    for i, contour in enumerate(contours):
+        slow = make_patch(contour, 0, params)
+        fast = fb.patch(i, 0, contour)
+        np.testing.assert_array_equal(fast.midpoints, slow.midpoints)
+        np.testing.assert_allclose(fast.mean, slow.mean, atol=1e-9)
+        assert (fast.curve is None) == (slow.curve is None)
+        if slow.curve is None:
+            continue
+        assert fast.curve.degree == slow.curve.degree, i
+        u = np.linspace(slow.curve.u_min - 30, slow.curve.u_max + 30, 7)  # extrapolated, as decide does
+        pts = slow.curve.points(u)
+        mine = fast.curve.points([fast.curve.project(p) for p in pts])
+        np.testing.assert_allclose(mine, pts, atol=1e-7)
