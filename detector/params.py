@@ -7,6 +7,7 @@ reject unknown keys or out-of-range values with a message naming the key and the
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +33,10 @@ class Params:
     hue_tolerance_deg: float = _knob(25.0, "deg", "'hue' mode: max hue difference in the Lab a-b plane", lo=0, hi=180)
     min_chroma: float = _knob(18.0, "Lab units", "'hue' mode: pixels below this chroma count as grey", lo=0, hi=128)
     lightness_tolerance: float = _knob(60.0, "Lab L (0..255)", "'hue' mode, grey targets: max |L - target L|", lo=0, hi=255)
+    color_close_px: int = _knob(
+        3, "px", "closing radius of the colour mask: fills highlights and dark rims the colour test misses (0 = off)",
+        lo=0, hi=50,
+    )
     # --- Section III, eq. 1: Gaussian blur -----------------------------------------------
     blur_sigma: float = _knob(1.5, "px", "standard deviation of the Gaussian of eq. 1 (0 = no blur)", lo=0, hi=20)
     blur_ksize: int = _knob(0, "px (odd)", "kernel size; 0 = 2*ceil(3*sigma)+1", lo=0, hi=99)
@@ -68,6 +73,55 @@ class Params:
     min_passes: int = _knob(3, "count", "a tangle must be seen by at least this many of the 8 passes", lo=1, hi=8)
     # --- input limits -------------------------------------------------------------------------
     max_megapixels: float = _knob(50.0, "Mpx", "larger images are refused", lo=0.0001, hi=10000)
+    # --- method `strands` (detector/skeleton.py): skeleton crossings and over/under cues ---------
+    strands_close_px: int = _knob(
+        2, "px", "strands: wire-mask closing radius; bridges dark rim lines a top tube draws across the one below",
+        lo=0, hi=50,
+    )
+    strands_min_width_px: int = _knob(
+        5, "px", "strands: wire-mask parts narrower than this (grout lines, grain, scratches) are opened away",
+        lo=0, hi=100,
+    )
+    strands_max_hole_px: int = _knob(
+        300, "px", "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled",
+        lo=0, hi=10**7,
+    )
+    strands_min_area_px: int = _knob(
+        300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
+    )
+    strands_spur_widths: float = _knob(
+        1.2, "tube widths", "strands: skeleton branches with a free end shorter than this are spurs and pruned",
+        lo=0, hi=20,
+    )
+    strands_gap_widths: float = _knob(
+        0.75, "tube widths", "strands: a free skeleton end facing wire across a smaller gap is joined to it "
+        "(the shadow line a top tube draws across the one below)", lo=0, hi=10,
+    )
+    strands_bridge_widths: float = _knob(
+        4.5, "tube widths", "strands: two 3-way junctions joined by a shorter branch are one crossing", lo=0, hi=20
+    )
+    strands_arm_from_widths: float = _knob(
+        0.8, "tube widths", "strands: arm samples for a strand's direction start this far from the junction",
+        lo=0, hi=20,
+    )
+    strands_arm_to_widths: float = _knob(
+        2.0, "tube widths", "strands: ... and end this far (short: a tight bend beyond does not turn the arm)",
+        lo=0.5, hi=40,
+    )
+    strands_fit_to_widths: float = _knob(
+        3.0, "tube widths", "strands: centre-line samples for a strand's fitted axis run this far from the junction",
+        lo=0.5, hi=40,
+    )
+    strands_max_bend_deg: float = _knob(
+        80.0, "deg", "strands: a strand's two arms may turn at most this much through a crossing", lo=0, hi=180
+    )
+    strands_min_angle_deg: float = _knob(
+        12.0, "deg", "strands: strands meeting at a smaller angle are not reported as a crossing", lo=0, hi=90
+    )
+    strands_colour_noise: float = _knob(
+        15.0, "Lab units (L halved)", "strands: colour differences of this size count as noise for the colour cue",
+        lo=0.1, hi=100,
+    )
 
     # ------------------------------------------------------------------------------------------
     @classmethod
@@ -86,7 +140,7 @@ class Params:
         clean = {}
         for key, value in values.items():
             if key not in fields:
-                raise ValueError(f"unknown parameter {key!r} (see 'tangle-viz params')")
+                raise ValueError(f"unknown parameter {key!r}{_suggest(key, fields)} (see 'tangle-viz params')")
             clean[key] = _coerce(fields[key], value)
         new = dataclasses.replace(self, **clean)
         new.check()
@@ -100,16 +154,19 @@ class Params:
 def _coerce(f: dataclasses.Field, value: Any) -> Any:
     """Convert `value` to the type of field `f` and check its range."""
     meta, name = f.metadata, f.name
-    default = f.default
+    default, raw = f.default, value
     if isinstance(default, tuple):
         if isinstance(value, str):
             value = [v for v in (s.strip() for s in value.split(",")) if v]
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise ValueError(f"{name} must be a list of strings, got {value!r}")
+            raise ValueError(f"{name} must be a list of colour names or #rrggbb strings, got {_show(raw)}")
         from .color import parse_color  # local: params must not depend on colour at import time
 
         for v in value:
-            parse_color(v)
+            try:
+                parse_color(v)
+            except ValueError as e:
+                raise ValueError(f"{name}: {e}") from None
         return tuple(value)
     if isinstance(default, bool):
         raise AssertionError("no boolean knobs")
@@ -127,17 +184,43 @@ def _coerce(f: dataclasses.Field, value: Any) -> Any:
         elif isinstance(default, str):
             if not isinstance(value, str):
                 raise ValueError
-    except (TypeError, ValueError):
-        kind = type(default).__name__
-        raise ValueError(f"{name} must be {kind}{_range(meta)}, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be {_expected(f)}, got {_show(raw)}") from None
     if meta["choices"] is not None and value not in meta["choices"]:
-        raise ValueError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}")
+        raise ValueError(f"{name} must be {_expected(f)}, got {_show(raw)}")
     if (meta["lo"] is not None and value < meta["lo"]) or (meta["hi"] is not None and value > meta["hi"]):
-        raise ValueError(f"{name} must be in{_range(meta)}, got {value!r}")
+        raise ValueError(f"{name} must be {_expected(f)}, got {_show(raw)}")
     return value
 
 
-def _range(meta) -> str:
-    if meta["lo"] is None:
-        return ""
-    return f" [{meta['lo']}, {meta['hi']}]"
+def _show(value: Any, limit: int = 40) -> str:
+    """repr of a bad value, cut short so that one line stays one line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def range_text(f: dataclasses.Field) -> str:
+    """The allowed values of a knob, e.g. `[0, 20]`, `hue | rgb` or `list`."""
+    meta = f.metadata
+    if meta["choices"] is not None:
+        return " | ".join(meta["choices"])
+    if meta["lo"] is not None:
+        return f"[{meta['lo']:g}, {meta['hi']:g}]"
+    return "list" if isinstance(f.default, tuple) else "any"
+
+
+def _expected(f: dataclasses.Field) -> str:
+    """What a knob accepts, for error messages: 'an integer in [8, 4096] (px)'."""
+    meta = f.metadata
+    if meta["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    kind = "an integer" if isinstance(f.default, int) else "a number" if isinstance(f.default, float) else "a string"
+    unit = f" ({meta['unit']})" if meta["unit"] not in ("", "-") and ".." not in meta["unit"] else ""
+    return f"{kind} in {range_text(f)}{unit}" if meta["lo"] is not None else kind
+
+
+def _suggest(key: str, names) -> str:
+    """' (did you mean 'blur_sigma'?)' for a key that looks like a knob's name."""
+    key_l = str(key).lower()
+    close = [n for n in names if key_l and key_l in n] or difflib.get_close_matches(key_l, list(names), n=3, cutoff=0.6)
+    return f"; did you mean {' or '.join(repr(n) for n in close[:3])}?" if close else ""
