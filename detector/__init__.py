@@ -8,11 +8,11 @@ It never imports rerun; pass `trace=` (see `detector.trace`) to see every interm
 
 from __future__ import annotations
 
-from . import paper
+from . import paper, skeleton
 from .params import Params
 from .result import Result, Tangle
 
-METHODS = {paper.NAME: paper.detect}
+METHODS = {paper.NAME: paper.detect, skeleton.NAME: skeleton.detect}
 DEFAULT_METHOD = paper.NAME
 
 

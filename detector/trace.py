@@ -17,6 +17,25 @@ Events, in the order they are emitted (arrays are numpy; points are (x, y) in im
 - `patches`    pass_index, window_index, patches: list of `Patch` (see `detector.fit`)
 - `crossing`   pass_index, window_index, decision: `Decision` (see `detector.decide`)
 - `tangles`    tangles: tuple of `Tangle` (final, after merging)
+
+Method `strands` (`detector.skeleton`) emits `input`, then these, then `tangles`:
+
+- `strand_mask` mask (bool HxW, the wire pixels), score (uint8 HxW colour difference to the
+                estimated background, which Otsu's threshold split; None with an external mask),
+                threshold (float, nan with an external mask), source ("otsu", "color": Otsu's
+                pixels of the `--color` colours, or "mask")
+- `skeleton`    skeleton (bool HxW, after spur pruning), junctions ((J, 2) int: pixels with 3+
+                skeleton neighbours), endpoints ((E, 2) float: free line ends), width (px, the
+                median tube width), bridges (list of (x0, y0, x1, y1): gaps in the mask that
+                were closed, a free end joined to the wire it faces)
+- `junctions`   clusters ((C, 2) float: junction cluster centres), degrees (branches at each),
+                candidates (list of `Candidate`, see `detector.strands_junctions`: the crossing,
+                its four arms and the two fitted strand axes), rejected (list of dicts x, y,
+                clusters, why: junctions that looked like a crossing but were not taken)
+- `cues`        one per candidate: index, candidate (`Candidate`), cues (dict cue name ->
+                `CueResult`, see `detector.strands_cues`: score > 0 says strand A on top, and
+                the samples it looked at), features (dict cue name -> clipped score), probability
+                (P(strand A on top) from `detector.strands_combine`), over (0: A, 1: B on top)
 """
 
 from __future__ import annotations

@@ -274,12 +274,19 @@ class ImageLogger:
         self.rec.log("strands/mask", _binary_png(mask))
         if score is not None:
             self.rec.log("strands/score", rr.Image(score, color_model="L").compress(jpeg_quality=90))
-        how = {"otsu": f"Otsu threshold {threshold:.0f} on brightness plus chroma", "color": "colour filter (--color)",
+        otsu = f"Otsu threshold {threshold:.0f} on the colour difference to the background (strands/score)"
+        how = {"otsu": otsu, "color": otsu + ", narrowed to the --color colours",
                "mask": "external mask (--mask)"}.get(source, source)
         self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}; {mask.mean():.1%} of the image"))
 
-    def on_skeleton(self, skeleton, junctions, endpoints, width):
+    def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
+        if bridges:
+            self.rec.log("strands/skeleton/bridges", rr.LineStrips2D(
+                [[[x0 + 0.5, y0 + 0.5], [x1 + 0.5, y1 + 0.5]] for x0, y0, x1, y1 in bridges],
+                colors=[(255, 0, 255)], radii=rr.Radius.ui_points(2.0), labels=["gap bridged"] * len(bridges)))
+        else:
+            self.rec.log("strands/skeleton/bridges", rr.Clear(recursive=False))
         self.rec.log("strands/skeleton", _binary_png(skeleton))
         self.rec.log("strands/skeleton/junction_pixels", rr.Points2D(np.asarray(junctions, np.float32) + 0.5,
                                                                      colors=[(255, 60, 60)],

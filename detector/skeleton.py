@@ -1,0 +1,92 @@
+"""The `strands` method: crossings from the wires' skeleton, over/under from combined cues.
+
+1. wire mask (`strands_mask`): Otsu on the colour difference to the background (estimated by
+   a wide median), narrowed to the colours of `--color` when given, or an external mask;
+2. skeleton and its graph (`strands_skeleton`): thinning, junction clusters, branches, spurs
+   pruned, and the gaps a top tube's dark rim cuts into the tube below bridged;
+3. crossing candidates (`strands_junctions`): 4-way junctions and pairs of 3-way junctions
+   joined by a short bridge, their four arms paired into two strands by direction continuity;
+4. cues (`strands_cues`): colour, core shading, axis profile, T-junction edges, shadow and
+   Parmar's nearest-patch rule, each a signed score;
+5. a logistic combination (`strands_combine`) gives P(A on top); the tangle reports the more
+   likely strand on top with that probability as its confidence.
+
+Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
+candidate), tangles.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .compass import DIRECTIONS, edge_maps
+from .convert import as_bgr8
+from .otsu import threshold
+from .preprocess import prepare
+from .result import Result, Tangle
+from .strands_combine import features, probability
+from .strands_cues import all_cues, prepare_images
+from .strands_junctions import candidates
+from .strands_mask import strand_mask
+from .strands_skeleton import bridge_gaps, prune_spurs, thin
+
+NAME = "strands"
+
+
+def detect(image, params, trace=None, mask=None) -> Result:
+    img = as_bgr8(image, params.max_megapixels)
+    h, w = img.shape[:2]
+    if trace is not None:
+        trace("input", image=img)
+    sm = strand_mask(img, params, mask)
+    if trace is not None:
+        trace("strand_mask", mask=sm.mask, score=sm.score, threshold=sm.threshold, source=sm.source)
+    warnings = []
+    coverage = float(sm.mask.mean())
+    if coverage > 0.5:
+        warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
+    wire = sm.mask
+    radius_map = cv2.distanceTransform(wire.view(np.uint8), cv2.DIST_L2, 5)
+    skel = thin(wire)
+    on_skel = radius_map[skel]
+    width = 2.0 * float(np.median(on_skel)) if on_skel.size else 0.0
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width)
+    wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
+    if bridges:  # the skeleton of the mended mask
+        radius_map = cv2.distanceTransform(wire.view(np.uint8), cv2.DIST_L2, 5)
+        skel, graph = prune_spurs(thin(wire), params.strands_spur_widths * width)
+    if trace is not None:
+        trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),
+              width=width, bridges=bridges)
+    cands, rejected = candidates(graph, radius_map, params)
+    if trace is not None:
+        trace("junctions", clusters=graph.cluster_centres,
+              degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
+              candidates=cands, rejected=rejected)
+    tangles = []
+    if cands:
+        images = prepare_images(img, _parmar_binaries(img, params, mask))
+        for i, cand in enumerate(cands):
+            cues = all_cues(images, cand, params)
+            scores = {k: c.score for k, c in cues.items()}
+            p_a = probability(scores)
+            over = 0 if p_a >= 0.5 else 1
+            if trace is not None:
+                trace("cues", index=i, candidate=cand, cues=cues, features=features(scores), probability=p_a,
+                      over=over)
+            angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
+            tangles.append(Tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], NAME, -1,
+                                  (NAME,), 1))
+    tangles.sort(key=lambda t: (t.y, t.x))
+    tangles = tuple(tangles)
+    if trace is not None:
+        trace("tangles", tangles=tangles)
+    return Result(w, h, NAME, tangles, tuple(warnings))
+
+
+def _parmar_binaries(img, params, mask):
+    """The paper's thresholded compass edge maps (Sections III-IV) for the nearest-patch cue."""
+    prep = prepare(img, params, mask)
+    maps = edge_maps(prep.blurred)
+    return {d: threshold(maps[d])[1] for d in DIRECTIONS}

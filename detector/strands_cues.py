@@ -1,0 +1,275 @@
+"""The `strands` method, step 4: evidence for which strand lies on top at a crossing.
+
+Every cue looks at the crossing in the frame of the two strands' centre lines (tangent t,
+normal n, half width r, crossing angle theta) and returns a signed score: positive says
+strand A is on top, negative strand B, about 0 that the cue cannot tell. The *core* is where
+the two tubes' bands overlap (|v_A| < r_A and |v_B| < r_B): what shows there is the upper
+tube's surface.
+
+- `colour`: the core has the upper strand's colour (decides when the two colours differ;
+  scores about 0 when they are the same, by construction).
+- `core_shading`: a tube's shading and highlight run along its axis, so in the core the
+  image barely changes along the upper strand's direction while it changes along the lower
+  one's: mean squared directional derivatives, log ratio.
+- `axis_profile`: brightness sampled along each strand's centre line through the crossing.
+  The upper strand's profile runs on smoothly; the lower one's crosses the upper tube's dark
+  rims and its cross-section: deviation from the straight continuation of the outer parts.
+- `edges`: T-junctions. The upper tube's boundary edges run on through the crossing, the
+  lower tube's end at the upper one's outline: edge strength across each strand's boundary
+  lines inside the core relative to outside.
+- `shadow`: the upper tube darkens the lower tube beside it (cast shadow, occlusion):
+  brightness along the axis just outside the other tube's band relative to further out.
+- `parmar`: the paper's nearest-patch rule (Section VI) on compass-edge windows centred on
+  the crossing, one vote per pass, weighted by its confidence.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .strands_junctions import Candidate
+
+CUE_NAMES = ("colour", "core_shading", "axis_profile", "edges", "shadow", "parmar")
+
+
+@dataclass
+class Images:
+    """What the cues sample, computed once per image."""
+
+    bgr: np.ndarray
+    gray: np.ndarray  # float32, lightly blurred luminance
+    gx: np.ndarray  # float32 Sobel derivatives of `gray` (per px)
+    gy: np.ndarray
+    lab: np.ndarray  # float32 Lab, L halved: lighting changes L far more than the hue
+    parmar_binaries: dict | None = None  # compass pass -> bool edge map (paper Sections III-IV)
+
+
+def prepare_images(bgr: np.ndarray, parmar_binaries=None) -> Images:
+    g = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    g = cv2.GaussianBlur(g, (0, 0), 1.0)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+    lab = cv2.cvtColor(cv2.GaussianBlur(bgr, (0, 0), 1.0), cv2.COLOR_BGR2LAB).astype(np.float32)
+    lab[..., 0] *= 0.5
+    return Images(bgr, g, gx, gy, lab, parmar_binaries)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """The crossing in the frame of its two strands (linearised at the crossing)."""
+
+    c: np.ndarray  # (2,) crossing point
+    t: tuple[np.ndarray, np.ndarray]  # tangents of A and B
+    n: tuple[np.ndarray, np.ndarray]  # normals
+    r: tuple[float, float]  # half widths
+    sin: float  # sin of the crossing angle
+    cand: Candidate
+
+    def half_span(self, k: int) -> float:
+        """How far strand k's axis runs inside the other strand's band, from the crossing."""
+        return self.r[1 - k] / self.sin
+
+    def axis_points(self, k: int, s) -> np.ndarray:
+        """Points on strand k's fitted centre line at arc offsets `s` (px) from the crossing."""
+        st = self.cand.strands[k]
+        u0 = self.cand.u[k]
+        # the parabola's parameter is along its own axis; arc length differs little near the crossing
+        du = np.asarray(s, float) * float(st.tangent(u0) @ st.axis)
+        return st.point(u0 + du)
+
+
+def frame(cand: Candidate) -> Frame:
+    ts = tuple(s.tangent(u) for s, u in zip(cand.strands, cand.u))
+    ns = tuple(np.array([-t[1], t[0]]) for t in ts)
+    sin = abs(float(ts[0][0] * ts[1][1] - ts[0][1] * ts[1][0]))
+    rs = tuple(max(float(s.radius), 1.5) for s in cand.strands)
+    return Frame(np.array([cand.x, cand.y]), ts, ns, rs, max(sin, 0.15), cand)
+
+
+def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Bilinear samples of `img` (HxW or HxWxC) at (..., 2) points (x, y); border replicated."""
+    p = np.asarray(pts, np.float32)
+    shape = p.shape[:-1]
+    flat = p.reshape(-1, 2)
+    n = len(flat)
+    if n == 0:
+        return np.zeros(shape + img.shape[2:], np.float32)
+    # remap wants maps narrower than 32767 columns: lay the points out in rows of 4096
+    cols = min(n, 4096)
+    rows = -(-n // cols)
+    grid = np.zeros((rows * cols, 2), np.float32)
+    grid[:n] = flat
+    mx = np.ascontiguousarray(grid[:, 0].reshape(rows, cols))
+    my = np.ascontiguousarray(grid[:, 1].reshape(rows, cols))
+    out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape((rows * cols,) + img.shape[2:])[:n].reshape(shape + img.shape[2:])
+
+
+def _region(f: Frame, reach: float):
+    """Pixel centres around the crossing as (P, 2) points with their coordinates in both frames."""
+    x0, y0 = int(math.floor(f.c[0] - reach)), int(math.floor(f.c[1] - reach))
+    n = int(math.ceil(2 * reach)) + 1
+    yy, xx = np.mgrid[y0:y0 + n, x0:x0 + n]
+    p = np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float32)
+    q = p - f.c
+    return p, [q @ f.t[k] for k in (0, 1)], [q @ f.n[k] for k in (0, 1)]
+
+
+@dataclass
+class CueResult:
+    score: float  # > 0: A on top
+    detail: dict = field(default_factory=dict)  # numbers and sample points for the trace
+
+
+def core_points(f: Frame, shrink: float = 0.8) -> np.ndarray:
+    reach = (max(f.r) / f.sin) + 2
+    p, _, v = _region(f, reach)
+    inside = (np.abs(v[0]) < shrink * f.r[0]) & (np.abs(v[1]) < shrink * f.r[1])
+    return p[inside]
+
+
+def colour_cue(im: Images, f: Frame, noise: float) -> CueResult:
+    core = core_points(f, 0.55)
+    arms = [_arm_patch(f, k) for k in (0, 1)]
+    if len(core) < 3 or min(len(a) for a in arms) < 3:
+        return CueResult(0.0, {"why": "too few samples"})
+    c = np.median(sample(im.lab, core), axis=0)
+    ca, cb = (np.median(sample(im.lab, a), axis=0) for a in arms)
+    delta = ca - cb
+    mid = 0.5 * (ca + cb)
+    score = float(2.0 * (c - mid) @ delta / (delta @ delta + noise * noise))
+    return CueResult(score, {"core": c.tolist(), "a": ca.tolist(), "b": cb.tolist(),
+                             "difference": float(np.linalg.norm(delta)), "points": core})
+
+
+def _arm_patch(f: Frame, k: int) -> np.ndarray:
+    """Centre-line band of strand k on both sides, clear of the other tube."""
+    start = f.half_span(k) + f.r[k] / max(f.sin, 0.3) + 1.0
+    s = np.concatenate([np.linspace(start, start + 3 * f.r[k], 8), -np.linspace(start, start + 3 * f.r[k], 8)])
+    axis = f.axis_points(k, s)
+    offs = np.linspace(-0.45, 0.45, 5) * f.r[k]
+    return (axis[:, None, :] + offs[None, :, None] * f.n[k][None, None, :]).reshape(-1, 2)
+
+
+def core_shading_cue(im: Images, f: Frame) -> CueResult:
+    core = core_points(f, 0.85)
+    if len(core) < 4:
+        return CueResult(0.0, {"why": "too few samples"})
+    g = np.stack([sample(im.gx, core), sample(im.gy, core)], axis=1)
+    ea, eb = (float(np.mean((g @ f.t[k]) ** 2)) for k in (0, 1))
+    score = math.log((eb + 1.0) / (ea + 1.0))
+    return CueResult(score, {"along_a": ea, "along_b": eb, "points": core})
+
+
+def _profile(im: Images, f: Frame, k: int):
+    """Brightness along strand k's axis: (offsets s, values, inner mask, outer mask)."""
+    half = f.half_span(k)
+    reach = half + f.r[k] / max(f.sin, 0.3) + 3.0 * f.r[k]
+    s = np.linspace(-reach, reach, int(2 * reach) + 1)
+    vals = sample(im.gray, f.axis_points(k, s))
+    inner = np.abs(s) <= half + 1.0
+    outer = np.abs(s) >= half + f.r[k] / max(f.sin, 0.3) + 1.0
+    return s, vals, inner, outer
+
+
+def axis_profile_cue(im: Images, f: Frame) -> CueResult:
+    dev, detail = [], {}
+    for k in (0, 1):
+        s, vals, inner, outer = _profile(im, f, k)
+        left, right = outer & (s < 0), outer & (s > 0)
+        if inner.sum() < 2 or left.sum() < 2 or right.sum() < 2:
+            return CueResult(0.0, {"why": "too few samples"})
+        # the outer parts joined by a straight line: how the strand would continue on top
+        sl, vl = s[left].mean(), np.median(vals[left])
+        sr, vr = s[right].mean(), np.median(vals[right])
+        base = vl + (s - sl) * (vr - vl) / (sr - sl)
+        level = max(0.5 * (vl + vr), 10.0)
+        d = float(np.sqrt(np.mean((vals[inner] - base[inner]) ** 2)) / level)
+        dev.append(d)
+        detail["ab"[k]] = {"s": s, "values": vals, "inner": inner, "deviation": d}
+    return CueResult(dev[1] - dev[0], detail)
+
+
+def edges_cue(im: Images, f: Frame) -> CueResult:
+    ratios, detail = [], {}
+    for k in (0, 1):
+        half = f.half_span(k)
+        inner_s = np.linspace(-0.75 * half, 0.75 * half, max(5, int(1.5 * half)))
+        start = half + f.r[k] / max(f.sin, 0.3) + 2.0
+        outer_s = np.concatenate([np.linspace(start, start + 2 * f.r[k], 6), -np.linspace(start, start + 2 * f.r[k], 6)])
+        strength = []
+        for s in (inner_s, outer_s):
+            axis = f.axis_points(k, s)
+            best = np.zeros(len(s), np.float32)
+            for side in (-1.0, 1.0):  # the two boundary lines, a band of +-2 px around each
+                per_side = []
+                for dv in (-2.0, -1.0, 0.0, 1.0, 2.0):
+                    pts = axis + (side * (f.r[k] + 0.5) + dv) * f.n[k]
+                    g = sample(im.gx, pts) * f.n[k][0] + sample(im.gy, pts) * f.n[k][1]
+                    per_side.append(np.abs(g))
+                best = best + np.max(per_side, axis=0)
+            strength.append(float(np.mean(best)) / 2.0)
+        ratio = (strength[0] + 0.5) / (strength[1] + 0.5)
+        ratios.append(ratio)
+        detail["ab"[k]] = {"inner": strength[0], "outer": strength[1], "ratio": ratio}
+    return CueResult(math.log(ratios[0] / ratios[1]), detail)
+
+
+def shadow_cue(im: Images, f: Frame) -> CueResult:
+    dark, detail = [], {}
+    for k in (0, 1):
+        edge = f.r[1 - k] / f.sin + 1.0
+        near = np.concatenate([np.linspace(edge, edge + f.r[k], 5), -np.linspace(edge, edge + f.r[k], 5)])
+        far = np.concatenate([np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
+                              -np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
+        vn = sample(im.gray, f.axis_points(k, near))
+        vf = sample(im.gray, f.axis_points(k, far))
+        # one side may be in shadow, the other not: take the darker side
+        sides = [1.0 - float(vn[i:i + 5].mean()) / max(float(vf[i:i + 5].mean()), 10.0) for i in (0, 5)]
+        dark.append(max(sides))
+        detail["ab"[k]] = {"darkening": max(sides)}
+    return CueResult(dark[1] - dark[0], detail)
+
+
+def parmar_cue(im: Images, f: Frame, params) -> CueResult:
+    """The paper's decision (Section VI) in windows centred on the crossing, one per pass."""
+    from .compass import DIRECTIONS
+    from .decide import decide
+    from .intersect import crossing_angle
+    from .patches import window_patches
+
+    if not im.parmar_binaries:
+        return CueResult(0.0, {"why": "no edge maps"})
+    h, w = im.gray.shape
+    half = max(params.window_width, params.window_height, 4.0 * max(f.r) * 2.0) / 2.0
+    box = (max(0, int(f.c[0] - half)), max(0, int(f.c[1] - half)),
+           min(w, int(f.c[0] + half)), min(h, int(f.c[1] + half)))
+    angles = [f.cand.strands[k].angle_deg(f.cand.u[k]) for k in (0, 1)]
+    votes = {}
+    for d in DIRECTIONS:
+        patches = window_patches(im.parmar_binaries[d], box, params)
+        if not 2 <= len(patches) <= params.max_patches_per_window:
+            continue
+        dec = decide(patches, box, params, (w, h))
+        if dec is None or math.hypot(dec.x - f.c[0], dec.y - f.c[1]) > 2.0 * max(f.r) + 2.0:
+            continue
+        da, db = (crossing_angle(dec.over_angle_deg, a) for a in angles)
+        votes[d] = dec.confidence * (1.0 if da < db else -1.0)
+    score = float(sum(votes.values()) / len(DIRECTIONS))
+    return CueResult(score, {"votes": votes, "box": box})
+
+
+def all_cues(im: Images, cand: Candidate, params) -> dict[str, CueResult]:
+    f = frame(cand)
+    return {
+        "colour": colour_cue(im, f, params.strands_colour_noise),
+        "core_shading": core_shading_cue(im, f),
+        "axis_profile": axis_profile_cue(im, f),
+        "edges": edges_cue(im, f),
+        "shadow": shadow_cue(im, f),
+        "parmar": parmar_cue(im, f, params),
+    }

@@ -1,0 +1,95 @@
+"""The `strands` method, step 1: which pixels belong to a wire.
+
+Without colour hints the background is taken to be plain or finely textured, varying only
+slowly (the mBEST photographs: tubes on black; a floor, a table): it is estimated by a wide
+median filter, a pixel's *foreground score* is its colour difference to that estimate, and
+Otsu's threshold on the score splits wire from background. With `--color` the colour filter of
+Section III (`detector.color.color_mask`) keeps the wires of interest among those pixels; an
+external mask wins over both.
+The clean-up closes thin dark lines (a tube's rim drawn across the tube below it), opens away
+parts narrower than a wire (grout lines, wood grain), fills small holes (highlights, a rope's
+grooves) and drops specks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .color import color_mask
+from .otsu import otsu_threshold
+
+
+@dataclass(frozen=True)
+class StrandMask:
+    mask: np.ndarray  # bool HxW: wire pixels
+    score: np.ndarray | None  # uint8 HxW foreground score (None with an external mask)
+    threshold: float  # Otsu threshold on the score (nan with an external mask)
+    source: str  # "otsu", "color" or "mask"
+
+
+def background(image: np.ndarray) -> np.ndarray:
+    """The image without its wires: a median over windows 40 % of the image's shorter side
+    (far wider than a wire, so that wires stay a minority in every window, even at a
+    crossing), computed at quarter resolution and scaled back up."""
+    h, w = image.shape[:2]
+    f = 0.25 if min(h, w) >= 64 else 1.0
+    small = cv2.resize(image, None, fx=f, fy=f, interpolation=cv2.INTER_AREA) if f < 1 else image
+    k = max(3, int(min(small.shape[:2]) * 0.4) | 1)
+    bg = cv2.medianBlur(small, min(k, 255))
+    return cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR) if f < 1 else bg
+
+
+def foreground_score(image: np.ndarray) -> np.ndarray:
+    """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2)."""
+    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB).astype(np.float32)
+    d = lab - cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB).astype(np.float32)
+    d[..., 0] *= 0.7
+    score = 2.0 * np.sqrt((d * d).sum(axis=2))
+    return np.clip(cv2.GaussianBlur(score, (0, 0), 1.0), 0, 255).astype(np.uint8)
+
+
+def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
+    """The wire mask of `image` (BGR uint8), cleaned up."""
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.ndim == 3:
+            m = m.max(axis=2)
+        if m.shape != image.shape[:2]:
+            raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
+        return StrandMask(m > 0, None, float("nan"), "mask")
+    score = foreground_score(image)
+    t = float(otsu_threshold(score))
+    raw, source = score >= t, "otsu"
+    if params.colors:
+        # the wires of interest: their colour, where the image stands out from its background
+        # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
+        # the colour test, is filled in by the clean-up
+        raw, source = raw & color_mask(image, params.colors, params), "color"
+    cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
+                    params.strands_max_hole_px)
+    return StrandMask(cleaned, score, t, source)
+
+
+def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:
+    """Close gaps narrower than 2 `close_px` + 1, open away parts narrower than `min_width_px`,
+    fill holes smaller than `max_hole_px`, drop components below `min_area_px`."""
+    m = raw.view(np.uint8) if raw.dtype == bool else (raw > 0).astype(np.uint8)
+    if close_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    if min_width_px > 1:
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (min_width_px,) * 2))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
+    fg = keep[lab]
+    # small holes (background enclosed by wire) are highlights, a rope's grooves or noise
+    n, lab, stats, _ = cv2.connectedComponentsWithStats((~fg).view(np.uint8), connectivity=4)
+    small = np.zeros(n, bool)
+    small[1:] = stats[1:, cv2.CC_STAT_AREA] < max_hole_px
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    small[border] = False
+    return fg | small[lab]

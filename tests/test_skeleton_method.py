@@ -1,0 +1,319 @@
+"""Method `strands`: skeleton crossings and the over/under cues, on drawn tubes with exact truth."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import detector
+from detector import Params
+from detector.strands_combine import WEIGHTS, probability
+from detector.strands_cues import (CUE_NAMES, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
+                                   parmar_cue, prepare_images, shadow_cue)
+from detector.strands_junctions import candidates
+from detector.strands_skeleton import POPCOUNT, build_graph, neighbour_code, thin
+from detector.trace import Recorder
+from tangle_viz import draw
+
+SIZE = (320, 240)
+RED, BLUE = (60, 60, 200), (200, 120, 30)
+
+
+def crossing_scene(angles=(30.0, 125.0), colors=(RED, BLUE), first_on_top=False, widths=(16.0, 16.0),
+                   shadow=0.55, size=SIZE):
+    """Two straight tubes through the middle; `first_on_top` paints strand 0 last."""
+    c = (size[0] / 2, size[1] / 2)
+    strands = [draw.Strand(draw.line(c, a, 300), w, col) for a, w, col in zip(angles, widths, colors)]
+    pieces = draw.pieces(strands)
+    by = [[i for i, p in enumerate(pieces) if p[0] == s] for s in (0, 1)]
+    order = by[1] + by[0] if first_on_top else by[0] + by[1]
+    return draw.render(strands, size, (25, 25, 25), order=order, shadow_strength=shadow)
+
+
+def angle_diff(a, b):
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def run(scene, params=None, mask=None):
+    rec = Recorder()
+    result = detector.detect(scene.image, params or Params(), rec, method="strands", mask=mask)
+    return result, rec
+
+
+def only_candidate(scene):
+    """The single crossing candidate of a scene, the image data the cues sample, and the sign
+    that turns 'A on top' scores into 'the true top strand' scores."""
+    _, rec = run(scene)
+    events = rec.of("cues")
+    assert len(events) == 1
+    cand = events[0]["candidate"]
+    truth = scene.crossings[0]
+    a = cand.strands[0].angle_deg(cand.u[0])
+    sign = 1.0 if angle_diff(a, truth.over_angle_deg) < angle_diff(a, truth.under_angle_deg) else -1.0
+    return cand, frame(cand), sign
+
+
+# --- skeleton -------------------------------------------------------------------------------------
+
+def test_thinning_gives_connected_one_pixel_lines():
+    mask = np.zeros((120, 160), np.uint8)
+    cv2.line(mask, (10, 20), (150, 100), 1, 15)
+    skel = thin(mask.astype(bool))
+    n, _ = cv2.connectedComponents(skel.view(np.uint8), connectivity=8)
+    assert n == 2  # background + one line
+    inner = skel.copy()
+    inner[:, :20] = inner[:, 140:] = False
+    # one pixel wide: along the line every pixel has exactly two neighbours
+    assert (POPCOUNT[neighbour_code(skel)][inner] == 2).all()
+    assert not (skel[:-1, :-1] & skel[1:, :-1] & skel[:-1, 1:] & skel[1:, 1:]).any()  # no 2x2 block
+    # the centre line: every skeleton pixel lies deep inside the tube
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    assert dist[inner].min() >= 6.0
+
+
+@pytest.mark.parametrize("angle", [90.0, 50.0, 30.0])
+def test_an_x_of_two_bands_is_one_candidate_with_four_arms(angle):
+    mask = np.zeros((200, 240), np.uint8)
+    for a in (0.0, angle):
+        d = np.array([math.cos(math.radians(a)), math.sin(math.radians(a))]) * 110
+        cv2.line(mask, tuple((np.array([120, 100]) - d).astype(int)), tuple((np.array([120, 100]) + d).astype(int)),
+                 1, 14)
+    m = mask.astype(bool)
+    graph = build_graph(thin(m))
+    radius = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    found, rejected = candidates(graph, radius, Params())
+    assert len(found) == 1 and not rejected
+    c = found[0]
+    assert len(c.arms) == 4
+    assert math.hypot(c.x - 120, c.y - 100) < 2.0
+    assert c.angle_deg == pytest.approx(angle, abs=3.0)
+    if angle <= 30:
+        assert len(c.clusters) == 2 and c.bridge_px > 0  # two forks joined by a bridge
+
+
+def test_a_curved_wire_has_no_crossing():
+    result, rec = run(draw.curved_wire(SIZE))
+    assert result.tangles == ()
+    assert rec.of("junctions")[0]["candidates"] == []
+
+
+def test_a_tube_end_touching_another_tube_is_no_crossing():
+    # a T: three arms, not four
+    strands = [draw.Strand(draw.line((160, 120), 0.0, 260), 16, RED),
+               draw.Strand(draw.resample([[160, 120], [160, 230]]), 16, BLUE)]
+    result, _ = run(draw.render(strands, SIZE, (25, 25, 25)))
+    assert result.tangles == ()
+
+
+# --- the method end to end -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("first_on_top", [False, True])
+@pytest.mark.parametrize("same_colour", [False, True])
+def test_finds_the_x_crossing_with_the_right_strand_on_top(first_on_top, same_colour):
+    scene = crossing_scene(colors=(RED, RED) if same_colour else (RED, BLUE), first_on_top=first_on_top)
+    truth = scene.crossings[0]
+    result = detector.detect(scene.image, Params(), method="strands")
+    assert result.method == "strands"
+    assert len(result.tangles) == 1
+    t = result.tangles[0]
+    assert math.hypot(t.x - truth.x, t.y - truth.y) < 3.0
+    assert angle_diff(t.over_angle_deg, truth.over_angle_deg) < 5.0
+    assert angle_diff(t.under_angle_deg, truth.under_angle_deg) < 5.0
+    assert t.pass_name == "strands" and t.window == -1
+    assert 0.9 < t.confidence <= 1.0
+
+
+def test_a_wire_crossing_itself():
+    # a figure of eight, open at one end: the second pass through the middle lies on top
+    t = np.linspace(-0.7, math.pi + 0.7, 400)
+    pts = np.stack([160 + 110 * np.sin(t), 120 + 70 * np.sin(t) * np.cos(t)], axis=1)
+    scene = draw.render([draw.Strand(pts, 14.0, RED)], SIZE, (20, 20, 20))
+    truth = [c for c in scene.crossings if abs(c.x - 160) < 10]
+    assert len(truth) == 1 and truth[0].over == truth[0].under == 0
+    result = detector.detect(scene.image, Params(), method="strands")
+    near = [x for x in result.tangles if math.hypot(x.x - truth[0].x, x.y - truth[0].y) < 4.0]
+    assert len(near) == 1
+    assert angle_diff(near[0].over_angle_deg, truth[0].over_angle_deg) < 6.0
+
+
+def test_trace_events_come_in_order_and_agree_with_the_result():
+    scene = crossing_scene()
+    result, rec = run(scene)
+    names = [e for e, _ in rec.events]
+    assert names == ["input", "strand_mask", "skeleton", "junctions", "cues", "tangles"]
+    m = rec.of("strand_mask")[0]
+    assert m["source"] == "otsu" and m["mask"].shape == scene.image.shape[:2]
+    # the tubes (but for their darkest rims) and nothing else
+    assert m["mask"][scene.owner >= 0].mean() > 0.85 and m["mask"][scene.owner < 0].mean() < 0.01
+    cue = rec.of("cues")[0]
+    assert set(cue["cues"]) == set(CUE_NAMES)
+    p = cue["probability"]
+    assert result.tangles[0].confidence == pytest.approx(max(p, 1 - p))
+    assert rec.of("tangles")[0]["tangles"] == result.tangles
+
+
+def test_colour_hint_replaces_otsu():
+    scene = crossing_scene()
+    params = Params(colors=("#1e78c8",))  # the blue tube's colour (RGB of BGR (200, 120, 30))
+    result, rec = run(scene, params)
+    m = rec.of("strand_mask")[0]
+    assert m["source"] == "color"
+    blue = scene.owner == 1
+    assert m["mask"][blue].mean() > 0.85 and m["mask"][scene.owner == 0].mean() < 0.05
+    assert result.tangles == ()  # one tube alone crosses nothing
+
+
+def test_external_mask_wins():
+    scene = crossing_scene()
+    result, rec = run(scene, mask=(scene.owner >= 0).astype(np.uint8))
+    assert rec.of("strand_mask")[0]["source"] == "mask"
+    assert len(result.tangles) == 1
+
+
+# --- the cues, one by one (score > 0 must mean the true top strand) ------------------------------
+
+@pytest.fixture(scope="module")
+def same_colour_crossings():
+    """A same-colour crossing with each strand on top once, as (image data, frame, sign)."""
+    out = []
+    for first_on_top in (False, True):
+        scene = crossing_scene(angles=(20.0, 105.0), colors=(RED, RED), first_on_top=first_on_top)
+        cand, f, sign = only_candidate(scene)
+        out.append((prepare_images(scene.image), f, sign))
+    return out
+
+
+def test_colour_cue_decides_between_two_colours():
+    for first_on_top in (False, True):
+        scene = crossing_scene(first_on_top=first_on_top)
+        _, f, sign = only_candidate(scene)
+        assert sign * colour_cue(prepare_images(scene.image), f, 8.0).score > 0.8
+
+
+def test_colour_cue_says_nothing_when_the_colours_are_the_same(same_colour_crossings):
+    for im, f, _ in same_colour_crossings:
+        assert abs(colour_cue(im, f, 8.0).score) < 0.2
+
+
+@pytest.mark.parametrize("cue", [core_shading_cue, axis_profile_cue, edges_cue, shadow_cue])
+def test_shape_and_shading_cues_find_the_top_of_a_same_colour_crossing(cue, same_colour_crossings):
+    for im, f, sign in same_colour_crossings:
+        assert sign * cue(im, f).score > 0.05
+
+
+def test_core_shading_compares_derivatives_along_the_two_strands(same_colour_crossings):
+    im, f, sign = same_colour_crossings[0]
+    d = core_shading_cue(im, f).detail
+    top, below = ("along_a", "along_b") if sign > 0 else ("along_b", "along_a")
+    assert d[top] < 0.2 * d[below]  # along the upper tube's axis its surface hardly changes
+
+
+def test_edges_cue_sees_the_upper_outline_run_on(same_colour_crossings):
+    im, f, sign = same_colour_crossings[0]
+    d = edges_cue(im, f).detail
+    top, below = ("a", "b") if sign > 0 else ("b", "a")
+    assert d[top]["ratio"] > 2 * d[below]["ratio"]
+
+
+def test_shadow_cue_needs_a_shadow():
+    scores = {}
+    for strength in (0.0, 0.6):
+        scene = crossing_scene(angles=(0.0, 90.0), colors=(RED, RED), shadow=strength)
+        _, f, sign = only_candidate(scene)
+        scores[strength] = sign * shadow_cue(prepare_images(scene.image), f).score
+    assert scores[0.6] > scores[0.0] + 0.1
+
+
+def test_parmar_nearest_patch_cue_votes_for_the_top():
+    from detector.compass import DIRECTIONS, edge_maps
+    from detector.otsu import threshold
+    from detector.preprocess import prepare
+
+    params = Params()
+    for first_on_top in (False, True):
+        scene = crossing_scene(angles=(0.0, 90.0), first_on_top=first_on_top)
+        _, f, sign = only_candidate(scene)
+        maps = edge_maps(prepare(scene.image, params).blurred)
+        im = prepare_images(scene.image, {d: threshold(maps[d])[1] for d in DIRECTIONS})
+        res = parmar_cue(im, f, params)
+        assert res.detail["votes"]  # some passes decided
+        assert sign * res.score > 0
+
+
+# --- the combination -------------------------------------------------------------------------------
+
+def test_probability_is_odd_and_monotone():
+    scores = {"colour": 0.3, "core_shading": 1.2, "axis_profile": -0.1, "edges": 0.4, "shadow": 0.05, "parmar": 0.2}
+    p = probability(scores)
+    assert probability({k: -v for k, v in scores.items()}) == pytest.approx(1 - p)
+    assert probability({k: 0.0 for k in scores}) == pytest.approx(0.5)
+    for k in scores:
+        if WEIGHTS[k] > 0:
+            assert probability({**scores, k: scores[k] + 0.5}) > p
+
+
+# --- the recording -----------------------------------------------------------------------------------
+
+def test_recording_shows_the_strands_cues(tmp_path):
+    from tangle_viz.recording import write_recording
+    from tangle_viz.rrdio import read_entities
+
+    scene = crossing_scene(colors=(RED, RED), first_on_top=True)
+    path = tmp_path / "strands.rrd"
+    result = write_recording(path, scene.image, Params(), method="strands")
+    ents = read_entities(path)
+    for entity in ("/strands/mask", "/strands/skeleton", "/strands/junctions/clusters",
+                   "/strands/junctions/candidates", "/strands/junctions/arms", "/strands/cues/axes",
+                   "/strands/cues/core", "/strands/cues/summary", "/tangles/over"):
+        assert entity in ents, entity
+    text = ents["/strands/cues/summary"][0]["TextDocument:text"][0]
+    assert all(name in text for name in CUE_NAMES)
+    labels = ents["/strands/cues/axes"][0]["LineStrips2D:labels"]
+    on_top = [label for label in labels if "on top" in label]
+    assert len(on_top) == 1 and f"strand **{on_top[0][0]}** on top" in text
+    assert len(result.tangles) == 1
+    for name in CUE_NAMES:
+        assert len(ents[f"/plots/strands/{name}"]) == 1
+
+
+# --- real photographs: the hand labels of mBEST S1 ------------------------------------------------
+
+LABELS = Path(__file__).resolve().parent / "data" / "s1_over_labels.json"
+MBEST_S1 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest" / "S1"
+
+
+def test_hand_labels_are_well_formed():
+    doc = json.loads(LABELS.read_text())
+    assert doc["how_judged"] and doc["angles"]
+    crossings = doc["crossings"]
+    assert len(crossings) >= 100
+    for c in crossings:
+        assert c["image"].startswith("img") and c["image"].endswith(".jpg")
+        assert 0 <= c["x"] < 672 and 0 <= c["y"] < 896
+        assert 0 <= c["over_angle_deg"] < 180 and 0 <= c["under_angle_deg"] < 180
+        assert angle_diff(c["over_angle_deg"], c["under_angle_deg"]) > 10
+        assert c["certainty"] in ("clear", "unsure")
+
+
+@pytest.mark.skipif(not MBEST_S1.exists(), reason="../shared/data/mbest is not here")
+def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
+    from tangle_viz.imageio import read_image
+
+    labelled = [c for c in json.loads(LABELS.read_text())["crossings"] if int(c["image"][3:-4]) < 12]
+    found = right = 0
+    for name in sorted({c["image"] for c in labelled}):
+        tangles = detector.detect(read_image(str(MBEST_S1 / "images" / name)), Params(), method="strands").tangles
+        for c in (c for c in labelled if c["image"] == name):
+            near = [t for t in tangles if math.hypot(t.x - c["x"], t.y - c["y"]) < 20]
+            if near:
+                found += 1
+                right += angle_diff(near[0].over_angle_deg, c["over_angle_deg"]) < angle_diff(
+                    near[0].over_angle_deg, c["under_angle_deg"])
+    assert found >= 0.95 * len(labelled)
+    assert right >= 0.95 * found
