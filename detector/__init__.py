@@ -13,7 +13,7 @@ from .params import Params
 from .result import Result, Tangle
 
 METHODS = {paper.NAME: paper.detect, skeleton.NAME: skeleton.detect}
-DEFAULT_METHOD = paper.NAME
+DEFAULT_METHOD = skeleton.NAME  # beats `paper` on every data set we have (README: Results)
 
 
 def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None) -> Result:

@@ -12,7 +12,7 @@ class Tangle:
 
     x: float  # px, column
     y: float  # px, row
-    confidence: float  # 0..1, (d_w - d_j) / d_w of the deciding window (Section VI)
+    confidence: float  # 0..1; paper: (d_w - d_j) / d_w of the deciding window (Section VI); strands: P(right)
     over_angle_deg: float  # direction of the strand on top
     under_angle_deg: float  # direction of the strand below
     pass_name: str  # compass pass that decided it: N, NE, E, SE, S, SW, W, NW

@@ -54,6 +54,41 @@ def detector_blueprint() -> rrb.Blueprint:
     )
 
 
+def strands_blueprint() -> rrb.Blueprint:
+    """The `strands` method: the skeleton, its junctions and the crossing candidates over the
+    input with the final tangles; the wire mask; the cues each crossing was decided by."""
+    overlay = rrb.Spatial2DView(name="skeleton, crossings and tangles over the input", origin="/",
+                                contents=["/input/image", "/strands/skeleton/**", "/strands/junctions/**",
+                                          "/tangles/**", "/truth/**"])
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            overlay,
+            rrb.Vertical(
+                rrb.Tabs(
+                    rrb.Spatial2DView(name="wire mask", origin="/", contents=["/strands/mask"]),
+                    rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
+                    rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
+                    rrb.TextDocumentView(name="parameters", origin="/params"),
+                ),
+                rrb.TextDocumentView(name="cues per crossing", origin="/strands/cues"),
+                rrb.TimeSeriesView(name="cue scores and P(A on top)", origin="/plots/strands"),
+                row_shares=[2, 2, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def blueprint_for(method: str | None) -> rrb.Blueprint:
+    """The default layout of a recording of `method` (None: the default method)."""
+    import detector
+
+    return strands_blueprint() if (method or detector.DEFAULT_METHOD) == "strands" else detector_blueprint()
+
+
 def compare_blueprint(name_a: str = "a", name_b: str = "b") -> rrb.Blueprint:
     """Two runs of one image side by side (`tangle-viz compare`): run a's overlay left, run b's
     right, both on the same `step` timeline, with the tangles only one of them found

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from .blueprint import detector_blueprint
+from .blueprint import blueprint_for, detector_blueprint
 from .imageio import current_umask
 from .logging_rr import ImageLogger, log_static_styling
 
@@ -111,12 +111,13 @@ class Sinks:
                 port = webview.free_ports("127.0.0.1", 1)[0]
                 rr.spawn(port=port, connect=False)  # the native viewer, listening on loopback
                 url = f"rerun+http://127.0.0.1:{port}/proxy"
-        self.shared = Stream(save, url) if (save or url) else None
+        self.shared = Stream(save, url, blueprint_for(method)) if (save or url) else None
 
     def begin(self, index: int, path: str) -> ImageRecording | None:
         if self.record:
             out = RECORDINGS / (Path(path).stem + ".rrd")
-            return ImageRecording(Stream(out), str(path), self.params, self.method, own_stream=True)
+            return ImageRecording(Stream(out, blueprint=blueprint_for(self.method)), str(path), self.params,
+                                  self.method, own_stream=True)
         if self.shared:
             return ImageRecording(self.shared, str(path), self.params, self.method, own_stream=False)
         return None
@@ -152,7 +153,7 @@ def write_recording(path, image, params, method=None, mask=None):
     """Run the detector on one image and save everything it computes to `path`; returns the Result."""
     import detector
 
-    stream = Stream(Path(path))
+    stream = Stream(Path(path), blueprint=blueprint_for(method))
     try:
         rec = ImageRecording(stream, str(path), params, method or detector.DEFAULT_METHOD, own_stream=False)
         result = detector.detect(image, params, rec.trace, method=method, mask=mask)

@@ -58,7 +58,7 @@ def test_one_image_gives_one_json_line_with_the_documented_keys(single):
     assert single.stdout.count("\n") == 1
     assert set(rec) == TOP_KEYS
     assert rec["image"] == "x.png"  # the path as given
-    assert (rec["width"], rec["height"], rec["method"]) == (640, 480, "paper")
+    assert (rec["width"], rec["height"], rec["method"]) == (640, 480, detector.DEFAULT_METHOD)
     assert rec["params"] == Params().to_dict()
     assert isinstance(rec["elapsed_ms"], (int, float)) and rec["elapsed_ms"] > 0
     (t,) = rec["tangles"]
@@ -67,7 +67,8 @@ def test_one_image_gives_one_json_line_with_the_documented_keys(single):
     assert math.hypot(t["x"] - truth.x, t["y"] - truth.y) <= 5
     assert 0 < t["confidence"] <= 1
     assert 0 <= t["over_angle_deg"] < 180 and 0 <= t["under_angle_deg"] < 180
-    assert t["pass"] in detector.paper.DIRECTIONS and t["pass"] in t["passes"]
+    # the deciding pass: a compass direction for `paper`, the method's name for `strands`
+    assert t["pass"] in (*detector.paper.DIRECTIONS, "strands") and t["pass"] in t["passes"]
 
 
 def test_cli_output_is_the_library_result(single, images):

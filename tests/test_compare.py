@@ -32,7 +32,7 @@ def compared(tmp_path_factory):
     a.write_text(to_toml(SETTING_A))
     b.write_text(to_toml(SETTING_B))
     rrd, js = d / "out" / "cmp.rrd", d / "cmp.json"
-    code = cli.main(["compare", str(image), "--config", str(a), "--config", str(b), "--save", str(rrd),
+    code = cli.main(["compare", str(image), "--method", "paper", "--config", str(a), "--config", str(b), "--save", str(rrd),
                      "--json", str(js)])
     assert code == 0
     return {"dir": d, "image": image, "rrd": rrd, "summary": json.loads(js.read_text()),
@@ -63,7 +63,7 @@ def test_each_tree_holds_its_own_parameters_and_tangles(compared):
     # the JSON says what detect would have found with each setting
     image = cv2.imread(str(compared["image"]))
     for run, setting in (("a", SETTING_A), ("b", SETTING_B)):
-        expected = [t.to_json() for t in detector.detect(image, setting).tangles]
+        expected = [t.to_json() for t in detector.detect(image, setting, method="paper").tangles]
         assert summary[run]["tangles"] == expected
 
 

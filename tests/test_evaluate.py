@@ -46,10 +46,10 @@ def runs(tmp_path_factory):
     every true crossing is missed and has a review recording), and in this process."""
     root = tmp_path_factory.mktemp("eval")
     scenes = _write_set(root / "set")
-    strict = cli_main(["eval", str(root / "set"), "--jobs", "2", "--match-radius", "0", "--no-progress",
+    strict = cli_main(["eval", str(root / "set"), "--method", "paper", "--jobs", "2", "--match-radius", "0", "--no-progress",
                        "--json", str(root / "strict.json"), "--review", str(root / "review"),
                        "--record", str(root / "metrics.rrd")])
-    default = cli_main(["eval", str(root / "set"), "--no-progress", "--json", str(root / "default.json")])
+    default = cli_main(["eval", str(root / "set"), "--method", "paper", "--no-progress", "--json", str(root / "default.json")])
     return {
         "root": root, "scenes": scenes, "codes": (strict, default),
         "strict": json.loads((root / "strict.json").read_text()),

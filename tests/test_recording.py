@@ -21,7 +21,7 @@ RERUN = Path(sys.executable).parent / "rerun"
 def x_recording(tmp_path_factory):
     scene = draw.x_crossing()
     path = tmp_path_factory.mktemp("rec") / "x.rrd"
-    result = write_recording(path, scene.image, detector.Params())
+    result = write_recording(path, scene.image, detector.Params(), method="paper")
     return path, result, read_entities(path), scene
 
 
@@ -108,7 +108,7 @@ def test_detect_cli_save(tmp_path):
     img = tmp_path / "x.png"
     cv2.imwrite(str(img), draw.x_crossing().image)
     out = tmp_path / "sub" / "x.rrd"
-    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(img), "--save", str(out)],
+    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(img), "--method", "paper", "--save", str(out)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert out.exists() and "/passes/NW/edges" in read_entities(out)

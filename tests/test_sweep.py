@@ -61,11 +61,11 @@ def dataset(tmp_path_factory):
 def expected(dataset):
     """What `tangle-viz eval` measures for each sigma: the sweep must report the same."""
     samples = load_dataset(dataset)
-    return {s: metrics_of(evaluate(samples, Params(blur_sigma=s), progress=False)["totals"]) for s in SIGMAS}
+    return {s: metrics_of(evaluate(samples, Params(blur_sigma=s), "paper", progress=False)["totals"]) for s in SIGMAS}
 
 
 def run_sweep(out, dataset, *extra):
-    argv = ["sweep", str(dataset), "--grid", "sigma=" + ",".join(map(str, SIGMAS)), "--out", str(out),
+    argv = ["sweep", str(dataset), "--method", "paper", "--grid", "sigma=" + ",".join(map(str, SIGMAS)), "--out", str(out),
             "--no-progress", *extra]
     return cli.main(argv)
 
