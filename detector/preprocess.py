@@ -19,15 +19,20 @@ class Prepared:
     blurred: np.ndarray  # uint8 gray after eq. 1
 
 
+def external_mask(mask, shape) -> np.ndarray:
+    """A segmenter's mask (HxW or HxWxC, non-zero = wire) as bool, checked against the image size."""
+    m = np.asarray(mask)
+    if m.ndim == 3:
+        m = m.max(axis=2)
+    if m.shape != tuple(shape[:2]):
+        raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {shape[1]}x{shape[0]}")
+    return m > 0
+
+
 def select(image: np.ndarray, params, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(mask, filtered): an external mask wins, then the colours; with neither, everything."""
     if mask is not None:
-        m = np.asarray(mask)
-        if m.ndim == 3:
-            m = m.max(axis=2)
-        if m.shape != image.shape[:2]:
-            raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
-        m = m > 0
+        m = external_mask(mask, image.shape)
     elif params.colors:
         m = close_mask(color_mask(image, params.colors, params), params.color_close_px)
     else:

@@ -20,6 +20,7 @@ import numpy as np
 
 from .color import color_mask
 from .otsu import otsu_threshold
+from .preprocess import external_mask
 
 
 @dataclass(frozen=True)
@@ -54,12 +55,7 @@ def foreground_score(image: np.ndarray) -> np.ndarray:
 def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
     """The wire mask of `image` (BGR uint8), cleaned up."""
     if mask is not None:
-        m = np.asarray(mask)
-        if m.ndim == 3:
-            m = m.max(axis=2)
-        if m.shape != image.shape[:2]:
-            raise ValueError(f"mask is {m.shape[1]}x{m.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
-        return StrandMask(m > 0, None, float("nan"), "mask")
+        return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
     score = foreground_score(image)
     t = float(otsu_threshold(score))
     raw, source = score >= t, "otsu"

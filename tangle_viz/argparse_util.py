@@ -12,6 +12,16 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def method_name(name: str | None) -> str:
+    """The method to run: `name`, or the default; an unknown name is bad usage."""
+    import detector
+
+    method = name or detector.DEFAULT_METHOD
+    if method not in detector.METHODS:
+        raise UsageError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    return method
+
+
 def add_params_options(p: argparse.ArgumentParser) -> None:
     """The options every command that runs the detector shares."""
     p.add_argument("--color", action="append", default=[], metavar="C",

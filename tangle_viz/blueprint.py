@@ -12,7 +12,7 @@ def overlay_view(prefix: str = "", name: str = "current window over the input", 
     return rrb.Spatial2DView(
         name=name,
         origin="/",
-        contents=[f"/{p}input/image", f"/{p}passes/*/window/**", f"/{p}tangles/**", f"/truth/**", *extra],
+        contents=[f"/{p}input/image", f"/{p}passes/*/window/**", f"/{p}tangles/**", "/truth/**", *extra],
     )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 import detector
 
-from .argparse_util import Parser
+from .argparse_util import Parser, method_name
 from .config import build_params
 from .errors import InputError, UsageError
 from .imageio import read_image
@@ -71,10 +71,7 @@ def _methods(given: list[str]) -> tuple[str, str]:
         raise UsageError("--method: give it at most twice (run a, run b)")
     names = given or [detector.DEFAULT_METHOD]
     names = names * 2 if len(names) == 1 else names
-    for n in names:
-        if n not in detector.METHODS:
-            raise UsageError(f"unknown method {n!r}: choose from {', '.join(detector.METHODS)}")
-    return names[0], names[1]
+    return method_name(names[0]), method_name(names[1])
 
 
 def _param_diff(pa, pb) -> list[tuple[str, object, object]]:

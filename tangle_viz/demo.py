@@ -12,7 +12,6 @@ from pathlib import Path
 
 import cv2
 
-import detector
 
 from .argparse_util import Parser, add_params_options
 from .config import build_params

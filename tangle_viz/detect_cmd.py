@@ -10,7 +10,7 @@ from pathlib import Path
 
 import detector
 
-from .argparse_util import Parser, add_params_options
+from .argparse_util import Parser, add_params_options, method_name
 from .config import build_params
 from .errors import InputError, UsageError
 from .imageio import atomic_path, read_image
@@ -39,9 +39,7 @@ def main(argv) -> int:
     args = parser().parse_args(argv)
     _check_bind(args)
     params = build_params(args.config, args.set, args.color)
-    method = args.method or detector.DEFAULT_METHOD
-    if method not in detector.METHODS:
-        raise UsageError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    method = method_name(args.method)
     mask = None
     if args.mask:
         try:

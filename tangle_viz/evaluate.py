@@ -514,14 +514,13 @@ def _check_output(path, what):
 
 
 def eval_main(argv) -> int:
+    from .argparse_util import method_name
     from .config import build_params
     from .datasets import load_dataset
 
     args = parser().parse_args(argv)
     params = build_params(args.config, args.set, args.color)
-    method = args.method or detector.DEFAULT_METHOD
-    if method not in detector.METHODS:
-        raise UsageError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    method = method_name(args.method)
     _check_output(args.json, "--json")
     _check_output(args.record, "--record")
     if args.review and Path(args.review).exists() and not Path(args.review).is_dir():

@@ -28,10 +28,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import detector
 from detector import Params
 
-from .argparse_util import Parser
+from .argparse_util import Parser, method_name
 from .config import build_params, parse_value, to_toml
 from .errors import InputError, UsageError
 from .imageio import write_text_atomic
@@ -711,9 +710,7 @@ def sweep_main(argv) -> int:
 
     args = parser().parse_args(argv)
     base = build_params(args.config, args.set, args.color)
-    method = args.method or detector.DEFAULT_METHOD
-    if method not in detector.METHODS:
-        raise UsageError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    method = method_name(args.method)
     radius = M.DEFAULT_RADIUS if args.match_radius is None else args.match_radius
     if not (radius >= 0 and math.isfinite(radius)):
         raise UsageError(f"--match-radius must be 0 or more, got {args.match_radius}")
