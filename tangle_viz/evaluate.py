@@ -128,10 +128,13 @@ def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
 # --- progress -----------------------------------------------------------------------------------
 
 class Progress:
-    """A one-line progress bar on stderr (a line per 10 % when stderr is not a terminal)."""
+    """A one-line progress bar on stderr; when stderr is not a terminal, a line per 10 % (or,
+    with `every_step`, a line per step: sweep trials are few and slow)."""
 
-    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 28):
+    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 28, label: str = "eval",
+                 unit: str = "", every_step: bool = False):
         self.total, self.enabled, self.width = total, enabled, width
+        self.label, self.unit, self.every_step = label, f" {unit}" if unit else "", every_step
         self.stream = stream or sys.stderr
         self.t0 = time.monotonic()
         self.tty = self.enabled and self.stream.isatty()
@@ -143,14 +146,14 @@ class Progress:
         elapsed = time.monotonic() - self.t0
         eta = elapsed / done * (self.total - done) if done else 0.0
         fill = int(self.width * done / self.total)
-        text = (f"eval [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} "
+        text = (f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
                 f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}")
         if self.tty:
             self.stream.write("\r" + text[:118].ljust(118))
             self.stream.flush()
         else:
             decile = 10 * done // self.total
-            if decile != self.last_decile:
+            if self.every_step or decile != self.last_decile:
                 self.last_decile = decile
                 self.stream.write(text + "\n")
                 self.stream.flush()

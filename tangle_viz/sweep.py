@@ -34,6 +34,7 @@ from .argparse_util import Parser, method_name
 from .config import build_params, parse_value, to_toml
 from .errors import InputError, UsageError
 from .imageio import write_text_atomic
+from .evaluate import Progress
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
 ALIASES = {
@@ -356,35 +357,6 @@ class OptunaProposer:
 
 
 # --- progress ----------------------------------------------------------------------------------------
-
-class TrialProgress:
-    """A bar over trials on stderr (one line per trial when stderr is not a terminal)."""
-
-    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 24):
-        self.total, self.enabled, self.width = total, enabled, width
-        self.stream = stream or sys.stderr
-        self.tty = enabled and self.stream.isatty()
-        self.t0 = time.monotonic()
-
-    def update(self, done: int, note: str) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.monotonic() - self.t0
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        fill = int(self.width * done / max(self.total, 1))
-        text = (f"sweep [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} trials "
-                f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}")
-        if self.tty:
-            self.stream.write("\r" + text[:130].ljust(130))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
-
 
 # --- the recording -----------------------------------------------------------------------------------
 
@@ -737,7 +709,7 @@ def sweep_main(argv) -> int:
     except BaseException:
         runner.close(cancel=True)
         raise
-    bar = TrialProgress(proposer.total, not args.no_progress)
+    bar = Progress(proposer.total, not args.no_progress, width=24, label="sweep", unit="trials", every_step=True)
 
     def on_row(row, rows):
         recording.log_trial(row)
