@@ -12,6 +12,19 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def int_at_least(lo: int):
+    """An argparse `type` for whole numbers of at least `lo` (counts, seeds, job numbers)."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo}: {v}")
+        return v
+    return parse
+
+
 def method_name(name: str | None) -> str:
     """The method to run: `name`, or the default; an unknown name is bad usage."""
     import detector

@@ -28,7 +28,6 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-import argparse  # noqa: E402
 import inspect  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
@@ -48,7 +47,7 @@ from detector.blur import gaussian_blur  # noqa: E402
 from detector.preprocess import select  # noqa: E402
 
 from . import draw  # noqa: E402
-from .argparse_util import Parser  # noqa: E402
+from .argparse_util import Parser, int_at_least  # noqa: E402
 from .errors import UsageError  # noqa: E402
 from .imageio import write_text_atomic  # noqa: E402
 
@@ -358,33 +357,23 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
-    return v
-
-
 def parser() -> Parser:
     p = Parser(prog="tangle-viz bench", description="Time the detector per stage and per image on one core.")
-    p.add_argument("--repeat", type=_positive, default=15, metavar="N", help="runs per measurement (default 15)")
-    p.add_argument("--ref-repeat", type=_positive, default=3, metavar="N",
+    p.add_argument("--repeat", type=int_at_least(1), default=15, metavar="N", help="runs per measurement (default 15)")
+    p.add_argument("--ref-repeat", type=int_at_least(1), default=3, metavar="N",
                    help="runs of the straightforward implementation (default 3; it is slow)")
-    p.add_argument("--rec-repeat", type=_positive, default=3, metavar="N", help="recordings written (default 3)")
-    p.add_argument("--photos", type=_positive, default=3, metavar="N",
+    p.add_argument("--rec-repeat", type=int_at_least(1), default=3, metavar="N", help="recordings written (default 3)")
+    p.add_argument("--photos", type=int_at_least(1), default=3, metavar="N",
                    help="synthetic photos per size for the typical time (default 3)")
     p.add_argument("--json", metavar="OUT", help="write the whole report as JSON")
     p.add_argument("--markdown", metavar="OUT", help="write the README table as markdown")
     g = p.add_argument_group("batch evaluation (slow)")
     g.add_argument("--batch", action="store_true", help="also time tangle-viz eval with 1 and --jobs workers")
     g.add_argument("--batch-dir", metavar="DIR", help="a tangle-viz synth folder to use (default: draw one)")
-    g.add_argument("--batch-images", type=_positive, default=100, metavar="N", help="images for the speed-up (100)")
-    g.add_argument("--batch-large", type=_positive, default=1000, metavar="N",
+    g.add_argument("--batch-images", type=int_at_least(1), default=100, metavar="N", help="images for the speed-up (100)")
+    g.add_argument("--batch-large", type=int_at_least(1), default=1000, metavar="N",
                    help="images for the memory check against --batch-images (1000)")
-    g.add_argument("--jobs", type=_positive, default=2, metavar="N", help="workers for the speed-up (2)")
+    g.add_argument("--jobs", type=int_at_least(1), default=2, metavar="N", help="workers for the speed-up (2)")
     return p
 
 

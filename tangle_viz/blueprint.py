@@ -7,6 +7,13 @@ import rerun.blueprint as rrb
 from detector.compass import DIRECTIONS
 
 
+def side_panels(timeline: str = "step") -> tuple:
+    """Time panel, blueprint and selection panels collapsed: the views get the room, and the
+    time bar still scrubs `timeline`."""
+    return (rrb.TimePanel(state="collapsed", timeline=timeline), rrb.BlueprintPanel(state="collapsed"),
+            rrb.SelectionPanel(state="collapsed"))
+
+
 def overlay_view(prefix: str = "", name: str = "current window over the input", extra=()) -> rrb.Spatial2DView:
     p = f"{prefix}/" if prefix else ""
     return rrb.Spatial2DView(
@@ -48,9 +55,7 @@ def detector_blueprint() -> rrb.Blueprint:
             ),
             row_shares=[4, 1],
         ),
-        rrb.TimePanel(state="collapsed", timeline="step"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
+        *side_panels(),
     )
 
 
@@ -76,9 +81,7 @@ def strands_blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
+        *side_panels(),
     )
 
 
@@ -111,7 +114,5 @@ def compare_blueprint(name_a: str = "a", name_b: str = "b") -> rrb.Blueprint:
             ),
             row_shares=[3, 1],
         ),
-        rrb.TimePanel(state="collapsed", timeline="step"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
+        *side_panels(),
     )

@@ -458,18 +458,6 @@ def write_metrics_recording(path, report: dict, dataset: str = "") -> None:
 
 # --- tangle-viz eval ----------------------------------------------------------------------------
 
-def _int_at_least(lo):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be at least {lo}: {v}")
-        return v
-    return parse
-
-
 def _radius(text):
     try:
         v = float(text)
@@ -481,15 +469,15 @@ def _radius(text):
 
 
 def parser():
-    from .argparse_util import Parser
+    from .argparse_util import Parser, int_at_least
 
     p = Parser(prog="tangle-viz eval", description="Measure the detector on a labelled data set.")
     p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set "
                                                       "such as ../shared/data/mbest/S1")
     p.add_argument("--method", default=None,
                    help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
-    p.add_argument("--jobs", type=_int_at_least(1), default=1, metavar="N", help="worker processes (default 1)")
-    p.add_argument("--limit", type=_int_at_least(1), default=None, metavar="N", help="only the first N images")
+    p.add_argument("--jobs", type=int_at_least(1), default=1, metavar="N", help="worker processes (default 1)")
+    p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
     p.add_argument("--match-radius", type=_radius, default=M.DEFAULT_RADIUS, metavar="PX",
                    help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)")
     p.add_argument("--review", metavar="DIR", help="write a recording per failure case and an index to DIR")

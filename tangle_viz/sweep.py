@@ -378,6 +378,8 @@ def sweep_blueprint(axes: list[Axis], n_trials: int):
     import rerun as rr
     import rerun.blueprint as rrb
 
+    from .blueprint import side_panels
+
     trials = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seq=-1),
                                                   end=rr.TimeRangeBoundary.absolute(seq=n_trials)))
 
@@ -406,9 +408,7 @@ def sweep_blueprint(axes: list[Axis], n_trials: int):
             ),
             row_shares=[3, 2],
         ),
-        rrb.TimePanel(state="collapsed", timeline="trial"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
+        *side_panels("trial"),
     )
 
 

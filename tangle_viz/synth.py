@@ -54,6 +54,7 @@ import cv2
 import numpy as np
 
 from tangle_viz import draw
+from tangle_viz.argparse_util import int_at_least
 
 SMALL, LARGE = (640, 480), (1280, 720)
 LARGE_SHARE = 0.30  # paper: 70 of 100 images at 640x480, 30 at 1280x720
@@ -702,26 +703,6 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1: {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more: {v}")
-    return v
-
-
 def synth_main(argv=None) -> int:
     """``tangle-viz synth OUT --n N --seed S``: write a synthetic data set to folder OUT."""
     parser = _OneLineParser(
@@ -729,8 +710,8 @@ def synth_main(argv=None) -> int:
         description="Write a TANGLED-100-like synthetic data set with exact crossing ground truth.",
     )
     parser.add_argument("out", metavar="OUT", help="output folder (created if missing)")
-    parser.add_argument("--n", type=_positive_int, default=100, help="number of images (default 100)")
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed; same seed, same files (default 0)")
+    parser.add_argument("--n", type=int_at_least(1), default=100, help="number of images (default 100)")
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
