@@ -182,6 +182,12 @@ def test_unreadable_file(files):
         if not shutil.which("setpriv"):
             pytest.skip("running as root and no setpriv to drop to an unprivileged user")
         launcher = ("setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups")
+        # that user must be able to reach the project itself (a clone inside a private 0700
+        # folder, as `mktemp -d` makes, is out of its reach)
+        reach = subprocess.run([*launcher, sys.executable, "-c", "import tangle_viz.cli"], cwd="/",
+                               capture_output=True, timeout=60)
+        if reach.returncode != 0:
+            pytest.skip("the unprivileged user cannot read this checkout")
     with tempfile.TemporaryDirectory() as d:
         os.chmod(d, 0o755)
         locked = Path(d) / "locked.png"
