@@ -10,6 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .compass import DIRECTIONS
+
 
 def otsu_threshold_from_histogram(hist: np.ndarray) -> int:
     """The T in 1..N-1 maximising the between-class variance; pixels >= T are foreground."""
@@ -53,3 +55,32 @@ def threshold(edge_map: np.ndarray) -> tuple[int, np.ndarray]:
     if edge_map.max() == edge_map.min():
         binary[:] = False
     return t, binary
+
+
+def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
+    """`otsu.threshold` of all eight edge maps: (passes x H x W uint8 0/1, thresholds).
+
+    A pass and its opposite share one joint histogram (one of the two is 0 at every pixel),
+    whose two marginals are their histograms: four histogram passes instead of eight, the
+    threshold from `otsu_threshold_from_histogram` and the flat-map rule as in `threshold`."""
+    first = maps[DIRECTIONS[0]]
+    h, w = first.shape
+    out = np.empty((len(DIRECTIONS), h, w), np.uint8)
+    thresholds = [0] * len(DIRECTIONS)
+    if h * w >= 2**24 or first.dtype != np.uint8:  # float32 counts would no longer be exact
+        for pi, d in enumerate(DIRECTIONS):
+            thresholds[pi], binary = threshold(maps[d])
+            out[pi] = binary
+        return out, thresholds
+    half = len(DIRECTIONS) // 2
+    for pi in range(half):
+        a, b = maps[DIRECTIONS[pi]], maps[DIRECTIONS[pi + half]]
+        joint = cv2.calcHist([a, b], [0, 1], None, [256, 256], [0, 256, 0, 256])
+        for qi, m, hist in ((pi, a, joint.sum(axis=1)), (pi + half, b, joint.sum(axis=0))):
+            t = otsu_threshold_from_histogram(hist.astype(np.int64))
+            thresholds[qi] = t
+            if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
+                out[qi] = 0
+            else:
+                np.greater_equal(m, t, out=out[qi].view(bool))
+    return out, thresholds

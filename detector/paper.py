@@ -35,7 +35,7 @@ from .batch_fit import fit_batch
 from .compass import DIRECTIONS, MASKS, edge_maps
 from .convert import as_bgr8
 from .merge import Vote, merge
-from .otsu import otsu_threshold_from_histogram, threshold
+from .otsu import otsu_binaries
 from .patches import component_bound, count_inside, find_patches, pass_components
 from .preprocess import prepare
 from .result import Result
@@ -51,35 +51,6 @@ def coverage_warnings(wire_mask, params, mask=None) -> tuple[str, ...]:
     if coverage > 0.5 and (params.colors or mask is not None):
         return (f"the wire filter passed {coverage:.0%} of the image",)
     return ()
-
-
-def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
-    """`otsu.threshold` of all eight edge maps: (passes x H x W uint8 0/1, thresholds).
-
-    A pass and its opposite share one joint histogram (one of the two is 0 at every pixel),
-    whose two marginals are their histograms: four histogram passes instead of eight, the
-    threshold from `otsu_threshold_from_histogram` and the flat-map rule as in `threshold`."""
-    first = maps[DIRECTIONS[0]]
-    h, w = first.shape
-    out = np.empty((len(DIRECTIONS), h, w), np.uint8)
-    thresholds = [0] * len(DIRECTIONS)
-    if h * w >= 2**24 or first.dtype != np.uint8:  # float32 counts would no longer be exact
-        for pi, d in enumerate(DIRECTIONS):
-            thresholds[pi], binary = threshold(maps[d])
-            out[pi] = binary
-        return out, thresholds
-    half = len(DIRECTIONS) // 2
-    for pi in range(half):
-        a, b = maps[DIRECTIONS[pi]], maps[DIRECTIONS[pi + half]]
-        joint = cv2.calcHist([a, b], [0, 1], None, [256, 256], [0, 256, 0, 256])
-        for qi, m, hist in ((pi, a, joint.sum(axis=1)), (pi + half, b, joint.sum(axis=0))):
-            t = otsu_threshold_from_histogram(hist.astype(np.int64))
-            thresholds[qi] = t
-            if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
-                out[qi] = 0
-            else:
-                np.greater_equal(m, t, out=out[qi].view(bool))
-    return out, thresholds
 
 
 def _boxes(w: int, h: int, params) -> np.ndarray:
@@ -147,24 +118,42 @@ class _Clock:
             self.last = now
 
 
-class _Stages:
-    """What `_windows` found, per candidate window c (pass cand_pass[c], window cand_window[c])."""
+class WindowStages:
+    """What `decide_windows` found, per candidate window c (pass cand_pass[c], window
+    cand_window[c]): patches, fits and, where `valid`, the decision's x, y, confidence and
+    angles."""
 
 
-def _windows(binaries, boxes, params, image_size, want_all: bool, clock) -> _Stages:
-    st = _Stages()
+class _NoClock:
+    def lap(self, stage: str) -> None:
+        pass
+
+
+def _windows(binaries, boxes, params, image_size, want_all: bool, clock) -> WindowStages:
     clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
     comps = [pass_components(b, params.min_patch_pixels, in_place=True) for b in clean]  # specks erased
     if want_all:  # every window that can hold a patch, so that the trace sees them all
         counts = window_edge_counts(clean, boxes)
-        st.cand_pass, st.cand_window = np.nonzero(counts >= params.min_patch_pixels)
+        cand_pass, cand_window = np.nonzero(counts >= params.min_patch_pixels)
     else:
         # windows that can hold two patches, and not more than max_patches_per_window for
         # certain: a component that lies inside a window, off its border, is one of its patches
         maybe = component_bound(clean, boxes, [c.holes for c in comps]) >= 2
         whole = count_inside(boxes, [c.big for c in comps], margin=1)
-        st.cand_pass, st.cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window))
-    found = find_patches(clean, boxes, st.cand_pass, st.cand_window, params)
+        cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window))
+    return decide_windows(clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock)
+
+
+def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, want_all: bool = False,
+                   clock=None) -> WindowStages:
+    """Sections V-VI for the candidate windows: the patches of binaries[cand_pass[c]] in
+    boxes[cand_window[c]], their fits and the window's decision, as `window_patches` and
+    `decide.decide` give them one window at a time. With `want_all`, every kept patch is
+    fitted (for the trace), not only those of windows that get decided."""
+    clock = clock or _NoClock()
+    st = WindowStages()
+    st.cand_pass, st.cand_window = cand_pass, cand_window
+    found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params)
     nc = len(st.cand_pass)
     kept = np.flatnonzero(found.kept)
     k_cand = found.cand[kept]
@@ -224,7 +213,7 @@ def _same_contours(found, rows: np.ndarray, pass_of: np.ndarray, width: int, hei
     return group.astype(np.int64), rows[first]
 
 
-def _report(trace, st: _Stages, maps, binaries, thresholds, box_list) -> None:
+def _report(trace, st: WindowStages, maps, binaries, thresholds, box_list) -> None:
     """Send the trace events of the eight passes, window by window, as `detector.trace` lists them."""
     n_windows = len(box_list)
     cand_index = np.full((len(DIRECTIONS), n_windows), -1, np.int64)

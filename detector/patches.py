@@ -100,7 +100,9 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
     """The components of at least `min_patch_pixels` pixels of every candidate window
     (binaries[cand_pass[c]] cropped to boxes[cand_window[c]]), traced and border-tested.
 
-    `binaries` is (passes, H, W) uint8 0/1; all boxes have the same size (window_boxes)."""
+    `binaries` is (passes, H, W) uint8 0/1. The boxes of a raster scan (window_boxes) all
+    have one size; boxes of different sizes are traced in tiles of the largest, each crop in
+    its tile's top-left corner with blank pixels beside it."""
     parts = []
     for a in range(0, len(cand_pass), _CHUNK_WINDOWS):
         b = min(a + _CHUNK_WINDOWS, len(cand_pass))
@@ -121,13 +123,18 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
 
 
 def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
-    x0, y0, x1, y1 = (int(v) for v in boxes[0])
-    bw, bh = x1 - x0, y1 - y0
-    th = bh + 1  # tile height: the crop and one blank row
+    sizes = boxes[cand_window, 2:] - boxes[cand_window, :2]  # (w, h) of each candidate's box
+    bw, bh = (int(v) for v in sizes.max(axis=0))
+    th = bh + 1  # tile height: the crop and at least one blank row
     n = len(cand_pass)
-    view = np.lib.stride_tricks.sliding_window_view(binaries, (bh, bw), axis=(1, 2))
     tiles = np.zeros((n, th, bw), np.uint8)
-    tiles[:, :bh] = view[cand_pass, boxes[cand_window, 1], boxes[cand_window, 0]]
+    uniform = bool((sizes == (bw, bh)).all())
+    if uniform:
+        view = np.lib.stride_tricks.sliding_window_view(binaries, (bh, bw), axis=(1, 2))
+        tiles[:, :bh] = view[cand_pass, boxes[cand_window, 1], boxes[cand_window, 0]]
+    else:
+        for t, (pi, (x0, y0, x1, y1)) in enumerate(zip(cand_pass.tolist(), boxes[cand_window].tolist())):
+            tiles[t, :y1 - y0, :x1 - x0] = binaries[pi, y0:y1, x0:x1]
     mosaic = tiles.reshape(n * th, bw)
     contours, hierarchy = cv2.findContours(mosaic, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if not contours:
@@ -149,8 +156,9 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
     src = np.repeat(head[outer] - new_start, cnt) + np.arange(int(cnt.sum()))
     points = pts[src]  # a copy, int32 as OpenCV gives them
     points[:, 1] -= np.repeat((tile * th).astype(np.int32), cnt)
-    # border test (border_fraction) for all contours at once: the tile's border is the window's
-    on_border = ((points[:, 0] == 0) | (points[:, 0] == bw - 1) | (points[:, 1] == 0) | (points[:, 1] == bh - 1))
+    # border test (border_fraction) for all contours at once: the crop's border is the window's
+    pw, ph = (bw, bh) if uniform else (np.repeat(sizes[tile, k], cnt) for k in (0, 1))
+    on_border = ((points[:, 0] == 0) | (points[:, 0] == pw - 1) | (points[:, 1] == 0) | (points[:, 1] == ph - 1))
     frac = np.add.reduceat(on_border.astype(np.float64), new_start) / cnt if len(cnt) else np.zeros(0)
     kept = frac <= params.max_border_fraction
     # and then in image coordinates

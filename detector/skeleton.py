@@ -20,13 +20,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .compass import DIRECTIONS, edge_maps
 from .convert import as_bgr8
-from .otsu import threshold
-from .preprocess import prepare
 from .result import Result, Tangle
 from .strands_combine import features, probability
-from .strands_cues import all_cues, prepare_images
+from .strands_cues import all_cues, parmar_binaries, prepare_images
 from .strands_junctions import candidates
 from .strands_mask import strand_mask
 from .strands_skeleton import bridge_gaps, prune_spurs, thin
@@ -66,9 +63,8 @@ def detect(image, params, trace=None, mask=None) -> Result:
               candidates=cands, rejected=rejected)
     tangles = []
     if cands:
-        images = prepare_images(img, _parmar_binaries(img, params, mask))
-        for i, cand in enumerate(cands):
-            cues = all_cues(images, cand, params)
+        images = prepare_images(img, parmar_binaries(img, params, mask))
+        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params))):
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)
             over = 0 if p_a >= 0.5 else 1
@@ -83,10 +79,3 @@ def detect(image, params, trace=None, mask=None) -> Result:
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings))
-
-
-def _parmar_binaries(img, params, mask):
-    """The paper's thresholded compass edge maps (Sections III-IV) for the nearest-patch cue."""
-    prep = prepare(img, params, mask)
-    maps = edge_maps(prep.blurred)
-    return {d: threshold(maps[d])[1] for d in DIRECTIONS}

@@ -31,6 +31,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from .compass import DIRECTIONS, edge_maps
+from .intersect import crossing_angle
+from .otsu import otsu_binaries
+from .paper import decide_windows
+from .preprocess import prepare
 from .strands_junctions import Candidate
 
 CUE_NAMES = ("colour", "core_shading", "axis_profile", "edges", "shadow", "parmar")
@@ -45,7 +50,7 @@ class Images:
     gx: np.ndarray  # float32 Sobel derivatives of `gray` (per px)
     gy: np.ndarray
     lab: np.ndarray  # float32 Lab, L halved: lighting changes L far more than the hue
-    parmar_binaries: dict | None = None  # compass pass -> bool edge map (paper Sections III-IV)
+    parmar_binaries: np.ndarray | None = None  # see `parmar_binaries`
 
 
 def prepare_images(bgr: np.ndarray, parmar_binaries=None) -> Images:
@@ -235,41 +240,60 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     return CueResult(dark[1] - dark[0], detail)
 
 
-def parmar_cue(im: Images, f: Frame, params) -> CueResult:
-    """The paper's decision (Section VI) in windows centred on the crossing, one per pass."""
-    from .compass import DIRECTIONS
-    from .decide import decide
-    from .intersect import crossing_angle
-    from .patches import window_patches
+def parmar_binaries(bgr: np.ndarray, params, mask=None) -> np.ndarray:
+    """The paper's thresholded compass edge maps (Sections III-IV) that the nearest-patch cue
+    reads: (passes, H, W) uint8 0/1, in the order of `compass.DIRECTIONS`."""
+    return otsu_binaries(edge_maps(prepare(bgr, params, mask).blurred))[0]
 
-    if not im.parmar_binaries:
-        return CueResult(0.0, {"why": "no edge maps"})
-    h, w = im.gray.shape
+
+def _parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:
+    """A window centred on the crossing: the paper's window size, or wider for wide tubes."""
     half = max(params.window_width, params.window_height, 4.0 * max(f.r) * 2.0) / 2.0
-    box = (max(0, int(f.c[0] - half)), max(0, int(f.c[1] - half)),
-           min(w, int(f.c[0] + half)), min(h, int(f.c[1] + half)))
-    angles = [f.cand.strands[k].angle_deg(f.cand.u[k]) for k in (0, 1)]
-    votes = {}
-    for d in DIRECTIONS:
-        patches = window_patches(im.parmar_binaries[d], box, params)
-        if not 2 <= len(patches) <= params.max_patches_per_window:
-            continue
-        dec = decide(patches, box, params, (w, h))
-        if dec is None or math.hypot(dec.x - f.c[0], dec.y - f.c[1]) > 2.0 * max(f.r) + 2.0:
-            continue
-        da, db = (crossing_angle(dec.over_angle_deg, a) for a in angles)
-        votes[d] = dec.confidence * (1.0 if da < db else -1.0)
-    score = float(sum(votes.values()) / len(DIRECTIONS))
-    return CueResult(score, {"votes": votes, "box": box})
+    return (max(0, int(f.c[0] - half)), max(0, int(f.c[1] - half)),
+            min(w, int(f.c[0] + half)), min(h, int(f.c[1] + half)))
 
 
-def all_cues(im: Images, cand: Candidate, params) -> dict[str, CueResult]:
-    f = frame(cand)
-    return {
+def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
+    """The paper's decision (Section VI) in a window centred on each crossing, one per pass;
+    the windows of all crossings and passes are decided together (`paper.decide_windows`)."""
+    if im.parmar_binaries is None:
+        return [CueResult(0.0, {"why": "no edge maps"}) for _ in frames]
+    if not frames:
+        return []
+    h, w = im.gray.shape
+    boxes = [_parmar_box(f, params, w, h) for f in frames]
+    passes = len(DIRECTIONS)
+    st = decide_windows(im.parmar_binaries, np.array(boxes, np.int64), np.tile(np.arange(passes), len(frames)),
+                        np.repeat(np.arange(len(frames)), passes), params, (w, h))
+    out = []
+    for i, f in enumerate(frames):
+        angles = [f.cand.strands[k].angle_deg(f.cand.u[k]) for k in (0, 1)]
+        votes = {}
+        for pi, d in enumerate(DIRECTIONS):
+            c = i * passes + pi
+            # no decision, or one about another place than this crossing
+            if not st.valid[c] or math.hypot(st.x[c] - f.c[0], st.y[c] - f.c[1]) > 2.0 * max(f.r) + 2.0:
+                continue
+            da, db = (crossing_angle(float(st.over_angle[c]), a) for a in angles)
+            votes[d] = float(st.confidence[c]) * (1.0 if da < db else -1.0)
+        out.append(CueResult(float(sum(votes.values()) / passes), {"votes": votes, "box": boxes[i]}))
+    return out
+
+
+def parmar_cue(im: Images, f: Frame, params) -> CueResult:
+    """`parmar_cues` for one crossing."""
+    return parmar_cues(im, [f], params)[0]
+
+
+def all_cues(im: Images, cands: list[Candidate], params) -> list[dict[str, CueResult]]:
+    """Every cue of every candidate crossing, in CUE_NAMES order."""
+    frames = [frame(c) for c in cands]
+    parmar = parmar_cues(im, frames, params)
+    return [{
         "colour": colour_cue(im, f, params.strands_colour_noise),
         "core_shading": core_shading_cue(im, f),
         "axis_profile": axis_profile_cue(im, f),
         "edges": edges_cue(im, f),
         "shadow": shadow_cue(im, f),
-        "parmar": parmar_cue(im, f, params),
-    }
+        "parmar": p,
+    } for f, p in zip(frames, parmar)]

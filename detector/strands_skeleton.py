@@ -84,27 +84,45 @@ def neighbour_code(img: np.ndarray) -> np.ndarray:
 def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     """Thin a boolean mask to (mostly) one-pixel-wide lines.
 
-    Only pixels with a background neighbour can go, so each subiteration looks up the
-    neighbourhood codes of those alone (found with an erosion); all codes of a subiteration
-    are read before any pixel is dropped, as the algorithm's parallel rule demands."""
+    Only pixels with a background neighbour can go (an inner pixel has eight neighbours set),
+    so each subiteration looks up the neighbourhood codes of those alone; all codes of a
+    subiteration are read before any pixel is dropped, as the algorithm's parallel rule
+    demands. The border pixels are found once, by an erosion; after that a pixel joins them
+    only when a neighbour is dropped, so the work per subiteration follows the pixels on the
+    outline, not the image's size."""
     out = np.zeros(mask.shape, bool)
-    ys, xs = np.nonzero(mask)
-    if len(ys) == 0:
+    x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
+    if bw == 0:
         return out
-    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    y1, x1 = y0 + bh, x0 + bw
     img = np.pad(mask[y0:y1, x0:x1], 1).astype(np.uint8)  # a background frame: no bounds checks
-    full = np.ones((3, 3), np.uint8)
+    stride = img.shape[1]
+    flat = img.reshape(-1)
+    offsets = [dy * stride + dx for dy, dx in RING]
+    inner = cv2.erode(img, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    border = np.flatnonzero(img & ~inner)  # set pixels with a background neighbour
+    in_border = np.zeros_like(flat)
+    in_border[border] = 1
     for _ in range(max_iterations):
         changed = False
         for table in (_ZS1, _ZS2):
-            by, bx = np.nonzero(img & ~cv2.erode(img, full, borderType=cv2.BORDER_CONSTANT, borderValue=0))
-            code = np.zeros(len(by), np.uint8)
-            for k, (dy, dx) in enumerate(RING):
-                code |= img[by + dy, bx + dx] << k
-            drop = table[code]
-            if drop.any():
-                img[by[drop], bx[drop]] = 0
-                changed = True
+            if len(border) == 0:
+                break
+            drop = table[codes_at(flat, border, offsets)]
+            if not drop.any():
+                continue
+            gone = border[drop]
+            flat[gone] = 0
+            changed = True
+            # the border now: the old one less the dropped pixels, plus the set neighbours of those
+            near = (gone[:, None] + np.array(offsets)[None, :]).ravel()
+            near = near[(flat[near] != 0) & (in_border[near] == 0)]
+            if len(near):
+                near = np.unique(near)
+                in_border[near] = 1
+                border = np.concatenate([border[~drop], near])
+            else:
+                border = border[~drop]
         if not changed:
             break
     out[y0:y1, x0:x1] = img[1:-1, 1:-1].astype(bool)
@@ -115,19 +133,31 @@ def remove_staircases(skel: np.ndarray) -> np.ndarray:
     """Drop pixels that only thicken a line: two edge neighbours set that touch each other
     (N and E, say) while the pixel's neighbours stay one 8-connected group without it.
     Sequential, in raster order, because dropping two such pixels at once can cut a line."""
-    s = skel.copy()
-    code = neighbour_code(s)
-    cand = s & (COMPONENTS[code] == 1) & np.isin(code, _CORNER_CODES)
-    h, w = s.shape
-    for y, x in zip(*np.nonzero(cand)):
+    pad = np.pad(skel, 1).astype(np.uint8)
+    stride = pad.shape[1]
+    flat = pad.reshape(-1)
+    offsets = [dy * stride + dx for dy, dx in RING]
+    on = np.flatnonzero(flat)  # raster order
+    code = codes_at(flat, on, offsets)
+    cand = on[(COMPONENTS[code] == 1) & _IS_CORNER[code]]
+    px = bytearray(flat.tobytes())  # plain bytes: the sequential loop reads them one by one
+    for i in cand.tolist():
         c = 0
-        for k, (dy, dx) in enumerate(RING):
-            yy, xx = y + dy, x + dx
-            if 0 <= yy < h and 0 <= xx < w and s[yy, xx]:
+        for k in range(8):
+            if px[i + offsets[k]]:
                 c |= 1 << k
         if COMPONENTS[c] == 1 and _IS_CORNER[c]:
-            s[y, x] = False
-    return s
+            px[i] = 0
+    return np.frombuffer(px, np.uint8).reshape(pad.shape)[1:-1, 1:-1].astype(bool)
+
+
+def codes_at(flat: np.ndarray, idx: np.ndarray, offsets) -> np.ndarray:
+    """Neighbourhood codes (as `neighbour_code`) of the pixels at flat indices `idx` of a
+    zero-framed uint8 0/1 image, `offsets` the flat offsets of RING."""
+    code = np.zeros(len(idx), np.uint8)
+    for k, off in enumerate(offsets):
+        code |= flat[idx + off] << k
+    return code
 
 
 def _corner_table():
@@ -140,7 +170,6 @@ def _corner_table():
 
 
 _IS_CORNER = _corner_table()
-_CORNER_CODES = np.nonzero(_IS_CORNER)[0].astype(np.uint8)
 
 
 def thin(mask: np.ndarray) -> np.ndarray:
@@ -183,27 +212,23 @@ class Graph:
 
 def build_graph(skel: np.ndarray) -> Graph:
     """Junction clusters and ordered branches of a one-pixel skeleton."""
-    junction = skel & (POPCOUNT[neighbour_code(skel)] >= 3)
+    stride = skel.shape[1] + 2
+    offsets = [dy * stride + dx for dy, dx in RING]
+    flat = np.pad(skel, 1).astype(np.uint8).reshape(-1)
+    on = np.flatnonzero(flat)
+    junction = np.zeros(flat.shape, bool)
+    junction[on[POPCOUNT[codes_at(flat, on, offsets)] >= 3]] = True
+    junction = junction.reshape(-1, stride)[1:-1, 1:-1]
     # a cluster is the junction pixels plus their skeleton neighbours: what is left between
     # two clusters then never touches a branch of the other side diagonally
     region = cv2.dilate(junction.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & skel
-    n_cl, cl = cv2.connectedComponents(region.view(np.uint8), connectivity=8)
-    centres = np.array([np.argwhere(cl == i)[:, ::-1].mean(axis=0) for i in range(1, n_cl)], float).reshape(-1, 2)
+    n_cl, cl, _, centroids = cv2.connectedComponentsWithStats(region.view(np.uint8), connectivity=8)
+    centres = centroids[1:].astype(float).reshape(-1, 2)  # mean (x, y) of each cluster's pixels
     rest = skel & ~region
     n_br, br = cv2.connectedComponents(rest.view(np.uint8), connectivity=8)
-    h, w = skel.shape
     clp = np.pad(cl, 1)
     branches = []
-    ys, xs = np.nonzero(br)
-    order = np.argsort(br[ys, xs], kind="stable")
-    ys, xs = ys[order], xs[order]
-    bounds = np.searchsorted(br[ys, xs], np.arange(1, n_br + 1))
-    bounds = list(bounds) + [len(ys)]
-    for i in range(n_br - 1):
-        pix = list(zip(xs[bounds[i]:bounds[i + 1]].tolist(), ys[bounds[i]:bounds[i + 1]].tolist()))
-        path = _order_path(pix)
-        if path is None:
-            continue  # a closed ring with no junction: no crossing can be on it
+    for path in _branch_paths(rest, np.pad(br, 1).reshape(-1), n_br, offsets):
         ends = []
         for k, (x, y) in enumerate((path[0], path[-1])):
             nb = clp[y:y + 3, x:x + 3]
@@ -211,7 +236,7 @@ def build_graph(skel: np.ndarray) -> Graph:
             if k == 1 and len(ids) > 1 and ends[0] in ids:
                 ids.remove(ends[0])  # a short branch between two clusters touches both at each end
             ends.append(ids[0] if ids else -1)
-        branches.append(Branch(np.array(path, int), ends[0], ends[1]))
+        branches.append(Branch(path, ends[0], ends[1]))
     # a cluster with a single branch is a blob at a line's end (what is left of a pruned
     # fork): that branch simply ends there
     degree = np.zeros(max(n_cl - 1, 0), int)
@@ -228,30 +253,50 @@ def build_graph(skel: np.ndarray) -> Graph:
     return Graph(skel, jp, cl.astype(np.int32), centres, branches)
 
 
-def _order_path(pixels: list[tuple[int, int]]):
-    """Order the pixels of a simple 8-connected path from one end to the other (None for a ring)."""
-    if len(pixels) == 1:
-        return pixels
-    pset = set(pixels)
+def _branch_paths(rest: np.ndarray, labels_flat: np.ndarray, n_labels: int, offsets) -> list[np.ndarray]:
+    """Each branch's pixels as an (L, 2) int (x, y) path, in label order, from its first end
+    (least x, then least y) to the other; closed rings (no end) are left out.
 
-    def nbrs(p):
-        x, y = p
-        return [(x + dx, y + dy) for dy, dx in RING if (x + dx, y + dy) in pset]
-
-    ends = [p for p in pixels if len(nbrs(p)) <= 1]
-    if not ends:
-        return None
-    path = [min(ends)]
-    seen = {path[0]}
-    while True:
-        nxt = [q for q in nbrs(path[-1]) if q not in seen]
-        if not nxt:
-            break
-        # prefer edge neighbours: a diagonal step past an edge neighbour would skip a pixel
-        nxt.sort(key=lambda q: abs(q[0] - path[-1][0]) + abs(q[1] - path[-1][1]))
-        path.append(nxt[0])
-        seen.add(nxt[0])
-    return path
+    Junction pixels have three or more skeleton neighbours and are not in `rest`, so every
+    pixel here has at most two neighbours in it: a branch is a simple path, and walking it
+    is following the one neighbour that is not the pixel just left."""
+    stride = rest.shape[1] + 2
+    flat = np.pad(rest, 1).astype(np.uint8).reshape(-1)
+    on = np.flatnonzero(flat)
+    if len(on) == 0:
+        return []
+    code = codes_at(flat, on, offsets)
+    where = np.full(flat.shape, -1, np.int64)
+    where[on] = np.arange(len(on))
+    nb = np.full((2, len(on)), -1, np.int64)  # the (up to two) neighbours, as indices into `on`
+    for k, off in enumerate(offsets):
+        has = ((code >> k) & 1).astype(bool)
+        slot = (nb[0] >= 0).astype(np.int64)
+        i = np.flatnonzero(has)
+        nb[slot[i], i] = where[on[i] + off]
+    xs, ys = on % stride - 1, on // stride - 1
+    label = labels_flat[on]
+    end = np.flatnonzero(POPCOUNT[code] <= 1)
+    end = end[np.lexsort((ys[end], xs[end], label[end]))]
+    first_end = {}
+    for lab, i in zip(label[end].tolist(), end.tolist()):
+        first_end.setdefault(lab, i)
+    nb0, nb1 = nb[0].tolist(), nb[1].tolist()
+    paths = []
+    for lab in range(1, n_labels):
+        cur = first_end.get(lab)
+        if cur is None:
+            continue  # a closed ring with no junction: no crossing can be on it
+        walk, prev = [cur], -1
+        while True:
+            a = nb0[cur]
+            nxt = nb1[cur] if a == prev else a
+            if nxt < 0:
+                break
+            walk.append(nxt)
+            prev, cur = cur, nxt
+        paths.append(np.stack([xs[walk], ys[walk]], axis=1))
+    return paths
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):

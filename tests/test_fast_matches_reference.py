@@ -19,7 +19,7 @@ from detector import Params, paper, reference
 from detector.batch_fit import fit_batch
 from detector.compass import DIRECTIONS, edge_maps
 from detector.fit import make_patch
-from detector.otsu import threshold
+from detector.otsu import otsu_binaries, threshold
 from detector.patches import _pixels, component_bound, count_inside, find_patches, pass_components
 from detector.trace import Recorder
 from detector.window import window_boxes
@@ -158,7 +158,7 @@ def _binaries(image, params):
 def test_otsu_of_a_pass_pair_equals_otsu_of_each_map():
     image, params = case("clutter")
     binaries, maps = _binaries(image, params)
-    fast, thresholds = paper.otsu_binaries(maps)
+    fast, thresholds = otsu_binaries(maps)
     np.testing.assert_array_equal(fast, binaries)
     assert thresholds == [threshold(maps[d])[0] for d in DIRECTIONS]
 

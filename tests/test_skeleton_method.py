@@ -14,7 +14,7 @@ import detector
 from detector import Params
 from detector.strands_combine import WEIGHTS, probability
 from detector.strands_cues import (CUE_NAMES, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
-                                   parmar_cue, prepare_images, shadow_cue)
+                                   parmar_binaries, parmar_cue, prepare_images, shadow_cue)
 from detector.strands_junctions import candidates
 from detector.strands_skeleton import POPCOUNT, build_graph, neighbour_code, thin
 from detector.trace import Recorder
@@ -231,16 +231,11 @@ def test_shadow_cue_needs_a_shadow():
 
 
 def test_parmar_nearest_patch_cue_votes_for_the_top():
-    from detector.compass import DIRECTIONS, edge_maps
-    from detector.otsu import threshold
-    from detector.preprocess import prepare
-
     params = Params()
     for first_on_top in (False, True):
         scene = crossing_scene(angles=(0.0, 90.0), first_on_top=first_on_top)
         _, f, sign = only_candidate(scene)
-        maps = edge_maps(prepare(scene.image, params).blurred)
-        im = prepare_images(scene.image, {d: threshold(maps[d])[1] for d in DIRECTIONS})
+        im = prepare_images(scene.image, parmar_binaries(scene.image, params))
         res = parmar_cue(im, f, params)
         assert res.detail["votes"]  # some passes decided
         assert sign * res.score > 0
