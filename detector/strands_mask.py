@@ -44,11 +44,17 @@ def background(image: np.ndarray) -> np.ndarray:
 
 
 def foreground_score(image: np.ndarray) -> np.ndarray:
-    """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2)."""
-    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB).astype(np.float32)
-    d = lab - cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB).astype(np.float32)
-    d[..., 0] *= 0.7
-    score = 2.0 * np.sqrt((d * d).sum(axis=2))
+    """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
+    Computed plane by plane: numpy is slow at sums over an axis of three."""
+    lab = cv2.split(cv2.cvtColor(image, cv2.COLOR_BGR2LAB))
+    lab_bg = cv2.split(cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB))
+    d = [np.subtract(p, q, dtype=np.float32) for p, q in zip(lab, lab_bg)]
+    d[0] *= 0.7
+    score = d[0] * d[0]
+    score += d[1] * d[1]
+    score += d[2] * d[2]
+    np.sqrt(score, out=score)
+    score *= 2.0
     return np.clip(cv2.GaussianBlur(score, (0, 0), 1.0), 0, 255).astype(np.uint8)
 
 
@@ -71,13 +77,63 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
 
 def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:
     """Close gaps narrower than 2 `close_px` + 1, open away parts narrower than `min_width_px`,
-    fill holes smaller than `max_hole_px`, drop components below `min_area_px`."""
-    m = raw.view(np.uint8) if raw.dtype == bool else (raw > 0).astype(np.uint8)
+    drop components below `min_area_px` (8-connected), then fill holes (4-connected background
+    not reaching the image's edge) smaller than `max_hole_px`."""
+    m = (raw > 0).astype(np.uint8)  # a new array: cleaned in place below
     if close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
     if min_width_px > 1:
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (min_width_px,) * 2))
+    out = _clean_by_borders(m.copy(), min_area_px, max_hole_px)
+    return out if out is not None else _clean_by_labels(m, min_area_px, max_hole_px)
+
+
+def _clean_by_borders(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.ndarray | None:
+    """`_clean_by_labels` from the traced borders alone, in place: one border-following call
+    instead of two labellings of the whole image. A component's pixels and a hole's are
+    counted from their borders (Pick's theorem, as `patches._pixels`); a small component is
+    erased and a small hole filled by filling its border. None in the rare nestings where a
+    filled border would also cover what must stay (a hole, or a wire, three levels down)."""
+    contours, hierarchy = cv2.findContours(m, cv2.RETR_TREE, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return m.view(bool)
+    parent = hierarchy[0][:, 3]
+    n = len(contours)
+    length = np.fromiter(map(len, contours), np.int64, n)
+    head = (np.cumsum(length) - length).astype(np.int64)
+    p = np.concatenate(contours).reshape(-1, 2).astype(np.int64)
+    nxt = np.arange(1, len(p) + 1)
+    nxt[head + length - 1] = head
+    a2 = np.abs(np.add.reduceat(p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1], head))
+    depth = np.zeros(n, np.int64)  # even: a component's outer border; odd: a hole's border
+    up = parent.copy()
+    while (up >= 0).any():
+        depth += up >= 0
+        up = np.where(up >= 0, parent[np.maximum(up, 0)], -1)
+    outer = depth % 2 == 0
+    enclosed = np.where(outer, (a2 + length) // 2 + 1, (a2 - length) // 2 + 1)
+    has_parent = parent >= 0
+    # a component's pixels: what its outer border encloses less what its holes enclose
+    holes_of = np.bincount(parent[has_parent & ~outer], weights=enclosed[has_parent & ~outer], minlength=n)
+    erase = outer & (enclosed - holes_of.astype(np.int64) < min_area_px)
+    # a hole's pixels: what its border encloses less the components kept inside it
+    kept_inside = has_parent & outer & ~erase
+    inside = np.bincount(parent[kept_inside], weights=enclosed[kept_inside], minlength=n).astype(np.int64)
+    fill = ~outer & ~erase[np.maximum(parent, 0)] & (enclosed - inside < max_hole_px)
+    # filling a border covers everything inside it: only safe with nothing two levels down
+    grandparent = np.where(has_parent, parent[np.maximum(parent, 0)], -1)
+    if (np.bincount(grandparent[grandparent >= 0], minlength=n)[erase | fill] > 0).any():
+        return None
+    for i in np.flatnonzero(erase):
+        cv2.drawContours(m, contours, int(i), 0, cv2.FILLED)
+    for i in np.flatnonzero(fill):
+        cv2.drawContours(m, contours, int(i), 1, cv2.FILLED)
+    return m.view(bool)
+
+
+def _clean_by_labels(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.ndarray:
+    """Drop small components and fill small holes by labelling the image: the general case."""
     n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     keep = np.zeros(n, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px

@@ -211,27 +211,37 @@ class Graph:
 
 
 def build_graph(skel: np.ndarray) -> Graph:
-    """Junction clusters and ordered branches of a one-pixel skeleton."""
-    stride = skel.shape[1] + 2
+    """Junction clusters and ordered branches of a one-pixel skeleton.
+
+    Works on the skeleton's pixels (flat indices into the image with a blank frame) rather
+    than on whole images: a skeleton is a small share of the image."""
+    h, w = skel.shape
+    stride = w + 2
     offsets = [dy * stride + dx for dy, dx in RING]
-    flat = np.pad(skel, 1).astype(np.uint8).reshape(-1)
+    flat = np.zeros((h + 2) * stride, np.uint8)
+    flat.reshape(h + 2, stride)[1:-1, 1:-1] = skel
     on = np.flatnonzero(flat)
-    junction = np.zeros(flat.shape, bool)
-    junction[on[POPCOUNT[codes_at(flat, on, offsets)] >= 3]] = True
-    junction = junction.reshape(-1, stride)[1:-1, 1:-1]
+    junction = on[POPCOUNT[codes_at(flat, on, offsets)] >= 3]
     # a cluster is the junction pixels plus their skeleton neighbours: what is left between
     # two clusters then never touches a branch of the other side diagonally
-    region = cv2.dilate(junction.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & skel
-    n_cl, cl, _, centroids = cv2.connectedComponentsWithStats(region.view(np.uint8), connectivity=8)
-    centres = centroids[1:].astype(float).reshape(-1, 2)  # mean (x, y) of each cluster's pixels
-    rest = skel & ~region
-    n_br, br = cv2.connectedComponents(rest.view(np.uint8), connectivity=8)
-    clp = np.pad(cl, 1)
+    near = (junction[:, None] + np.array(offsets)[None, :]).ravel()
+    region = np.union1d(junction, near[flat[near] != 0])
+    rx, ry = region % stride - 1, region // stride - 1
+    region_img = np.zeros((h, w), np.uint8)
+    region_img[ry, rx] = 1
+    n_cl, cl = cv2.connectedComponents(region_img, connectivity=8)
+    lab = cl[ry, rx]
+    count = np.bincount(lab, minlength=n_cl)[1:]
+    centres = np.stack([np.bincount(lab, rx, n_cl)[1:] / count, np.bincount(lab, ry, n_cl)[1:] / count], axis=1)
+    rest = flat.copy()
+    rest[region] = 0
+    # OpenCV's labels give the branches their order
+    _, br = cv2.connectedComponents(rest.reshape(h + 2, stride)[1:-1, 1:-1], connectivity=8)
     branches = []
-    for path in _branch_paths(rest, np.pad(br, 1).reshape(-1), n_br, offsets):
+    for path in _branch_paths(rest, on[rest[on] != 0], stride, offsets, br):
         ends = []
         for k, (x, y) in enumerate((path[0], path[-1])):
-            nb = clp[y:y + 3, x:x + 3]
+            nb = cl[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2]
             ids = [int(v) - 1 for v in np.unique(nb[nb > 0])]
             if k == 1 and len(ids) > 1 and ends[0] in ids:
                 ids.remove(ends[0])  # a short branch between two clusters touches both at each end
@@ -249,54 +259,51 @@ def build_graph(skel: np.ndarray) -> Graph:
             b.start = -1
         if b.end >= 0 and degree[b.end] == 1:
             b.end = -1
-    jp = np.argwhere(junction)[:, ::-1].astype(int).reshape(-1, 2)
-    return Graph(skel, jp, cl.astype(np.int32), centres, branches)
+    jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
+    return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
 
 
-def _branch_paths(rest: np.ndarray, labels_flat: np.ndarray, n_labels: int, offsets) -> list[np.ndarray]:
-    """Each branch's pixels as an (L, 2) int (x, y) path, in label order, from its first end
-    (least x, then least y) to the other; closed rings (no end) are left out.
+def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, labels: np.ndarray) -> list[np.ndarray]:
+    """The branches (8-connected groups of the pixels `on`, ascending flat indices into the
+    framed uint8 image `flat`) as (L, 2) int (x, y) paths, each from its first end (least x,
+    then least y) to the other, in the order of their `labels` (an HxW label image of the
+    same pixels); closed rings (no end) are left out.
 
-    Junction pixels have three or more skeleton neighbours and are not in `rest`, so every
-    pixel here has at most two neighbours in it: a branch is a simple path, and walking it
-    is following the one neighbour that is not the pixel just left."""
-    stride = rest.shape[1] + 2
-    flat = np.pad(rest, 1).astype(np.uint8).reshape(-1)
-    on = np.flatnonzero(flat)
+    Junction pixels have three or more skeleton neighbours and are not among these, so every
+    pixel here has at most two neighbours: a branch is a simple path, and walking it is
+    following the one neighbour that is not the pixel just left."""
     if len(on) == 0:
         return []
     code = codes_at(flat, on, offsets)
-    where = np.full(flat.shape, -1, np.int64)
+    where = np.empty(flat.shape, np.int64)  # read only at set pixels, all of them written here
     where[on] = np.arange(len(on))
     nb = np.full((2, len(on)), -1, np.int64)  # the (up to two) neighbours, as indices into `on`
     for k, off in enumerate(offsets):
-        has = ((code >> k) & 1).astype(bool)
-        slot = (nb[0] >= 0).astype(np.int64)
-        i = np.flatnonzero(has)
-        nb[slot[i], i] = where[on[i] + off]
+        i = np.flatnonzero((code >> k) & 1)
+        slot = (nb[0, i] >= 0).astype(np.int64)
+        nb[slot, i] = where[on[i] + off]
     xs, ys = on % stride - 1, on // stride - 1
-    label = labels_flat[on]
     end = np.flatnonzero(POPCOUNT[code] <= 1)
-    end = end[np.lexsort((ys[end], xs[end], label[end]))]
-    first_end = {}
-    for lab, i in zip(label[end].tolist(), end.tolist()):
-        first_end.setdefault(lab, i)
+    end = end[np.lexsort((ys[end], xs[end]))]
     nb0, nb1 = nb[0].tolist(), nb[1].tolist()
-    paths = []
-    for lab in range(1, n_labels):
-        cur = first_end.get(lab)
-        if cur is None:
-            continue  # a closed ring with no junction: no crossing can be on it
+    seen = bytearray(len(on))
+    walks = []
+    for cur in end.tolist():
+        if seen[cur]:
+            continue  # the other end of a branch already walked
         walk, prev = [cur], -1
+        seen[cur] = 1
         while True:
             a = nb0[cur]
             nxt = nb1[cur] if a == prev else a
             if nxt < 0:
                 break
             walk.append(nxt)
+            seen[nxt] = 1
             prev, cur = cur, nxt
-        paths.append(np.stack([xs[walk], ys[walk]], axis=1))
-    return paths
+        walks.append((int(labels[ys[cur], xs[cur]]), walk))
+    walks.sort(key=lambda lw: lw[0])
+    return [np.stack([xs[walk], ys[walk]], axis=1) for _, walk in walks]
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):
