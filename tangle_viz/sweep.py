@@ -31,6 +31,7 @@ from pathlib import Path
 from detector import Params
 
 from .argparse_util import Parser, method_name
+from .cluster import Cluster, check as check_cluster
 from .config import build_params, parse_value, to_toml
 from .errors import InputError, UsageError
 from .imageio import write_text_atomic
@@ -267,31 +268,26 @@ class ProcessRunner:
 
 
 class DaskRunner:
-    """Trials on a dask.distributed cluster (--cluster tcp://HOST:PORT). The workers need
-    tangle-viz installed and the data set's files at the same paths."""
+    """Trials on a dask.distributed cluster (--cluster tcp://HOST:PORT; see tangle_viz.cluster),
+    as many at a time as it has worker threads, or --jobs."""
 
     def __init__(self, address: str, jobs: int | None, samples):
+        self.cluster = Cluster(address)
+        self.capacity = jobs or max(1, self.cluster.threads())
         try:
-            import distributed
-        except ImportError:
-            raise UsageError("--cluster needs dask.distributed: pip install 'tangle-viz[dask]'") from None
-        self._distributed = distributed
-        try:
-            self.client = distributed.Client(address, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise UsageError(f"--cluster {address}: cannot connect ({' '.join(str(e).split())})") from None
-        threads = sum(self.client.nthreads().values())
-        self.capacity = jobs or max(1, threads)
-        [self.samples] = self.client.scatter([samples], broadcast=True, hash=False)
+            self.samples = self.cluster.scatter(samples)  # sent once, not with every trial
+        except BaseException:
+            self.cluster.close()
+            raise
 
     def submit(self, fn, samples, *args):
-        return self.client.submit(fn, self.samples, *args, pure=False)
+        return self.cluster.submit(fn, self.samples, *args)
 
     def wait_first(self, futures):
-        return set(self._distributed.wait(list(futures), return_when="FIRST_COMPLETED").done)
+        return self.cluster.wait_first(futures)
 
     def close(self, cancel=False):
-        self.client.close()
+        self.cluster.close()
 
 
 # --- what to try next -------------------------------------------------------------------------------
@@ -597,12 +593,6 @@ def _at_least(lo: int):
     return parse
 
 
-def _check_cluster(address: str) -> None:
-    scheme, sep, rest = address.partition("://")
-    if not sep or scheme not in ("tcp", "tls", "ws", "wss") or ":" not in rest:
-        raise UsageError(f"--cluster {address!r}: expected tcp://HOST:PORT")
-
-
 def _load_samples(dataset: str, limit):
     from .datasets import load_dataset
 
@@ -654,7 +644,7 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
 
 
 def _make_runner(args, samples):
-    if args.cluster:
+    if args.cluster is not None:
         return DaskRunner(args.cluster, args.jobs, samples)
     if (args.jobs or 1) > 1:
         return ProcessRunner(args.jobs)
@@ -687,8 +677,8 @@ def sweep_main(argv) -> int:
     if not (radius >= 0 and math.isfinite(radius)):
         raise UsageError(f"--match-radius must be 0 or more, got {args.match_radius}")
     axes = parse_grid(args.grid, base, optimize=args.optimize is not None)
-    if args.cluster:
-        _check_cluster(args.cluster)
+    if args.cluster is not None:
+        check_cluster(args.cluster)
     if args.optimize is not None:
         proposer = OptunaProposer(axes, args.optimize, args.seed)
     else:
