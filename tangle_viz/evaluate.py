@@ -1,8 +1,9 @@
 """Run the detector over a labelled data set and measure it (`tangle-viz eval`).
 
-`evaluate(samples, params)` runs every image (in parallel with `jobs` worker processes),
-scores it with `tangle_viz.metrics` (definitions there) and returns a JSON-ready dict: the
-totals, one row per image and the time per image. With `review_dir`, every image with a
+`evaluate(samples, params)` runs every image (in parallel with `jobs` worker processes, or
+as tasks on a dask.distributed cluster: `tangle_viz.cluster`), scores it with
+`tangle_viz.metrics` (definitions there) and returns a JSON-ready dict: the totals, one row
+per image and the time per image. With `review_dir`, every image with a
 missed crossing, a false tangle or a wrong strand on top gets a recording with the ground
 truth beside the detector's trace (`tangle_viz.review`).
 
@@ -14,6 +15,7 @@ and accuracy against confidence as text and bar charts).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import multiprocessing as mp
@@ -42,7 +44,7 @@ def crossings_of(truth) -> list:
     return list(truth if found is None else found)
 
 
-# --- one image (runs in a worker process) -------------------------------------------------------
+# --- one image (runs in a worker process or on a cluster's worker) ------------------------------
 
 @dataclass(frozen=True)
 class _Job:
@@ -53,6 +55,7 @@ class _Job:
     method: str
     radius: float
     review_dir: str | None
+    root: str = ""  # relative image paths are read from here: a cluster's workers run elsewhere
 
 
 def _review_name(index: int, image_path: str) -> str:
@@ -62,13 +65,14 @@ def _review_name(index: int, image_path: str) -> str:
 def _run_one(job: _Job):
     """Detect, time and score one image; write its review recording when it failed."""
     row = {"index": job.index, "image": job.image_path}
+    path = os.path.join(job.root, job.image_path)
     try:
-        image = read_image(job.image_path)
+        image = read_image(path)
         t0 = time.perf_counter()
         result = detector.detect(image, job.params, method=job.method)
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
     except (InputError, ValueError) as e:
-        msg = str(e)
+        msg = str(e).replace(path, job.image_path)  # the row names the image as the data set does
         row["error"] = msg if msg.startswith(job.image_path) else f"{job.image_path}: {e}"
         return row, None
     size = (_get(job.truth, "width"), _get(job.truth, "height"))
@@ -172,19 +176,25 @@ def truth_colors(truth) -> list[str]:
     return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
 
 
-def evaluate(samples, params, method=None, jobs: int = 1, progress: bool = True, review_dir=None,
-             radius: float = M.DEFAULT_RADIUS, bins: int = 10, colors_from_truth: bool = False) -> dict:
+def evaluate(samples, params, method=None, jobs: int | None = 1, progress: bool = True, review_dir=None,
+             radius: float = M.DEFAULT_RADIUS, bins: int = 10, colors_from_truth: bool = False,
+             cluster=None) -> dict:
     """Run and score every sample (objects with `image_path` and `truth`); see the module doc.
 
-    Returns {"method", "params", "match_radius_at_640x480", "jobs", "totals", "rows"}. Rows are
-    in sample order; images that cannot be read, or whose size differs from their truth's, get a
-    row with "error" and are left out of the totals.
+    With `cluster` (a connected `tangle_viz.cluster.Cluster`) every image is a task on it, at
+    most `jobs` at a time (None: no limit); its workers must see the images and `review_dir`
+    at the same paths. Returns {"method", "params", "match_radius_at_640x480", "jobs",
+    "totals", "rows"} (and "cluster"). Rows are in sample order, the same wherever they ran;
+    images that cannot be read, or whose size differs from their truth's, get a row with
+    "error" and are left out of the totals.
     """
     params = params or detector.Params()
     method = method or detector.DEFAULT_METHOD
     if method not in detector.METHODS:
         raise ValueError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
-    if jobs < 1:
+    if jobs is None and cluster is None:
+        jobs = 1
+    if jobs is not None and jobs < 1:
         raise ValueError("jobs must be at least 1")
     if review_dir is not None:
         Path(review_dir).mkdir(parents=True, exist_ok=True)
@@ -194,16 +204,20 @@ def evaluate(samples, params, method=None, jobs: int = 1, progress: bool = True,
         cols = truth_colors(truth) if colors_from_truth else []
         return params.with_updates(colors=cols) if cols else params
 
+    root = os.getcwd() if cluster is not None else ""
+    review_to = None if review_dir is None else os.path.abspath(review_dir)
     work = [_Job(i, str(_get(s, "image_path")), _get(s, "truth"), params_for(_get(s, "truth")), method,
-                 float(radius), None if review_dir is None else str(review_dir)) for i, s in enumerate(samples)]
+                 float(radius), review_to, root) for i, s in enumerate(samples)]
     bar = Progress(len(work), progress)
     results = [None] * len(work)
     t0 = time.perf_counter()
+    running = _map(work, jobs) if cluster is None else _map_on(cluster, work, jobs)
     try:
-        for done, (row, score) in enumerate(_map(work, jobs), 1):
+        for done, (row, score) in enumerate(running, 1):
             results[row["index"]] = (row, score)
             bar.update(done, Path(row["image"]).name)
     finally:
+        running.close()  # now, not when the traceback lets go: stops the pool, cancels the tasks
         bar.close()
     wall = time.perf_counter() - t0
     rows = [r for r, _ in results]
@@ -225,6 +239,8 @@ def evaluate(samples, params, method=None, jobs: int = 1, progress: bool = True,
         "totals": totals,
         "rows": rows,
     }
+    if cluster is not None:
+        report["cluster"] = cluster.address
     if review_dir is not None:
         from .review import write_index
 
@@ -264,6 +280,17 @@ def _map(work, jobs):
         raise
     finally:
         pool.join()
+
+
+def _map_on(cluster, work, limit):
+    """Results as they come from the cluster's workers; a task that failed there (a worker
+    without tangle-viz, or one that died) is that image's error row, not the end of the run."""
+    for job, result, error in cluster.map_unordered(_run_one, work, limit):
+        if error is not None:
+            result = {"index": job.index, "image": job.image_path,
+                      "error": f"{job.image_path}: failed on the cluster ({type(error).__name__}: "
+                               f"{' '.join(str(error).split())})"}, None
+        yield result
 
 
 _busy = False  # a worker is running a job
@@ -310,6 +337,12 @@ def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.1f}%"
 
 
+def _ran_on(report: dict) -> str:
+    if "cluster" not in report:
+        return f"with {report['jobs']} job(s)"
+    return f"on {report['cluster']}" + (f", {report['jobs']} task(s) at a time" if report["jobs"] else "")
+
+
 def format_table(report: dict, dataset: str = "") -> str:
     t = report["totals"]
     lines = [
@@ -334,7 +367,7 @@ def format_table(report: dict, dataset: str = "") -> str:
         "matched crossings with a known top)",
         f"position error          median {med}, mean {mean} ({pe['matched']} matched)",
         f"time per image          mean {_ms(tm['mean'])}, median {_ms(tm['median'])}, max {_ms(tm['max'])} "
-        f"(wall {t['wall_s']} s with {report['jobs']} job(s))",
+        f"(wall {t['wall_s']} s {_ran_on(report)})",
         f"confidence              ROC AUC {cf['roc_auc']}, calibration error {cf['expected_calibration_error']} "
         f"({cf['right']} of {cf['tangles']} tangles right)",
         "  right by confidence   " + "  ".join(f"[{b['lo']:.3f}, {b['hi']:.3f}]: {_pct(b['right'])} of {b['n']}"
@@ -476,7 +509,11 @@ def parser():
                                                       "such as ../shared/data/mbest/S1")
     p.add_argument("--method", default=None,
                    help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
-    p.add_argument("--jobs", type=int_at_least(1), default=1, metavar="N", help="worker processes (default 1)")
+    p.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
+                   help="worker processes (default 1); with --cluster, tasks at a time (default: all at once)")
+    p.add_argument("--cluster", metavar="ADDR",
+                   help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
+                        "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths")
     p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
     p.add_argument("--match-radius", type=_radius, default=M.DEFAULT_RADIUS, metavar="PX",
                    help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)")
@@ -504,6 +541,17 @@ def _check_output(path, what):
         raise UsageError(f"{what} {path}: {p.parent} is not a directory")
 
 
+def _connected(address):
+    if address is None:
+        return contextlib.nullcontext()
+    from .cluster import Cluster
+
+    cluster = Cluster(address)
+    if not cluster.threads():
+        print(f"tangle-viz eval: {address} has no workers yet; the images wait for one", file=sys.stderr)
+    return cluster
+
+
 def eval_main(argv) -> int:
     from .argparse_util import method_name
     from .config import build_params
@@ -516,6 +564,10 @@ def eval_main(argv) -> int:
     _check_output(args.record, "--record")
     if args.review and Path(args.review).exists() and not Path(args.review).is_dir():
         raise UsageError(f"--review {args.review}: exists and is not a directory")
+    if args.cluster is not None:
+        from .cluster import check
+
+        check(args.cluster)  # a bad address or a missing extra, before the data set loads
     try:
         samples = load_dataset(args.dataset, limit=args.limit)  # the limit applies per label set there
     except ValueError as e:
@@ -526,8 +578,10 @@ def eval_main(argv) -> int:
     samples = list(samples)[: args.limit] if args.limit else list(samples)
     if not samples:
         raise InputError(f"{args.dataset}: no images")
-    report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
-                      review_dir=args.review, radius=args.match_radius, colors_from_truth=args.colors_from_truth)
+    with _connected(args.cluster) as cluster:
+        report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
+                          review_dir=args.review, radius=args.match_radius,
+                          colors_from_truth=args.colors_from_truth, cluster=cluster)
     report["dataset"] = str(args.dataset)
     print(format_table(report, str(args.dataset)))
     for row in report["rows"]:
