@@ -23,7 +23,7 @@ import numpy as np
 from .convert import as_bgr8
 from .result import Result, Tangle
 from .strands_combine import features, probability
-from .strands_cues import all_cues, parmar_binaries, prepare_images
+from .strands_cues import Images, all_cues, parmar_binaries
 from .strands_junctions import candidates
 from .strands_mask import strand_mask
 from .strands_skeleton import bridge_gaps, prune_spurs, thin
@@ -63,7 +63,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
               candidates=cands, rejected=rejected)
     tangles = []
     if cands:
-        images = prepare_images(img, parmar_binaries(img, params, mask))
+        images = Images(img, parmar_binaries(img, params, mask))
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params))):
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)

@@ -41,26 +41,69 @@ from .strands_junctions import Candidate
 CUE_NAMES = ("colour", "core_shading", "axis_profile", "edges", "shadow", "parmar")
 
 
-@dataclass
 class Images:
-    """What the cues sample, computed once per image."""
+    """What the cues sample: lightly blurred luminance (float32), its Sobel derivatives (per
+    px) and Lab with L halved (lighting changes L far more than the hue), plus the Parmar
+    cue's edge maps.
 
-    bgr: np.ndarray
-    gray: np.ndarray  # float32, lightly blurred luminance
-    gx: np.ndarray  # float32 Sobel derivatives of `gray` (per px)
-    gy: np.ndarray
-    lab: np.ndarray  # float32 Lab, L halved: lighting changes L far more than the hue
-    parmar_binaries: np.ndarray | None = None  # see `parmar_binaries`
+    The cues look at a few places only, so the images are made lazily, as samples need them
+    (`sample`): for each group (luminance with its derivatives; Lab) one band of rows that
+    grows to take in what is asked. A band computed with `_MARGIN` rows either side holds the
+    same values, bit for bit, as the whole image computed at once: the filters run along the
+    rows the same way, only which rows differ."""
 
+    GROUPS = {"gray": "lum", "gx": "lum", "gy": "lum", "lab": "lab"}
+    _MARGIN = 8  # rows: the widest filter chain (blur, then Sobel) reaches 5
 
-def prepare_images(bgr: np.ndarray, parmar_binaries=None) -> Images:
-    g = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    g = cv2.GaussianBlur(g, (0, 0), 1.0)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-    lab = cv2.cvtColor(cv2.GaussianBlur(bgr, (0, 0), 1.0), cv2.COLOR_BGR2LAB).astype(np.float32)
-    lab[..., 0] *= 0.5
-    return Images(bgr, g, gx, gy, lab, parmar_binaries)
+    def __init__(self, bgr: np.ndarray, parmar_binaries: np.ndarray | None = None):
+        self.bgr = bgr
+        self.parmar_binaries = parmar_binaries
+        h, w = bgr.shape[:2]
+        self.size = (w, h)
+        self._rows = {"lum": (0, 0), "lab": (0, 0)}  # the band computed so far, [r0, r1)
+        self._arrays = {name: np.zeros((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
+
+    def sample(self, name: str, pts) -> np.ndarray:
+        """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""
+        p = np.asarray(pts, np.float32)
+        if p.size:
+            lo, hi = float(p[..., 1].min()), float(p[..., 1].max())
+            if math.isfinite(lo) and math.isfinite(hi):
+                # remap reads rows floor(y) and floor(y) + 1 after rounding y to 1/32 px: a row more
+                self._ensure(self.GROUPS[name], int(math.floor(lo)) - 1, int(math.floor(hi)) + 3)
+            else:
+                self._ensure(self.GROUPS[name], 0, self.size[1])
+        return sample(self._arrays[name], p)
+
+    def _ensure(self, group: str, r0: int, r1: int) -> None:
+        h = self.size[1]
+        r0, r1 = max(r0, 0), min(r1, h)
+        lo, hi = self._rows[group]
+        if lo <= r0 and r1 <= hi:
+            return
+        if lo == hi:
+            todo = [(r0, r1)]
+        else:
+            r0, r1 = min(r0, lo), max(r1, hi)
+            todo = [(a, b) for a, b in ((r0, lo), (hi, r1)) if a < b]
+        for a, b in todo:
+            self._compute(group, a, b)
+        self._rows[group] = (r0, r1)
+
+    def _compute(self, group: str, r0: int, r1: int) -> None:
+        c0, c1 = max(r0 - self._MARGIN, 0), min(r1 + self._MARGIN, self.size[1])
+        band = self.bgr[c0:c1]
+        rows = slice(r0 - c0, r1 - c0)
+        if group == "lum":
+            g = cv2.GaussianBlur(cv2.cvtColor(band, cv2.COLOR_BGR2GRAY).astype(np.float32), (0, 0), 1.0)
+            self._arrays["gray"][r0:r1] = g[rows]
+            self._arrays["gx"][r0:r1] = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)[rows] / 8.0
+            self._arrays["gy"][r0:r1] = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)[rows] / 8.0
+        else:
+            lab = cv2.cvtColor(cv2.GaussianBlur(band, (0, 0), 1.0)[rows], cv2.COLOR_BGR2LAB)
+            out = self._arrays["lab"][r0:r1]
+            out[:] = lab
+            out[..., 0] *= 0.5
 
 
 @dataclass(frozen=True)
@@ -142,8 +185,8 @@ def colour_cue(im: Images, f: Frame, noise: float) -> CueResult:
     arms = [_arm_patch(f, k) for k in (0, 1)]
     if len(core) < 3 or min(len(a) for a in arms) < 3:
         return CueResult(0.0, {"why": "too few samples"})
-    c = np.median(sample(im.lab, core), axis=0)
-    ca, cb = (np.median(sample(im.lab, a), axis=0) for a in arms)
+    c = np.median(im.sample("lab", core), axis=0)
+    ca, cb = (np.median(im.sample("lab", a), axis=0) for a in arms)
     delta = ca - cb
     mid = 0.5 * (ca + cb)
     score = float(2.0 * (c - mid) @ delta / (delta @ delta + noise * noise))
@@ -164,7 +207,7 @@ def core_shading_cue(im: Images, f: Frame) -> CueResult:
     core = core_points(f, 0.85)
     if len(core) < 4:
         return CueResult(0.0, {"why": "too few samples"})
-    g = np.stack([sample(im.gx, core), sample(im.gy, core)], axis=1)
+    g = np.stack([im.sample("gx", core), im.sample("gy", core)], axis=1)
     ea, eb = (float(np.mean((g @ f.t[k]) ** 2)) for k in (0, 1))
     score = math.log((eb + 1.0) / (ea + 1.0))
     return CueResult(score, {"along_a": ea, "along_b": eb, "points": core})
@@ -175,7 +218,7 @@ def _profile(im: Images, f: Frame, k: int):
     half = f.half_span(k)
     reach = half + f.r[k] / max(f.sin, 0.3) + 3.0 * f.r[k]
     s = np.linspace(-reach, reach, int(2 * reach) + 1)
-    vals = sample(im.gray, f.axis_points(k, s))
+    vals = im.sample("gray", f.axis_points(k, s))
     inner = np.abs(s) <= half + 1.0
     outer = np.abs(s) >= half + f.r[k] / max(f.sin, 0.3) + 1.0
     return s, vals, inner, outer
@@ -214,7 +257,7 @@ def edges_cue(im: Images, f: Frame) -> CueResult:
                 per_side = []
                 for dv in (-2.0, -1.0, 0.0, 1.0, 2.0):
                     pts = axis + (side * (f.r[k] + 0.5) + dv) * f.n[k]
-                    g = sample(im.gx, pts) * f.n[k][0] + sample(im.gy, pts) * f.n[k][1]
+                    g = im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1]
                     per_side.append(np.abs(g))
                 best = best + np.max(per_side, axis=0)
             strength.append(float(np.mean(best)) / 2.0)
@@ -231,8 +274,8 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
         near = np.concatenate([np.linspace(edge, edge + f.r[k], 5), -np.linspace(edge, edge + f.r[k], 5)])
         far = np.concatenate([np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
                               -np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
-        vn = sample(im.gray, f.axis_points(k, near))
-        vf = sample(im.gray, f.axis_points(k, far))
+        vn = im.sample("gray", f.axis_points(k, near))
+        vf = im.sample("gray", f.axis_points(k, far))
         # one side may be in shadow, the other not: take the darker side
         sides = [1.0 - float(vn[i:i + 5].mean()) / max(float(vf[i:i + 5].mean()), 10.0) for i in (0, 5)]
         dark.append(max(sides))
@@ -260,7 +303,7 @@ def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
         return [CueResult(0.0, {"why": "no edge maps"}) for _ in frames]
     if not frames:
         return []
-    h, w = im.gray.shape
+    w, h = im.size
     boxes = [_parmar_box(f, params, w, h) for f in frames]
     passes = len(DIRECTIONS)
     st = decide_windows(im.parmar_binaries, np.array(boxes, np.int64), np.tile(np.arange(passes), len(frames)),

@@ -13,8 +13,8 @@ import pytest
 import detector
 from detector import Params
 from detector.strands_combine import WEIGHTS, probability
-from detector.strands_cues import (CUE_NAMES, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
-                                   parmar_binaries, parmar_cue, prepare_images, shadow_cue)
+from detector.strands_cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
+                                   parmar_binaries, parmar_cue, shadow_cue)
 from detector.strands_junctions import candidates
 from detector.strands_skeleton import POPCOUNT, build_graph, neighbour_code, thin
 from detector.trace import Recorder
@@ -185,7 +185,7 @@ def same_colour_crossings():
     for first_on_top in (False, True):
         scene = crossing_scene(angles=(20.0, 105.0), colors=(RED, RED), first_on_top=first_on_top)
         cand, f, sign = only_candidate(scene)
-        out.append((prepare_images(scene.image), f, sign))
+        out.append((Images(scene.image), f, sign))
     return out
 
 
@@ -193,7 +193,7 @@ def test_colour_cue_decides_between_two_colours():
     for first_on_top in (False, True):
         scene = crossing_scene(first_on_top=first_on_top)
         _, f, sign = only_candidate(scene)
-        assert sign * colour_cue(prepare_images(scene.image), f, 8.0).score > 0.8
+        assert sign * colour_cue(Images(scene.image), f, 8.0).score > 0.8
 
 
 def test_colour_cue_says_nothing_when_the_colours_are_the_same(same_colour_crossings):
@@ -226,7 +226,7 @@ def test_shadow_cue_needs_a_shadow():
     for strength in (0.0, 0.6):
         scene = crossing_scene(angles=(0.0, 90.0), colors=(RED, RED), shadow=strength)
         _, f, sign = only_candidate(scene)
-        scores[strength] = sign * shadow_cue(prepare_images(scene.image), f).score
+        scores[strength] = sign * shadow_cue(Images(scene.image), f).score
     assert scores[0.6] > scores[0.0] + 0.1
 
 
@@ -235,7 +235,7 @@ def test_parmar_nearest_patch_cue_votes_for_the_top():
     for first_on_top in (False, True):
         scene = crossing_scene(angles=(0.0, 90.0), first_on_top=first_on_top)
         _, f, sign = only_candidate(scene)
-        im = prepare_images(scene.image, parmar_binaries(scene.image, params))
+        im = Images(scene.image, parmar_binaries(scene.image, params))
         res = parmar_cue(im, f, params)
         assert res.detail["votes"]  # some passes decided
         assert sign * res.score > 0
