@@ -41,9 +41,13 @@ def otsu_threshold(image: np.ndarray) -> int:
 def histogram(image: np.ndarray) -> np.ndarray:
     """Counts of the 256 levels of a uint8 image. OpenCV's histogram is several times faster
     than np.bincount (which widens every pixel to int64); it counts in float32, exact up to
-    2**24 pixels, so larger images use bincount."""
+    2**24 pixels, so larger images use bincount. The image is its own mask: OpenCV skips
+    masked-out pixels at little cost, and edge maps are mostly 0, whose count is what is left."""
     if image.dtype == np.uint8 and image.ndim == 2 and image.size < 2**24:
-        return cv2.calcHist([image], [0], None, [256], [0, 256]).ravel().astype(np.int64)
+        image = np.ascontiguousarray(image)
+        hist = cv2.calcHist([image], [0], image, [256], [0, 256]).ravel().astype(np.int64)
+        hist[0] = image.size - hist[1:].sum()
+        return hist
     return np.bincount(image.ravel(), minlength=256)
 
 
@@ -58,29 +62,17 @@ def threshold(edge_map: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
-    """`otsu.threshold` of all eight edge maps: (passes x H x W uint8 0/1, thresholds).
-
-    A pass and its opposite share one joint histogram (one of the two is 0 at every pixel),
-    whose two marginals are their histograms: four histogram passes instead of eight, the
-    threshold from `otsu_threshold_from_histogram` and the flat-map rule as in `threshold`."""
+    """`threshold` of all eight edge maps: (passes x H x W uint8 0/1, thresholds), written
+    straight into one array."""
     first = maps[DIRECTIONS[0]]
-    h, w = first.shape
-    out = np.empty((len(DIRECTIONS), h, w), np.uint8)
-    thresholds = [0] * len(DIRECTIONS)
-    if h * w >= 2**24 or first.dtype != np.uint8:  # float32 counts would no longer be exact
-        for pi, d in enumerate(DIRECTIONS):
-            thresholds[pi], binary = threshold(maps[d])
-            out[pi] = binary
-        return out, thresholds
-    half = len(DIRECTIONS) // 2
-    for pi in range(half):
-        a, b = maps[DIRECTIONS[pi]], maps[DIRECTIONS[pi + half]]
-        joint = cv2.calcHist([a, b], [0, 1], None, [256, 256], [0, 256, 0, 256])
-        for qi, m, hist in ((pi, a, joint.sum(axis=1)), (pi + half, b, joint.sum(axis=0))):
-            t = otsu_threshold_from_histogram(hist.astype(np.int64))
-            thresholds[qi] = t
-            if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
-                out[qi] = 0
-            else:
-                np.greater_equal(m, t, out=out[qi].view(bool))
+    out = np.empty((len(DIRECTIONS),) + first.shape, np.uint8)
+    thresholds = []
+    for pi, d in enumerate(DIRECTIONS):
+        hist = histogram(maps[d])
+        t = otsu_threshold_from_histogram(hist)
+        thresholds.append(t)
+        if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
+            out[pi] = 0
+        else:
+            np.greater_equal(maps[d], t, out=out[pi].view(bool))
     return out, thresholds

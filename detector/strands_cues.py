@@ -54,6 +54,7 @@ class Images:
 
     GROUPS = {"gray": "lum", "gx": "lum", "gy": "lum", "lab": "lab"}
     _MARGIN = 8  # rows: the widest filter chain (blur, then Sobel) reaches 5
+    _BLOCK = 32
 
     def __init__(self, bgr: np.ndarray, parmar_binaries: np.ndarray | None = None):
         self.bgr = bgr
@@ -77,10 +78,11 @@ class Images:
 
     def _ensure(self, group: str, r0: int, r1: int) -> None:
         h = self.size[1]
-        r0, r1 = max(r0, 0), min(r1, h)
         lo, hi = self._rows[group]
-        if lo <= r0 and r1 <= hi:
+        if lo <= max(r0, 0) and min(r1, h) <= hi:
             return
+        # whole blocks of rows: a band grown row by row would be made in many small pieces
+        r0, r1 = max(r0 // self._BLOCK * self._BLOCK, 0), min(-(-r1 // self._BLOCK) * self._BLOCK, h)
         if lo == hi:
             todo = [(r0, r1)]
         else:
@@ -250,15 +252,13 @@ def edges_cue(im: Images, f: Frame) -> CueResult:
         start = half + f.r[k] / max(f.sin, 0.3) + 2.0
         outer_s = np.concatenate([np.linspace(start, start + 2 * f.r[k], 6), -np.linspace(start, start + 2 * f.r[k], 6)])
         strength = []
+        # the two boundary lines, a band of +-2 px around each: (side, offset) x points
+        shift = np.array([[side * (f.r[k] + 0.5) + dv for dv in (-2.0, -1.0, 0.0, 1.0, 2.0)] for side in (-1.0, 1.0)])
         for s in (inner_s, outer_s):
-            axis = f.axis_points(k, s)
+            pts = f.axis_points(k, s)[None, None] + shift[:, :, None, None] * f.n[k]
+            g = np.abs(im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1])
             best = np.zeros(len(s), np.float32)
-            for side in (-1.0, 1.0):  # the two boundary lines, a band of +-2 px around each
-                per_side = []
-                for dv in (-2.0, -1.0, 0.0, 1.0, 2.0):
-                    pts = axis + (side * (f.r[k] + 0.5) + dv) * f.n[k]
-                    g = im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1]
-                    per_side.append(np.abs(g))
+            for per_side in g:
                 best = best + np.max(per_side, axis=0)
             strength.append(float(np.mean(best)) / 2.0)
         ratio = (strength[0] + 0.5) / (strength[1] + 0.5)

@@ -103,6 +103,8 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     border = np.flatnonzero(img & ~inner)  # set pixels with a background neighbour
     in_border = np.zeros_like(flat)
     in_border[border] = 1
+    slot = np.empty(flat.shape, np.int64)  # for dropping repeats without sorting
+    ring = np.array(offsets)
     for _ in range(max_iterations):
         changed = False
         for table in (_ZS1, _ZS2):
@@ -115,10 +117,13 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
             flat[gone] = 0
             changed = True
             # the border now: the old one less the dropped pixels, plus the set neighbours of those
-            near = (gone[:, None] + np.array(offsets)[None, :]).ravel()
+            near = (gone[:, None] + ring[None, :]).ravel()
             near = near[(flat[near] != 0) & (in_border[near] == 0)]
             if len(near):
-                near = np.unique(near)
+                # each pixel once: a repeated pixel keeps the one place its writes left in `slot`
+                order = np.arange(len(near))
+                slot[near] = order
+                near = near[slot[near] == order]
                 in_border[near] = 1
                 border = np.concatenate([border[~drop], near])
             else:
