@@ -48,14 +48,15 @@ def foreground_score(image: np.ndarray) -> np.ndarray:
     Computed plane by plane: numpy is slow at sums over an axis of three."""
     lab = cv2.split(cv2.cvtColor(image, cv2.COLOR_BGR2LAB))
     lab_bg = cv2.split(cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB))
-    d = [np.subtract(p, q, dtype=np.float32) for p, q in zip(lab, lab_bg)]
+    d = [cv2.subtract(p, q, dtype=cv2.CV_32F) for p, q in zip(lab, lab_bg)]
     d[0] *= 0.7
-    score = d[0] * d[0]
-    score += d[1] * d[1]
-    score += d[2] * d[2]
+    score = np.multiply(d[0], d[0], out=d[0])
+    score += np.multiply(d[1], d[1], out=d[1])
+    score += np.multiply(d[2], d[2], out=d[2])
     np.sqrt(score, out=score)
     score *= 2.0
-    return np.clip(cv2.GaussianBlur(score, (0, 0), 1.0), 0, 255).astype(np.uint8)
+    out = cv2.GaussianBlur(score, (0, 0), 1.0)
+    return np.clip(out, 0, 255, out=out).astype(np.uint8)
 
 
 def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
