@@ -9,8 +9,9 @@ with far less work, by doing each step for all windows of all eight passes at on
 2. one border-following call per pass finds the components of its whole binary image; those
    too small to be a patch anywhere are erased (`patches.pass_components`);
 3. without looking at any window on its own, a window is dropped when it cannot hold two
-   components (Euler number plus holes, from summed-area tables: `patches.component_bound`)
-   or certainly holds more than `max_patches_per_window` patches (components lying inside it);
+   components (Euler number plus holes, from summed-area tables: `patches.component_bound`),
+   certainly holds more than `max_patches_per_window` patches (components lying inside it),
+   or the wire filter passed nearly all of it (`filled_windows`, also a summed-area table);
 4. the remaining windows' crops are traced together, one call for all (`patches.find_patches`);
 5. windows with fewer than two patches that can be fitted, or more than
    `max_patches_per_window`, are dropped; a patch that several overlapping windows capture
@@ -53,6 +54,29 @@ def coverage_warnings(wire_mask, params, mask=None) -> tuple[str, ...]:
     return ()
 
 
+def filled_windows(wire_mask, boxes: np.ndarray, params, mask=None) -> np.ndarray:
+    """(windows,) bool: windows the wire filter passed more than `max_window_wire_fraction`
+    of, which are not decided.
+
+    Section III's filter is there to leave the wire of interest on a black background, so
+    that the edge patches (Section V) are the wire's outline. Where the filter passes (nearly)
+    a whole window, the window shows no wire against a background: its edges are whatever the
+    filter let through (a floor of the wire's colour, its grain) or the inside of a wire wider
+    than the window. The paper does not say; such windows are skipped. Without a filter (no
+    colours, no mask) every window is "passed whole" and the rule is off."""
+    if not (params.colors or mask is not None) or params.max_window_wire_fraction >= 1:
+        return np.zeros(len(boxes), bool)
+    passed = window_edge_counts(np.ascontiguousarray(wire_mask, np.uint8)[None], boxes)[0]
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    return passed > params.max_window_wire_fraction * area
+
+
+def filled_warnings(filled: np.ndarray) -> tuple[str, ...]:
+    """Says how many windows `filled_windows` skipped, when it skipped any."""
+    n = int(filled.sum())
+    return (f"{n} of {len(filled)} windows skipped: the wire filter passed them whole",) if n else ()
+
+
 def _boxes(w: int, h: int, params) -> np.ndarray:
     """window.window_boxes as an (n, 4) array, built without a Python loop over the windows."""
     xs = np.array(_starts(w, params.window_width, params.window_stride), np.int64)
@@ -80,14 +104,15 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     if trace is not None:
         trace("input", image=img)
     prep = prepare(img, params, mask, trace)
-    warnings = coverage_warnings(prep.mask, params, mask)
-    clock.lap("preprocess")
     boxes = _boxes(w, h, params)
+    filled = filled_windows(prep.mask, boxes, params, mask)
+    warnings = coverage_warnings(prep.mask, params, mask) + filled_warnings(filled)
+    clock.lap("preprocess")
     maps = edge_maps(prep.blurred)
     clock.lap("compass")
     binaries, thresholds = otsu_binaries(maps)
     clock.lap("otsu")
-    stages = _windows(binaries, boxes, params, (w, h), trace is not None, clock)
+    stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock)
     votes = []
     for c in np.flatnonzero(stages.valid):
         pi, wi = int(stages.cand_pass[c]), int(stages.cand_window[c])
@@ -129,7 +154,7 @@ class _NoClock:
         pass
 
 
-def _windows(binaries, boxes, params, image_size, want_all: bool, clock) -> WindowStages:
+def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock) -> WindowStages:
     clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
     comps = [pass_components(b, params.min_patch_pixels, in_place=True) for b in clean]  # specks erased
     if want_all:  # every window that can hold a patch, so that the trace sees them all
@@ -137,19 +162,22 @@ def _windows(binaries, boxes, params, image_size, want_all: bool, clock) -> Wind
         cand_pass, cand_window = np.nonzero(counts >= params.min_patch_pixels)
     else:
         # windows that can hold two patches, and not more than max_patches_per_window for
-        # certain: a component that lies inside a window, off its border, is one of its patches
+        # certain: a component that lies inside a window, off its border, is one of its patches;
+        # and not passed whole by the wire filter (those are not decided, so not traced either)
         maybe = component_bound(clean, boxes, [c.holes for c in comps]) >= 2
         whole = count_inside(boxes, [c.big for c in comps], margin=1)
-        cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window))
-    return decide_windows(clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock)
+        cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window) & ~filled)
+    return decide_windows(clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock,
+                          undecided=filled[cand_window])
 
 
 def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, want_all: bool = False,
-                   clock=None) -> WindowStages:
+                   clock=None, undecided=None) -> WindowStages:
     """Sections V-VI for the candidate windows: the patches of binaries[cand_pass[c]] in
     boxes[cand_window[c]], their fits and the window's decision, as `window_patches` and
     `decide.decide` give them one window at a time. With `want_all`, every kept patch is
-    fitted (for the trace), not only those of windows that get decided."""
+    fitted (for the trace), not only those of windows that get decided. Candidates where
+    `undecided` (bool per candidate) is set get their patches but no decision."""
     clock = clock or _NoClock()
     st = WindowStages()
     st.cand_pass, st.cand_window = cand_pass, cand_window
@@ -161,6 +189,8 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
     st.n_patches = np.bincount(k_cand, minlength=nc)
     n_fittable = np.bincount(k_cand[fittable], minlength=nc)
     to_decide = (st.n_patches >= 2) & (st.n_patches <= params.max_patches_per_window) & (n_fittable >= 2)
+    if undecided is not None:
+        to_decide &= ~undecided
     clock.lap("windows+patches")
     rows = kept if want_all else kept[to_decide[k_cand]]
     # a patch that overlapping windows capture whole has the same contour in each: fit it once

@@ -44,6 +44,10 @@ class Params:
     window_width: int = _knob(64, "px", "sliding window width w", lo=8, hi=4096)
     window_height: int = _knob(64, "px", "sliding window height h", lo=8, hi=4096)
     window_stride: int = _knob(32, "px", "step between window positions (< size = overlapping)", lo=1, hi=4096)
+    max_window_wire_fraction: float = _knob(
+        0.9, "0..1", "with a wire filter (colours or a mask): windows it passes more of than this show no wire "
+        "against a background, only what the filter let through, and are skipped (1 = off)", lo=0, hi=1,
+    )
     # --- Section V.B: patches ---------------------------------------------------------------
     min_patch_pixels: int = _knob(12, "px", "edge patches smaller than this are noise and ignored", lo=1, hi=100000)
     max_border_fraction: float = _knob(

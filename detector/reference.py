@@ -22,7 +22,7 @@ from .decide import decide
 from .fit import make_patch
 from .merge import Vote, merge
 from .otsu import threshold
-from .paper import coverage_warnings
+from .paper import coverage_warnings, filled_warnings
 from .patches import border_fraction
 from .preprocess import prepare
 from .result import Result
@@ -38,8 +38,9 @@ def detect(image, params, trace=None, mask=None) -> Result:
     if trace is not None:
         trace("input", image=img)
     prep = prepare(img, params, mask, trace)
-    warnings = coverage_warnings(prep.mask, params, mask)
     boxes = window_boxes(w, h, params.window_width, params.window_height, params.window_stride)
+    filled = np.array([window_filled(prep.mask, box, params, mask) for box in boxes], bool)
+    warnings = coverage_warnings(prep.mask, params, mask) + filled_warnings(filled)
     votes = []
     for pi, direction in enumerate(DIRECTIONS):
         edges = edge_map(prep.blurred, direction)  # one mask at a time (Section IV)
@@ -54,7 +55,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
                       n_patches=len(patches))
                 if patches:
                     trace("patches", pass_index=pi, window_index=wi, patches=patches)
-            if not 2 <= len(patches) <= params.max_patches_per_window:
+            if not 2 <= len(patches) <= params.max_patches_per_window or filled[wi]:
                 continue
             dec = decide(patches, box, params, (w, h))
             if dec is None:
@@ -68,6 +69,15 @@ def detect(image, params, trace=None, mask=None) -> Result:
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, warnings)
+
+
+def window_filled(wire_mask: np.ndarray, box, params, mask=None) -> bool:
+    """Whether the wire filter (colours or a mask) passed more than `max_window_wire_fraction`
+    of the window: it then shows no wire against a background, and is not decided."""
+    if not (params.colors or mask is not None):
+        return False
+    x0, y0, x1, y1 = box
+    return int(wire_mask[y0:y1, x0:x1].sum()) > params.max_window_wire_fraction * ((x1 - x0) * (y1 - y0))
 
 
 def patches_in_window(binary: np.ndarray, box, params) -> list:

@@ -46,64 +46,67 @@ class Images:
     px) and Lab with L halved (lighting changes L far more than the hue), plus the Parmar
     cue's edge maps.
 
-    The cues look at a few places only, so the images are made lazily, as samples need them
-    (`sample`): for each group (luminance with its derivatives; Lab) one band of rows that
-    grows to take in what is asked. A band computed with `_MARGIN` rows either side holds the
-    same values, bit for bit, as the whole image computed at once: the filters run along the
-    rows the same way, only which rows differ."""
+    The cues look at a few places only, so the images are made lazily, in tiles of
+    `_TILE` px, as samples need them (`sample`). A tile computed from a crop with a margin,
+    the crop starting on a tile's column, holds the same values, bit for bit, as the whole
+    image computed at once (checked over a thousand random crops): the filters' vector lanes
+    then fall on the same columns."""
 
     GROUPS = {"gray": "lum", "gx": "lum", "gy": "lum", "lab": "lab"}
+    _TILE = 32  # px; a multiple of the widest vector of floats (16)
     _MARGIN = 8  # rows: the widest filter chain (blur, then Sobel) reaches 5
-    _BLOCK = 32
 
     def __init__(self, bgr: np.ndarray, parmar_binaries: np.ndarray | None = None):
         self.bgr = bgr
         self.parmar_binaries = parmar_binaries
         h, w = bgr.shape[:2]
         self.size = (w, h)
-        self._rows = {"lum": (0, 0), "lab": (0, 0)}  # the band computed so far, [r0, r1)
+        tiles = (-(-h // self._TILE), -(-w // self._TILE))
+        self._done = {"lum": np.zeros(tiles, bool), "lab": np.zeros(tiles, bool)}
         self._arrays = {name: np.zeros((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
 
     def sample(self, name: str, pts) -> np.ndarray:
         """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""
         p = np.asarray(pts, np.float32)
         if p.size:
-            lo, hi = float(p[..., 1].min()), float(p[..., 1].max())
-            if math.isfinite(lo) and math.isfinite(hi):
-                # remap reads rows floor(y) and floor(y) + 1 after rounding y to 1/32 px: a row more
-                self._ensure(self.GROUPS[name], int(math.floor(lo)) - 1, int(math.floor(hi)) + 3)
+            lo, hi = p.reshape(-1, 2).min(axis=0), p.reshape(-1, 2).max(axis=0)
+            if np.isfinite(lo).all() and np.isfinite(hi).all():
+                # remap reads floor(v) and floor(v) + 1 after rounding v to 1/32 px: one more
+                x0, y0 = (int(math.floor(v)) - 1 for v in lo)
+                x1, y1 = (int(math.floor(v)) + 3 for v in hi)
+                self._ensure(self.GROUPS[name], x0, y0, x1, y1)
             else:
-                self._ensure(self.GROUPS[name], 0, self.size[1])
+                self._ensure(self.GROUPS[name], 0, 0, *self.size)
         return sample(self._arrays[name], p)
 
-    def _ensure(self, group: str, r0: int, r1: int) -> None:
-        h = self.size[1]
-        lo, hi = self._rows[group]
-        if lo <= max(r0, 0) and min(r1, h) <= hi:
+    def _ensure(self, group: str, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Compute the tiles of [x0, x1) x [y0, y1) not yet computed (their bounding box)."""
+        t = self._TILE
+        w, h = self.size
+        tx0, ty0 = max(x0, 0) // t, max(y0, 0) // t
+        tx1, ty1 = -(-min(max(x1, 1), w) // t), -(-min(max(y1, 1), h) // t)
+        todo = ~self._done[group][ty0:ty1, tx0:tx1]
+        if not todo.any():
             return
-        # whole blocks of rows: a band grown row by row would be made in many small pieces
-        r0, r1 = max(r0 // self._BLOCK * self._BLOCK, 0), min(-(-r1 // self._BLOCK) * self._BLOCK, h)
-        if lo == hi:
-            todo = [(r0, r1)]
-        else:
-            r0, r1 = min(r0, lo), max(r1, hi)
-            todo = [(a, b) for a, b in ((r0, lo), (hi, r1)) if a < b]
-        for a, b in todo:
-            self._compute(group, a, b)
-        self._rows[group] = (r0, r1)
+        rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
+        ty0, ty1, tx0, tx1 = ty0 + rows[0], ty0 + rows[-1] + 1, tx0 + cols[0], tx0 + cols[-1] + 1
+        self._compute(group, tx0 * t, ty0 * t, min(tx1 * t, w), min(ty1 * t, h))
+        self._done[group][ty0:ty1, tx0:tx1] = True
 
-    def _compute(self, group: str, r0: int, r1: int) -> None:
-        c0, c1 = max(r0 - self._MARGIN, 0), min(r1 + self._MARGIN, self.size[1])
-        band = self.bgr[c0:c1]
-        rows = slice(r0 - c0, r1 - c0)
+    def _compute(self, group: str, x0: int, y0: int, x1: int, y1: int) -> None:
+        w, h = self.size
+        t, m = self._TILE, self._MARGIN
+        cx0, cy0, cx1, cy1 = max(x0 - t, 0), max(y0 - m, 0), min(x1 + t, w), min(y1 + m, h)
+        crop = self.bgr[cy0:cy1, cx0:cx1]
+        inner = (slice(y0 - cy0, y1 - cy0), slice(x0 - cx0, x1 - cx0))
         if group == "lum":
-            g = cv2.GaussianBlur(cv2.cvtColor(band, cv2.COLOR_BGR2GRAY).astype(np.float32), (0, 0), 1.0)
-            self._arrays["gray"][r0:r1] = g[rows]
-            self._arrays["gx"][r0:r1] = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)[rows] / 8.0
-            self._arrays["gy"][r0:r1] = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)[rows] / 8.0
+            g = cv2.GaussianBlur(cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float32), (0, 0), 1.0)
+            self._arrays["gray"][y0:y1, x0:x1] = g[inner]
+            self._arrays["gx"][y0:y1, x0:x1] = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)[inner] / 8.0
+            self._arrays["gy"][y0:y1, x0:x1] = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)[inner] / 8.0
         else:
-            lab = cv2.cvtColor(cv2.GaussianBlur(band, (0, 0), 1.0)[rows], cv2.COLOR_BGR2LAB)
-            out = self._arrays["lab"][r0:r1]
+            lab = cv2.cvtColor(np.ascontiguousarray(cv2.GaussianBlur(crop, (0, 0), 1.0)[inner]), cv2.COLOR_BGR2LAB)
+            out = self._arrays["lab"][y0:y1, x0:x1]
             out[:] = lab
             out[..., 0] *= 0.5
 
