@@ -15,22 +15,26 @@ from .compass import DIRECTIONS
 
 def otsu_threshold_from_histogram(hist: np.ndarray) -> int:
     """The T in 1..N-1 maximising the between-class variance; pixels >= T are foreground."""
-    p = np.asarray(hist, np.float64)
-    total = p.sum()
-    if total <= 0:
-        return 1
-    p = p / total
-    levels = np.arange(len(p), dtype=np.float64)
-    n_b = np.cumsum(p)[:-1]  # eq. 3: weight of levels 0..T-1, for T = 1..N-1
+    return int(otsu_thresholds(np.asarray(hist)[None])[0])
+
+
+def otsu_thresholds(hists: np.ndarray) -> np.ndarray:
+    """`otsu_threshold_from_histogram` of each row of (K, N) histograms at once."""
+    p = np.asarray(hists, np.float64)
+    total = p.sum(axis=1, keepdims=True)
+    empty = total[:, 0] <= 0
+    p = p / np.where(total > 0, total, 1.0)
+    levels = np.arange(p.shape[1], dtype=np.float64)
+    n_b = np.cumsum(p, axis=1)[:, :-1]  # eq. 3: weight of levels 0..T-1, for T = 1..N-1
     n_o = 1.0 - n_b  # eq. 4
-    m_b = np.cumsum(p * levels)[:-1]
-    mu_total = (p * levels).sum()
+    m_b = np.cumsum(p * levels, axis=1)[:, :-1]
+    mu_total = (p * levels).sum(axis=1, keepdims=True)
     with np.errstate(divide="ignore", invalid="ignore"):
         mu_b = m_b / n_b
         mu_o = (mu_total - m_b) / n_o
         between = n_b * n_o * (mu_b - mu_o) ** 2
     between = np.nan_to_num(between, nan=-1.0)
-    return int(np.argmax(between)) + 1
+    return np.where(empty, 1, np.argmax(between, axis=1) + 1)
 
 
 def otsu_threshold(image: np.ndarray) -> int:
@@ -66,13 +70,13 @@ def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
     straight into one array."""
     first = maps[DIRECTIONS[0]]
     out = np.empty((len(DIRECTIONS),) + first.shape, np.uint8)
-    thresholds = []
+    hists = np.stack([histogram(maps[d]) for d in DIRECTIONS])
+    thresholds = [int(t) for t in otsu_thresholds(hists)]
     for pi, d in enumerate(DIRECTIONS):
-        hist = histogram(maps[d])
-        t = otsu_threshold_from_histogram(hist)
-        thresholds.append(t)
-        if np.count_nonzero(hist) <= 1:  # a flat map: nothing to separate
+        if np.count_nonzero(hists[pi]) <= 1:  # a flat map: nothing to separate
             out[pi] = 0
+        elif maps[d].dtype == np.uint8:  # >= t is > t - 1 on integers
+            cv2.threshold(maps[d], thresholds[pi] - 1, 1, cv2.THRESH_BINARY, dst=out[pi])
         else:
-            np.greater_equal(maps[d], t, out=out[pi].view(bool))
+            np.greater_equal(maps[d], thresholds[pi], out=out[pi].view(bool))
     return out, thresholds
