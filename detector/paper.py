@@ -14,8 +14,9 @@ with far less work, by doing each step for all windows of all eight passes at on
    or the wire filter passed nearly all of it (`filled_windows`, also a summed-area table);
 4. the remaining windows' crops are traced together, one call for all (`patches.find_patches`);
 5. windows with fewer than two patches that can be fitted, or more than
-   `max_patches_per_window`, are dropped; a patch that several overlapping windows capture
-   whole is fitted once; all fits are done together (`batch_fit`);
+   `max_patches_per_window`, are dropped (and, with a trace, those passed whole by the
+   filter); a patch that several overlapping windows capture whole is fitted once; all fits
+   are done together (`batch_fit`);
 6. all windows' decisions are made together (`batch_decide`), and merged as before.
 
 With a trace, the same computation runs (step 3 keeps every window that can hold one patch)

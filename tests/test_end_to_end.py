@@ -159,6 +159,27 @@ def test_x_with_both_wires_selected_by_colour_gives_the_same_single_tangle(color
     assert_matches(result.tangles[0], truth, f"colours {colors}")
 
 
+def test_windows_the_colour_filter_passes_whole_are_not_decided():
+    # the bench's cliff: orange wires on a salmon wood floor, which the filter lets through,
+    # so that every window is full of grain edges (max_window_wire_fraction)
+    from tangle_viz.bench import clutter_scene
+
+    img, params = clutter_scene((320, 240)), Params(colors=("orange",))
+    n = len(window_boxes(320, 240, params.window_width, params.window_height, params.window_stride))
+    rec = Recorder()
+    result = detect(img, params, trace=rec)
+    assert result.tangles == ()
+    assert result.warnings[0].startswith("the wire filter passed")
+    assert result.warnings[1:] == (f"{n} of {n} windows skipped: the wire filter passed them whole",)
+    # the windows' patches are still found and traced, but no window is decided
+    assert rec.of("patches") and not rec.of("crossing")
+    # with the rule off, the grain gives decisions (and tangles) and the warning is the filter's only
+    off = detect(img, params.with_updates(max_window_wire_fraction=1.0))
+    assert off.tangles and off.warnings == result.warnings[:1]
+    # without a filter every window is "passed whole": the rule does not apply
+    assert detect(img, Params(max_window_wire_fraction=0.0)) == detect(img)
+
+
 # --- input formats ---------------------------------------------------------------------------------
 
 def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():

@@ -31,15 +31,18 @@ SYNTH_SEED = 7
 SYNTH = (0, 2, 3, 4, 6, 7, 9, 15)  # 320x240 photos of seed 7: cloth, concrete, wood, grass, gradient, tiles
 
 
-def clutter_image(size=(256, 192), seed=3):  # see also tangle_viz.bench.clutter_scene
+def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_viz.bench.clutter_scene
     """An orange wire crossing another on a floor of about the same colour, with wood grain:
-    the colour filter passes most of the image and the edge maps fill it."""
+    the colour filter passes most of the image and the edge maps fill it. With `floor_share`
+    < 1, only that share of the floor (from the left) is salmon, the rest dark grey grain."""
     rng = np.random.default_rng(seed)
     grain = synth.make_background(rng, "wood", size)
     lum = cv2.cvtColor(grain.astype(np.uint8), cv2.COLOR_BGR2GRAY).astype(np.float32)
     lum = (lum - lum.mean()) / max(float(lum.std()), 1e-3)
     floor = np.array([105, 140, 235], np.float32) * (1 + 0.35 * lum[..., None])
     w, h = size
+    dark = floor[:, int(floor_share * w):]
+    dark[:] = 0.3 * dark.mean(axis=2, keepdims=True)
     strands = [draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14, (30, 130, 240)),
                draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12, (40, 120, 230))]
     return draw.render(strands, size, np.clip(floor, 0, 255)).image
@@ -52,14 +55,18 @@ def case(name: str):
         return draw.demo_scene().image, Params()
     if name == "x":
         return draw.x_crossing().image, Params()
-    if name == "clutter":
+    if name == "clutter":  # the filter passes every window whole: none is decided
         return clutter_image(), Params(colors=("orange",))
+    if name == "clutter-half":  # ... some windows whole, the others decided
+        return clutter_image(floor_share=0.4), Params(colors=("orange",))
+    if name == "clutter-all":  # every window decided, though the filter passes them whole
+        return clutter_image(), Params(colors=("orange",), max_window_wire_fraction=1.0)
     i = int(name.removeprefix("synth"))
     image, _, truth = synth.make_image(np.random.default_rng([SYNTH_SEED, i]), (320, 240), True)
     return image, Params(colors=tuple(s["color"] for s in truth["strands"]))
 
 
-CASES = ["demo", "x", "clutter"] + [f"synth{i}" for i in SYNTH]
+CASES = ["demo", "x", "clutter", "clutter-half", "clutter-all"] + [f"synth{i}" for i in SYNTH]
 
 
 @functools.lru_cache(maxsize=None)
@@ -106,11 +113,16 @@ def test_the_cases_are_not_trivial():
     found = {name: len(results(name)[1].tangles) for name in CASES}
     assert sum(found.values()) >= 2 * len(CASES), found
     assert results("clutter")[1].warnings, "the clutter image should pass the colour filter almost everywhere"
+    # the rule on windows the filter passes whole is compared where it skips some windows only
+    (skipped,) = [w.split()[:3] for w in results("clutter-half")[1].warnings if "windows skipped" in w]
+    assert 0 < int(skipped[0]) < int(skipped[2]), skipped
+    assert found["clutter-half"] and found["clutter-all"]
 
 
-def test_trace_reports_the_reference_windows_patches_and_decisions():
-    image, params = case("synth7")
-    fast, slow, fast_rec, slow_rec = traced("synth7")
+@pytest.mark.parametrize("name", ["synth7", "clutter-half"])
+def test_trace_reports_the_reference_windows_patches_and_decisions(name):
+    image, params = case(name)
+    fast, slow, fast_rec, slow_rec = traced(name)
     assert fast == paper.detect(image, params)  # tracing changes nothing
     assert_same_tangles(fast, slow)
     assert [e for e, _ in fast_rec.events] == [e for e, _ in slow_rec.events]
