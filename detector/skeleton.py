@@ -12,7 +12,7 @@
    likely strand on top with that probability as its confidence.
 
 Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
-candidate), tangles.
+candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage (STAGES).
 """
 
 from __future__ import annotations
@@ -27,19 +27,28 @@ from .strands_cues import Images, all_cues, parmar_binaries
 from .strands_junctions import candidates
 from .strands_mask import strand_mask
 from .strands_skeleton import bridge_gaps, prune_spurs, thin
+from .timing import Clock
 
 NAME = "strands"
+STAGES = ("mask", "skeleton", "junctions", "edge maps", "cues")
 
 
-def detect(image, params, trace=None, mask=None) -> Result:
+def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
+    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
+    clock = Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
     sm = strand_mask(img, params, mask)
+    clock.lap("mask")
     if trace is not None:
         trace("strand_mask", mask=sm.mask, score=sm.score, threshold=sm.threshold, source=sm.source)
     warnings = []
+    if sm.color_coverage is not None and sm.color_coverage > 0.5:
+        # the floor has the wires' colour: only its contrast to the floor tells a wire, and
+        # texture can pass for one
+        warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
     coverage = float(sm.mask.mean())
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
@@ -56,7 +65,9 @@ def detect(image, params, trace=None, mask=None) -> Result:
     if trace is not None:
         trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),
               width=width, bridges=bridges)
+    clock.lap("skeleton")
     cands, rejected = candidates(graph, radius_map, params)
+    clock.lap("junctions")
     if trace is not None:
         trace("junctions", clusters=graph.cluster_centres,
               degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
@@ -64,6 +75,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
     tangles = []
     if cands:
         images = Images(img, parmar_binaries(img, params, mask))
+        clock.lap("edge maps")
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params))):
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)
@@ -76,6 +88,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
                                   (NAME,), 1))
     tangles.sort(key=lambda t: (t.y, t.x))
     tangles = tuple(tangles)
+    clock.lap("cues")
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings))

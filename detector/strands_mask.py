@@ -29,6 +29,7 @@ class StrandMask:
     score: np.ndarray | None  # uint8 HxW foreground score (None with an external mask)
     threshold: float  # Otsu threshold on the score (nan with an external mask)
     source: str  # "otsu", "color" or "mask"
+    color_coverage: float | None = None  # share of the image the colour filter alone passed
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -65,15 +66,16 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
     score = foreground_score(image)
     t = float(otsu_threshold(score))
-    raw, source = score >= t, "otsu"
+    raw, source, coverage = score >= t, "otsu", None
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
         # the colour test, is filled in by the clean-up
-        raw, source = raw & color_mask(image, params.colors, params), "color"
+        colored = color_mask(image, params.colors, params)
+        raw, source, coverage = raw & colored, "color", float(colored.mean())
     cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
                     params.strands_max_hole_px)
-    return StrandMask(cleaned, score, t, source)
+    return StrandMask(cleaned, score, t, source, coverage)
 
 
 def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:
@@ -126,10 +128,9 @@ def _clean_by_borders(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.n
     grandparent = np.where(has_parent, parent[np.maximum(parent, 0)], -1)
     if (np.bincount(grandparent[grandparent >= 0], minlength=n)[erase | fill] > 0).any():
         return None
-    for i in np.flatnonzero(erase):
-        cv2.drawContours(m, contours, int(i), 0, cv2.FILLED)
-    for i in np.flatnonzero(fill):
-        cv2.drawContours(m, contours, int(i), 1, cv2.FILLED)
+    for which, value in ((erase, 0), (fill, 1)):
+        if which.any():
+            cv2.drawContours(m, [contours[i] for i in np.flatnonzero(which)], -1, value, cv2.FILLED)
     return m.view(bool)
 
 

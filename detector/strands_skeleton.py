@@ -84,12 +84,12 @@ def neighbour_code(img: np.ndarray) -> np.ndarray:
 def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     """Thin a boolean mask to (mostly) one-pixel-wide lines.
 
-    Only pixels with a background neighbour can go (an inner pixel has eight neighbours set),
-    so each subiteration looks up the neighbourhood codes of those alone; all codes of a
-    subiteration are read before any pixel is dropped, as the algorithm's parallel rule
-    demands. The border pixels are found once, by an erosion; after that a pixel joins them
-    only when a neighbour is dropped, so the work per subiteration follows the pixels on the
-    outline, not the image's size."""
+    Each subiteration drops the pixels its table marks, all codes read before any pixel is
+    dropped, as the algorithm's parallel rule demands. A pixel's fate depends on its
+    neighbourhood alone, so a pixel a table has kept needs another look by that table only
+    once a neighbour has gone: each table keeps a list of such pixels (at first every pixel
+    with a background neighbour; an inner pixel, all eight neighbours set, never goes). The
+    work per subiteration then follows what changed, not the image's size."""
     out = np.zeros(mask.shape, bool)
     x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
     if bw == 0:
@@ -99,35 +99,38 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     stride = img.shape[1]
     flat = img.reshape(-1)
     offsets = [dy * stride + dx for dy, dx in RING]
-    inner = cv2.erode(img, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    border = np.flatnonzero(img & ~inner)  # set pixels with a background neighbour
-    in_border = np.zeros_like(flat)
-    in_border[border] = 1
-    slot = np.empty(flat.shape, np.int64)  # for dropping repeats without sorting
     ring = np.array(offsets)
+    inner = cv2.erode(img, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    border = np.flatnonzero(img & ~inner)
+    tables = (_ZS1, _ZS2)
+    todo = [border, border.copy()]  # per table: the pixels to look at again
+    listed = [np.zeros_like(flat), np.zeros_like(flat)]
+    for t in (0, 1):
+        listed[t][border] = 1
+    slot = np.empty(flat.shape, np.int64)  # for dropping repeats without sorting
     for _ in range(max_iterations):
         changed = False
-        for table in (_ZS1, _ZS2):
-            if len(border) == 0:
-                break
-            drop = table[codes_at(flat, border, offsets)]
+        for t in (0, 1):
+            look = todo[t]
+            listed[t][look] = 0
+            todo[t] = look[:0]
+            look = look[flat[look] != 0]
+            drop = tables[t][codes_at(flat, look, offsets)]
             if not drop.any():
                 continue
-            gone = border[drop]
+            gone = look[drop]
             flat[gone] = 0
             changed = True
-            # the border now: the old one less the dropped pixels, plus the set neighbours of those
             near = (gone[:, None] + ring[None, :]).ravel()
-            near = near[(flat[near] != 0) & (in_border[near] == 0)]
-            if len(near):
-                # each pixel once: a repeated pixel keeps the one place its writes left in `slot`
-                order = np.arange(len(near))
-                slot[near] = order
-                near = near[slot[near] == order]
-                in_border[near] = 1
-                border = np.concatenate([border[~drop], near])
-            else:
-                border = border[~drop]
+            near = near[flat[near] != 0]
+            # each pixel once: a repeated pixel keeps the one place its writes left in `slot`
+            order = np.arange(len(near))
+            slot[near] = order
+            near = near[slot[near] == order]
+            for u in (0, 1):
+                new = near[listed[u][near] == 0]
+                listed[u][new] = 1
+                todo[u] = np.concatenate([todo[u], new])
         if not changed:
             break
     out[y0:y1, x0:x1] = img[1:-1, 1:-1].astype(bool)
@@ -242,16 +245,8 @@ def build_graph(skel: np.ndarray) -> Graph:
     rest[region] = 0
     # OpenCV's labels give the branches their order
     _, br = cv2.connectedComponents(rest.reshape(h + 2, stride)[1:-1, 1:-1], connectivity=8)
-    branches = []
-    for path in _branch_paths(rest, on[rest[on] != 0], stride, offsets, br):
-        ends = []
-        for k, (x, y) in enumerate((path[0], path[-1])):
-            nb = cl[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2]
-            ids = [int(v) - 1 for v in np.unique(nb[nb > 0])]
-            if k == 1 and len(ids) > 1 and ends[0] in ids:
-                ids.remove(ends[0])  # a short branch between two clusters touches both at each end
-            ends.append(ids[0] if ids else -1)
-        branches.append(Branch(path, ends[0], ends[1]))
+    paths = _branch_paths(rest, on[rest[on] != 0], stride, offsets, br)
+    branches = [Branch(path, a, b) for path, a, b in zip(paths, *_branch_ends(cl, paths))]
     # a cluster with a single branch is a blob at a line's end (what is left of a pruned
     # fork): that branch simply ends there
     degree = np.zeros(max(n_cl - 1, 0), int)
@@ -268,6 +263,29 @@ def build_graph(skel: np.ndarray) -> Graph:
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
 
 
+def _branch_ends(cl: np.ndarray, paths: list[np.ndarray]) -> tuple[list[int], list[int]]:
+    """The junction cluster at each end of each path: the lowest cluster id next to its first
+    pixel, and next to its last pixel the lowest other than the first end's (a short branch
+    between two clusters touches both at each end); -1 where none is next to it."""
+    if not paths:
+        return [], []
+    h, w = cl.shape
+    tips = np.array([[p[0], p[-1]] for p in paths]).reshape(-1, 2)  # (2B, 2): first, last of each
+    ring = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+    x = np.clip(tips[:, None, 0] + ring[None, :, 0], 0, w - 1)  # clipping repeats a pixel of the window
+    y = np.clip(tips[:, None, 1] + ring[None, :, 1], 0, h - 1)
+    ids = cl[y, x].astype(np.int64) - 1  # -1: not a cluster
+    big = np.iinfo(np.int64).max
+    masked = np.where(ids >= 0, ids, big)
+    lowest = masked.min(axis=1)
+    second = np.where(masked > lowest[:, None], masked, big).min(axis=1)  # the next lowest
+    start = np.where(lowest[0::2] < big, lowest[0::2], -1)
+    lo_end, second_end = lowest[1::2], second[1::2]
+    end = np.where((lo_end == start) & (second_end < big), second_end, lo_end)
+    end = np.where(end < big, end, -1)
+    return start.tolist(), end.tolist()
+
+
 def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, labels: np.ndarray) -> list[np.ndarray]:
     """The branches (8-connected groups of the pixels `on`, ascending flat indices into the
     framed uint8 image `flat`) as (L, 2) int (x, y) paths, each from its first end (least x,
@@ -275,40 +293,30 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, labels
     same pixels); closed rings (no end) are left out.
 
     Junction pixels have three or more skeleton neighbours and are not among these, so every
-    pixel here has at most two neighbours: a branch is a simple path, and walking it is
-    following the one neighbour that is not the pixel just left."""
+    pixel here has at most two neighbours: a branch is a simple path. Its traced border runs
+    along it from one end to the other and back (2 L - 2 steps), so the path is the L steps
+    of the border from its first end: one border-following call orders every branch."""
     if len(on) == 0:
         return []
-    code = codes_at(flat, on, offsets)
-    where = np.empty(flat.shape, np.int64)  # read only at set pixels, all of them written here
-    where[on] = np.arange(len(on))
-    nb = np.full((2, len(on)), -1, np.int64)  # the (up to two) neighbours, as indices into `on`
-    for k, off in enumerate(offsets):
-        i = np.flatnonzero((code >> k) & 1)
-        slot = (nb[0, i] >= 0).astype(np.int64)
-        nb[slot, i] = where[on[i] + off]
-    xs, ys = on % stride - 1, on // stride - 1
-    end = np.flatnonzero(POPCOUNT[code] <= 1)
-    end = end[np.lexsort((ys[end], xs[end]))]
-    nb0, nb1 = nb[0].tolist(), nb[1].tolist()
-    seen = bytearray(len(on))
-    walks = []
-    for cur in end.tolist():
-        if seen[cur]:
-            continue  # the other end of a branch already walked
-        walk, prev = [cur], -1
-        seen[cur] = 1
-        while True:
-            a = nb0[cur]
-            nxt = nb1[cur] if a == prev else a
-            if nxt < 0:
-                break
-            walk.append(nxt)
-            seen[nxt] = 1
-            prev, cur = cur, nxt
-        walks.append((int(labels[ys[cur], xs[cur]]), walk))
-    walks.sort(key=lambda lw: lw[0])
-    return [np.stack([xs[walk], ys[walk]], axis=1) for _, walk in walks]
+    is_end = np.zeros(flat.shape, bool)
+    is_end[on[POPCOUNT[codes_at(flat, on, offsets)] <= 1]] = True
+    contours, _ = cv2.findContours(flat.reshape(-1, stride), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return []
+    length = np.fromiter(map(len, contours), np.int64, len(contours))
+    head = np.cumsum(length) - length
+    pts = np.concatenate(contours).reshape(-1, 2).astype(np.int64) - 1  # image (x, y), frame removed
+    owner = np.repeat(np.arange(len(contours)), length)
+    at_end = np.flatnonzero(is_end[(pts[:, 1] + 1) * stride + pts[:, 0] + 1])
+    at_end = at_end[np.lexsort((pts[at_end, 1], pts[at_end, 0], owner[at_end]))]
+    which, first = np.unique(owner[at_end], return_index=True)  # contours with an end: not rings
+    start = at_end[first]
+    order = np.argsort(labels[pts[head[which], 1], pts[head[which], 0]], kind="stable")
+    which, start = which[order], start[order]
+    n = length[which] // 2 + 1
+    step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    idx = np.repeat(head[which], n) + (np.repeat(start - head[which], n) + step) % np.repeat(length[which], n)
+    return np.split(pts[idx], np.cumsum(n)[:-1])
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):

@@ -4,14 +4,15 @@ recording costs; with `--batch`, how batch evaluation scales.
 Everything is measured in the same run, on images drawn here (`tangle_viz.draw`), as the
 median of repeated runs, with OpenCV held to one thread:
 
-- every method of `detector.METHODS` on the demo scene at 640x480 and 1280x720: time per image,
-  and for methods that report them (`paper`) the time per stage;
+- every method of `detector.METHODS` on the demo scene at 640x480 and 1280x720: time per image
+  and per stage (each method's own stages);
 - the straightforward implementation (`detector.reference`) on the same 640x480 image, and
-  how many times slower it is;
-- a recording of every intermediate result of that image: time and size;
-- the cliff case: an orange wire on a floor of nearly the same colour with wood grain, where
-  the colour filter passes most of the image and the edge maps fill it: time, against the
-  typical (demo) time of the same size, and the warning in the result;
+  how many times slower it is than `paper`;
+- per method, a recording of every intermediate result of that image: time and size;
+- per method, synthetic photos with their strands' colours as the filter, and the cliff case:
+  an orange wire on a floor of nearly the same colour with wood grain, where the colour filter
+  passes most of the image and the edge maps fill it: time, against the typical (demo and
+  photo) time of the same size, and the warning in the result;
 - `--batch`: `tangle-viz eval` on synthetic images with one worker and with `--jobs N`, and
   the peak memory over a small and a large set (slow: it draws the images first).
 
@@ -52,7 +53,14 @@ from .errors import UsageError  # noqa: E402
 from .imageio import write_text_atomic  # noqa: E402
 
 SIZES = ((640, 480), (1280, 720))
-STAGES = ("colour", "blur", "compass", "otsu", "windows+patches", "fit+decide", "merge")
+PAPER_STAGES = ("colour", "blur", "compass", "otsu", "windows+patches", "fit+decide", "merge")
+
+
+def stages_of(method: str) -> tuple[str, ...]:
+    """The stages a method reports with `timings` (the paper's preprocessing split in two here)."""
+    if method == detector.paper.NAME:
+        return PAPER_STAGES
+    return tuple(getattr(inspect.getmodule(detector.METHODS[method]), "STAGES", ()))
 CLIFF_COLORS = ("orange",)
 
 
@@ -136,12 +144,14 @@ def bench_method(method: str, image: np.ndarray, params, repeat: int) -> dict:
            "ms_per_image": _median_ms(totals), "ms_min": round(min(totals) * 1000, 3),
            "cpu_ms_per_image": _median_ms(cpu),
            "tangles": len(result.tangles), "warnings": list(result.warnings)}
-    if stages:
-        row["stages_ms"] = _stage_medians(image, params, laps, repeat)
+    if stages and method == detector.paper.NAME:
+        row["stages_ms"] = _paper_stage_medians(image, params, laps, repeat)
+    elif stages:
+        row["stages_ms"] = {name: _median_ms([t.get(name, 0.0) for t in laps]) for name in stages_of(method)}
     return row
 
 
-def _stage_medians(image, params, laps, repeat) -> dict:
+def _paper_stage_medians(image, params, laps, repeat) -> dict:
     """The method's own laps; its preprocessing lap split into colour and blur by timing the
     two calls it makes (preprocess.select, then grayscale and Gaussian blur) on their own."""
     out = {}
@@ -151,20 +161,20 @@ def _stage_medians(image, params, laps, repeat) -> dict:
                                            params.blur_ksize), repeat)
     out["colour"], out["blur"] = _median_ms(colour), _median_ms(blur)
     out["preprocess (colour+blur, in the run)"] = _median_ms([t.get("preprocess", 0.0) for t in laps])
-    for name in STAGES[2:]:
+    for name in PAPER_STAGES[2:]:
         out[name] = _median_ms([t.get(name, 0.0) for t in laps])
     return out
 
 
-def bench_recording(image, params, repeat: int) -> dict:
+def bench_recording(method: str, image, params, repeat: int) -> dict:
     from .recording import write_recording
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.rrd"
-        runs = time_runs(lambda: write_recording(path, image, params), repeat)
+        runs = time_runs(lambda: write_recording(path, image, params, method), repeat)
         size = path.stat().st_size
-    return {"size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat, "s_per_image": round(statistics.median(runs), 3),
-            "mb": round(size / 1e6, 3)}
+    return {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
+            "s_per_image": round(statistics.median(runs), 3), "mb": round(size / 1e6, 3)}
 
 
 def bench_reference(image, params, repeat: int, fast_ms: float) -> dict:
@@ -247,9 +257,9 @@ def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: in
 
 # --- the whole benchmark -----------------------------------------------------------------------------------
 
-def bench_photos(repeat: int, per_size: int) -> dict:
-    """`paper` on synthetic photos (tangle_viz.synth, seed 0, each with its strands' colours as
-    the filter): the median over the images of each one's median time, per size."""
+def bench_photos(method: str, repeat: int, per_size: int) -> dict:
+    """`method` on synthetic photos (tangle_viz.synth, seed 0, each with its strands' colours
+    as the filter): the median over the images of each one's median time, per size."""
     from . import synth
 
     out = {}
@@ -258,7 +268,7 @@ def bench_photos(repeat: int, per_size: int) -> dict:
         for i in range(per_size):
             image, _, truth = synth.make_image(np.random.default_rng([0, i]), size, True)
             params = detector.Params(colors=tuple(s["color"] for s in truth["strands"]))
-            row = bench_method(detector.paper.NAME, image, params, repeat)
+            row = bench_method(method, image, params, repeat)
             times.append(row["ms_per_image"])
             cpu.append(row["cpu_ms_per_image"])
         out[f"{size[0]}x{size[1]}"] = {"images": per_size, "ms_per_image": statistics.median(times),
@@ -285,22 +295,27 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
     fast = typical[(detector.paper.NAME, "640x480")]
     report["reference"] = bench_reference(images[SIZES[0]], params, ref_repeat, fast)
     log(f"  reference 640x480: {report['reference']['ms_per_image']:.0f} ms per image")
-    report["recording"] = bench_recording(images[SIZES[0]], params, rec_repeat)
-    log(f"  recording 640x480: {report['recording']['s_per_image']:.2f} s, {report['recording']['mb']:.2f} MB")
-    report["photos"] = bench_photos(max(3, repeat // 3), photos)
-    for size, row in report["photos"].items():
-        log(f"  synthetic photos {size}: {row['ms_per_image']:.0f} ms per image (median of {row['images']})")
+    report["recordings"] = [bench_recording(method, images[SIZES[0]], params, rec_repeat) for method in detector.METHODS]
+    for rec in report["recordings"]:
+        log(f"  {rec['method']} recording 640x480: {rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB")
+    report["photos"] = {method: bench_photos(method, max(3, repeat // 3), photos) for method in detector.METHODS}
+    for method, sizes in report["photos"].items():
+        for size, row in sizes.items():
+            log(f"  {method} synthetic photos {size}: {row['ms_per_image']:.0f} ms per image (median of {row['images']})")
     cliff_params = detector.Params(colors=CLIFF_COLORS)
     report["cliff"] = []
-    cpu_typical = {r["size"]: r["cpu_ms_per_image"] for r in report["methods"] if r["method"] == detector.paper.NAME}
-    for size in SIZES:
-        row = bench_method(detector.paper.NAME, clutter_scene(size), cliff_params, max(3, repeat // 3))
-        row["times_typical"] = round(row["ms_per_image"] / typical[(detector.paper.NAME, row["size"])], 1)
-        row["times_typical_cpu"] = round(row["cpu_ms_per_image"] / cpu_typical[row["size"]], 1)
-        if row["size"] in report["photos"]:
-            row["times_typical_photo"] = round(row["ms_per_image"] / report["photos"][row["size"]]["ms_per_image"], 1)
-        report["cliff"].append(row)
-        log(f"  cliff {row['size']}: {row['ms_per_image']:.0f} ms = {row['times_typical']}x the demo scene")
+    cpu_typical = {(r["method"], r["size"]): r["cpu_ms_per_image"] for r in report["methods"]}
+    for method in detector.METHODS:
+        for size in SIZES:
+            row = bench_method(method, clutter_scene(size), cliff_params, max(3, repeat // 3))
+            key = (method, row["size"])
+            row["times_typical"] = round(row["ms_per_image"] / typical[key], 1)
+            row["times_typical_cpu"] = round(row["cpu_ms_per_image"] / cpu_typical[key], 1)
+            photo = report["photos"][method].get(row["size"])
+            if photo:
+                row["times_typical_photo"] = round(row["ms_per_image"] / photo["ms_per_image"], 1)
+            report["cliff"].append(row)
+            log(f"  {method} cliff {row['size']}: {row['ms_per_image']:.0f} ms = {row['times_typical']}x the demo scene")
     if batch is not None:
         log("  batch: drawing images and running tangle-viz eval (this takes a while) ...")
         report["batch"] = bench_batch(**batch)
@@ -314,13 +329,15 @@ def markdown(report: dict) -> str:
     lines = [f"Machine: {m['cpu']}, {m['cores']} cores (shared; load average {m['load_average'][0]} at the start, "
              f"{m.get('load_average_after', ['?'])[0]} at the end), Python {m['python']}, numpy {m['numpy']}, "
              f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs.", ""]
-    head = ["method", "image"] + list(STAGES) + ["per image", "CPU per image"]
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in report["methods"]:
-        st = r.get("stages_ms", {})
-        cells = [r["method"], r["size"]] + [f"{st[s]:.1f}" if s in st else "–" for s in STAGES]
-        lines.append("| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |")
-    lines.append("")
+    for method in dict.fromkeys(r["method"] for r in report["methods"]):
+        stages = stages_of(method)
+        head = ["method", "image"] + list(stages) + ["per image", "CPU per image"]
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in (r for r in report["methods"] if r["method"] == method):
+            st = r.get("stages_ms", {})
+            cells = [r["method"], r["size"]] + [f"{st[s]:.1f}" if s in st else "–" for s in stages]
+            lines.append("| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |")
+        lines.append("")
     lines.append("Demo scene (`tangle_viz.draw.demo_scene`, three tubes, no colour filter). \"CPU\" is the"
                  " process's own CPU time: on a shared machine the wall time also holds the waits for a core.")
     lines.append("")
@@ -329,14 +346,15 @@ def markdown(report: dict) -> str:
     ref = report["reference"]
     lines.append(f"The straightforward implementation (`detector.reference`, window by window) takes "
                  f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one.")
-    rec = report["recording"]
-    lines.append(f"Recording every intermediate result of the 640x480 image: {rec['s_per_image']:.2f} s, "
-                 f"{rec['mb']:.2f} MB.")
-    for size, ph in report.get("photos", {}).items():
-        lines.append(f"Synthetic photos ({ph['images']} at {size}, their strands' colours as the filter): "
-                     f"median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms).")
+    for rec in report["recordings"]:
+        lines.append(f"Recording every intermediate result of the 640x480 image, `{rec['method']}`: "
+                     f"{rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB.")
+    for method, sizes in report.get("photos", {}).items():
+        for size, ph in sizes.items():
+            lines.append(f"`{method}` on synthetic photos ({ph['images']} at {size}, their strands' colours as the "
+                         f"filter): median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms).")
     for c in report["cliff"]:
-        lines.append(f"Cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "
+        lines.append(f"`{c['method']}`, cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "
                      f"{c['ms_per_image']:.0f} ms (CPU {c['cpu_ms_per_image']:.0f} ms): {c['times_typical']}x the demo "
                      f"scene's time (CPU: {c['times_typical_cpu']}x), {c.get('times_typical_photo', '?')}x the synthetic "
                      f"photos'; warning: "

@@ -169,6 +169,20 @@ def test_colour_hint_replaces_otsu():
     assert result.tangles == ()  # one tube alone crosses nothing
 
 
+def test_a_floor_of_the_wires_colour_is_reported():
+    """The bench's cliff: orange wires on a salmon wood floor. The colour filter passes most of
+    the image; the result says so, and a colour that only the wires have does not."""
+    from tangle_viz.bench import clutter_scene
+
+    img = clutter_scene((320, 240))
+    result = detector.detect(img, Params(colors=("orange",)), method="strands")
+    assert any(w.startswith("the colour filter passed") for w in result.warnings), result.warnings
+    scene = crossing_scene(angles=(0.0, 90.0), colors=(RED, RED))
+    plain = detector.detect(scene.image, Params(colors=("red",)), method="strands")
+    assert not any(w.startswith("the colour filter passed") for w in plain.warnings)
+    assert len(plain.tangles) == 1
+
+
 def test_external_mask_wins():
     scene = crossing_scene()
     result, rec = run(scene, mask=(scene.owner >= 0).astype(np.uint8))
