@@ -73,6 +73,39 @@ def _sample(fb: FitBatch, patch: np.ndarray, region: np.ndarray, n: int):
     return u, pts
 
 
+def _on_curve(fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray, y: np.ndarray,
+              tol: float) -> np.ndarray:
+    """intersect.distance_to_curve(curve of patch[k], (x[k], y[k]), region[k]) <= tol, for every k.
+
+    A sample's distance to the point is at least their distance along the curve's axis, so
+    only the few samples whose u lies within `tol` of the point's (plus a margin far above
+    the rounding of either side) are computed, with `_sample`'s arithmetic; the rest are
+    farther than `tol` for certain."""
+    n = _ON_CURVE_SAMPLES
+    o, a, nrm, c, scale = fb.origin[patch], fb.axis[patch], fb.normal[patch], fb.coeffs[patch], fb.scale[patch]
+    cx = region[:, [0, 2, 0, 2]]
+    cy = region[:, [1, 1, 3, 3]]
+    us = (cx - o[:, :1]) * a[:, :1] + (cy - o[:, 1:]) * a[:, 1:]
+    u = np.linspace(us.min(axis=1), us.max(axis=1), n, axis=1)
+    up = (x - o[:, 0]) * a[:, 0] + (y - o[:, 1]) * a[:, 1]
+    # a bound on |v| over the samples, for the margin (sum of |c_j| |s|^j, generously rounded up)
+    u_abs = np.maximum(np.abs(u[:, 0]), np.abs(u[:, -1]))
+    s_abs = 2 * u_abs / scale + 1
+    v_abs = np.abs(c[:, -1])
+    for j in range(c.shape[1] - 2, -1, -1):
+        v_abs = v_abs * s_abs + np.abs(c[:, j])
+    size = 1 + np.abs(o).sum(axis=1) + np.abs(x) + np.abs(y) + u_abs + 2 * v_abs
+    reach = tol + 1e-6 * size
+    reach = np.where(np.isfinite(reach), reach, np.inf)  # no bound: every sample counts
+    r, k = np.nonzero(np.abs(u - up[:, None]) <= reach[:, None])
+    uk = u[r, k]
+    v = _horner(c[r], (uk / scale[r])[:, None])[:, 0]
+    qx = o[r, 0] + uk * a[r, 0] + v * nrm[r, 0]
+    qy = o[r, 1] + uk * a[r, 1] + v * nrm[r, 1]
+    close = np.hypot(qx - x[r], qy - y[r]) <= tol
+    return np.bincount(r[close], minlength=len(patch)) > 0
+
+
 def _angles(fb: FitBatch, patch: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """intersect.angle_at(curve of patch[k], (x[k], y[k])) for every k, degrees in [0, 180)."""
     o, a, nrm = fb.origin[patch], fb.axis[patch], fb.normal[patch]
@@ -173,9 +206,8 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     ef = e[fitted_e]
     dist[ef] = np.hypot(fb.mean[ent_patch[ef], 0] - px[ent_window[ef]], fb.mean[ent_patch[ef], 1] - py[ent_window[ef]])
     out.distances = dist
-    _, near = _sample(fb, ent_patch[ef], region[ent_window[ef]], _ON_CURVE_SAMPLES)
-    gap = np.hypot(near[..., 0] - px[ent_window[ef]][:, None], near[..., 1] - py[ent_window[ef]][:, None]).min(axis=1)
-    through = ef[gap <= params.on_curve_tolerance_px]
+    through = ef[_on_curve(fb, ent_patch[ef], region[ent_window[ef]], px[ent_window[ef]], py[ent_window[ef]],
+                           params.on_curve_tolerance_px)]
     if not len(through):
         return out
     tw = ent_window[through]
