@@ -10,7 +10,10 @@ for every window of an image together:
 - the polylines of every other pair are intersected with `intersect.intersect`'s formula, but only
   for segment pairs that can meet: a segment of the second curve is tested against the few
   segments of the first whose stretch along the first curve's axis and across it overlaps
-  its own (a conservative cut, widened by a margin far above rounding, so no hit is lost);
+  its own, after whole blocks of its segments were tested by their bounding boxes (a
+  conservative cut, widened by a margin far above rounding, so no hit is lost);
+- the on-curve test computes only the samples that lie within the tolerance of the
+  intersection along the curve's axis (the others are farther for certain);
 - the nearest intersection to the window centre, the d_j, the on-curve test and the
   over/under choice follow with grouped reductions in the order `decide` uses, so ties are
   broken the same way.
@@ -239,7 +242,8 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     return out
 
 
-_PAIR_CHUNK = 2048  # pairs handled together: keeps the (pairs x samples) arrays in cache
+_PAIR_CHUNK = 2048  # pairs handled together: keeps the (pairs x blocks) arrays in cache
+_BLOCK = 8  # segments of the second polyline that the cut first tests as one box
 
 
 def _pair_hits(fb, s_patch, u_s, pts, pa, pb, region):
@@ -250,58 +254,115 @@ def _pair_hits(fb, s_patch, u_s, pts, pa, pb, region):
     margin = 1e-6 * (1.0 + np.abs(lo).max(axis=1) + np.abs(hi).max(axis=1))
     gap = margin[pa] + margin[pb]
     near = np.flatnonzero(((lo[pa] <= hi[pb] + gap[:, None]) & (lo[pb] <= hi[pa] + gap[:, None])).all(axis=1))
+    frames = _Frames(fb, s_patch, u_s, pts, lo, hi)
     parts = []
     for a in range(0, len(near), _PAIR_CHUNK):
         k = near[a:a + _PAIR_CHUNK]
-        cp, x, y, order = _pair_hits_chunk(fb, s_patch, u_s, pts, pa[k], pb[k], region[k])
+        cp, x, y, order = _pair_hits_chunk(frames, u_s, pts, pa[k], pb[k], region[k])
         parts.append((k[cp], x, y, k[cp] * (_SAMPLES - 1) ** 2 + order))
     if not parts:
         return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
-def _pair_hits_chunk(fb, s_patch, u_s, pts, pa, pb, region):
-    """_pair_hits for one chunk; `order` sorts hits within a pair as intersect finds them."""
+class _Frames:
+    """What the cut of `_pair_hits_chunk` needs of every slot, computed once per slot rather
+    than once per pair: its frame, its polyline's offsets across its own axis (`v`, with
+    their range), the size of its coordinates, and the bounding boxes of its polyline's
+    blocks of `_BLOCK` segments (centre and half extent)."""
+
+    def __init__(self, fb, s_patch, u_s, pts, lo, hi):
+        n = pts.shape[1]
+        self.o, self.ax, self.nrm = fb.origin[s_patch], fb.axis[s_patch], fb.normal[s_patch]
+        rel = pts - self.o[:, None, :]
+        self.v = rel[..., 0] * self.nrm[:, None, 0] + rel[..., 1] * self.nrm[:, None, 1]
+        self.v_lo, self.v_hi = self.v.min(axis=1), self.v.max(axis=1)
+        self.size = np.maximum(np.abs(u_s).max(axis=1), np.abs(self.v).max(axis=1))
+        self.lo, self.hi = lo, hi
+        # block b holds segments b*_BLOCK .. (b+1)*_BLOCK - 1, i.e. the points up to (b+1)*_BLOCK
+        nb = -(-(n - 1) // _BLOCK)
+        padded = np.concatenate([pts, np.repeat(pts[:, -1:], nb * _BLOCK + 1 - n, axis=1)], axis=1)
+        body = padded[:, :-1].reshape(len(pts), nb, _BLOCK, 2)
+        ends = padded[:, _BLOCK::_BLOCK, None]
+        b_lo = np.minimum(body.min(axis=2), ends.min(axis=2))
+        b_hi = np.maximum(body.max(axis=2), ends.max(axis=2))
+        self.b_mid, self.b_half = (b_lo + b_hi) / 2, (b_hi - b_lo) / 2
+        self.n_blocks = nb
+
+
+def _pair_hits_chunk(fr: _Frames, u_s, pts, pa, pb, region):
+    """_pair_hits for one chunk; `order` sorts hits within a pair as intersect finds them.
+
+    The cut works in A's frame (A's polyline has exactly A's sample u along its axis, and
+    `fr.v` across it): a segment of B can only meet A where its stretch along A's axis
+    overlaps A's and its stretch across overlaps A's range of v. Blocks of B's segments are
+    tested first, by their bounding boxes; the segments of the blocks left, then each against
+    the few segments of A whose u overlaps its own. Every test is widened by `eps`, far above
+    the rounding of these coordinates and far below a segment, so no hit is lost; the hits
+    themselves are computed with intersect.intersect's arithmetic."""
     n = _SAMPLES
-    A, B = pts[pa], pts[pb]  # (P, n, 2)
-    oA, axA, nA = fb.origin[s_patch[pa]], fb.axis[s_patch[pa]], fb.normal[s_patch[pa]]
-    # B's points in A's frame; A's polyline has exactly A's sample u along its axis and v across
-    rel = B - oA[:, None, :]
-    tB = rel[..., 0] * axA[:, None, 0] + rel[..., 1] * axA[:, None, 1]
-    nB = rel[..., 0] * nA[:, None, 0] + rel[..., 1] * nA[:, None, 1]
+    oA, axA, nA = fr.o[pa], fr.ax[pa], fr.nrm[pa]
     uA = u_s[pa]
-    relA = A - oA[:, None, :]
-    vA = relA[..., 0] * nA[:, None, 0] + relA[..., 1] * nA[:, None, 1]
-    size = np.maximum(np.abs(tB).max(axis=1), np.abs(nB).max(axis=1))
-    size = np.maximum(size, np.maximum(np.abs(uA).max(axis=1), np.abs(vA).max(axis=1)))
-    eps = 1e-6 * (1.0 + size)  # far above rounding of these coordinates, far below a segment
-    t_lo = np.minimum(tB[:, :-1], tB[:, 1:]) - eps[:, None]
-    t_hi = np.maximum(tB[:, :-1], tB[:, 1:]) + eps[:, None]
-    n_lo = np.minimum(nB[:, :-1], nB[:, 1:]) - eps[:, None]
-    n_hi = np.maximum(nB[:, :-1], nB[:, 1:]) + eps[:, None]
-    keep = ((n_hi >= vA.min(axis=1)[:, None]) & (n_lo <= vA.max(axis=1)[:, None])
-            & (t_hi >= uA[:, :1]) & (t_lo <= uA[:, -1:]))
-    p_idx, j = np.nonzero(keep)
-    if not len(p_idx):
+    u_first, u_last = uA[:, 0], uA[:, -1]
+    v_lo, v_hi = fr.v_lo[pa], fr.v_hi[pa]
+    # B's coordinates in A's frame are at most its bounding box's distance from A's origin
+    reach = (np.maximum(np.abs(fr.lo[pb] - oA), np.abs(fr.hi[pb] - oA))).sum(axis=1)
+    eps = 1e-6 * (1.0 + np.maximum(fr.size[pa], reach))
+    # blocks of B: their boxes' stretch along and across A's axis
+    rel = fr.b_mid[pb] - oA[:, None, :]  # (P, blocks, 2)
+    half = fr.b_half[pb]
+    t_mid = rel[..., 0] * axA[:, None, 0] + rel[..., 1] * axA[:, None, 1]
+    t_half = half[..., 0] * np.abs(axA[:, None, 0]) + half[..., 1] * np.abs(axA[:, None, 1])
+    n_mid = rel[..., 0] * nA[:, None, 0] + rel[..., 1] * nA[:, None, 1]
+    n_half = half[..., 0] * np.abs(nA[:, None, 0]) + half[..., 1] * np.abs(nA[:, None, 1])
+    e2 = 2 * eps[:, None]
+    t_half += e2
+    n_half += e2
+    keep = ((n_mid + n_half >= v_lo[:, None]) & (n_mid - n_half <= v_hi[:, None])
+            & (t_mid + t_half >= u_first[:, None]) & (t_mid - t_half <= u_last[:, None]))
+    kp, kb = np.nonzero(keep)
+    if not len(kp):
         return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
-    u0 = uA[p_idx, 0]
-    du = (uA[p_idx, -1] - u0) / (n - 1)
+    # the segments of the blocks kept, each in A's frame
+    j_all = kb[:, None] * _BLOCK + np.arange(_BLOCK + 1)[None]  # (K, _BLOCK + 1) point indices
+    np.minimum(j_all, n - 1, out=j_all)
+    Bk = pts[pb[kp][:, None], j_all]  # (K, _BLOCK + 1, 2)
+    relB = Bk - oA[kp][:, None, :]
+    tB = relB[..., 0] * axA[kp, None, 0] + relB[..., 1] * axA[kp, None, 1]
+    nB = relB[..., 0] * nA[kp, None, 0] + relB[..., 1] * nA[kp, None, 1]
+    ek = eps[kp, None]
+    t_lo = np.minimum(tB[:, :-1], tB[:, 1:]) - ek
+    t_hi = np.maximum(tB[:, :-1], tB[:, 1:]) + ek
+    n_lo = np.minimum(nB[:, :-1], nB[:, 1:]) - ek
+    n_hi = np.maximum(nB[:, :-1], nB[:, 1:]) + ek
+    seg_keep = ((n_hi >= v_lo[kp, None]) & (n_lo <= v_hi[kp, None])
+                & (t_hi >= u_first[kp, None]) & (t_lo <= u_last[kp, None]) & (j_all[:, :-1] < j_all[:, 1:]))
+    kk, jj = np.nonzero(seg_keep)
+    if not len(kk):
+        return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
+    p_idx, j = kp[kk], j_all[kk, jj]
+    t_lo, t_hi, n_lo, n_hi = t_lo[kk, jj], t_hi[kk, jj], n_lo[kk, jj], n_hi[kk, jj]
+    u0 = u_first[p_idx]
+    du = (u_last[p_idx] - u0) / (n - 1)
     du = np.where(du > 0, du, 1.0)
-    i_lo = np.clip(np.floor((t_lo[p_idx, j] - u0) / du) - 1, 0, n - 2).astype(np.int64)
-    i_hi = np.clip(np.floor((t_hi[p_idx, j] - u0) / du) + 1, 0, n - 2).astype(np.int64)
+    i_lo = np.clip(np.floor((t_lo - u0) / du) - 1, 0, n - 2).astype(np.int64)
+    i_hi = np.clip(np.floor((t_hi - u0) / du) + 1, 0, n - 2).astype(np.int64)
     span = i_hi - i_lo + 1
-    cp = np.repeat(p_idx, span)
-    cj = np.repeat(j, span)
-    ci = np.repeat(i_lo, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+    seg = np.repeat(np.arange(len(p_idx)), span)
+    cp, cj = p_idx[seg], j[seg]
+    ci = i_lo[seg] + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
     # A's segment i must overlap B's segment across A's axis as well
-    va0, va1 = vA[cp, ci], vA[cp, ci + 1]
-    near = (np.maximum(va0, va1) + eps[cp] >= n_lo[cp, cj]) & (np.minimum(va0, va1) - eps[cp] <= n_hi[cp, cj])
-    cp, ci, cj = cp[near], ci[near], cj[near]
+    sa = pa[cp]
+    va0, va1 = fr.v[sa, ci], fr.v[sa, ci + 1]
+    ec = eps[cp]
+    near = (np.maximum(va0, va1) + ec >= n_lo[seg]) & (np.minimum(va0, va1) - ec <= n_hi[seg])
+    cp, ci, cj, sa = cp[near], ci[near], cj[near], sa[near]
     # intersect.intersect's arithmetic, element for element
-    p = A[cp, ci]
-    r = A[cp, ci + 1] - p
-    q = B[cp, cj]
-    s = B[cp, cj + 1] - q
+    sb = pb[cp]
+    p = pts[sa, ci]
+    r = pts[sa, ci + 1] - p
+    q = pts[sb, cj]
+    s = pts[sb, cj + 1] - q
     denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
     qp = q - p
     with np.errstate(divide="ignore", invalid="ignore"):
