@@ -299,7 +299,8 @@ class ImageLogger:
         self._at_image_start()
         self.rec.log("strands/junctions/clusters", rr.Points2D(
             np.asarray(clusters, np.float32).reshape(-1, 2) + 0.5, colors=[(255, 60, 60)],
-            radii=rr.Radius.ui_points(4.0), labels=[f"{d} branches" for d in degrees]))
+            radii=rr.Radius.ui_points(4.0), labels=[f"{d} branches" for d in degrees],
+            show_labels=False))  # one per junction would cover the picture; hover or select to read
         if candidates:
             self.rec.log("strands/junctions/candidates", rr.Points2D(
                 [[c.x + 0.5, c.y + 0.5] for c in candidates], colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(5.0),
