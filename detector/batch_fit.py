@@ -41,9 +41,8 @@ class FitBatch:
     """Mid-points and curves of n patches; array row i is patch i. Curves exist where
     `fitted`; `coeffs` rows are zero-padded beyond `degree`."""
 
-    mid_start: np.ndarray  # (n,) first row of the patch's mid-points in `midpoints`
+    contours: tuple  # (points, starts, lengths): patch i's contour is points[starts[i]:][:lengths[i]]
     mid_count: np.ndarray  # (n,)
-    midpoints: np.ndarray  # (M, 2) float
     mean: np.ndarray  # (n, 2)
     fitted: np.ndarray  # (n,) bool
     origin: np.ndarray  # (n, 2)
@@ -64,10 +63,14 @@ class FitBatch:
         return Curve(self.origin[i].copy(), self.axis[i].copy(), self.normal[i].copy(), self.coeffs[i, :m + 1].copy(),
                      float(self.scale[i]), m, float(self.u_min[i]), float(self.u_max[i]), float(self.rms[i]))
 
+    def midpoints(self, i: int) -> np.ndarray:
+        """Patch i's mid-points, (mid_count[i], 2): made again when asked for, which only a
+        trace does (keeping those of thousands of patches costs more than remaking a few)."""
+        points, starts, lengths = self.contours
+        return midpoints(points, starts[i:i + 1], lengths[i:i + 1])[2]
+
     def patch(self, i: int, pixels: int, contour: np.ndarray) -> Patch:
-        a = self.mid_start[i]
-        return Patch(int(pixels), contour, self.midpoints[a:a + self.mid_count[i]].copy(), self.mean[i].copy(),
-                     self.curve(i))
+        return Patch(int(pixels), contour, self.midpoints(i), self.mean[i].copy(), self.curve(i))
 
 
 def midpoints(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray):
@@ -76,10 +79,13 @@ def midpoints(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray):
     Returns (mid_start, mid_count, midpoints)."""
     count = (lengths - 1) // 2 + 1
     mid_start = (np.cumsum(count) - count).astype(np.int64)
-    k = np.arange(int(count.sum())) - np.repeat(mid_start, count)
-    first = np.repeat(starts, count) + k
-    last = np.repeat(starts + lengths - 1, count) - k
-    mids = (points[first].astype(float) + points[last].astype(float)) / 2.0
+    first = np.repeat(starts - mid_start, count) + np.arange(int(count.sum()))
+    last = np.repeat(2 * starts + lengths - 1, count) - first  # start + length - 1 - k
+    # an (x, y) int32 pair gathered as one int64; the sums of two pixel coordinates are exact
+    # integers, so halving them in float gives (c[i] + c[n-2-i]) / 2 to the bit
+    xy = np.ascontiguousarray(points, np.int32).view(np.int64).ravel()
+    both = xy[first].view(np.int32).reshape(-1, 2) + xy[last].view(np.int32).reshape(-1, 2)
+    mids = both * 0.5
     return mid_start, count, mids
 
 
@@ -107,15 +113,20 @@ def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, param
     lengths = np.asarray(lengths, np.int64)
     n = len(starts)
     D = params.max_degree
-    mid_start, count, mids = midpoints(points, starts, lengths)
-    mean = np.zeros((n, 2))
-    if n:
-        mean = np.add.reduceat(mids, mid_start, axis=0) / count[:, None]
+    count = (lengths - 1) // 2 + 1
     fitted = count >= max(params.min_fit_points, 2)
-    out = FitBatch(mid_start, count, mids, mean, fitted, np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
-                   np.zeros((n, D + 1)), np.zeros(n, np.int64), np.ones(n), np.zeros(n), np.zeros(n), np.zeros(n))
-    idx = np.flatnonzero(fitted)
-    exact = [_fit_many(out, idx[a:a + _CHUNK], params) for a in range(0, len(idx), _CHUNK)]
+    out = FitBatch((points, starts, lengths), count, np.zeros((n, 2)), fitted, np.zeros((n, 2)), np.zeros((n, 2)),
+                   np.zeros((n, 2)), np.zeros((n, D + 1)), np.zeros(n, np.int64), np.ones(n), np.zeros(n), np.zeros(n),
+                   np.zeros(n))
+    # chunk by chunk: the temporaries of a chunk stay in cache, those of all patches would not
+    exact = []
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        mid_start, _, mids = midpoints(points, starts[a:b], lengths[a:b])
+        out.mean[a:b] = np.add.reduceat(mids, mid_start, axis=0) / count[a:b, None]
+        at = np.flatnonzero(fitted[a:b])
+        if len(at):
+            exact.append(a + at[_fit_many(out, a + at, params, mids, mid_start[at])])
     for i in np.concatenate(exact) if exact else []:
         _fit_exactly(out, int(i), params)
         out.exact += 1
@@ -123,27 +134,28 @@ def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, param
 
 
 def _fit_exactly(out: FitBatch, i: int, params) -> None:
-    a = out.mid_start[i]
-    c = fit_curve(out.midpoints[a:a + out.mid_count[i]], params.max_degree, params.fit_tolerance_px,
-                  params.min_fit_points)
+    c = fit_curve(out.midpoints(i), params.max_degree, params.fit_tolerance_px, params.min_fit_points)
     out.origin[i], out.axis[i], out.normal[i] = c.origin, c.axis, c.normal
     out.coeffs[i] = 0.0
     out.coeffs[i, :c.degree + 1] = c.coeffs
     out.degree[i], out.scale[i], out.u_min[i], out.u_max[i], out.rms[i] = c.degree, c.scale, c.u_min, c.u_max, c.rms
 
 
-def _fit_many(out: FitBatch, idx: np.ndarray, params) -> np.ndarray:
-    """Fit patches `idx` in place; returns the ones that need the exact fit."""
+def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_start: np.ndarray) -> np.ndarray:
+    """Fit patches `idx` in place, patch idx[k]'s mid-points being mids[mid_start[k]:][:K];
+    returns the positions in `idx` of those that need the exact fit."""
     D, tol = params.max_degree, params.fit_tolerance_px
     K = out.mid_count[idx]
     seg = (np.cumsum(K) - K).astype(np.int64)  # segment starts in the gathered points
-    rows = np.repeat(out.mid_start[idx] - seg, K) + np.arange(int(K.sum()))
+    rows = np.repeat(mid_start - seg, K) + np.arange(int(K.sum()))
+    mx, my = np.ascontiguousarray(mids[:, 0]), np.ascontiguousarray(mids[:, 1])  # gathers of (M, 2) rows are slow
     owner = np.repeat(np.arange(len(idx)), K)
     origin = out.mean[idx]
-    q = out.midpoints[rows] - origin[owner]
-    sxx = np.add.reduceat(q[:, 0] * q[:, 0], seg)
-    sxy = np.add.reduceat(q[:, 0] * q[:, 1], seg)
-    syy = np.add.reduceat(q[:, 1] * q[:, 1], seg)
+    qx = mx[rows] - np.repeat(origin[:, 0], K)
+    qy = my[rows] - np.repeat(origin[:, 1], K)
+    sxx = np.add.reduceat(qx * qx, seg)
+    sxy = np.add.reduceat(qx * qy, seg)
+    syy = np.add.reduceat(qy * qy, seg)
     # principal axis of [[sxx, sxy], [sxy, syy]] (largest eigenvalue), in its stable form
     half = (sxx - syy) / 2
     r = np.hypot(half, sxy)
@@ -157,10 +169,10 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params) -> np.ndarray:
     flip = (ax < 0) | ((ax == 0) & (ay < 0))  # fit.py's canonical sense
     ax, ay = np.where(flip, -ax, ax), np.where(flip, -ay, ay)
     nx, ny = -ay, ax
-    u = q[:, 0] * ax[owner] + q[:, 1] * ay[owner]
-    v = q[:, 0] * nx[owner] + q[:, 1] * ny[owner]
+    u = qx * np.repeat(ax, K) + qy * np.repeat(ay, K)
+    v = qx * np.repeat(nx, K) + qy * np.repeat(ny, K)
     scale = np.maximum(np.maximum.reduceat(np.abs(u), seg), 1e-6)
-    s = u / scale[owner]
+    s = u / np.repeat(scale, K)
     # power sums: Gram matrix G[j, k] = sum s^(j+k), right-hand side b[j] = sum s^j v
     pw = np.empty((2 * D + 1, len(s)))
     pw[0] = 1.0
@@ -195,7 +207,7 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params) -> np.ndarray:
     s_lo = np.minimum.reduceat(s, seg)
     s_hi = np.maximum.reduceat(s, seg)
     exact = bad.copy()
-    rank = _ranks(s, owner, out.midpoints[rows], seg, pivot_ok, top, exact)
+    rank = _ranks(s, owner, mids, rows, seg, pivot_ok, top, exact)
     # residual sums of squares of every degree at once: with G = L L' and y = L^-1 b, the
     # least-squares residual of degree m is sum v^2 - (y_0^2 + ... + y_m^2). They are only
     # compared with the tolerance, so the bound on their rounding goes into the margin.
@@ -233,7 +245,7 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params) -> np.ndarray:
     out.u_min[idx] = np.minimum.reduceat(u, seg)
     out.u_max[idx] = np.maximum.reduceat(u, seg)
     out.rms[idx] = rms[rows_n, degree]
-    return idx[exact]
+    return np.flatnonzero(exact)
 
 
 def _solve(L: np.ndarray, y: np.ndarray, m: int) -> np.ndarray:
@@ -247,7 +259,7 @@ def _solve(L: np.ndarray, y: np.ndarray, m: int) -> np.ndarray:
     return c
 
 
-def _ranks(s, owner, mids, seg, pivot_ok, top, exact) -> np.ndarray:
+def _ranks(s, owner, mids, rows, seg, pivot_ok, top, exact) -> np.ndarray:
     """Number of distinct abscissae of each patch whose Gram matrix lost a pivot.
 
     Repeated mid-points (a short, thick patch pairs several contour points onto the same
@@ -263,7 +275,7 @@ def _ranks(s, owner, mids, seg, pivot_ok, top, exact) -> np.ndarray:
     pick = np.flatnonzero(sus[owner])
     if not len(pick):
         return rank
-    o, x, y, sv = owner[pick], mids[pick, 0], mids[pick, 1], s[pick]
+    o, x, y, sv = owner[pick], mids[rows[pick], 0], mids[rows[pick], 1], s[pick]
     order = np.lexsort((y, x, o))  # distinct mid-points of each patch
     o, x, y, sv = o[order], x[order], y[order], sv[order]
     first = np.ones(len(o), bool)
