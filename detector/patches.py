@@ -154,7 +154,7 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
     # gather the kept contours back to back, in tile coordinates
     new_start = (np.cumsum(cnt) - cnt).astype(np.int64)
     src = np.repeat(head[outer] - new_start, cnt) + np.arange(int(cnt.sum()))
-    points = pts[src]  # a copy, int32 as OpenCV gives them
+    points = pts.view(np.int64)[src].view(np.int32)  # (x, y) int32 pairs gathered as one int64: a copy
     points[:, 1] -= np.repeat((tile * th).astype(np.int32), cnt)
     # border test (border_fraction) for all contours at once: the crop's border is the window's
     pw, ph = (bw, bh) if uniform else (np.repeat(sizes[tile, k], cnt) for k in (0, 1))
@@ -176,10 +176,11 @@ def _pixels(pts, head, length, parent) -> np.ndarray:
     pixels that are not the component's (the hole, and whatever lies in it). So an outer
     border's count minus those of its holes is the component's pixel count, with no labelling.
     Returns one count per border; only those of outer borders are meaningful."""
-    p = pts.astype(np.int64)
-    nxt = np.arange(1, len(p) + 1)
-    nxt[head + length - 1] = head  # each walk closes on itself
-    cross = p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1]
+    x, y = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    cross = np.empty(len(x), np.int64)
+    np.subtract(x[:-1] * y[1:], x[1:] * y[:-1], out=cross[:-1])  # step k -> k + 1 ...
+    last = head + length - 1
+    cross[last] = x[last] * y[head] - x[head] * y[last]  # ... except that each walk closes on itself
     a2 = np.abs(np.add.reduceat(cross, head))
     inside = (a2 + length) // 2 + 1
     hole = parent >= 0
