@@ -65,15 +65,30 @@ def _regions(boxes: np.ndarray, margin: float) -> np.ndarray:
 
 
 def _sample(fb: FitBatch, patch: np.ndarray, region: np.ndarray, n: int):
-    """intersect.sample(curve of `patch[k]`, `region[k]`, n) for every k: (u, points)."""
+    """intersect.sample(curve of `patch[k]`, `region[k]`, n) for every k: (u, x, y), the
+    points' coordinates as two (k, n) arrays (numpy is slow on a trailing axis of 2)."""
     o, a, nrm = fb.origin[patch], fb.axis[patch], fb.normal[patch]
     cx = region[:, [0, 2, 0, 2]]
     cy = region[:, [1, 1, 3, 3]]
     us = (cx - o[:, :1]) * a[:, :1] + (cy - o[:, 1:]) * a[:, 1:]
     u = np.linspace(us.min(axis=1), us.max(axis=1), n, axis=1)
-    v = _horner(fb.coeffs[patch], u / fb.scale[patch][:, None])
-    pts = o[:, None, :] + u[..., None] * a[:, None, :] + v[..., None] * nrm[:, None, :]
-    return u, pts
+    v = _horner_by_degree(fb.coeffs[patch], fb.degree[patch], u / fb.scale[patch][:, None])
+    x = o[:, 0, None] + u * a[:, 0, None] + v * nrm[:, 0, None]
+    y = o[:, 1, None] + u * a[:, 1, None] + v * nrm[:, 1, None]
+    return u, x, y
+
+
+def _horner_by_degree(coeffs: np.ndarray, degree: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """_horner(coeffs, x), skipping the zero padding of each row beyond its degree: Horner's
+    first step c_m + x * 0 is then the padded scheme's, so every value keeps its bits."""
+    present = np.unique(degree)
+    if len(present) == 1:
+        return _horner(coeffs[:, :int(present[0]) + 1], x)
+    out = np.empty(x.shape)
+    for m in present:
+        at = np.flatnonzero(degree == m)
+        out[at] = _horner(coeffs[at, :int(m) + 1], x[at])
+    return out
 
 
 def _on_curve(fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray, y: np.ndarray,
@@ -182,8 +197,8 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     needed = np.unique(np.concatenate([pa, pb]))
     row = np.empty(len(s_patch), np.int64)
     row[needed] = np.arange(len(needed))
-    u_s, pts = _sample(fb, s_patch[needed], region[s_win[needed]], _SAMPLES)
-    hits = _pair_hits(fb, s_patch[needed], u_s, pts, row[pa], row[pb], region[s_win[pa]])
+    u_s, xs, ys = _sample(fb, s_patch[needed], region[s_win[needed]], _SAMPLES)
+    hits = _pair_hits(fb, s_patch[needed], u_s, xs, ys, row[pa], row[pb], region[s_win[pa]])
     pair_id, hx, hy, hit_order = hits
     win = s_win[pa[pair_id]]
     ok = (hx >= 0) & (hx < W) & (hy >= 0) & (hy < H)
@@ -246,19 +261,20 @@ _PAIR_CHUNK = 2048  # pairs handled together: keeps the (pairs x blocks) arrays 
 _BLOCK = 8  # segments of the second polyline that the cut first tests as one box
 
 
-def _pair_hits(fb, s_patch, u_s, pts, pa, pb, region):
-    """intersect.intersect for every pair (slot pa[k], slot pb[k]) over region[k]: the hits as
-    (pair index, x, y, order), order sorting them as decide meets them."""
+def _pair_hits(fb, s_patch, u_s, xs, ys, pa, pb, region):
+    """intersect.intersect for every pair (slot pa[k], slot pb[k]) over region[k], the slots'
+    polylines being (xs, ys): the hits as (pair index, x, y, order), order sorting them as
+    decide meets them."""
     # polylines whose bounding boxes are apart cannot meet
-    lo, hi = pts.min(axis=1), pts.max(axis=1)
-    margin = 1e-6 * (1.0 + np.abs(lo).max(axis=1) + np.abs(hi).max(axis=1))
+    fr = _Frames(fb, s_patch, u_s, xs, ys)
+    margin = 1e-6 * (1.0 + np.maximum(np.abs(fr.x_lo), np.abs(fr.y_lo)) + np.maximum(np.abs(fr.x_hi), np.abs(fr.y_hi)))
     gap = margin[pa] + margin[pb]
-    near = np.flatnonzero(((lo[pa] <= hi[pb] + gap[:, None]) & (lo[pb] <= hi[pa] + gap[:, None])).all(axis=1))
-    frames = _Frames(fb, s_patch, u_s, pts, lo, hi)
+    near = np.flatnonzero((fr.x_lo[pa] <= fr.x_hi[pb] + gap) & (fr.x_lo[pb] <= fr.x_hi[pa] + gap)
+                          & (fr.y_lo[pa] <= fr.y_hi[pb] + gap) & (fr.y_lo[pb] <= fr.y_hi[pa] + gap))
     parts = []
     for a in range(0, len(near), _PAIR_CHUNK):
         k = near[a:a + _PAIR_CHUNK]
-        cp, x, y, order = _pair_hits_chunk(frames, u_s, pts, pa[k], pb[k], region[k])
+        cp, x, y, order = _pair_hits_chunk(fr, u_s, xs, ys, pa[k], pb[k], region[k])
         parts.append((k[cp], x, y, k[cp] * (_SAMPLES - 1) ** 2 + order))
     if not parts:
         return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
@@ -268,29 +284,30 @@ def _pair_hits(fb, s_patch, u_s, pts, pa, pb, region):
 class _Frames:
     """What the cut of `_pair_hits_chunk` needs of every slot, computed once per slot rather
     than once per pair: its frame, its polyline's offsets across its own axis (`v`, with
-    their range), the size of its coordinates, and the bounding boxes of its polyline's
-    blocks of `_BLOCK` segments (centre and half extent)."""
+    their range), the size of its coordinates, its bounding box, and the bounding boxes of
+    its polyline's blocks of `_BLOCK` segments (centre and half extent)."""
 
-    def __init__(self, fb, s_patch, u_s, pts, lo, hi):
-        n = pts.shape[1]
+    def __init__(self, fb, s_patch, u_s, xs, ys):
+        n = xs.shape[1]
         self.o, self.ax, self.nrm = fb.origin[s_patch], fb.axis[s_patch], fb.normal[s_patch]
-        rel = pts - self.o[:, None, :]
-        self.v = rel[..., 0] * self.nrm[:, None, 0] + rel[..., 1] * self.nrm[:, None, 1]
+        self.v = (xs - self.o[:, 0, None]) * self.nrm[:, 0, None] + (ys - self.o[:, 1, None]) * self.nrm[:, 1, None]
         self.v_lo, self.v_hi = self.v.min(axis=1), self.v.max(axis=1)
-        self.size = np.maximum(np.abs(u_s).max(axis=1), np.abs(self.v).max(axis=1))
-        self.lo, self.hi = lo, hi
+        self.size = np.maximum(np.abs(u_s).max(axis=1), np.maximum(-self.v_lo, self.v_hi))
         # block b holds segments b*_BLOCK .. (b+1)*_BLOCK - 1, i.e. the points up to (b+1)*_BLOCK
         nb = -(-(n - 1) // _BLOCK)
-        padded = np.concatenate([pts, np.repeat(pts[:, -1:], nb * _BLOCK + 1 - n, axis=1)], axis=1)
-        body = padded[:, :-1].reshape(len(pts), nb, _BLOCK, 2)
-        ends = padded[:, _BLOCK::_BLOCK, None]
-        b_lo = np.minimum(body.min(axis=2), ends.min(axis=2))
-        b_hi = np.maximum(body.max(axis=2), ends.max(axis=2))
-        self.b_mid, self.b_half = (b_lo + b_hi) / 2, (b_hi - b_lo) / 2
-        self.n_blocks = nb
+        pad = nb * _BLOCK + 1 - n
+        boxes = []
+        for c in (xs, ys):
+            padded = np.concatenate([c, np.repeat(c[:, -1:], pad, axis=1)], axis=1)
+            body = padded[:, :-1].reshape(len(c), nb, _BLOCK)
+            ends = padded[:, _BLOCK::_BLOCK]
+            lo = np.minimum(body.min(axis=2), ends)
+            hi = np.maximum(body.max(axis=2), ends)
+            boxes.append(((lo + hi) / 2, (hi - lo) / 2, lo.min(axis=1), hi.max(axis=1)))
+        (self.bx_mid, self.bx_half, self.x_lo, self.x_hi), (self.by_mid, self.by_half, self.y_lo, self.y_hi) = boxes
 
 
-def _pair_hits_chunk(fr: _Frames, u_s, pts, pa, pb, region):
+def _pair_hits_chunk(fr: _Frames, u_s, xs, ys, pa, pb, region):
     """_pair_hits for one chunk; `order` sorts hits within a pair as intersect finds them.
 
     The cut works in A's frame (A's polyline has exactly A's sample u along its axis, and
@@ -301,23 +318,22 @@ def _pair_hits_chunk(fr: _Frames, u_s, pts, pa, pb, region):
     the rounding of these coordinates and far below a segment, so no hit is lost; the hits
     themselves are computed with intersect.intersect's arithmetic."""
     n = _SAMPLES
-    oA, axA, nA = fr.o[pa], fr.ax[pa], fr.nrm[pa]
-    uA = u_s[pa]
-    u_first, u_last = uA[:, 0], uA[:, -1]
+    ox, oy = fr.o[pa, 0], fr.o[pa, 1]
+    ax, ay, nx, ny = fr.ax[pa, 0], fr.ax[pa, 1], fr.nrm[pa, 0], fr.nrm[pa, 1]
+    u_first, u_last = u_s[pa, 0], u_s[pa, -1]
     v_lo, v_hi = fr.v_lo[pa], fr.v_hi[pa]
     # B's coordinates in A's frame are at most its bounding box's distance from A's origin
-    reach = (np.maximum(np.abs(fr.lo[pb] - oA), np.abs(fr.hi[pb] - oA))).sum(axis=1)
+    reach = (np.maximum(np.abs(fr.x_lo[pb] - ox), np.abs(fr.x_hi[pb] - ox))
+             + np.maximum(np.abs(fr.y_lo[pb] - oy), np.abs(fr.y_hi[pb] - oy)))
     eps = 1e-6 * (1.0 + np.maximum(fr.size[pa], reach))
     # blocks of B: their boxes' stretch along and across A's axis
-    rel = fr.b_mid[pb] - oA[:, None, :]  # (P, blocks, 2)
-    half = fr.b_half[pb]
-    t_mid = rel[..., 0] * axA[:, None, 0] + rel[..., 1] * axA[:, None, 1]
-    t_half = half[..., 0] * np.abs(axA[:, None, 0]) + half[..., 1] * np.abs(axA[:, None, 1])
-    n_mid = rel[..., 0] * nA[:, None, 0] + rel[..., 1] * nA[:, None, 1]
-    n_half = half[..., 0] * np.abs(nA[:, None, 0]) + half[..., 1] * np.abs(nA[:, None, 1])
+    rx, ry = fr.bx_mid[pb] - ox[:, None], fr.by_mid[pb] - oy[:, None]  # (P, blocks)
+    hx, hy = fr.bx_half[pb], fr.by_half[pb]
     e2 = 2 * eps[:, None]
-    t_half += e2
-    n_half += e2
+    t_mid = rx * ax[:, None] + ry * ay[:, None]
+    t_half = hx * np.abs(ax)[:, None] + hy * np.abs(ay)[:, None] + e2
+    n_mid = rx * nx[:, None] + ry * ny[:, None]
+    n_half = hx * np.abs(nx)[:, None] + hy * np.abs(ny)[:, None] + e2
     keep = ((n_mid + n_half >= v_lo[:, None]) & (n_mid - n_half <= v_hi[:, None])
             & (t_mid + t_half >= u_first[:, None]) & (t_mid - t_half <= u_last[:, None]))
     kp, kb = np.nonzero(keep)
@@ -326,10 +342,10 @@ def _pair_hits_chunk(fr: _Frames, u_s, pts, pa, pb, region):
     # the segments of the blocks kept, each in A's frame
     j_all = kb[:, None] * _BLOCK + np.arange(_BLOCK + 1)[None]  # (K, _BLOCK + 1) point indices
     np.minimum(j_all, n - 1, out=j_all)
-    Bk = pts[pb[kp][:, None], j_all]  # (K, _BLOCK + 1, 2)
-    relB = Bk - oA[kp][:, None, :]
-    tB = relB[..., 0] * axA[kp, None, 0] + relB[..., 1] * axA[kp, None, 1]
-    nB = relB[..., 0] * nA[kp, None, 0] + relB[..., 1] * nA[kp, None, 1]
+    sbk = pb[kp][:, None]
+    rbx, rby = xs[sbk, j_all] - ox[kp, None], ys[sbk, j_all] - oy[kp, None]
+    tB = rbx * ax[kp, None] + rby * ay[kp, None]
+    nB = rbx * nx[kp, None] + rby * ny[kp, None]
     ek = eps[kp, None]
     t_lo = np.minimum(tB[:, :-1], tB[:, 1:]) - ek
     t_hi = np.maximum(tB[:, :-1], tB[:, 1:]) + ek
@@ -359,19 +375,18 @@ def _pair_hits_chunk(fr: _Frames, u_s, pts, pa, pb, region):
     cp, ci, cj, sa = cp[near], ci[near], cj[near], sa[near]
     # intersect.intersect's arithmetic, element for element
     sb = pb[cp]
-    p = pts[sa, ci]
-    r = pts[sa, ci + 1] - p
-    q = pts[sb, cj]
-    s = pts[sb, cj + 1] - q
-    denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
-    qp = q - p
+    px, py = xs[sa, ci], ys[sa, ci]
+    rx, ry = xs[sa, ci + 1] - px, ys[sa, ci + 1] - py
+    qx, qy = xs[sb, cj], ys[sb, cj]
+    sx, sy = xs[sb, cj + 1] - qx, ys[sb, cj + 1] - qy
+    denom = rx * sy - ry * sx
+    qpx, qpy = qx - px, qy - py
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (qp[:, 0] * s[:, 1] - qp[:, 1] * s[:, 0]) / denom
-        w = (qp[:, 0] * r[:, 1] - qp[:, 1] * r[:, 0]) / denom
+        t = (qpx * sy - qpy * sx) / denom
+        w = (qpx * ry - qpy * rx) / denom
     hit = (denom != 0) & (t >= 0) & (t < 1) & (w >= 0) & (w < 1)
-    cp, ci, cj, t, p, r = cp[hit], ci[hit], cj[hit], t[hit], p[hit], r[hit]
-    xy = p + t[:, None] * r
+    cp, ci, cj, t = cp[hit], ci[hit], cj[hit], t[hit]
+    hx, hy = px[hit] + t * rx[hit], py[hit] + t * ry[hit]
     rg = region[cp]
-    inside = (rg[:, 0] <= xy[:, 0]) & (xy[:, 0] <= rg[:, 2]) & (rg[:, 1] <= xy[:, 1]) & (xy[:, 1] <= rg[:, 3])
-    cp, ci, cj, xy = cp[inside], ci[inside], cj[inside], xy[inside]
-    return cp, xy[:, 0], xy[:, 1], ci * (n - 1) + cj  # intersect's (i, j) order
+    inside = (rg[:, 0] <= hx) & (hx <= rg[:, 2]) & (rg[:, 1] <= hy) & (hy <= rg[:, 3])
+    return cp[inside], hx[inside], hy[inside], ci[inside] * (n - 1) + cj[inside]  # intersect's (i, j) order
