@@ -98,7 +98,8 @@ def _on_curve(fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray
     A sample's distance to the point is at least their distance along the curve's axis, so
     only the few samples whose u lies within `tol` of the point's (plus a margin far above
     the rounding of either side) are computed, with `_sample`'s arithmetic; the rest are
-    farther than `tol` for certain."""
+    farther than `tol` for certain. (Computing a few more changes nothing: any sample within
+    `tol` makes the minimum so.)"""
     n = _ON_CURVE_SAMPLES
     o, a, nrm, c, scale = fb.origin[patch], fb.axis[patch], fb.normal[patch], fb.coeffs[patch], fb.scale[patch]
     cx = region[:, [0, 2, 0, 2]]
@@ -114,8 +115,17 @@ def _on_curve(fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray
         v_abs = v_abs * s_abs + np.abs(c[:, j])
     size = 1 + np.abs(o).sum(axis=1) + np.abs(x) + np.abs(y) + u_abs + 2 * v_abs
     reach = tol + 1e-6 * size
-    reach = np.where(np.isfinite(reach), reach, np.inf)  # no bound: every sample counts
-    r, k = np.nonzero(np.abs(u - up[:, None]) <= reach[:, None])
+    # the samples' u are evenly spaced: their indices within reach, two more on either side
+    step = (u[:, -1] - u[:, 0]) / (n - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k_lo = np.floor((up - reach - u[:, 0]) / step) - 2
+        k_hi = np.floor((up + reach - u[:, 0]) / step) + 2
+    spaced = np.isfinite(reach) & (step > 1e-9 * (1 + u_abs)) & np.isfinite(k_lo) & np.isfinite(k_hi)
+    k_lo = np.where(spaced, np.clip(k_lo, 0, n), 0).astype(np.int64)  # not spaced: every sample
+    k_hi = np.where(spaced, np.clip(k_hi, -1, n - 1), n - 1).astype(np.int64)
+    span = np.maximum(k_hi - k_lo + 1, 0)
+    r = np.repeat(np.arange(len(patch)), span)
+    k = np.repeat(k_lo - (np.cumsum(span) - span), span) + np.arange(int(span.sum()))
     uk = u[r, k]
     v = _horner(c[r], (uk / scale[r])[:, None])[:, 0]
     qx = o[r, 0] + uk * a[r, 0] + v * nrm[r, 0]
