@@ -154,16 +154,17 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
     # gather the kept contours back to back, in tile coordinates
     new_start = (np.cumsum(cnt) - cnt).astype(np.int64)
     src = np.repeat(head[outer] - new_start, cnt) + np.arange(int(cnt.sum()))
-    points = pts.view(np.int64)[src].view(np.int32)  # (x, y) int32 pairs gathered as one int64: a copy
-    points[:, 1] -= np.repeat((tile * th).astype(np.int32), cnt)
+    x, y = pts[:, 0][src], pts[:, 1][src] - np.repeat((tile * th).astype(np.int32), cnt)  # in tile coordinates
     # border test (border_fraction) for all contours at once: the crop's border is the window's
     pw, ph = (bw, bh) if uniform else (np.repeat(sizes[tile, k], cnt) for k in (0, 1))
-    on_border = ((points[:, 0] == 0) | (points[:, 0] == pw - 1) | (points[:, 1] == 0) | (points[:, 1] == ph - 1))
+    on_border = (x == 0) | (x == pw - 1) | (y == 0) | (y == ph - 1)
     frac = np.add.reduceat(on_border.astype(np.float64), new_start) / cnt if len(cnt) else np.zeros(0)
     kept = frac <= params.max_border_fraction
     # and then in image coordinates
     corner = boxes[cand_window[tile], :2].astype(np.int32)
-    points += np.repeat(corner, cnt, axis=0)
+    points = np.empty((len(x), 2), np.int32)
+    np.add(x, np.repeat(corner[:, 0], cnt), out=points[:, 0])
+    np.add(y, np.repeat(corner[:, 1], cnt), out=points[:, 1])
     return (tile + first_cand).astype(np.int64), area[outer], new_start, cnt, points, kept, frac == 0
 
 
@@ -176,11 +177,17 @@ def _pixels(pts, head, length, parent) -> np.ndarray:
     pixels that are not the component's (the hole, and whatever lies in it). So an outer
     border's count minus those of its holes is the component's pixel count, with no labelling.
     Returns one count per border; only those of outer borders are meaningful."""
-    x, y = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    x, y = pts[:, 0], pts[:, 1]
+    # x_k y_k+1 - x_k+1 y_k = x_k dy_k - y_k dx_k: a traced border steps to a neighbour, so the
+    # terms stay within the coordinates' int32 (their sums do not: int64)
+    dx, dy = x[1:] - x[:-1], y[1:] - y[:-1]
+    dy *= x[:-1]
+    dx *= y[:-1]
     cross = np.empty(len(x), np.int64)
-    np.subtract(x[:-1] * y[1:], x[1:] * y[:-1], out=cross[:-1])  # step k -> k + 1 ...
+    np.subtract(dy, dx, out=cross[:-1])  # step k -> k + 1 ...
     last = head + length - 1
-    cross[last] = x[last] * y[head] - x[head] * y[last]  # ... except that each walk closes on itself
+    xl, yl, xh, yh = (c.astype(np.int64) for c in (x[last], y[last], x[head], y[head]))
+    cross[last] = xl * yh - xh * yl  # ... except that each walk closes on itself
     a2 = np.abs(np.add.reduceat(cross, head))
     inside = (a2 + length) // 2 + 1
     hole = parent >= 0
