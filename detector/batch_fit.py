@@ -178,8 +178,13 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_star
     pw[0] = 1.0
     for k in range(1, 2 * D + 1):
         pw[k] = pw[k - 1] * s
-    S = np.ascontiguousarray(np.add.reduceat(pw, seg, axis=1).T)
-    T = np.ascontiguousarray(np.add.reduceat(pw[:D + 1] * v, seg, axis=1).T)
+    S = np.empty((len(idx), 2 * D + 1))
+    T = np.empty((len(idx), D + 1))
+    tmp = np.empty(len(s))
+    for k in range(2 * D + 1):  # row by row: faster than one reduceat along axis 1, same sums
+        S[:, k] = np.add.reduceat(pw[k], seg)
+        if k <= D:
+            T[:, k] = np.add.reduceat(np.multiply(pw[k], v, out=tmp), seg)
     V2 = np.add.reduceat(v * v, seg)
     n = len(idx)
     L = np.zeros((n, D + 1, D + 1))
