@@ -182,7 +182,7 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
     clock = clock or _NoClock()
     st = WindowStages()
     st.cand_pass, st.cand_window = cand_pass, cand_window
-    found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params)
+    found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params, areas=want_all)  # a trace shows them
     nc = len(st.cand_pass)
     kept = np.flatnonzero(found.kept)
     k_cand = found.cand[kept]

@@ -84,7 +84,7 @@ class FoundPatches:
     int32, starting at the first pixel, as `contour.trace_boundary` gives it)."""
 
     cand: np.ndarray
-    area: np.ndarray
+    area: np.ndarray | None  # pixels; None when find_patches was not asked for them
     start: np.ndarray
     length: np.ndarray
     points: np.ndarray
@@ -96,24 +96,26 @@ class FoundPatches:
 
 
 def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray, cand_window: np.ndarray,
-                 params) -> FoundPatches:
+                 params, areas: bool = True) -> FoundPatches:
     """The components of at least `min_patch_pixels` pixels of every candidate window
     (binaries[cand_pass[c]] cropped to boxes[cand_window[c]]), traced and border-tested.
 
     `binaries` is (passes, H, W) uint8 0/1. The boxes of a raster scan (window_boxes) all
     have one size; boxes of different sizes are traced in tiles of the largest, each crop in
-    its tile's top-left corner with blank pixels beside it."""
+    its tile's top-left corner with blank pixels beside it. Without `areas`, the patches'
+    pixel counts are not made (`area` is None): only the filter needs them, and `_large`
+    settles most patches by their border's length alone."""
     parts = []
     for a in range(0, len(cand_pass), _CHUNK_WINDOWS):
         b = min(a + _CHUNK_WINDOWS, len(cand_pass))
-        parts.append(_find_chunk(binaries, boxes, cand_pass[a:b], cand_window[a:b], params, a))
+        parts.append(_find_chunk(binaries, boxes, cand_pass[a:b], cand_window[a:b], params, a, areas))
     if not parts:
         z = np.zeros(0, np.int64)
         return FoundPatches(z, z, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool), np.zeros(0, bool))
     offsets = np.cumsum([0] + [len(p[4]) for p in parts[:-1]])
     return FoundPatches(
         np.concatenate([p[0] for p in parts]),
-        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[1] for p in parts]) if areas else None,
         np.concatenate([p[2] + off for p, off in zip(parts, offsets)]),
         np.concatenate([p[3] for p in parts]),
         np.concatenate([p[4] for p in parts]),
@@ -122,7 +124,7 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
     )
 
 
-def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
+def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand, areas):
     sizes = boxes[cand_window, 2:] - boxes[cand_window, :2]  # (w, h) of each candidate's box
     bw, bh = (int(v) for v in sizes.max(axis=0))
     th = bh + 1  # tile height: the crop and at least one blank row
@@ -144,8 +146,11 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
     length = np.fromiter(map(len, contours), np.int64, len(contours))
     head = (np.cumsum(length) - length).astype(np.int64)
     pts = np.concatenate(contours).reshape(-1, 2)
-    area = _pixels(pts, head, length, parent)
-    outer = np.flatnonzero((parent < 0) & (area >= params.min_patch_pixels))
+    if areas:
+        area = _pixels(pts, head, length, parent)
+        outer = np.flatnonzero((parent < 0) & (area >= params.min_patch_pixels))
+    else:
+        outer = np.flatnonzero(_large(pts, head, length, parent, params.min_patch_pixels))
     sx, sy = pts[head[outer], 0], pts[head[outer], 1]  # a border starts at its first raster pixel
     order = np.argsort(sy.astype(np.int64) * bw + sx, kind="stable")  # tile, then raster order
     outer, sy = outer[order], sy[order]
@@ -165,7 +170,7 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand):
     points = np.empty((len(x), 2), np.int32)
     np.add(x, np.repeat(corner[:, 0], cnt), out=points[:, 0])
     np.add(y, np.repeat(corner[:, 1], cnt), out=points[:, 1])
-    return (tile + first_cand).astype(np.int64), area[outer], new_start, cnt, points, kept, frac == 0
+    return (tile + first_cand).astype(np.int64), area[outer] if areas else None, new_start, cnt, points, kept, frac == 0
 
 
 def _pixels(pts, head, length, parent) -> np.ndarray:
@@ -195,6 +200,33 @@ def _pixels(pts, head, length, parent) -> np.ndarray:
     return (inside - np.asarray(lost, np.int64)).astype(np.int64)
 
 
+def _large(pts, head, length, parent, min_pixels: int) -> np.ndarray:
+    """(borders,) bool: outer borders of components of at least `min_pixels` pixels, as
+    `_pixels` tells, but counting only where the border's length leaves a doubt.
+
+    A border passes through a pixel once per gap between the foreground runs of its 8
+    neighbours, so at most 4 times: a component whose outer border has 4 * min_pixels points
+    or more has at least min_pixels pixels. Only the shorter outer borders (with their holes)
+    are counted."""
+    outer = parent < 0
+    short = outer & (length < 4 * min_pixels)
+    count = short.copy()
+    count[~outer] = short[parent[~outer]]  # the holes of the borders counted
+    count = np.flatnonzero(count)
+    large = outer & ~short
+    if not len(count):
+        return large
+    sub_len = length[count]
+    sub_head = (np.cumsum(sub_len) - sub_len).astype(np.int64)
+    src = np.repeat(head[count] - sub_head, sub_len) + np.arange(int(sub_len.sum()))
+    sub_pts = np.ascontiguousarray(pts).view(np.int64)[src].view(np.int32).reshape(-1, 2)  # pairs as one int64
+    where = np.full(len(length), -1, np.int64)
+    where[count] = np.arange(len(count))
+    sub_parent = np.where(outer[count], -1, where[parent[count]])
+    large[count] = outer[count] & (_pixels(sub_pts, sub_head, sub_len, sub_parent) >= min_pixels)
+    return large
+
+
 @dataclass
 class PassComponents:
     """The 8-connected components of one pass's whole binary image, from one border-following
@@ -206,7 +238,7 @@ class PassComponents:
 
 
 def pass_components(binary: np.ndarray, min_pixels: int, in_place: bool = False) -> PassComponents:
-    """Label-free analysis of one pass (`_pixels` for the sizes).
+    """Label-free analysis of one pass (`_pixels` for the sizes, via `_large`).
 
     A window's patch is part of one component of the whole image, so a component smaller than
     `min_pixels` can never give one: erasing it changes no patch of any window and saves the
@@ -220,18 +252,18 @@ def pass_components(binary: np.ndarray, min_pixels: int, in_place: bool = False)
     length = np.fromiter(map(len, contours), np.int64, len(contours))
     head = (np.cumsum(length) - length).astype(np.int64)
     pts = np.concatenate(contours).reshape(-1, 2)
-    area = _pixels(pts, head, length, parent)
+    large = _large(pts, head, length, parent, min_pixels)
     box = np.concatenate([np.minimum.reduceat(pts, head), np.maximum.reduceat(pts, head)], axis=1).astype(np.int64)
     outer = parent < 0
     has_hole = np.zeros(len(contours), bool)
     has_hole[parent[~outer]] = True
-    erase = np.flatnonzero(outer & (area < min_pixels) & ~has_hole)
+    erase = np.flatnonzero(outer & ~large & ~has_hole)
     if len(erase):
         binary = binary if in_place else binary.copy()
         specks = [contours[k] for k in erase]
         cv2.drawContours(binary, specks, -1, 0, thickness=cv2.FILLED)
         cv2.drawContours(binary, specks, -1, 0, thickness=1)  # a one-pixel-wide speck has no inside
-    return PassComponents(binary, box[outer & (area >= min_pixels)], box[~outer])
+    return PassComponents(binary, box[large], box[~outer])
 
 
 def count_inside(boxes: np.ndarray, inner: list, margin: int = 0) -> np.ndarray:
