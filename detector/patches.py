@@ -105,26 +105,33 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
     its tile's top-left corner with blank pixels beside it. Without `areas`, the patches'
     pixel counts are not made (`area` is None): only the filter needs them, and `_large`
     settles most patches by their border's length alone."""
-    parts = []
-    for a in range(0, len(cand_pass), _CHUNK_WINDOWS):
-        b = min(a + _CHUNK_WINDOWS, len(cand_pass))
-        parts.append(_find_chunk(binaries, boxes, cand_pass[a:b], cand_window[a:b], params, a, areas))
-    if not parts:
+    chunks = [(a, min(a + _CHUNK_WINDOWS, len(cand_pass))) for a in range(0, len(cand_pass), _CHUNK_WINDOWS)]
+    traced = [_trace_chunk(binaries, boxes, cand_pass[a:b], cand_window[a:b]) for a, b in chunks]
+    contours = [c for t in traced for c in t[0]]
+    if not contours:
         z = np.zeros(0, np.int64)
-        return FoundPatches(z, z, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool), np.zeros(0, bool))
-    offsets = np.cumsum([0] + [len(p[4]) for p in parts[:-1]])
-    return FoundPatches(
-        np.concatenate([p[0] for p in parts]),
-        np.concatenate([p[1] for p in parts]) if areas else None,
-        np.concatenate([p[2] + off for p, off in zip(parts, offsets)]),
-        np.concatenate([p[3] for p in parts]),
-        np.concatenate([p[4] for p in parts]),
-        np.concatenate([p[5] for p in parts]),
-        np.concatenate([p[6] for p in parts]),
-    )
+        return FoundPatches(z, z if areas else None, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool),
+                            np.zeros(0, bool))
+    # the borders of all chunks in one array, made image coordinates chunk by chunk; rows
+    # point into it (the borders that are no patch stay, unused: moving the others costs more)
+    points = np.concatenate(contours).reshape(-1, 2)
+    length = np.fromiter(map(len, contours), np.int64, len(contours))
+    head = (np.cumsum(length) - length).astype(np.int64)
+    parts, k = [], 0
+    for (a, b), (chunk_contours, parent, tile_size) in zip(chunks, traced):
+        c = slice(k, k + len(chunk_contours))
+        k += len(chunk_contours)
+        if len(chunk_contours):
+            parts.append(_chunk_patches(points, head[c], length[c], parent, boxes, cand_window[a:b], tile_size,
+                                        params, a, areas))
+    cand, area, start, lengths, kept, whole = (np.concatenate([p[i] for p in parts]) if areas or i != 1 else None
+                                               for i in range(6))
+    return FoundPatches(cand, area, start, lengths, points, kept, whole)
 
 
-def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand, areas):
+def _trace_chunk(binaries, boxes, cand_pass, cand_window):
+    """The borders of the candidates' crops, traced in one call on a mosaic of tiles (see
+    find_patches): (contours, parent of each, tile size (width, height, pitch, uniform))."""
     sizes = boxes[cand_window, 2:] - boxes[cand_window, :2]  # (w, h) of each candidate's box
     bw, bh = (int(v) for v in sizes.max(axis=0))
     th = bh + 1  # tile height: the crop and at least one blank row
@@ -137,40 +144,39 @@ def _find_chunk(binaries, boxes, cand_pass, cand_window, params, first_cand, are
     else:
         for t, (pi, (x0, y0, x1, y1)) in enumerate(zip(cand_pass.tolist(), boxes[cand_window].tolist())):
             tiles[t, :y1 - y0, :x1 - x0] = binaries[pi, y0:y1, x0:x1]
-    mosaic = tiles.reshape(n * th, bw)
-    contours, hierarchy = cv2.findContours(mosaic, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        z = np.zeros(0, np.int64)
-        return z, z, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool), np.zeros(0, bool)
-    parent = hierarchy[0][:, 3]  # outer borders have none; a hole's parent is its component's outer border
-    length = np.fromiter(map(len, contours), np.int64, len(contours))
-    head = (np.cumsum(length) - length).astype(np.int64)
-    pts = np.concatenate(contours).reshape(-1, 2)
+    contours, hierarchy = cv2.findContours(tiles.reshape(n * th, bw), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    # outer borders have no parent; a hole's parent is its component's outer border
+    parent = hierarchy[0][:, 3] if contours else np.zeros(0, np.int32)
+    return contours, parent, (bw, bh, th, None if uniform else sizes)
+
+
+def _chunk_patches(points, head, length, parent, boxes, cand_window, tile_size, params, first_cand, areas):
+    """The patch rows of one chunk's borders points[head[i]:][:length[i]] (mosaic coordinates,
+    turned into image coordinates in place): (cand, area, start, length, kept, whole)."""
+    bw, bh, th, sizes = tile_size
+    base = int(head[0])
+    pts = points[base:int(head[-1] + length[-1])]
+    local = head - base
     if areas:
-        area = _pixels(pts, head, length, parent)
+        area = _pixels(pts, local, length, parent)
         outer = np.flatnonzero((parent < 0) & (area >= params.min_patch_pixels))
     else:
-        outer = np.flatnonzero(_large(pts, head, length, parent, params.min_patch_pixels))
-    sx, sy = pts[head[outer], 0], pts[head[outer], 1]  # a border starts at its first raster pixel
-    order = np.argsort(sy.astype(np.int64) * bw + sx, kind="stable")  # tile, then raster order
-    outer, sy = outer[order], sy[order]
-    tile = sy // th
-    cnt = length[outer]
-    # gather the kept contours back to back, in tile coordinates
-    new_start = (np.cumsum(cnt) - cnt).astype(np.int64)
-    src = np.repeat(head[outer] - new_start, cnt) + np.arange(int(cnt.sum()))
-    x, y = pts[:, 0][src], pts[:, 1][src] - np.repeat((tile * th).astype(np.int32), cnt)  # in tile coordinates
-    # border test (border_fraction) for all contours at once: the crop's border is the window's
-    pw, ph = (bw, bh) if uniform else (np.repeat(sizes[tile, k], cnt) for k in (0, 1))
+        outer = np.flatnonzero(_large(pts, local, length, parent, params.min_patch_pixels))
+    x, y = pts[:, 0], pts[:, 1]
+    tile = y[local] // th  # of every border
+    sx, sy = x[local[outer]], y[local[outer]]  # a border starts at its first raster pixel
+    outer = outer[np.argsort(sy.astype(np.int64) * bw + sx, kind="stable")]  # tile, then raster order
+    # border test (border_fraction) for all borders at once, in tile coordinates: the crop's border is the window's
+    y -= np.repeat((tile * th).astype(np.int32), length)
+    pw, ph = (bw, bh) if sizes is None else (np.repeat(sizes[tile, k], length) for k in (0, 1))
     on_border = (x == 0) | (x == pw - 1) | (y == 0) | (y == ph - 1)
-    frac = np.add.reduceat(on_border.astype(np.float64), new_start) / cnt if len(cnt) else np.zeros(0)
-    kept = frac <= params.max_border_fraction
+    frac = (np.add.reduceat(on_border.astype(np.float64), local) / length)[outer]
     # and then in image coordinates
     corner = boxes[cand_window[tile], :2].astype(np.int32)
-    points = np.empty((len(x), 2), np.int32)
-    np.add(x, np.repeat(corner[:, 0], cnt), out=points[:, 0])
-    np.add(y, np.repeat(corner[:, 1], cnt), out=points[:, 1])
-    return (tile + first_cand).astype(np.int64), area[outer] if areas else None, new_start, cnt, points, kept, frac == 0
+    x += np.repeat(corner[:, 0], length)
+    y += np.repeat(corner[:, 1], length)
+    return ((tile[outer] + first_cand).astype(np.int64), area[outer] if areas else None, head[outer], length[outer],
+            frac <= params.max_border_fraction, frac == 0)
 
 
 def _pixels(pts, head, length, parent) -> np.ndarray:
