@@ -171,20 +171,22 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_star
     nx, ny = -ay, ax
     u = qx * np.repeat(ax, K) + qy * np.repeat(ay, K)
     v = qx * np.repeat(nx, K) + qy * np.repeat(ny, K)
-    scale = np.maximum(np.maximum.reduceat(np.abs(u), seg), 1e-6)
+    u_min, u_max = np.minimum.reduceat(u, seg), np.maximum.reduceat(u, seg)
+    scale = np.maximum(np.maximum(-u_min, u_max), 1e-6)  # the largest |u|
     s = u / np.repeat(scale, K)
-    # power sums: Gram matrix G[j, k] = sum s^(j+k), right-hand side b[j] = sum s^j v
-    pw = np.empty((2 * D + 1, len(s)))
-    pw[0] = 1.0
-    for k in range(1, 2 * D + 1):
-        pw[k] = pw[k - 1] * s
+    # power sums: Gram matrix G[j, k] = sum s^(j+k), right-hand side b[j] = sum s^j v; the
+    # powers made one after the other as s^k = s^(k-1) * s (s^0 = 1: the sums are K and sum v)
     S = np.empty((len(idx), 2 * D + 1))
     T = np.empty((len(idx), D + 1))
-    tmp = np.empty(len(s))
-    for k in range(2 * D + 1):  # row by row: faster than one reduceat along axis 1, same sums
-        S[:, k] = np.add.reduceat(pw[k], seg)
+    S[:, 0] = K
+    T[:, 0] = np.add.reduceat(v, seg)
+    power, tmp = s, np.empty(len(s))
+    for k in range(1, 2 * D + 1):
+        if k > 1:
+            power = power * s
+        S[:, k] = np.add.reduceat(power, seg)
         if k <= D:
-            T[:, k] = np.add.reduceat(np.multiply(pw[k], v, out=tmp), seg)
+            T[:, k] = np.add.reduceat(np.multiply(power, v, out=tmp), seg)
     V2 = np.add.reduceat(v * v, seg)
     n = len(idx)
     L = np.zeros((n, D + 1, D + 1))
@@ -209,8 +211,7 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_star
         y[:, j] = acc / L[:, j, j]
     # degrees tried by fit_curve: 1, then m while there are at least m + 2 mid-points
     top = np.clip(K - 2, 1, D)
-    s_lo = np.minimum.reduceat(s, seg)
-    s_hi = np.maximum.reduceat(s, seg)
+    s_lo, s_hi = u_min / scale, u_max / scale  # dividing by scale > 0 keeps the order: the extremes of s
     exact = bad.copy()
     rank = _ranks(s, owner, mids, rows, seg, pivot_ok, top, exact)
     # residual sums of squares of every degree at once: with G = L L' and y = L^-1 b, the
@@ -247,8 +248,8 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_star
     out.coeffs[idx] = chosen
     out.degree[idx] = degree
     out.scale[idx] = scale
-    out.u_min[idx] = np.minimum.reduceat(u, seg)
-    out.u_max[idx] = np.maximum.reduceat(u, seg)
+    out.u_min[idx] = u_min
+    out.u_max[idx] = u_max
     out.rms[idx] = rms[rows_n, degree]
     return np.flatnonzero(exact)
 
