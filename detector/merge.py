@@ -90,6 +90,10 @@ def _angle_diff(a: float, b: float) -> float:
     return min(d, 180.0 - d)
 
 
+# _APART[f][k]: bins k and f (5 degrees each) are at least 20 degrees apart; made once, not per crossing
+_APART = np.array([[_angle_diff(5 * k, 5 * f) >= 20 for k in range(36)] for f in range(36)])
+
+
 def _strand_directions(members: list[Vote]) -> tuple[float, float]:
     """The two strand directions of a crossing: the two strongest peaks of a confidence-
     weighted histogram of every decision's over and under angles (5-degree bins, smoothed)."""
@@ -98,8 +102,7 @@ def _strand_directions(members: list[Vote]) -> tuple[float, float]:
     hist = np.bincount((angles // 5).astype(int) % 36, weights=weights, minlength=36)
     smooth = hist + 0.5 * (np.roll(hist, 1) + np.roll(hist, -1))
     first = int(np.argmax(smooth))
-    apart = np.array([_angle_diff(5 * k, 5 * first) >= 20 for k in range(36)])
-    second = int(np.argmax(np.where(apart, smooth, -1)))
+    second = int(np.argmax(np.where(_APART[first], smooth, -1)))
     return 5 * first + 2.5, 5 * second + 2.5
 
 

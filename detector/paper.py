@@ -114,12 +114,11 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     binaries, thresholds = otsu_binaries(maps)
     clock.lap("otsu")
     stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock)
-    votes = []
-    for c in np.flatnonzero(stages.valid):
-        pi, wi = int(stages.cand_pass[c]), int(stages.cand_window[c])
-        if stages.confidence[c] >= params.min_confidence:
-            votes.append(Vote(float(stages.x[c]), float(stages.y[c]), float(stages.confidence[c]),
-                              float(stages.over_angle[c]), float(stages.under_angle[c]), DIRECTIONS[pi], wi))
+    voting = np.flatnonzero(stages.valid & (stages.confidence >= params.min_confidence))
+    columns = (stages.x, stages.y, stages.confidence, stages.over_angle, stages.under_angle, stages.cand_pass,
+               stages.cand_window)
+    votes = [Vote(x, y, conf, over, under, DIRECTIONS[pi], wi)  # tolist: Python numbers, all at once
+             for x, y, conf, over, under, pi, wi in zip(*(col[voting].tolist() for col in columns))]
     tangles = merge(votes, params.merge_radius_px, params.min_passes, DIRECTIONS)
     clock.lap("merge")
     if trace is not None:
