@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 
 from detector import Params, paper, reference
+from detector import batch_decide
 from detector.batch_fit import fit_batch
 from detector.compass import DIRECTIONS, edge_maps
 from detector.fit import make_patch
 from detector.otsu import otsu_binaries, threshold
-from detector.patches import _pixels, component_bound, count_inside, find_patches, pass_components
+from detector.patches import _large, _pixels, component_bound, count_inside, find_patches, pass_components
 from detector.trace import Recorder
 from detector.window import window_boxes
 from tangle_viz import draw, synth
@@ -192,6 +193,87 @@ def test_pixel_counts_from_borders_equal_labelled_areas():
         for k in np.flatnonzero(hierarchy[0][:, 3] < 0):
             x, y = pts[head[k]]
             assert area[k] == stats[labels[y, x], cv2.CC_STAT_AREA]
+
+
+def test_large_borders_are_those_with_enough_pixels():
+    # `_large` counts pixels only for short borders; it must agree with counting them all
+    rng = np.random.default_rng(1)
+    for i in range(300):
+        m = (rng.random(tuple(rng.integers(2, 60, 2))) < rng.uniform(0.05, 0.95)).astype(np.uint8)
+        if i % 3 == 0:  # rings, with holes and islands
+            m = cv2.dilate(m, np.ones((2, 2), np.uint8)) ^ cv2.erode(m, np.ones((3, 3), np.uint8))
+        if i % 3 == 1:  # diagonal chains: borders passing pixels several times
+            m &= (np.add.outer(np.arange(m.shape[0]), np.arange(m.shape[1])) % 2).astype(np.uint8)
+        contours, hierarchy = cv2.findContours(m, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            continue
+        parent = hierarchy[0][:, 3]
+        length = np.array([len(c) for c in contours])
+        head = np.concatenate([[0], np.cumsum(length)[:-1]])
+        pts = np.concatenate(contours).reshape(-1, 2)
+        area = _pixels(pts, head, length, parent)
+        for min_pixels in (1, 4, 12, 40):
+            np.testing.assert_array_equal(_large(pts, head, length, parent, min_pixels),
+                                          (parent < 0) & (area >= min_pixels))
+
+
+def _random_fits(rng, n):
+    """FitBatch of n curves fitted to noisy polynomial arcs around (100, 100), some nearly parallel."""
+    contours = []
+    for k in range(n):
+        angle = rng.choice([rng.uniform(0, np.pi), 0.3 + rng.normal(0, 0.01)])
+        a, b = np.array([np.cos(angle), np.sin(angle)]), np.array([-np.sin(angle), np.cos(angle)])
+        t = np.linspace(-1, 1, int(rng.integers(8, 80)))
+        bend = rng.normal(0, [2, 1, 3, 2])
+        offset = rng.normal(0, 1) * (t[:, None] * 0 + b)
+        line = 100 + rng.normal(0, 15, 2) + (rng.uniform(5, 40) * t)[:, None] * a
+        line = line + ((bend[0] * t ** 2 + bend[1] * t ** 3 + bend[2] * t ** 4 * (k % 2))[:, None] * b) + offset
+        contours.append(np.round(np.concatenate([line, line[::-1][1:]]) + rng.normal(0, 0.4, (2 * len(t) - 1, 2))))
+    length = np.array([len(c) for c in contours])
+    return fit_batch(np.concatenate(contours).astype(np.int32), np.cumsum(length) - length, length, Params())
+
+
+def test_batch_intersections_and_on_curve_test_skip_nothing():
+    # the cuts of batch_decide (segment blocks, samples near the point) against all segment
+    # pairs and all samples, with the same sampled points
+    rng = np.random.default_rng(2)
+    fb = _random_fits(rng, 60)
+    slots = np.flatnonzero(fb.fitted)
+    corner = rng.integers(40, 120, (len(slots), 2))
+    region = batch_decide._regions(np.concatenate([corner, corner + 64], axis=1), 0.25)
+    u, xs, ys = batch_decide._sample(fb, slots, region, batch_decide._SAMPLES)
+    pa, pb = rng.integers(0, len(slots), 3000), rng.integers(0, len(slots), 3000)
+    pair, hx, hy, order = batch_decide._pair_hits(fb, slots, u, xs, ys, pa, pb, region[pa])
+    within = (order - pair * (batch_decide._SAMPLES - 1) ** 2).tolist()  # (i, j) order within the pair
+    found = sorted(zip(pair.tolist(), within, hx.tolist(), hy.tolist()))
+    expected = []
+    for k, (i, j) in enumerate(zip(pa.tolist(), pb.tolist())):  # intersect.intersect's loops, unpruned
+        p, q = np.stack([xs[i], ys[i]], 1), np.stack([xs[j], ys[j]], 1)
+        r, s = p[1:] - p[:-1], q[1:] - q[:-1]
+        denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
+        qp = q[:-1][None] - p[:-1][:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (qp[..., 0] * s[None, :, 1] - qp[..., 1] * s[None, :, 0]) / denom
+            w = (qp[..., 0] * r[:, None, 1] - qp[..., 1] * r[:, None, 0]) / denom
+        x0, y0, x1, y1 = region[i]
+        for a, b in zip(*np.nonzero((denom != 0) & (t >= 0) & (t < 1) & (w >= 0) & (w < 1))):
+            x, y = p[a] + t[a, b] * r[a]
+            if x0 <= x <= x1 and y0 <= y <= y1:
+                expected.append((k, int(a) * (len(p) - 1) + int(b), float(x), float(y)))
+    assert len(expected) > 500
+    assert found == sorted(expected)
+    # on-curve: points at about the tolerance from each curve's samples
+    n = batch_decide._ON_CURVE_SAMPLES
+    pick = rng.integers(0, len(slots), 4000)
+    u, xs, ys = batch_decide._sample(fb, slots[pick], region[pick], n)
+    at = rng.integers(0, n, len(pick))
+    angle = rng.uniform(0, 2 * np.pi, len(pick))
+    gap = rng.uniform(2.9, 3.1, len(pick))
+    x = xs[np.arange(len(pick)), at] + gap * np.cos(angle)
+    y = ys[np.arange(len(pick)), at] + gap * np.sin(angle)
+    near = batch_decide._on_curve(fb, slots[pick], region[pick], x, y, 3.0)
+    np.testing.assert_array_equal(near, np.hypot(xs - x[:, None], ys - y[:, None]).min(axis=1) <= 3.0)
+    assert 0 < near.sum() < len(near)
 
 
 def test_component_bound_never_undercounts_and_specks_change_no_patch():
