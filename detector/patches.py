@@ -131,7 +131,8 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
 
 def _trace_chunk(binaries, boxes, cand_pass, cand_window):
     """The borders of the candidates' crops, traced in one call on a mosaic of tiles (see
-    find_patches): (contours, parent of each, tile size (width, height, pitch, uniform))."""
+    find_patches): (contours, parent of each, (tile width, crop height, tile pitch, the
+    candidates' (w, h) or None when all crops fill their tiles))."""
     sizes = boxes[cand_window, 2:] - boxes[cand_window, :2]  # (w, h) of each candidate's box
     bw, bh = (int(v) for v in sizes.max(axis=0))
     th = bh + 1  # tile height: the crop and at least one blank row
