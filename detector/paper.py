@@ -26,7 +26,6 @@ tracing changes nothing. `detect(..., timings={})` adds the seconds spent per st
 
 from __future__ import annotations
 
-import time
 from dataclasses import fields
 
 import cv2
@@ -41,6 +40,7 @@ from .otsu import otsu_binaries
 from .patches import component_bound, count_inside, find_patches, pass_components
 from .preprocess import prepare
 from .result import Result
+from .timing import Clock
 from .window import _starts, window_boxes
 
 NAME = "paper"
@@ -99,7 +99,7 @@ def window_edge_counts(binaries: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
     """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
-    clock = _Clock(timings)
+    clock = Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
@@ -129,28 +129,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     return Result(w, h, NAME, tangles, warnings)
 
 
-class _Clock:
-    """Adds the time since the previous lap to timings[stage]; does nothing without a dict."""
-
-    def __init__(self, timings):
-        self.timings = timings
-        self.last = time.perf_counter() if timings is not None else 0.0
-
-    def lap(self, stage: str) -> None:
-        if self.timings is not None:
-            now = time.perf_counter()
-            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
-            self.last = now
-
-
 class WindowStages:
     """What `decide_windows` found, per candidate window c (pass cand_pass[c], window
     cand_window[c]): patches, fits and, where `valid`, the decision's x, y, confidence and
     angles."""
 
 
-class _NoClock:
-    def lap(self, stage: str) -> None:
+def lap(self, stage: str) -> None:
         pass
 
 
@@ -178,7 +163,7 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
     `decide.decide` give them one window at a time. With `want_all`, every kept patch is
     fitted (for the trace), not only those of windows that get decided. Candidates where
     `undecided` (bool per candidate) is set get their patches but no decision."""
-    clock = clock or _NoClock()
+    clock = clock or Clock(None)
     st = WindowStages()
     st.cand_pass, st.cand_window = cand_pass, cand_window
     found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params, areas=want_all)  # a trace shows them
