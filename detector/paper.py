@@ -135,9 +135,6 @@ class WindowStages:
     angles."""
 
 
-def lap(self, stage: str) -> None:
-        pass
-
 
 def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock) -> WindowStages:
     clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
