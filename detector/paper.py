@@ -135,7 +135,6 @@ class WindowStages:
     angles."""
 
 
-
 def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock) -> WindowStages:
     clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
     comps = [pass_components(b, params.min_patch_pixels, in_place=True) for b in clean]  # specks erased
