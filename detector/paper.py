@@ -4,8 +4,9 @@ The steps and their results are those of `detector.reference` (every window crop
 labelled, traced, fitted and decided on its own); this implementation gets the same tangles
 with far less work, by doing each step for all windows of all eight passes at once:
 
-1. four correlations give the eight edge maps (opposite masks are negatives, `compass`), and
-   a pass and its opposite share one histogram pass for Otsu's thresholds (`otsu_binaries`);
+1. four correlations give the eight edge maps (opposite masks are negatives, `compass`);
+   Otsu's histograms count only each map's nonzero pixels, and the eight thresholds are found
+   in one vectorised pass (`otsu.otsu_binaries`);
 2. one border-following call per pass finds the components of its whole binary image; those
    too small to be a patch anywhere are erased (`patches.pass_components`);
 3. without looking at any window on its own, a window is dropped when it cannot hold two

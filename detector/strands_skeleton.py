@@ -1,15 +1,16 @@
 """The `strands` method, step 2: the wires' centre lines as a one-pixel skeleton and its graph.
 
 Thinning is Zhang and Suen's two-subiteration algorithm (CACM 1984) done with a lookup
-table over the 8-neighbourhood code, so each subiteration is a handful of numpy operations
-on the whole image (OpenCV's `ximgproc.thinning` is only in the contrib build). A last
+table over the 8-neighbourhood code, on lists of pixels (flat indices into the image with a
+blank frame): each subiteration looks only at the pixels whose neighbourhood changed since
+its table last looked (OpenCV's `ximgproc.thinning` is only in the contrib build). A last
 sequential pass removes the staircase corners Zhang-Suen leaves, so that every pixel in the
 middle of a line has exactly two neighbours and junctions are where three or more lines meet.
 
 The graph: *junction clusters* (junction pixels with their skeleton neighbours, 8-connected)
 and *branches* (the rest of the skeleton, 8-connected paths), each branch an ordered pixel
-path with the cluster (or free end) at either end. Short spurs, the thinning's answer to a
-bump on a tube's outline, are pruned.
+path with the cluster (or free end) at either end; one border-following call orders them all.
+Short spurs, the thinning's answer to a bump on a tube's outline, are pruned.
 """
 
 from __future__ import annotations

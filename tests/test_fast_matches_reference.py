@@ -168,7 +168,7 @@ def _binaries(image, params):
     return np.stack([threshold(maps[d])[1] for d in DIRECTIONS]).view(np.uint8), maps
 
 
-def test_otsu_of_a_pass_pair_equals_otsu_of_each_map():
+def test_otsu_binaries_equal_otsu_of_each_map():
     image, params = case("clutter")
     binaries, maps = _binaries(image, params)
     fast, thresholds = otsu_binaries(maps)
