@@ -89,11 +89,14 @@ def test_out_of_range_names_key_and_range(tmp_path, key, value, bounds):
 def test_each_knob_rejects_a_value_just_outside_its_range():
     for f in Params.knobs():
         lo, hi = f.metadata["lo"], f.metadata["hi"]
+        step = 1 if isinstance(f.default, int) else None
+        if lo is not None:
+            with pytest.raises(ValueError, match=f.name):
+                Params.from_dict({f.name: lo - (step or abs(lo) * 0.01 + 0.01)})
         if hi is None:
             continue
-        too_big = hi + (1 if isinstance(f.default, int) else hi * 0.01 + 0.01)
         with pytest.raises(ValueError, match=f.name):
-            Params.from_dict({f.name: too_big})
+            Params.from_dict({f.name: hi + (step or hi * 0.01 + 0.01)})
         Params.from_dict({f.name: hi if not (f.name == "blur_ksize" and hi % 2 == 0) else hi - 1})
 
 
