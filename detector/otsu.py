@@ -75,8 +75,6 @@ def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
     for pi, d in enumerate(DIRECTIONS):
         if np.count_nonzero(hists[pi]) <= 1:  # a flat map: nothing to separate
             out[pi] = 0
-        elif maps[d].dtype == np.uint8:  # >= t is > t - 1 on integers
+        else:  # the maps are uint8 (compass.edge_maps): >= t is > t - 1
             cv2.threshold(maps[d], thresholds[pi] - 1, 1, cv2.THRESH_BINARY, dst=out[pi])
-        else:
-            np.greater_equal(maps[d], thresholds[pi], out=out[pi].view(bool))
     return out, thresholds

@@ -189,6 +189,16 @@ def _pixels(pts, head, length, parent) -> np.ndarray:
     pixels that are not the component's (the hole, and whatever lies in it). So an outer
     border's count minus those of its holes is the component's pixel count, with no labelling.
     Returns one count per border; only those of outer borders are meaningful."""
+    inside, within = enclosed_pixels(pts, head, length)
+    hole = parent >= 0
+    lost = np.bincount(parent[hole], weights=within[hole], minlength=len(head)) if hole.any() else 0
+    return (inside - np.asarray(lost, np.int64)).astype(np.int64)
+
+
+def enclosed_pixels(pts, head, length) -> tuple[np.ndarray, np.ndarray]:
+    """Per traced border (points pts[head[k]:head[k] + length[k]], int32 x, y): the pixels on
+    or inside it, A2/2 + L/2 + 1, as an outer border counts them, and those strictly inside
+    it, A2/2 - L/2 + 1, as a hole border counts them (see `_pixels`)."""
     x, y = pts[:, 0], pts[:, 1]
     # x_k y_k+1 - x_k+1 y_k = x_k dy_k - y_k dx_k: a traced border steps to a neighbour, so the
     # terms stay within the coordinates' int32 (their sums do not: int64)
@@ -201,10 +211,7 @@ def _pixels(pts, head, length, parent) -> np.ndarray:
     xl, yl, xh, yh = (c.astype(np.int64) for c in (x[last], y[last], x[head], y[head]))
     cross[last] = xl * yh - xh * yl  # ... except that each walk closes on itself
     a2 = np.abs(np.add.reduceat(cross, head))
-    inside = (a2 + length) // 2 + 1
-    hole = parent >= 0
-    lost = np.bincount(parent[hole], weights=((a2 - length) // 2 + 1)[hole], minlength=len(head)) if hole.any() else 0
-    return (inside - np.asarray(lost, np.int64)).astype(np.int64)
+    return (a2 + length) // 2 + 1, (a2 - length) // 2 + 1
 
 
 def _large(pts, head, length, parent, min_pixels: int) -> np.ndarray:

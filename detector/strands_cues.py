@@ -69,7 +69,8 @@ class Images:
         """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""
         p = np.asarray(pts, np.float32)
         if p.size:
-            lo, hi = p.reshape(-1, 2).min(axis=0), p.reshape(-1, 2).max(axis=0)
+            flat = p.reshape(-1, 2)
+            lo, hi = flat.min(axis=0), flat.max(axis=0)
             if np.isfinite(lo).all() and np.isfinite(hi).all():
                 # remap reads floor(v) and floor(v) + 1 after rounding v to 1/32 px: one more
                 x0, y0 = (int(math.floor(v)) - 1 for v in lo)

@@ -20,6 +20,7 @@ import numpy as np
 
 from .color import color_mask
 from .otsu import otsu_threshold
+from .patches import enclosed_pixels
 from .preprocess import external_mask
 
 
@@ -95,7 +96,7 @@ def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, m
 def _clean_by_borders(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.ndarray | None:
     """`_clean_by_labels` from the traced borders alone, in place: one border-following call
     instead of two labellings of the whole image. A component's pixels and a hole's are
-    counted from their borders (Pick's theorem, as `patches._pixels`); a small component is
+    counted from their borders (Pick's theorem, `patches.enclosed_pixels`); a small component is
     erased and a small hole filled by filling its border. None in the rare nestings where a
     filled border would also cover what must stay (a hole, or a wire, three levels down)."""
     contours, hierarchy = cv2.findContours(m, cv2.RETR_TREE, cv2.CHAIN_APPROX_NONE)
@@ -105,17 +106,14 @@ def _clean_by_borders(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.n
     n = len(contours)
     length = np.fromiter(map(len, contours), np.int64, n)
     head = (np.cumsum(length) - length).astype(np.int64)
-    p = np.concatenate(contours).reshape(-1, 2).astype(np.int64)
-    nxt = np.arange(1, len(p) + 1)
-    nxt[head + length - 1] = head
-    a2 = np.abs(np.add.reduceat(p[:, 0] * p[nxt, 1] - p[nxt, 0] * p[:, 1], head))
+    on_or_in, strictly_in = enclosed_pixels(np.concatenate(contours).reshape(-1, 2), head, length)
     depth = np.zeros(n, np.int64)  # even: a component's outer border; odd: a hole's border
     up = parent.copy()
     while (up >= 0).any():
         depth += up >= 0
         up = np.where(up >= 0, parent[np.maximum(up, 0)], -1)
     outer = depth % 2 == 0
-    enclosed = np.where(outer, (a2 + length) // 2 + 1, (a2 - length) // 2 + 1)
+    enclosed = np.where(outer, on_or_in, strictly_in)
     has_parent = parent >= 0
     # a component's pixels: what its outer border encloses less what its holes enclose
     holes_of = np.bincount(parent[has_parent & ~outer], weights=enclosed[has_parent & ~outer], minlength=n)
