@@ -5,8 +5,9 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench clean
 
-# the Makefile too: a change to what is installed here reaches existing venvs
-$(STAMP): pyproject.toml Makefile
+# the Makefile too: a change to what is installed here reaches existing venvs; the C code is
+# compiled by the install
+$(STAMP): pyproject.toml Makefile detector/_native.c
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,dask]'

@@ -6,7 +6,9 @@ with far less work, by doing each step for all windows of all eight passes at on
 
 1. four correlations give the eight edge maps (opposite masks are negatives, `compass`);
    Otsu's histograms count only each map's nonzero pixels, and the eight thresholds are found
-   in one vectorised pass (`otsu.otsu_binaries`);
+   in one vectorised pass (`otsu.otsu_binaries`); without a trace, and where the C code was
+   built, the maps are not even stored: histograms and binaries come from the correlations row
+   by row (`otsu.thresholded_edge_maps`);
 2. one border-following call per pass finds the components of its whole binary image; those
    too small to be a patch anywhere are erased (`patches.pass_components`);
 3. without looking at any window on its own, a window is dropped when it cannot hold two
@@ -32,12 +34,13 @@ from dataclasses import fields
 import cv2
 import numpy as np
 
+from . import native
 from .batch_decide import Decisions, decide_batch
 from .batch_fit import fit_batch
 from .compass import DIRECTIONS, MASKS, edge_maps
 from .convert import as_bgr8
 from .merge import Vote, merge
-from .otsu import otsu_binaries
+from .otsu import edge_histograms, otsu_binaries, thresholded_edge_maps
 from .patches import component_bound, count_inside, find_patches, pass_components
 from .preprocess import prepare
 from .result import Result
@@ -110,9 +113,14 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     filled = filled_windows(prep.mask, boxes, params, mask)
     warnings = coverage_warnings(prep.mask, params, mask) + filled_warnings(filled)
     clock.lap("preprocess")
-    maps = edge_maps(prep.blurred)
-    clock.lap("compass")
-    binaries, thresholds = otsu_binaries(maps)
+    if trace is None and native.lib is not None:  # C: the eight maps are never stored
+        maps, hists = None, edge_histograms(prep.blurred)
+        clock.lap("compass")
+        binaries, thresholds = thresholded_edge_maps(prep.blurred, hists=hists)
+    else:
+        maps = edge_maps(prep.blurred)
+        clock.lap("compass")
+        binaries, thresholds = otsu_binaries(maps)
     clock.lap("otsu")
     stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock)
     voting = np.flatnonzero(stages.valid & (stages.confidence >= params.min_confidence))

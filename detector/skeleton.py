@@ -23,7 +23,7 @@ import numpy as np
 from .convert import as_bgr8
 from .result import Result, Tangle
 from .strands_combine import features, probability
-from .strands_cues import Images, all_cues, parmar_binaries
+from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from .strands_junctions import candidates
 from .strands_mask import strand_mask
 from .strands_skeleton import bridge_gaps, prune_spurs, thin
@@ -74,9 +74,12 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
               candidates=cands, rejected=rejected)
     tangles = []
     if cands:
-        images = Images(img, parmar_binaries(img, params, mask))
+        frames = [frame(c) for c in cands]
+        # the edge maps are read in the Parmar cue's windows only
+        boxes = [parmar_box(f, params, w, h) for f in frames]
+        images = Images(img, parmar_binaries(img, params, mask, boxes))
         clock.lap("edge maps")
-        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params))):
+        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)
             over = 0 if p_a >= 0.5 else 1

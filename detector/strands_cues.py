@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .compass import DIRECTIONS, edge_maps
+from .compass import DIRECTIONS
 from .intersect import crossing_angle
-from .otsu import otsu_binaries
+from .otsu import thresholded_edge_maps
 from .paper import decide_windows
 from .preprocess import prepare
 from .strands_junctions import Candidate
@@ -287,13 +287,14 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     return CueResult(dark[1] - dark[0], detail)
 
 
-def parmar_binaries(bgr: np.ndarray, params, mask=None) -> np.ndarray:
+def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None) -> np.ndarray:
     """The paper's thresholded compass edge maps (Sections III-IV) that the nearest-patch cue
-    reads: (passes, H, W) uint8 0/1, in the order of `compass.DIRECTIONS`."""
-    return otsu_binaries(edge_maps(prepare(bgr, params, mask).blurred))[0]
+    reads: (passes, H, W) uint8 0/1, in the order of `compass.DIRECTIONS`; with `boxes` (the
+    cue's windows, `parmar_box`), made inside them only, 0 elsewhere."""
+    return thresholded_edge_maps(prepare(bgr, params, mask).blurred, boxes)[0]
 
 
-def _parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:
+def parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:
     """A window centred on the crossing: the paper's window size, or wider for wide tubes."""
     half = max(params.window_width, params.window_height, 4.0 * max(f.r) * 2.0) / 2.0
     return (max(0, int(f.c[0] - half)), max(0, int(f.c[1] - half)),
@@ -308,7 +309,7 @@ def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
     if not frames:
         return []
     w, h = im.size
-    boxes = [_parmar_box(f, params, w, h) for f in frames]
+    boxes = [parmar_box(f, params, w, h) for f in frames]
     passes = len(DIRECTIONS)
     st = decide_windows(im.parmar_binaries, np.array(boxes, np.int64), np.tile(np.arange(passes), len(frames)),
                         np.repeat(np.arange(len(frames)), passes), params, (w, h))
@@ -332,9 +333,9 @@ def parmar_cue(im: Images, f: Frame, params) -> CueResult:
     return parmar_cues(im, [f], params)[0]
 
 
-def all_cues(im: Images, cands: list[Candidate], params) -> list[dict[str, CueResult]]:
-    """Every cue of every candidate crossing, in CUE_NAMES order."""
-    frames = [frame(c) for c in cands]
+def all_cues(im: Images, cands: list[Candidate], params, frames=None) -> list[dict[str, CueResult]]:
+    """Every cue of every candidate crossing, in CUE_NAMES order (`frames`: theirs, if made)."""
+    frames = [frame(c) for c in cands] if frames is None else frames
     parmar = parmar_cues(im, frames, params)
     return [{
         "colour": colour_cue(im, f, params.strands_colour_noise),

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import native
 from .color import color_mask
 from .otsu import otsu_threshold
 from .patches import enclosed_pixels
@@ -47,18 +48,29 @@ def background(image: np.ndarray) -> np.ndarray:
 
 def foreground_score(image: np.ndarray) -> np.ndarray:
     """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
-    Computed plane by plane: numpy is slow at sums over an axis of three."""
-    lab = cv2.split(cv2.cvtColor(image, cv2.COLOR_BGR2LAB))
-    lab_bg = cv2.split(cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB))
-    d = [cv2.subtract(p, q, dtype=cv2.CV_32F) for p, q in zip(lab, lab_bg)]
+    The distance in one pass in C where it was built (`detector.native`), else plane by plane:
+    numpy is slow at sums over an axis of three."""
+    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
+    lab_bg = cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB)
+    if native.lib is not None:
+        score = np.empty(image.shape[:2], np.float32)
+        native.lib.foreground_distance(lab, lab_bg, score.size, score)
+    else:
+        score = _distance_numpy(lab, lab_bg)
+    out = cv2.GaussianBlur(score, (0, 0), 1.0)
+    return np.clip(out, 0, 255, out=out).astype(np.uint8)
+
+
+def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:
+    """float32 2 |(0.7 dL, da, db)| of two uint8 Lab images, rounded as the C code rounds it."""
+    d = [cv2.subtract(p, q, dtype=cv2.CV_32F) for p, q in zip(cv2.split(lab), cv2.split(lab_bg))]
     d[0] *= 0.7
     score = np.multiply(d[0], d[0], out=d[0])
     score += np.multiply(d[1], d[1], out=d[1])
     score += np.multiply(d[2], d[2], out=d[2])
     np.sqrt(score, out=score)
     score *= 2.0
-    out = cv2.GaussianBlur(score, (0, 0), 1.0)
-    return np.clip(out, 0, 255, out=out).astype(np.uint8)
+    return score
 
 
 def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:

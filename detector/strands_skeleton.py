@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import native
+
 # Neighbour k of the 8-neighbourhood code, clockwise from north (Zhang-Suen's P2..P9): (dy, dx).
 RING = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
 
@@ -83,6 +85,21 @@ def neighbour_code(img: np.ndarray) -> np.ndarray:
 
 
 def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
+    """Thin a boolean mask to (mostly) one-pixel-wide lines: `zhang_suen_numpy`'s result, in C
+    where it was built (`detector.native`)."""
+    if native.lib is None:
+        return zhang_suen_numpy(mask, max_iterations)
+    out = np.zeros(mask.shape, bool)
+    x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
+    if bw == 0:
+        return out
+    img = np.pad(mask[y0:y0 + bh, x0:x0 + bw], 1).astype(np.uint8)  # the blank frame C expects
+    native.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES, _ZS2_BYTES, max_iterations)
+    out[y0:y0 + bh, x0:x0 + bw] = img[1:-1, 1:-1].view(bool)
+    return out
+
+
+def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     """Thin a boolean mask to (mostly) one-pixel-wide lines.
 
     Each subiteration drops the pixels its table marks, all codes read before any pixel is
@@ -141,7 +158,17 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
 def remove_staircases(skel: np.ndarray) -> np.ndarray:
     """Drop pixels that only thicken a line: two edge neighbours set that touch each other
     (N and E, say) while the pixel's neighbours stay one 8-connected group without it.
-    Sequential, in raster order, because dropping two such pixels at once can cut a line."""
+    Sequential, in raster order, because dropping two such pixels at once can cut a line.
+    In C where it was built (`detector.native`), else `remove_staircases_numpy`."""
+    if native.lib is None:
+        return remove_staircases_numpy(skel)
+    pad = np.pad(skel, 1).astype(np.uint8)
+    native.lib.remove_staircases(pad, pad.shape[0], pad.shape[1], _STAIR_BYTES)
+    return pad[1:-1, 1:-1].astype(bool)
+
+
+def remove_staircases_numpy(skel: np.ndarray) -> np.ndarray:
+    """`remove_staircases` in numpy and Python: the candidates found at once, then one by one."""
     pad = np.pad(skel, 1).astype(np.uint8)
     stride = pad.shape[1]
     flat = pad.reshape(-1)
@@ -179,6 +206,9 @@ def _corner_table():
 
 
 _IS_CORNER = _corner_table()
+# the tables as C reads them: one byte per code
+_ZS1_BYTES, _ZS2_BYTES = _ZS1.astype(np.uint8).tobytes(), _ZS2.astype(np.uint8).tobytes()
+_STAIR_BYTES = ((COMPONENTS == 1) & _IS_CORNER).astype(np.uint8).tobytes()
 
 
 def thin(mask: np.ndarray) -> np.ndarray:

@@ -1,0 +1,25 @@
+"""The C versions of a few pixel loops (`detector/_native.c`), used when they were built.
+
+`lib` is the compiled module, or None: not built (no C compiler at install time; the build is
+optional) or switched off with the environment variable TANGLE_VIZ_NO_NATIVE=1. Each caller
+keeps its numpy/OpenCV code, which gives the same results bit for bit and runs when `lib` is
+None; the tests run both and compare. What is in C, and why:
+
+- `strands_skeleton.zhang_suen` and `remove_staircases`: pixel-by-pixel loops, a few dozen
+  numpy calls per subiteration in Python;
+- `otsu.thresholded_edge_maps`: the four compass correlations, the eight maps' histograms and
+  their thresholding in two passes over the image row by row, instead of eight maps and eight
+  binaries of the image's size streamed through memory one step at a time;
+- `strands_mask.foreground_score`'s colour distance: one pass instead of a dozen.
+"""
+
+from __future__ import annotations
+
+import os
+
+lib = None
+if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") in ("", "0"):
+    try:
+        from . import _native as lib
+    except ImportError:  # not built: the numpy code runs
+        lib = None

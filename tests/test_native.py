@@ -1,0 +1,135 @@
+"""The C pixel loops (`detector/_native.c`) give what the numpy code they replace gives, bit for
+bit: each kernel on random and drawn inputs, and both methods end to end, C against numpy."""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+import detector
+from detector import native, otsu, strands_mask, strands_skeleton
+from detector.preprocess import prepare
+from tangle_viz import draw, synth
+
+needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native not built")
+
+
+def test_native_is_built_where_a_compiler_is():
+    """Without the C code the detector still works, several times slower: a silent failed
+    build must not pass for a fast one."""
+    if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") not in ("", "0"):
+        pytest.skip("switched off by TANGLE_VIZ_NO_NATIVE")
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler: the optional build is skipped")
+    assert native.lib is not None, "detector._native was not built: reinstall (pip install -e .)"
+
+
+@pytest.fixture
+def numpy_only(monkeypatch):
+    """Run the block with the numpy code paths."""
+    def off():
+        monkeypatch.setattr(native, "lib", None)
+    return off
+
+
+def _scenes():
+    yield draw.demo_scene().image
+    yield draw.x_crossing().image
+    for i in range(6):
+        yield synth.make_image(np.random.default_rng([11, i]), (320, 240), True)[0]
+
+
+def _random_masks(rng, n):
+    for _ in range(n):
+        h, w = (int(v) for v in rng.integers(3, 70, 2))
+        m = rng.random((h, w)) < rng.uniform(0.2, 0.95)
+        if rng.random() < 0.5:  # blobs rather than noise: thick parts for the thinning to work on
+            m = cv2.GaussianBlur(m.astype(np.float32), (0, 0), 2.0) > 0.5
+        yield m
+
+
+@needs_native
+def test_thinning_matches_numpy():
+    rng = np.random.default_rng(5)
+    masks = list(_random_masks(rng, 150))
+    masks += [strands_mask.strand_mask(img, detector.Params()).mask for img in _scenes()]
+    masks += [np.zeros((5, 5), bool), np.ones((9, 4), bool)]
+    for m in masks:
+        thin = strands_skeleton.zhang_suen(m)
+        assert np.array_equal(thin, strands_skeleton.zhang_suen_numpy(m))
+        assert np.array_equal(strands_skeleton.remove_staircases(thin), strands_skeleton.remove_staircases_numpy(thin))
+        assert np.array_equal(strands_skeleton.remove_staircases(m), strands_skeleton.remove_staircases_numpy(m))
+    # the tests above must have thinned something
+    assert sum(int(m.sum() - strands_skeleton.zhang_suen(m).sum()) for m in masks) > 1000
+
+
+@needs_native
+def test_thresholded_edge_maps_match_numpy(numpy_only):
+    rng = np.random.default_rng(9)
+    grays = [prepare(img, detector.Params()).blurred for img in _scenes()]
+    grays += [rng.integers(0, 256, tuple(int(v) for v in rng.integers(3, 50, 2)), dtype=np.uint8) for _ in range(60)]
+    grays += [np.full((6, 7), 40, np.uint8)]  # flat: no edges in any pass
+    runs = []
+    for g in grays:
+        h, w = g.shape
+        boxes = [(int(rng.integers(0, w)), int(rng.integers(0, h)), int(rng.integers(0, w + 4)),
+                  int(rng.integers(0, h + 4))) for _ in range(3)]
+        runs.append((g, boxes, otsu.edge_histograms(g), otsu.thresholded_edge_maps(g),
+                     otsu.thresholded_edge_maps(g, boxes)))
+    numpy_only()
+    for g, boxes, hists, whole, in_boxes in runs:
+        assert np.array_equal(hists, otsu.edge_histograms(g))
+        for got, want in ((whole, otsu.thresholded_edge_maps(g)), (in_boxes, otsu.thresholded_edge_maps(g, boxes))):
+            assert got[1] == want[1]
+            assert np.array_equal(got[0], want[0])
+    assert sum(int(r[3][0].sum()) for r in runs) > 10000  # edges were found
+
+
+@needs_native
+def test_foreground_distance_matches_numpy():
+    rng = np.random.default_rng(2)
+    pairs = [(rng.integers(0, 256, (31, 45, 3), dtype=np.uint8), rng.integers(0, 256, (31, 45, 3), dtype=np.uint8))
+             for _ in range(20)]
+    for img in _scenes():
+        pairs.append((cv2.cvtColor(img, cv2.COLOR_BGR2LAB),
+                      cv2.cvtColor(strands_mask.background(img), cv2.COLOR_BGR2LAB)))
+    for lab, lab_bg in pairs:
+        got = np.empty(lab.shape[:2], np.float32)
+        native.lib.foreground_distance(lab, lab_bg, got.size, got)
+        assert np.array_equal(got.view(np.uint32), strands_mask._distance_numpy(lab, lab_bg).view(np.uint32))
+
+
+@needs_native
+@pytest.mark.parametrize("method", ["strands", "paper"])
+def test_both_methods_find_the_same_tangles_with_and_without_c(method, numpy_only):
+    cases = []
+    for i, img in enumerate(_scenes()):
+        params = detector.Params(colors=("red", "blue", "yellow", "green") if method == "paper" and i % 2 else ())
+        cases.append((img, params, detector.detect(img, params, method=method)))
+    numpy_only()
+    found = 0
+    for img, params, with_c in cases:
+        without = detector.detect(img, params, method=method)
+        assert with_c.tangles == without.tangles
+        assert with_c.warnings == without.warnings
+        found += len(with_c.tangles)
+    assert found >= 4
+
+
+@needs_native
+def test_bad_buffers_raise_value_errors():
+    img = np.zeros((5, 6), np.uint8)
+    with pytest.raises(ValueError):
+        native.lib.zhang_suen(img, 6, 6, bytes(256), bytes(256), 10)
+    with pytest.raises(ValueError):
+        native.lib.remove_staircases(img, 5, 6, bytes(255))
+    with pytest.raises(ValueError):
+        native.lib.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8),
+                                    0, 0, 7, 5)
+    with pytest.raises(ValueError):
+        native.lib.foreground_distance(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2, 3), np.uint8), 4,
+                                       np.zeros(3, np.float32))
