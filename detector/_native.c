@@ -68,11 +68,12 @@ static PyObject *zhang_suen(PyObject *self, PyObject *args)
         PyErr_NoMemory();
         goto done;
     }
-    /* at first every set pixel off the frame (a superset of those a table can drop) */
+    /* at first the set pixels with a background neighbour: one with all eight set never goes
+     * (a table wants at most six), until a neighbour has gone and listed it */
     for (Py_ssize_t y = 1; y < h - 1; y++)
         for (Py_ssize_t x = 1; x < w - 1; x++) {
             Py_ssize_t i = y * w + x;
-            if (px[i]) {
+            if (px[i] && code_at(px + i, off) != 255) {
                 list[0][count[0]++] = i;
                 list[1][count[1]++] = i;
                 listed[i] = 3;
@@ -246,12 +247,21 @@ static void hist_row(void *vctx, Py_ssize_t y, const int16_t *r, Py_ssize_t w)
     for (int d = 0; d < 4; d++) {
         const int16_t *rd = r + d * w;
         int64_t *pos = hist + 256 * d, *neg = hist + 256 * (d + 4);
-        for (Py_ssize_t x = 0; x < w; x++) {
-            int v = rd[x];
-            if (v >= 4)
-                pos[v >> 2]++;
-            else if (v <= -4)
-                neg[(-v) >> 2]++;
+        /* most responses are in -3..3 (level 0 of both maps): skip runs of 32 such at once */
+        for (Py_ssize_t x0 = 0; x0 < w; x0 += 32) {
+            Py_ssize_t x1 = x0 + 32 < w ? x0 + 32 : w;
+            int any = 0;
+            for (Py_ssize_t x = x0; x < x1; x++)
+                any |= (uint16_t)(rd[x] + 3) > 6;
+            if (!any)
+                continue;
+            for (Py_ssize_t x = x0; x < x1; x++) {
+                int v = rd[x];
+                if (v >= 4)
+                    pos[v >> 2]++;
+                else if (v <= -4)
+                    neg[(-v) >> 2]++;
+            }
         }
     }
 }

@@ -49,7 +49,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
         # the floor has the wires' colour: only its contrast to the floor tells a wire, and
         # texture can pass for one
         warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
-    coverage = float(sm.mask.mean())
+    coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     wire = sm.mask

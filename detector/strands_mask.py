@@ -85,7 +85,7 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
         # the colour test, is filled in by the clean-up
         colored = color_mask(image, params.colors, params)
-        raw, source, coverage = raw & colored, "color", float(colored.mean())
+        raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
     cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
                     params.strands_max_hole_px)
     return StrandMask(cleaned, score, t, source, coverage)

@@ -259,7 +259,7 @@ def build_graph(skel: np.ndarray) -> Graph:
     offsets = [dy * stride + dx for dy, dx in RING]
     flat = np.zeros((h + 2) * stride, np.uint8)
     flat.reshape(h + 2, stride)[1:-1, 1:-1] = skel
-    on = np.flatnonzero(flat)
+    on = set_pixels(flat.reshape(h + 2, stride))
     junction = on[POPCOUNT[codes_at(flat, on, offsets)] >= 3]
     # a cluster is the junction pixels plus their skeleton neighbours: what is left between
     # two clusters then never touches a branch of the other side diagonally
@@ -292,6 +292,16 @@ def build_graph(skel: np.ndarray) -> Graph:
             b.end = -1
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
+
+
+def set_pixels(img: np.ndarray) -> np.ndarray:
+    """Flat indices of the nonzero pixels of a 2-D uint8 image, ascending: np.flatnonzero's
+    answer, from OpenCV's scan (many times faster on a sparse image)."""
+    pts = cv2.findNonZero(img)
+    if pts is None:
+        return np.zeros(0, np.int64)
+    pts = pts.reshape(-1, 2).astype(np.int64)
+    return pts[:, 1] * img.shape[1] + pts[:, 0]
 
 
 def _branch_ends(cl: np.ndarray, paths: list[np.ndarray]) -> tuple[list[int], list[int]]:

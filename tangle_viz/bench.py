@@ -43,11 +43,11 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import detector  # noqa: E402
-from detector import reference  # noqa: E402
+from detector import native, reference  # noqa: E402
 from detector.blur import gaussian_blur  # noqa: E402
 from detector.preprocess import select  # noqa: E402
 
-from . import draw  # noqa: E402
+from . import draw, memory  # noqa: E402
 from .argparse_util import Parser, int_at_least  # noqa: E402
 from .errors import UsageError  # noqa: E402
 from .imageio import write_text_atomic  # noqa: E402
@@ -102,6 +102,8 @@ def machine() -> dict:
         "opencv": cv2.__version__,
         "opencv_threads": cv2.getNumThreads(),
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "c_kernels": native.lib is not None,
+        "keep_freed_memory": memory.in_effect(),
     }
 
 
@@ -175,6 +177,32 @@ def bench_recording(method: str, image, params, repeat: int) -> dict:
         size = path.stat().st_size
     return {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
             "s_per_image": round(statistics.median(runs), 3), "mb": round(size / 1e6, 3)}
+
+
+VARIANTS = {  # how else the detector can run: environment of a fresh process
+    "library call (glibc's default malloc)": {"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"},
+    "without the C code (numpy only)": {"TANGLE_VIZ_NO_NATIVE": "1"},
+}
+
+
+def bench_variants(repeat: int) -> dict:
+    """Each method on the 640x480 demo scene in a fresh process per variant: as a program of
+    its own calls `detector.detect` (malloc left as it is: `tangle_viz.memory`), and where the
+    C code was not built. Median ms per image, by variant and method."""
+    code = ("import json, sys\nfrom tangle_viz import bench, draw, memory\nimport detector\n"
+            "if sys.argv[2] == '1': memory.keep_freed_memory()\n"
+            "img = draw.demo_scene().image\n"
+            "print(json.dumps({m: bench.bench_method(m, img, detector.Params(), int(sys.argv[1]))['ms_per_image']"
+            " for m in detector.METHODS}))\n")
+    out = {}
+    for name, env in VARIANTS.items():
+        keep = "0" if env.get("TANGLE_VIZ_KEEP_FREED_MEMORY") == "0" else "1"
+        done = subprocess.run([sys.executable, "-c", code, str(repeat), keep], capture_output=True, text=True,
+                              env={**os.environ, **env, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+        if done.returncode != 0:
+            raise RuntimeError(f"bench variant {name!r} failed: {done.stderr.strip()[-500:]}")
+        out[name] = json.loads(done.stdout.strip().splitlines()[-1])
+    return out
 
 
 def bench_reference(image, params, repeat: int, fast_ms: float) -> dict:
@@ -292,6 +320,9 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
     for method in detector.METHODS:
         small, large = typical[(method, "640x480")], typical[(method, "1280x720")]
         report.setdefault("size_ratio_1280x720_to_640x480", {})[method] = round(large / small, 2)
+    report["variants_640x480"] = bench_variants(repeat)
+    for name, times in report["variants_640x480"].items():
+        log(f"  {name}: " + ", ".join(f"{m} {t:.1f} ms" for m, t in times.items()))
     fast = typical[(detector.paper.NAME, "640x480")]
     report["reference"] = bench_reference(images[SIZES[0]], params, ref_repeat, fast)
     log(f"  reference 640x480: {report['reference']['ms_per_image']:.0f} ms per image")
@@ -339,7 +370,12 @@ def markdown(report: dict) -> str:
             lines.append("| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |")
         lines.append("")
     lines.append("Demo scene (`tangle_viz.draw.demo_scene`, three tubes, no colour filter). \"CPU\" is the"
-                 " process's own CPU time: on a shared machine the wall time also holds the waits for a core.")
+                 " process's own CPU time: on a shared machine the wall time also holds the waits for a core."
+                 f" C kernels: {'yes' if m.get('c_kernels') else 'no'}; freed memory kept"
+                 f" (`tangle_viz.memory`, as the command line runs): {'yes' if m.get('keep_freed_memory') else 'no'}.")
+    for name, times in report.get("variants_640x480", {}).items():
+        lines.append(f"- {name}, 640x480, in a process of its own: "
+                     + ", ".join(f"`{k}` {v:.1f} ms" for k, v in times.items()) + ".")
     lines.append("")
     lines.append("Times in ms. " + "; ".join(f"{k}: 1280x720 takes {v}x the 640x480 time"
                                                for k, v in report["size_ratio_1280x720_to_640x480"].items()) + ".")

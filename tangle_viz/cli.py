@@ -10,6 +10,7 @@ import sys
 import threading
 
 from .errors import InputError, Terminated, UsageError
+from .memory import keep_freed_memory
 
 # name -> (module, function, one-line help). Modules are imported only when used.
 COMMANDS = {
@@ -45,6 +46,7 @@ def main(argv=None) -> int:
         print(f"tangle-viz: error: unknown command {name!r} (one of: {', '.join(COMMANDS)})", file=sys.stderr)
         return 2
     module, func, _ = COMMANDS[name]
+    keep_freed_memory()
     try:
         with _signals_as_interrupts():
             return int(getattr(importlib.import_module(module), func)(rest) or 0)

@@ -305,7 +305,10 @@ def _worker_init():
     was writing is discarded, not left behind; an idle worker just exits."""
     import cv2
 
+    from .memory import keep_freed_memory
+
     cv2.setNumThreads(1)
+    keep_freed_memory()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_terminate)
 

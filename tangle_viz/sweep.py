@@ -35,6 +35,7 @@ from .cluster import Cluster, check as check_cluster
 from .config import build_params, parse_value, to_toml
 from .errors import InputError, UsageError
 from .imageio import write_text_atomic
+from .memory import keep_freed_memory
 from .evaluate import Progress
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
@@ -249,7 +250,7 @@ class ProcessRunner:
     def __init__(self, jobs: int):
         self.capacity = jobs
         # "spawn": a forked child would inherit rerun's threads and their locks half-held
-        self.pool = mp.get_context("spawn").Pool(jobs)
+        self.pool = mp.get_context("spawn").Pool(jobs, initializer=keep_freed_memory)
 
     def submit(self, fn, *args):
         fut = cf.Future()
