@@ -63,7 +63,9 @@ class Images:
         self.size = (w, h)
         tiles = (-(-h // self._TILE), -(-w // self._TILE))
         self._done = {"lum": np.zeros(tiles, bool), "lab": np.zeros(tiles, bool)}
-        self._arrays = {name: np.zeros((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
+        # empty, not zeros: only computed tiles are ever read (`_ensure`), and zeroing 7 MB a
+        # crossing-or-two image does not need costs more than the tiles
+        self._arrays = {name: np.empty((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
 
     def sample(self, name: str, pts) -> np.ndarray:
         """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""
@@ -84,8 +86,11 @@ class Images:
         """Compute the tiles of [x0, x1) x [y0, y1) not yet computed (their bounding box)."""
         t = self._TILE
         w, h = self.size
-        tx0, ty0 = max(x0, 0) // t, max(y0, 0) // t
-        tx1, ty1 = -(-min(max(x1, 1), w) // t), -(-min(max(y1, 1), h) // t)
+        # clamped as remap clamps its reads (border replicated): points beyond an edge read it
+        x0, y0 = min(max(x0, 0), w - 1), min(max(y0, 0), h - 1)
+        x1, y1 = max(min(x1, w), x0 + 1), max(min(y1, h), y0 + 1)
+        tx0, ty0 = x0 // t, y0 // t
+        tx1, ty1 = -(-x1 // t), -(-y1 // t)
         todo = ~self._done[group][ty0:ty1, tx0:tx1]
         if not todo.any():
             return

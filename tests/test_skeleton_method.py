@@ -255,6 +255,24 @@ def test_parmar_nearest_patch_cue_votes_for_the_top():
         assert sign * res.score > 0
 
 
+
+def test_lazy_tiles_sample_what_the_whole_images_hold():
+    """`Images` computes its images tile by tile where samples fall; they must read what the
+    images computed whole would give, bit for bit, wherever the points are (outside the
+    image too: the border is replicated), in any order of requests."""
+    scene = draw.demo_scene((200, 150))
+    whole = Images(scene.image)
+    whole._ensure("lum", 0, 0, 200, 150)
+    whole._ensure("lab", 0, 0, 200, 150)
+    rng = np.random.default_rng(4)
+    lazy = Images(scene.image)
+    for _ in range(40):
+        centre = rng.uniform([-60, -60], [260, 210])
+        pts = centre + rng.normal(0, 6, (25, 2))
+        for name in ("gray", "gx", "gy", "lab"):
+            assert np.array_equal(lazy.sample(name, pts), whole.sample(name, pts)), (name, centre)
+
+
 # --- the combination -------------------------------------------------------------------------------
 
 def test_probability_is_odd_and_monotone():
