@@ -358,6 +358,26 @@ done:
  * foreground_distance(lab, lab_bg, n, out): out[i] = 2 sqrt((0.7 dL)^2 + da^2 + db^2) in float32,
  * d the difference of the interleaved uint8 Lab pixels, rounded step by step as
  * strands_mask.foreground_score's numpy code rounds it. */
+static void distance_loop(const uint8_t *restrict p, const uint8_t *restrict q, Py_ssize_t n, float *restrict out)
+{
+    /* the squares of the (weighted) differences, -255..255, looked up: each is the float the
+     * inline arithmetic gives, so the sums round as before */
+    float sq_l[511], sq_ab[511];
+    for (int d = -255; d <= 255; d++) {
+        float dl = (float)d * 0.7f, dab = (float)d;
+        sq_l[d + 255] = dl * dl;
+        sq_ab[d + 255] = dab * dab;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float s = sq_l[p[3 * i] - q[3 * i] + 255];
+        s += sq_ab[p[3 * i + 1] - q[3 * i + 1] + 255];
+        s += sq_ab[p[3 * i + 2] - q[3 * i + 2] + 255];
+        out[i] = s;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) /* a loop of its own: vectorised (sqrtps rounds as sqrtss) */
+        out[i] = sqrtf(out[i]) * 2.0f;
+}
+
 static PyObject *foreground_distance(PyObject *self, PyObject *args)
 {
     Py_buffer a, b, o;
@@ -367,18 +387,7 @@ static PyObject *foreground_distance(PyObject *self, PyObject *args)
     PyObject *ret = NULL;
     if (check_size(&a, 3 * n, "lab") || check_size(&b, 3 * n, "lab_bg") || check_size(&o, n * (Py_ssize_t)sizeof(float), "out"))
         goto done;
-    const uint8_t *p = a.buf, *q = b.buf;
-    float *out = o.buf;
-    const float k = 0.7f;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        float d0 = ((float)p[3 * i] - (float)q[3 * i]) * k;
-        float d1 = (float)p[3 * i + 1] - (float)q[3 * i + 1];
-        float d2 = (float)p[3 * i + 2] - (float)q[3 * i + 2];
-        float s = d0 * d0;
-        s += d1 * d1;
-        s += d2 * d2;
-        out[i] = sqrtf(s) * 2.0f;
-    }
+    distance_loop(a.buf, b.buf, n, o.buf);
     ret = Py_None;
     Py_INCREF(ret);
 done:
