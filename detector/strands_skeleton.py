@@ -381,18 +381,18 @@ def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_
             if n == 0:
                 continue
             d /= n
-            left_wire, hit = False, None
-            for t in np.arange(1.0, r + max_gap_px + 2.0, 0.5):
-                x, y = int(round(x0 + t * d[0])), int(round(y0 + t * d[1]))
-                if not (0 <= x < w and 0 <= y < h):
-                    break
-                if not mask[y, x]:
-                    left_wire = True
-                elif left_wire:
-                    hit = t
-                    break
-            if hit is None:
+            # look straight on in half-pixel steps, up to the image's edge: the first wire
+            # pixel after the first background pixel is the far side of the gap
+            ts = np.arange(1.0, r + max_gap_px + 2.0, 0.5)
+            xs, ys = np.round(x0 + ts * d[0]).astype(np.int64), np.round(y0 + ts * d[1]).astype(np.int64)
+            inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+            stop = len(ts) if inside.all() else int(np.argmin(inside))
+            on = mask[ys[:stop], xs[:stop]]
+            off = np.flatnonzero(~on)
+            after = np.flatnonzero(on[off[0]:]) if len(off) else off
+            if not len(after):
                 continue
+            hit = ts[off[0] + after[0]]
             if out is mask:
                 out = mask.copy()
             x1, y1 = x0 + (hit + r) * d[0], y0 + (hit + r) * d[1]
