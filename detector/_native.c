@@ -354,45 +354,190 @@ done:
     return ret;
 }
 
-/* --- foreground score --------------------------------------------------------------------------
- * foreground_distance(lab, lab_bg, n, out): out[i] = 2 sqrt((0.7 dL)^2 + da^2 + db^2) in float32,
- * d the difference of the interleaved uint8 Lab pixels, rounded step by step as
- * strands_mask.foreground_score's numpy code rounds it. */
-static void distance_loop(const uint8_t *restrict p, const uint8_t *restrict q, Py_ssize_t n, float *restrict out)
+/* --- colours by index ------------------------------------------------------------------------
+ * A photo has far fewer distinct colours than pixels (a few thousand in 300,000; its smooth
+ * background estimate a few hundred), and a colour conversion is a function of the colour
+ * alone: converting each distinct colour once and looking it up gives the same values.
+ *
+ * colour_index(bgr, n, index, colours, max_colours): index[i] = which distinct colour pixel i
+ * has, colours (max_colours x 3) = those colours; returns how many, or -1 (index and colours
+ * then undefined) when there are more than max_colours, or when every 16th pixel alone shows
+ * more than max_colours / 8: soon after the start, on an image too colourful to gain. */
+typedef struct {
+    uint64_t *slot; /* colour + 1 in the high 32 bits (0: empty), its number in the low 32 */
+    unsigned bits;
+    size_t count;
+} colour_table;
+
+static inline size_t colour_hash(uint32_t key, unsigned bits)
 {
-    /* the squares of the (weighted) differences, -255..255, looked up: each is the float the
-     * inline arithmetic gives, so the sums round as before */
+    return (size_t)((key * 2654435761u) >> (32 - bits));
+}
+
+static int table_grow(colour_table *t)
+{
+    unsigned nbits = t->bits + 1;
+    size_t nsize = (size_t)1 << nbits;
+    uint64_t *ns = calloc(nsize, sizeof(uint64_t));
+    if (!ns)
+        return -1;
+    for (size_t j = 0; j < ((size_t)1 << t->bits); j++)
+        if (t->slot[j]) {
+            size_t g = colour_hash((uint32_t)(t->slot[j] >> 32), nbits);
+            while (ns[g])
+                g = (g + 1) & (nsize - 1);
+            ns[g] = t->slot[j];
+        }
+    free(t->slot);
+    t->slot = ns;
+    t->bits = nbits;
+    return 0;
+}
+
+/* the number of pixel p's colour, added if new; -1: out of memory, -2: more than max */
+static inline int64_t table_find(colour_table *t, const uint8_t *p, uint8_t *colours, size_t max_colours)
+{
+    uint32_t key = ((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16) + 1;
+    size_t mask = ((size_t)1 << t->bits) - 1, h = colour_hash(key, t->bits);
+    for (;;) {
+        uint64_t e = t->slot[h];
+        if (!e)
+            break;
+        if ((uint32_t)(e >> 32) == key)
+            return (int64_t)(uint32_t)e;
+        h = (h + 1) & mask;
+    }
+    if (t->count >= max_colours)
+        return -2;
+    size_t id = t->count++;
+    t->slot[h] = (uint64_t)key << 32 | (uint64_t)id;
+    memcpy(colours + 3 * id, p, 3);
+    if (2 * t->count > mask + 1 && table_grow(t)) /* at most half full */
+        return -1;
+    return (int64_t)id;
+}
+
+static PyObject *colour_index(PyObject *self, PyObject *args)
+{
+    Py_buffer ib, xb, cb;
+    Py_ssize_t n, max_colours;
+    if (!PyArg_ParseTuple(args, "y*nw*w*n", &ib, &n, &xb, &cb, &max_colours))
+        return NULL;
+    PyObject *ret = NULL;
+    colour_table t = {NULL, 12, 0};
+    if (check_size(&ib, 3 * n, "image") || check_size(&xb, n * (Py_ssize_t)sizeof(int32_t), "index") ||
+        check_size(&cb, 3 * max_colours, "colours"))
+        goto done;
+    const uint8_t *px = ib.buf;
+    int32_t *index = xb.buf;
+    uint8_t *colours = cb.buf;
+    t.slot = calloc((size_t)1 << t.bits, sizeof(uint64_t));
+    if (!t.slot)
+        goto nomem;
+    for (Py_ssize_t i = 0; i < n; i += 16) { /* a sample first: give up early on a colourful image */
+        int64_t id = table_find(&t, px + 3 * i, colours, (size_t)max_colours);
+        if (id == -1)
+            goto nomem;
+        if (id == -2 || (Py_ssize_t)t.count > max_colours / 8)
+            goto too_many;
+    }
+    uint32_t last_key = 0;
+    int32_t last_id = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const uint8_t *p = px + 3 * i;
+        uint32_t key = ((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16) + 1;
+        if (key != last_key) { /* runs of one colour: much of a smooth image */
+            int64_t id = table_find(&t, p, colours, (size_t)max_colours);
+            if (id == -1)
+                goto nomem;
+            if (id == -2)
+                goto too_many;
+            last_key = key;
+            last_id = (int32_t)id;
+        }
+        index[i] = last_id;
+    }
+    ret = PyLong_FromSsize_t((Py_ssize_t)t.count);
+    goto done;
+too_many:
+    ret = PyLong_FromLong(-1);
+    goto done;
+nomem:
+    PyErr_NoMemory();
+done:
+    free(t.slot);
+    PyBuffer_Release(&ib);
+    PyBuffer_Release(&xb);
+    PyBuffer_Release(&cb);
+    return ret;
+}
+
+/* --- foreground score ---------------------------------------------------------------------------
+ * foreground_distance_indexed(index_a, lab_a, na, index_b, lab_b, nb, n, out):
+ * out[i] = 2 sqrt((0.7 dL)^2 + da^2 + db^2) in float32, d the difference of pixel i's uint8 Lab
+ * colours lab_a[index_a[i]] and lab_b[index_b[i]] (tables of na and nb triples), rounded step
+ * by step as strands_mask._distance_numpy rounds it. An empty index stands for 0, 1, ... n-1
+ * (a table of every pixel). The squares are looked up (each the
+ * float the inline arithmetic gives), the square roots taken in a loop of their own, where
+ * they vectorise (sqrtps rounds as sqrtss). */
+static inline float weighted_square(const uint8_t *p, const uint8_t *q, const float *sq_l, const float *sq_ab)
+{
+    float s = sq_l[p[0] - q[0] + 255];
+    s += sq_ab[p[1] - q[1] + 255];
+    s += sq_ab[p[2] - q[2] + 255];
+    return s;
+}
+
+static void indexed_loop(const int32_t *restrict ia, const uint8_t *restrict la, const int32_t *restrict ib,
+                         const uint8_t *restrict lb, Py_ssize_t n, float *restrict out)
+{
     float sq_l[511], sq_ab[511];
     for (int d = -255; d <= 255; d++) {
         float dl = (float)d * 0.7f, dab = (float)d;
         sq_l[d + 255] = dl * dl;
         sq_ab[d + 255] = dab * dab;
     }
-    for (Py_ssize_t i = 0; i < n; i++) {
-        float s = sq_l[p[3 * i] - q[3 * i] + 255];
-        s += sq_ab[p[3 * i + 1] - q[3 * i + 1] + 255];
-        s += sq_ab[p[3 * i + 2] - q[3 * i + 2] + 255];
-        out[i] = s;
-    }
-    for (Py_ssize_t i = 0; i < n; i++) /* a loop of its own: vectorised (sqrtps rounds as sqrtss) */
+    for (Py_ssize_t i = 0; i < n; i++)
+        out[i] = weighted_square(la + 3 * (ia ? (Py_ssize_t)ia[i] : i), lb + 3 * (ib ? (Py_ssize_t)ib[i] : i), sq_l,
+                                 sq_ab);
+    for (Py_ssize_t i = 0; i < n; i++)
         out[i] = sqrtf(out[i]) * 2.0f;
 }
 
-static PyObject *foreground_distance(PyObject *self, PyObject *args)
+static int check_indices(const int32_t *idx, Py_ssize_t n, Py_ssize_t limit)
 {
-    Py_buffer a, b, o;
-    Py_ssize_t n;
-    if (!PyArg_ParseTuple(args, "y*y*nw*", &a, &b, &n, &o))
+    for (Py_ssize_t i = 0; i < n; i++)
+        if (idx[i] < 0 || idx[i] >= limit) {
+            PyErr_SetString(PyExc_ValueError, "colour index out of range");
+            return -1;
+        }
+    return 0;
+}
+
+static PyObject *foreground_distance_indexed(PyObject *self, PyObject *args)
+{
+    Py_buffer xa, la, xb, lb, o;
+    Py_ssize_t na, nb, n;
+    if (!PyArg_ParseTuple(args, "y*y*ny*y*nnw*", &xa, &la, &na, &xb, &lb, &nb, &n, &o))
         return NULL;
     PyObject *ret = NULL;
-    if (check_size(&a, 3 * n, "lab") || check_size(&b, 3 * n, "lab_bg") || check_size(&o, n * (Py_ssize_t)sizeof(float), "out"))
+    const int32_t *ia = xa.len ? xa.buf : NULL, *ib = xb.len ? xb.buf : NULL;
+    if ((ia && check_size(&xa, n * (Py_ssize_t)sizeof(int32_t), "index_a")) || check_size(&la, 3 * na, "lab_a") ||
+        (ib && check_size(&xb, n * (Py_ssize_t)sizeof(int32_t), "index_b")) || check_size(&lb, 3 * nb, "lab_b") ||
+        check_size(&o, n * (Py_ssize_t)sizeof(float), "out") || (ia ? check_indices(ia, n, na) : na != n) ||
+        (ib ? check_indices(ib, n, nb) : nb != n)) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "without an index, a table needs a row per pixel");
         goto done;
-    distance_loop(a.buf, b.buf, n, o.buf);
+    }
+    indexed_loop(ia, la.buf, ib, lb.buf, n, o.buf);
     ret = Py_None;
     Py_INCREF(ret);
 done:
-    PyBuffer_Release(&a);
-    PyBuffer_Release(&b);
+    PyBuffer_Release(&xa);
+    PyBuffer_Release(&la);
+    PyBuffer_Release(&xb);
+    PyBuffer_Release(&lb);
     PyBuffer_Release(&o);
     return ret;
 }
@@ -402,7 +547,8 @@ static PyMethodDef methods[] = {
     {"remove_staircases", remove_staircases, METH_VARARGS, "Staircase corners removed in place."},
     {"compass_histograms", compass_histograms, METH_VARARGS, "Histograms of the eight compass edge maps."},
     {"compass_binaries", compass_binaries, METH_VARARGS, "Thresholded compass edge maps in a box."},
-    {"foreground_distance", foreground_distance, METH_VARARGS, "Weighted Lab distance, float32."},
+    {"colour_index", colour_index, METH_VARARGS, "Each pixel's distinct colour, and those colours."},
+    {"foreground_distance_indexed", foreground_distance_indexed, METH_VARARGS, "Weighted Lab distance from colour tables, float32."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -48,17 +48,38 @@ def background(image: np.ndarray) -> np.ndarray:
 
 def foreground_score(image: np.ndarray) -> np.ndarray:
     """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
-    The distance in one pass in C where it was built (`detector.native`), else plane by plane:
-    numpy is slow at sums over an axis of three."""
-    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
-    lab_bg = cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB)
+    In C where it was built (`detector.native`), from each image's distinct colours converted
+    once (`lab_table`), else plane by plane: numpy is slow at sums over an axis of three."""
+    bg = background(image)
     if native.lib is not None:
+        (ia, la), (ib, lb) = lab_table(image), lab_table(bg)
         score = np.empty(image.shape[:2], np.float32)
-        native.lib.foreground_distance(lab, lab_bg, score.size, score)
+        native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
     else:
-        score = _distance_numpy(lab, lab_bg)
+        score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), cv2.cvtColor(bg, cv2.COLOR_BGR2LAB))
     out = cv2.GaussianBlur(score, (0, 0), 1.0)
     return np.clip(out, 0, 255, out=out).astype(np.uint8)
+
+
+_MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB
+
+
+def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index, table): pixel i's Lab colour (OpenCV's 8-bit Lab) is table[index[i]]. A photo
+    has far fewer colours than pixels (a few thousand in 300,000, its background estimate a
+    few hundred): each distinct colour is converted once (C, `detector.native`), the same
+    values as converting every pixel. With more than `_MAX_COLOURS` (the look-up table would
+    no longer stay in the cache, and converting every pixel is faster) the image is converted
+    whole: the index is then empty, which stands for every pixel its own row."""
+    h, w = image.shape[:2]
+    n = h * w
+    index = np.empty(n, np.int32)
+    cap = min(n, _MAX_COLOURS)
+    colours = np.empty((cap, 3), np.uint8)
+    count = native.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
+    if count < 0:
+        return np.zeros(0, np.int32), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
+    return index, np.ascontiguousarray(cv2.cvtColor(colours[None, :count], cv2.COLOR_BGR2LAB)[0])
 
 
 def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:

@@ -90,17 +90,32 @@ def test_thresholded_edge_maps_match_numpy(numpy_only):
 
 
 @needs_native
+def test_lab_tables_hold_what_converting_every_pixel_gives():
+    rng = np.random.default_rng(3)
+    noise = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)  # too many colours for a table
+    images = [noise, np.full((7, 9, 3), 77, np.uint8)] + list(_scenes())
+    images += [strands_mask.background(img) for img in _scenes()]
+    for img in images:
+        index, table = strands_mask.lab_table(img)
+        if not len(index):  # every pixel its own row
+            index = np.arange(img.shape[0] * img.shape[1])
+        assert np.array_equal(table[index].reshape(img.shape), cv2.cvtColor(img, cv2.COLOR_BGR2LAB))
+    assert len(strands_mask.lab_table(draw.demo_scene().image)[1]) < 10000  # converted by colour
+    assert len(strands_mask.lab_table(noise)[0]) == 0  # converted whole
+
+
+@needs_native
 def test_foreground_distance_matches_numpy():
     rng = np.random.default_rng(2)
     pairs = [(rng.integers(0, 256, (31, 45, 3), dtype=np.uint8), rng.integers(0, 256, (31, 45, 3), dtype=np.uint8))
              for _ in range(20)]
-    for img in _scenes():
-        pairs.append((cv2.cvtColor(img, cv2.COLOR_BGR2LAB),
-                      cv2.cvtColor(strands_mask.background(img), cv2.COLOR_BGR2LAB)))
-    for lab, lab_bg in pairs:
-        got = np.empty(lab.shape[:2], np.float32)
-        native.lib.foreground_distance(lab, lab_bg, got.size, got)
-        assert np.array_equal(got.view(np.uint32), strands_mask._distance_numpy(lab, lab_bg).view(np.uint32))
+    pairs += [(img, strands_mask.background(img)) for img in _scenes()]
+    for a, b in pairs:
+        (ia, la), (ib, lb) = strands_mask.lab_table(a), strands_mask.lab_table(b)
+        got = np.empty(a.shape[:2], np.float32)
+        native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), got.size, got)
+        want = strands_mask._distance_numpy(cv2.cvtColor(a, cv2.COLOR_BGR2LAB), cv2.cvtColor(b, cv2.COLOR_BGR2LAB))
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
 
 
 @needs_native
@@ -130,6 +145,9 @@ def test_bad_buffers_raise_value_errors():
     with pytest.raises(ValueError):
         native.lib.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8),
                                     0, 0, 7, 5)
+    table, out = np.zeros((2, 3), np.uint8), np.zeros(4, np.float32)
+    with pytest.raises(ValueError):  # an index beyond its table
+        native.lib.foreground_distance_indexed(np.array([0, 1, 2, 0], np.int32), table, 2,
+                                               np.zeros(4, np.int32), table, 2, 4, out)
     with pytest.raises(ValueError):
-        native.lib.foreground_distance(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2, 3), np.uint8), 4,
-                                       np.zeros(3, np.float32))
+        native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.int32), np.zeros((4, 3), np.uint8), 4)
