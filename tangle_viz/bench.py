@@ -189,7 +189,8 @@ def bench_variants(repeat: int) -> dict:
     """Each method on the 640x480 demo scene in a fresh process per variant: as a program of
     its own calls `detector.detect` (malloc left as it is: `tangle_viz.memory`), and where the
     C code was not built. Median ms per image, by variant and method."""
-    code = ("import json, sys\nfrom tangle_viz import bench, draw, memory\nimport detector\n"
+    code = ("import json, sys\nimport cv2\nfrom tangle_viz import bench, draw, memory\nimport detector\n"
+            "cv2.setNumThreads(1)\n"
             "if sys.argv[2] == '1': memory.keep_freed_memory()\n"
             "img = draw.demo_scene().image\n"
             "print(json.dumps({m: bench.bench_method(m, img, detector.Params(), int(sys.argv[1]))['ms_per_image']"
