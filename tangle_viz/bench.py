@@ -2,7 +2,8 @@
 recording costs; with `--batch`, how batch evaluation scales.
 
 Everything is measured in the same run, on images drawn here (`tangle_viz.draw`), as the
-median of repeated runs, with OpenCV held to one thread:
+median of repeated runs (the main table's interleaved across methods and sizes), with OpenCV
+held to one thread:
 
 - every method of `detector.METHODS` on the demo scene at 640x480 and 1280x720: time per image
   and per stage (each method's own stages);
@@ -131,26 +132,39 @@ def _reports_stages(method: str) -> bool:
 
 def bench_method(method: str, image: np.ndarray, params, repeat: int) -> dict:
     """Median time per image and, where the method reports them, per stage (ms)."""
-    fn = detector.METHODS[method]
-    stages = _reports_stages(method)
-    totals, cpu, laps = [], [], []
-    fn(image, params)  # warm-up
+    return bench_methods([(method, image, params)], repeat)[0]
+
+
+def bench_methods(cases, repeat: int) -> list[dict]:
+    """`bench_method` of each (method, image, params), the runs interleaved (one of each case,
+    `repeat` times over): a slow spell of a shared machine then falls on every case alike
+    rather than on one row of the table."""
+    fns = [detector.METHODS[m] for m, _, _ in cases]
+    stages = [_reports_stages(m) for m, _, _ in cases]
+    for fn, (_, image, params) in zip(fns, cases):
+        fn(image, params)  # warm-up
+    totals, cpu, laps, results = ([[] for _ in cases] for _ in range(4))
     for _ in range(repeat):
-        t = {} if stages else None
-        c0, t0 = time.process_time(), time.perf_counter()
-        result = fn(image, params, timings=t) if stages else fn(image, params)
-        totals.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-        laps.append(t)
-    row = {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
-           "ms_per_image": _median_ms(totals), "ms_min": round(min(totals) * 1000, 3),
-           "cpu_ms_per_image": _median_ms(cpu),
-           "tangles": len(result.tangles), "warnings": list(result.warnings)}
-    if stages and method == detector.paper.NAME:
-        row["stages_ms"] = _paper_stage_medians(image, params, laps, repeat)
-    elif stages:
-        row["stages_ms"] = {name: _median_ms([t.get(name, 0.0) for t in laps]) for name in stages_of(method)}
-    return row
+        for k, (fn, (_, image, params)) in enumerate(zip(fns, cases)):
+            t = {} if stages[k] else None
+            c0, t0 = time.process_time(), time.perf_counter()
+            result = fn(image, params, timings=t) if stages[k] else fn(image, params)
+            totals[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+            laps[k].append(t)
+            results[k] = result
+    rows = []
+    for k, (method, image, params) in enumerate(cases):
+        row = {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
+               "ms_per_image": _median_ms(totals[k]), "ms_min": round(min(totals[k]) * 1000, 3),
+               "cpu_ms_per_image": _median_ms(cpu[k]),
+               "tangles": len(results[k].tangles), "warnings": list(results[k].warnings)}
+        if stages[k] and method == detector.paper.NAME:
+            row["stages_ms"] = _paper_stage_medians(image, params, laps[k], repeat)
+        elif stages[k]:
+            row["stages_ms"] = {name: _median_ms([t.get(name, 0.0) for t in laps[k]]) for name in stages_of(method)}
+        rows.append(row)
+    return rows
 
 
 def _paper_stage_medians(image, params, laps, repeat) -> dict:
@@ -193,8 +207,8 @@ def bench_variants(repeat: int) -> dict:
             "cv2.setNumThreads(1)\n"
             "if sys.argv[2] == '1': memory.keep_freed_memory()\n"
             "img = draw.demo_scene().image\n"
-            "print(json.dumps({m: bench.bench_method(m, img, detector.Params(), int(sys.argv[1]))['ms_per_image']"
-            " for m in detector.METHODS}))\n")
+            "rows = bench.bench_methods([(m, img, detector.Params()) for m in detector.METHODS], int(sys.argv[1]))\n"
+            "print(json.dumps({r['method']: r['ms_per_image'] for r in rows}))\n")
     out = {}
     for name, env in VARIANTS.items():
         keep = "0" if env.get("TANGLE_VIZ_KEEP_FREED_MEMORY") == "0" else "1"
@@ -206,12 +220,26 @@ def bench_variants(repeat: int) -> dict:
     return out
 
 
+def same_tangles(a, b, tol: float = 1e-6) -> bool:
+    """The same tangles up to rounding, as tests/test_fast_matches_reference.py compares them:
+    positions and angles within `tol` (px, degrees), the same passes and votes, confidences
+    within 1e-9."""
+    def angle(u, v):
+        d = abs(u - v) % 180.0
+        return min(d, 180.0 - d)
+    return len(a) == len(b) and all(
+        abs(p.x - q.x) <= tol and abs(p.y - q.y) <= tol and angle(p.over_angle_deg, q.over_angle_deg) <= tol
+        and angle(p.under_angle_deg, q.under_angle_deg) <= tol and p.passes == q.passes and p.votes == q.votes
+        and abs(p.confidence - q.confidence) <= 1e-9 for p, q in zip(a, b))
+
+
 def bench_reference(image, params, repeat: int, fast_ms: float) -> dict:
     runs = time_runs(lambda: reference.detect(image, params), repeat, warmup=0)
     ms = _median_ms(runs)
-    same = reference.detect(image, params).tangles == detector.paper.detect(image, params).tangles
+    slow, fast = reference.detect(image, params).tangles, detector.paper.detect(image, params).tangles
     return {"size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat, "ms_per_image": ms,
-            "times_slower_than_paper": round(ms / fast_ms, 1) if fast_ms else None, "same_tangles_bitwise": same}
+            "times_slower_than_paper": round(ms / fast_ms, 1) if fast_ms else None,
+            "same_tangles": same_tangles(slow, fast), "same_tangles_bitwise": slow == fast}
 
 
 # --- batch ---------------------------------------------------------------------------------------------
@@ -312,11 +340,10 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
               "wall time, median of repeated runs, one OpenCV thread; the machine is shared, see load_average"}
     params = detector.Params()
     images = {size: draw.demo_scene(size).image for size in SIZES}
-    for method in detector.METHODS:
-        for size in SIZES:
-            row = bench_method(method, images[size], params, repeat)
-            report["methods"].append(row)
-            log(f"  {method:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image")
+    cases = [(method, images[size], params) for method in detector.METHODS for size in SIZES]
+    for row in bench_methods(cases, repeat):
+        report["methods"].append(row)
+        log(f"  {row['method']:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image")
     typical = {(r["method"], r["size"]): r["ms_per_image"] for r in report["methods"]}
     for method in detector.METHODS:
         small, large = typical[(method, "640x480")], typical[(method, "1280x720")]
@@ -360,7 +387,7 @@ def markdown(report: dict) -> str:
     m = report["machine"]
     lines = [f"Machine: {m['cpu']}, {m['cores']} cores (shared; load average {m['load_average'][0]} at the start, "
              f"{m.get('load_average_after', ['?'])[0]} at the end), Python {m['python']}, numpy {m['numpy']}, "
-             f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs.", ""]
+             f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs, interleaved.", ""]
     for method in dict.fromkeys(r["method"] for r in report["methods"]):
         stages = stages_of(method)
         head = ["method", "image"] + list(stages) + ["per image", "CPU per image"]
@@ -382,7 +409,9 @@ def markdown(report: dict) -> str:
                                                for k, v in report["size_ratio_1280x720_to_640x480"].items()) + ".")
     ref = report["reference"]
     lines.append(f"The straightforward implementation (`detector.reference`, window by window) takes "
-                 f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one.")
+                 f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one"
+                 f" ({'the same' if ref.get('same_tangles') else '**not** the same'} tangles, within 1e-6 px and"
+                 f" degrees{'; bit for bit' if ref.get('same_tangles_bitwise') else ''}).")
     for rec in report["recordings"]:
         lines.append(f"Recording every intermediate result of the 640x480 image, `{rec['method']}`: "
                      f"{rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB.")
@@ -414,7 +443,8 @@ def markdown(report: dict) -> str:
 
 def parser() -> Parser:
     p = Parser(prog="tangle-viz bench", description="Time the detector per stage and per image on one core.")
-    p.add_argument("--repeat", type=int_at_least(1), default=15, metavar="N", help="runs per measurement (default 15)")
+    p.add_argument("--repeat", type=int_at_least(1), default=31, metavar="N",
+                   help="runs per measurement (default 31, interleaved across methods and sizes)")
     p.add_argument("--ref-repeat", type=int_at_least(1), default=3, metavar="N",
                    help="runs of the straightforward implementation (default 3; it is slow)")
     p.add_argument("--rec-repeat", type=int_at_least(1), default=3, metavar="N", help="recordings written (default 3)")
