@@ -17,7 +17,6 @@ candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage 
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from .convert import as_bgr8
@@ -26,7 +25,7 @@ from .strands_combine import features, probability
 from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from .strands_junctions import candidates
 from .strands_mask import strand_mask
-from .strands_skeleton import bridge_gaps, prune_spurs, thin
+from .strands_skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
 from .timing import Clock
 
 NAME = "strands"
@@ -53,14 +52,14 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     wire = sm.mask
-    radius_map = cv2.distanceTransform(wire.view(np.uint8), cv2.DIST_L2, 5)
+    radius_map = distance_to_background(wire)
     skel = thin(wire)
     on_skel = radius_map[skel]
     width = 2.0 * float(np.median(on_skel)) if on_skel.size else 0.0
     skel, graph = prune_spurs(skel, params.strands_spur_widths * width)
     wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
     if bridges:  # the skeleton of the mended mask
-        radius_map = cv2.distanceTransform(wire.view(np.uint8), cv2.DIST_L2, 5)
+        radius_map = distance_to_background(wire)
         skel, graph = prune_spurs(thin(wire), params.strands_spur_widths * width)
     if trace is not None:
         trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),

@@ -116,7 +116,7 @@ def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, m
     """Close gaps narrower than 2 `close_px` + 1, open away parts narrower than `min_width_px`,
     drop components below `min_area_px` (8-connected), then fill holes (4-connected background
     not reaching the image's edge) smaller than `max_hole_px`."""
-    m = (raw > 0).astype(np.uint8)  # a new array: cleaned in place below
+    m = raw.view(np.uint8).copy() if raw.dtype == bool else (raw > 0).astype(np.uint8)  # cleaned in place below
     if close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)

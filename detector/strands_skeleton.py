@@ -211,6 +211,24 @@ _ZS1_BYTES, _ZS2_BYTES = _ZS1.astype(np.uint8).tobytes(), _ZS2.astype(np.uint8).
 _STAIR_BYTES = ((COMPONENTS == 1) & _IS_CORNER).astype(np.uint8).tobytes()
 
 
+def distance_to_background(mask: np.ndarray) -> np.ndarray:
+    """float32 distance of every pixel of a boolean mask to the nearest background pixel
+    (OpenCV's 5x5 chamfer, DIST_L2), 0 off the mask: half the tube width on a centre line.
+
+    Computed over the mask's bounding box and two pixels more, the rest being 0: a chamfer
+    step moves at most two pixels, so every path to background beyond that margin crosses it,
+    and the distances are those of the whole image."""
+    out = np.zeros(mask.shape, np.float32)
+    m = mask.view(np.uint8)
+    x, y, bw, bh = cv2.boundingRect(m)
+    if bw == 0:
+        return out
+    h, w = mask.shape
+    x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + bw + 2, w), min(y + bh + 2, h)
+    out[y0:y1, x0:x1] = cv2.distanceTransform(np.ascontiguousarray(m[y0:y1, x0:x1]), cv2.DIST_L2, 5)
+    return out
+
+
 def thin(mask: np.ndarray) -> np.ndarray:
     """One-pixel-wide skeleton of a boolean mask."""
     return remove_staircases(zhang_suen(mask))
