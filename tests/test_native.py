@@ -152,13 +152,3 @@ def test_bad_buffers_raise_value_errors():
     with pytest.raises(ValueError):
         native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.int32), np.zeros((4, 3), np.uint8), 4)
 
-
-def test_distance_over_the_bounding_box_is_the_whole_images():
-    rng = np.random.default_rng(8)
-    masks = [strands_mask.strand_mask(img, detector.Params()).mask for img in _scenes()]
-    masks += list(_random_masks(rng, 100)) + [np.zeros((6, 6), bool), np.ones((5, 8), bool)]
-    for m in masks:
-        if rng.random() < 0.5:  # off the image's edges too
-            m = np.pad(m, ((int(rng.integers(0, 9)), int(rng.integers(0, 9))), (int(rng.integers(0, 9)), 0)))
-        want = cv2.distanceTransform(m.view(np.uint8), cv2.DIST_L2, 5)
-        assert np.array_equal(strands_skeleton.distance_to_background(m), want)

@@ -16,7 +16,8 @@ from detector.strands_combine import WEIGHTS, probability
 from detector.strands_cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
                                    parmar_binaries, parmar_cue, shadow_cue)
 from detector.strands_junctions import candidates
-from detector.strands_skeleton import POPCOUNT, build_graph, neighbour_code, thin
+from detector.strands_mask import strand_mask
+from detector.strands_skeleton import POPCOUNT, build_graph, distance_to_background, neighbour_code, thin
 from detector.trace import Recorder
 from tangle_viz import draw
 
@@ -344,3 +345,15 @@ def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
                     near[0].over_angle_deg, c["under_angle_deg"])
     assert found >= 0.95 * len(labelled)
     assert right >= 0.95 * found
+
+
+def test_distance_over_the_bounding_box_is_the_whole_images():
+    rng = np.random.default_rng(8)
+    masks = [strand_mask(img, Params()).mask for img in (draw.demo_scene().image, draw.x_crossing().image)]
+    masks += [cv2.GaussianBlur((rng.random((40, 50)) < 0.5).astype(np.float32), (0, 0), 2.0) > 0.5 for _ in range(50)]
+    masks += [np.zeros((6, 6), bool), np.ones((5, 8), bool)]
+    for m in masks:
+        if rng.random() < 0.5:  # off the image's edges too
+            m = np.pad(m, ((int(rng.integers(0, 9)), int(rng.integers(0, 9))), (int(rng.integers(0, 9)), 0)))
+        want = cv2.distanceTransform(m.view(np.uint8), cv2.DIST_L2, 5)
+        assert np.array_equal(distance_to_background(m), want)
