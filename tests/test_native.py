@@ -19,7 +19,7 @@ needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native n
 
 
 def test_native_is_built_where_a_compiler_is():
-    """Without the C code the detector still works, several times slower: a silent failed
+    """Without the C code the detector still works, but slower (README: Speed): a silent failed
     build must not pass for a fast one."""
     if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") not in ("", "0"):
         pytest.skip("switched off by TANGLE_VIZ_NO_NATIVE")
