@@ -239,22 +239,30 @@ static int for_each_row(const uint8_t *g, Py_ssize_t h, Py_ssize_t w, const int3
 
 typedef struct {
     int64_t *hist; /* 8 x 256, in compass.DIRECTIONS order: N NE E SE S SW W NW */
+    uint8_t *edge; /* scratch: a row's marks */
 } hist_ctx;
 
 static void hist_row(void *vctx, Py_ssize_t y, const int16_t *r, Py_ssize_t w)
 {
-    int64_t *hist = ((hist_ctx *)vctx)->hist;
+    hist_ctx *c = vctx;
+    int64_t *hist = c->hist;
+    uint8_t *edge = c->edge; /* w + 32 bytes, the tail past w kept 0 */
     for (int d = 0; d < 4; d++) {
-        const int16_t *rd = r + d * w;
+        const int16_t *restrict rd = r + d * w;
         int64_t *pos = hist + 256 * d, *neg = hist + 256 * (d + 4);
-        /* most responses are in -3..3 (level 0 of both maps): skip runs of 32 such at once */
+        /* most responses are in -3..3 (level 0 of both maps): mark the others in one
+         * vectorised pass, then count only in runs of 32 that hold a mark */
+        for (Py_ssize_t x = 0; x < w; x++)
+            edge[x] = (uint16_t)(rd[x] + 3) > 6;
         for (Py_ssize_t x0 = 0; x0 < w; x0 += 32) {
-            Py_ssize_t x1 = x0 + 32 < w ? x0 + 32 : w;
-            int any = 0;
-            for (Py_ssize_t x = x0; x < x1; x++)
-                any |= (uint16_t)(rd[x] + 3) > 6;
+            uint64_t any = 0, word;
+            for (int k = 0; k < 4; k++) {
+                memcpy(&word, edge + x0 + 8 * k, 8);
+                any |= word;
+            }
             if (!any)
                 continue;
+            Py_ssize_t x1 = x0 + 32 < w ? x0 + 32 : w;
             for (Py_ssize_t x = x0; x < x1; x++) {
                 int v = rd[x];
                 if (v >= 4)
@@ -282,8 +290,14 @@ static PyObject *compass_histograms(PyObject *self, PyObject *args)
     PyObject *ret = NULL;
     if (check_size(&g, h * w, "image") || parse_masks(&mb) || check_size(&hb, 8 * 256 * sizeof(int64_t), "hist"))
         goto done;
-    hist_ctx ctx = {hb.buf};
-    if (h > 0 && w > 0 && for_each_row(g.buf, h, w, mb.buf, 0, h, 0, w, hist_row, &ctx))
+    hist_ctx ctx = {hb.buf, calloc((size_t)w + 32, 1)};
+    if (!ctx.edge) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int failed = h > 0 && w > 0 && for_each_row(g.buf, h, w, mb.buf, 0, h, 0, w, hist_row, &ctx);
+    free(ctx.edge);
+    if (failed)
         goto done;
     ret = Py_None;
     Py_INCREF(ret);
@@ -497,20 +511,32 @@ static void indexed_loop(const int32_t *restrict ia, const uint8_t *restrict la,
         sq_l[d + 255] = dl * dl;
         sq_ab[d + 255] = dab * dab;
     }
-    for (Py_ssize_t i = 0; i < n; i++)
-        out[i] = weighted_square(la + 3 * (ia ? (Py_ssize_t)ia[i] : i), lb + 3 * (ib ? (Py_ssize_t)ib[i] : i), sq_l,
-                                 sq_ab);
+    /* one loop per kind of index, so that the common one (both tables) has no test inside */
+    if (ia && ib)
+        for (Py_ssize_t i = 0; i < n; i++)
+            out[i] = weighted_square(la + 3 * (Py_ssize_t)ia[i], lb + 3 * (Py_ssize_t)ib[i], sq_l, sq_ab);
+    else if (ib)
+        for (Py_ssize_t i = 0; i < n; i++)
+            out[i] = weighted_square(la + 3 * i, lb + 3 * (Py_ssize_t)ib[i], sq_l, sq_ab);
+    else if (ia)
+        for (Py_ssize_t i = 0; i < n; i++)
+            out[i] = weighted_square(la + 3 * (Py_ssize_t)ia[i], lb + 3 * i, sq_l, sq_ab);
+    else
+        for (Py_ssize_t i = 0; i < n; i++)
+            out[i] = weighted_square(la + 3 * i, lb + 3 * i, sq_l, sq_ab);
     for (Py_ssize_t i = 0; i < n; i++)
         out[i] = sqrtf(out[i]) * 2.0f;
 }
 
 static int check_indices(const int32_t *idx, Py_ssize_t n, Py_ssize_t limit)
 {
+    uint32_t worst = 0; /* the largest index seen as unsigned: a negative one is huge */
     for (Py_ssize_t i = 0; i < n; i++)
-        if (idx[i] < 0 || idx[i] >= limit) {
-            PyErr_SetString(PyExc_ValueError, "colour index out of range");
-            return -1;
-        }
+        worst = (uint32_t)idx[i] > worst ? (uint32_t)idx[i] : worst;
+    if (n && (Py_ssize_t)worst >= limit) {
+        PyErr_SetString(PyExc_ValueError, "colour index out of range");
+        return -1;
+    }
     return 0;
 }
 
