@@ -157,14 +157,16 @@ def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
     n = len(flat)
     if n == 0:
         return np.zeros(shape + img.shape[2:], np.float32)
-    # remap wants maps narrower than 32767 columns: lay the points out in rows of 4096
+    # remap wants maps narrower than 32767 columns: lay the points out in rows of 4096; one
+    # two-channel map (x, y) gives what two maps give, bit for bit, without splitting them
     cols = min(n, 4096)
     rows = -(-n // cols)
-    grid = np.zeros((rows * cols, 2), np.float32)
-    grid[:n] = flat
-    mx = np.ascontiguousarray(grid[:, 0].reshape(rows, cols))
-    my = np.ascontiguousarray(grid[:, 1].reshape(rows, cols))
-    out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    if rows * cols == n:
+        grid = np.ascontiguousarray(flat)
+    else:
+        grid = np.zeros((rows * cols, 2), np.float32)
+        grid[:n] = flat
+    out = cv2.remap(img, grid.reshape(rows, cols, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape((rows * cols,) + img.shape[2:])[:n].reshape(shape + img.shape[2:])
 
 
