@@ -459,7 +459,14 @@ static PyObject *colour_index(PyObject *self, PyObject *args)
     int32_t last_id = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         const uint8_t *p = px + 3 * i;
-        uint32_t key = ((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16) + 1;
+        uint32_t key;
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+        if (i + 1 < n) { /* four bytes at once, the next pixel's first masked off: the same key */
+            memcpy(&key, p, 4);
+            key = (key & 0xFFFFFFu) + 1;
+        } else
+#endif
+            key = ((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16) + 1;
         if (key != last_key) { /* runs of one colour: much of a smooth image */
             int64_t id = table_find(&t, p, colours, (size_t)max_colours);
             if (id == -1)
