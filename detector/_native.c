@@ -176,9 +176,24 @@ done:
 
 /* one row of the four responses: rows a (above), b, c (below) of a padded row (w + 2), in
  * int16 (|r| <= 1020), whose multiplications vectorise on every x86-64 (int32's do not) */
+static const int16_t ROBINSON[36] = {-1, -2, -1, 0, 0, 0, 1, 2, 1,   /* N */
+                                      0, -1, -2, 1, 0, -1, 2, 1, 0,   /* NE */
+                                      1, 0, -1, 2, 0, -2, 1, 0, -1,   /* E */
+                                      2, 1, 0, 1, 0, -1, 0, -1, -2};  /* SE */
+
 static void responses_row(const int16_t *a, const int16_t *b, const int16_t *c, Py_ssize_t w,
                           const int16_t *m, int16_t *r /* 4 x w */)
 {
+    if (!memcmp(m, ROBINSON, sizeof ROBINSON)) { /* compass.MASKS: the same sums, zero terms left out */
+        int16_t *restrict n = r, *restrict ne = r + w, *restrict e = r + 2 * w, *restrict se = r + 3 * w;
+        for (Py_ssize_t x = 0; x < w; x++) {
+            n[x] = (int16_t)((c[x] + 2 * c[x + 1] + c[x + 2]) - (a[x] + 2 * a[x + 1] + a[x + 2]));
+            ne[x] = (int16_t)((b[x] + 2 * c[x] + c[x + 1]) - (a[x + 1] + 2 * a[x + 2] + b[x + 2]));
+            e[x] = (int16_t)((a[x] + 2 * b[x] + c[x]) - (a[x + 2] + 2 * b[x + 2] + c[x + 2]));
+            se[x] = (int16_t)((2 * a[x] + a[x + 1] + b[x]) - (b[x + 2] + c[x + 1] + 2 * c[x + 2]));
+        }
+        return;
+    }
     for (int d = 0; d < 4; d++) {
         const int16_t *k = m + 9 * d;
         const int16_t k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4], k5 = k[5], k6 = k[6], k7 = k[7],

@@ -152,3 +152,21 @@ def test_bad_buffers_raise_value_errors():
     with pytest.raises(ValueError):
         native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.int32), np.zeros((4, 3), np.uint8), 4)
 
+
+
+@needs_native
+def test_compass_kernels_take_any_masks():
+    """The C code has a faster sum for Robinson's masks; other masks take the general one."""
+    rng = np.random.default_rng(6)
+    gray = rng.integers(0, 256, (23, 31), dtype=np.uint8)
+    for masks in (otsu._MASKS_C, rng.integers(-2, 3, (4, 3, 3)).astype(np.int32)):
+        masks = np.ascontiguousarray(masks)
+        hists = np.zeros((8, 256), np.int64)
+        native.lib.compass_histograms(gray, 23, 31, masks, hists)
+        want = np.zeros((8, 256), np.int64)
+        for d in range(4):
+            r = cv2.filter2D(gray, cv2.CV_32F, masks[d].astype(np.float32), borderType=cv2.BORDER_REPLICATE)
+            for k, v in ((d, r), (d + 4, -r)):
+                levels = (np.maximum(v, 0) // 4).astype(np.int64).ravel()
+                want[k] = np.bincount(levels[levels > 0], minlength=256)[:256]
+        assert np.array_equal(hists, want)
