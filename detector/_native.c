@@ -291,7 +291,24 @@ static void hist_row(void *vctx, Py_ssize_t y, const int16_t *r, Py_ssize_t w)
 
 static int parse_masks(Py_buffer *mb)
 {
-    return check_size(mb, 4 * 9 * (Py_ssize_t)sizeof(int32_t), "masks");
+    if (check_size(mb, 4 * 9 * (Py_ssize_t)sizeof(int32_t), "masks"))
+        return -1;
+    /* the maps' levels are |r| / 4 <= 255: the weights of either sign may sum to 4 at most */
+    const int32_t *m = mb->buf;
+    for (int d = 0; d < 4; d++) {
+        int32_t pos = 0, neg = 0;
+        for (int i = 0; i < 9; i++) {
+            if (m[9 * d + i] > 0)
+                pos += m[9 * d + i];
+            else
+                neg += m[9 * d + i];
+        }
+        if (pos > 4 || neg < -4) {
+            PyErr_SetString(PyExc_ValueError, "masks: the weights of each sign must sum to at most 4");
+            return -1;
+        }
+    }
+    return 0;
 }
 
 /* compass_histograms(gray, h, w, masks, hist): the 256-level histograms of the eight edge maps

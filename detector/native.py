@@ -1,7 +1,8 @@
 """The C versions of a few pixel loops (`detector/_native.c`), used when they were built.
 
 `lib` is the compiled module, or None: not built (no C compiler at install time; the build is
-optional) or switched off with the environment variable TANGLE_VIZ_NO_NATIVE=1. Each caller
+optional), older than its source (`stale`: a rebuild failed; reinstall to see why) or switched
+off with the environment variable TANGLE_VIZ_NO_NATIVE=1. Each caller
 keeps its numpy/OpenCV code, which gives the same results bit for bit and runs when `lib` is
 None; the tests run both and compare. What is in C, and why:
 
@@ -19,8 +20,15 @@ from __future__ import annotations
 import os
 
 lib = None
+stale = False  # built from an older _native.c than the one beside it (an editable install)
 if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") in ("", "0"):
     try:
         from . import _native as lib
     except ImportError:  # not built: the numpy code runs
         lib = None
+    if lib is not None:
+        # the build is optional, so a failed rebuild leaves the old module in place: use it
+        # only if it is newer than its source
+        source = os.path.join(os.path.dirname(__file__), "_native.c")
+        if os.path.exists(source) and os.path.getmtime(source) > os.path.getmtime(lib.__file__):
+            lib, stale = None, True

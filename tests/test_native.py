@@ -25,6 +25,7 @@ def test_native_is_built_where_a_compiler_is():
         pytest.skip("switched off by TANGLE_VIZ_NO_NATIVE")
     if not (shutil.which("cc") or shutil.which("gcc")):
         pytest.skip("no C compiler: the optional build is skipped")
+    assert not native.stale, "detector/_native.c is newer than its build: reinstall (pip install -e .) to see why"
     assert native.lib is not None, "detector._native was not built: reinstall (pip install -e .)"
 
 
@@ -159,7 +160,8 @@ def test_compass_kernels_take_any_masks():
     """The C code has a faster sum for Robinson's masks; other masks take the general one."""
     rng = np.random.default_rng(6)
     gray = rng.integers(0, 256, (23, 31), dtype=np.uint8)
-    for masks in (otsu._MASKS_C, rng.integers(-2, 3, (4, 3, 3)).astype(np.int32)):
+    others = np.stack([rng.permutation([1, 1, 2, 0, -1, -1, -2, 0, 0]).reshape(3, 3) for _ in range(4)])
+    for masks in (otsu._MASKS_C, others.astype(np.int32)):
         masks = np.ascontiguousarray(masks)
         hists = np.zeros((8, 256), np.int64)
         native.lib.compass_histograms(gray, 23, 31, masks, hists)
@@ -170,3 +172,5 @@ def test_compass_kernels_take_any_masks():
                 levels = (np.maximum(v, 0) // 4).astype(np.int64).ravel()
                 want[k] = np.bincount(levels[levels > 0], minlength=256)[:256]
         assert np.array_equal(hists, want)
+    with pytest.raises(ValueError):  # levels beyond 255
+        native.lib.compass_histograms(gray, 23, 31, np.full((4, 3, 3), 1, np.int32), hists)
