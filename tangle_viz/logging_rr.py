@@ -304,7 +304,8 @@ class ImageLogger:
         if candidates:
             self.rec.log("strands/junctions/candidates", rr.Points2D(
                 [[c.x + 0.5, c.y + 0.5] for c in candidates], colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(5.0),
-                labels=[f"#{i}: {c.angle_deg:.0f} deg" for i, c in enumerate(candidates)]))
+                labels=[f"#{i}: {c.angle_deg:.0f} deg" for i, c in enumerate(candidates)],
+                show_labels=False))  # the tangle's label sits on the same spot; hover or select to read
             strips, colors = [], []
             for c in candidates:
                 for k, s in enumerate(c.strands):
