@@ -52,6 +52,7 @@ static PyObject *zhang_suen(PyObject *self, PyObject *args)
     Py_ssize_t n = h * w;
     Py_ssize_t *list[2] = {NULL, NULL}, *drop = NULL;
     uint8_t *listed = NULL; /* bit t: pixel is on table t's list */
+    uint8_t *code = NULL;
     if (check_size(&img, n, "image") || check_size(&t1, 256, "table 1") || check_size(&t2, 256, "table 2"))
         goto done;
     uint8_t *px = img.buf;
@@ -64,16 +65,21 @@ static PyObject *zhang_suen(PyObject *self, PyObject *args)
     list[1] = malloc(sizeof(Py_ssize_t) * (n ? n : 1));
     drop = malloc(sizeof(Py_ssize_t) * (n ? n : 1));
     listed = calloc(n ? n : 1, 1);
-    if (!list[0] || !list[1] || !drop || !listed) {
+    code = calloc(n ? n : 1, 1);
+    if (!list[0] || !list[1] || !drop || !listed || !code) {
         PyErr_NoMemory();
         goto done;
     }
-    /* at first the set pixels with a background neighbour: one with all eight set never goes
-     * (a table wants at most six), until a neighbour has gone and listed it */
+    /* every set pixel's neighbourhood code, kept up to date as pixels go (a pixel's code then
+     * costs one read); at first the set pixels with a background neighbour are listed: one with
+     * all eight set never goes (a table wants at most six) until a neighbour has gone */
     for (Py_ssize_t y = 1; y < h - 1; y++)
         for (Py_ssize_t x = 1; x < w - 1; x++) {
             Py_ssize_t i = y * w + x;
-            if (px[i] && code_at(px + i, off) != 255) {
+            if (!px[i])
+                continue;
+            code[i] = (uint8_t)code_at(px + i, off);
+            if (code[i] != 255) {
                 list[0][count[0]++] = i;
                 list[1][count[1]++] = i;
                 listed[i] = 3;
@@ -88,7 +94,7 @@ static PyObject *zhang_suen(PyObject *self, PyObject *args)
             for (Py_ssize_t j = 0; j < count[t]; j++) {
                 Py_ssize_t i = list[t][j];
                 listed[i] &= (uint8_t)~bit;
-                if (px[i] && table[code_at(px + i, off)])
+                if (px[i] && table[code[i]])
                     drop[nd++] = i;
             }
             count[t] = 0;
@@ -102,6 +108,7 @@ static PyObject *zhang_suen(PyObject *self, PyObject *args)
                     Py_ssize_t q = drop[j] + off[k];
                     if (!px[q])
                         continue;
+                    code[q] &= (uint8_t)~(1u << ((k + 4) & 7)); /* q sees the dropped pixel opposite */
                     for (int u = 0; u < 2; u++)
                         if (!(listed[q] & (1u << u))) {
                             listed[q] |= (uint8_t)(1u << u);
@@ -119,6 +126,7 @@ done:
     free(list[1]);
     free(drop);
     free(listed);
+    free(code);
     PyBuffer_Release(&img);
     PyBuffer_Release(&t1);
     PyBuffer_Release(&t2);

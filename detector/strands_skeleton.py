@@ -93,7 +93,8 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
     if bw == 0:
         return out
-    img = np.pad(mask[y0:y0 + bh, x0:x0 + bw], 1).astype(np.uint8)  # the blank frame C expects
+    img = np.zeros((bh + 2, bw + 2), np.uint8)  # the blank frame C expects
+    img[1:-1, 1:-1] = mask[y0:y0 + bh, x0:x0 + bw]
     native.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES, _ZS2_BYTES, max_iterations)
     out[y0:y0 + bh, x0:x0 + bw] = img[1:-1, 1:-1].view(bool)
     return out
@@ -162,7 +163,8 @@ def remove_staircases(skel: np.ndarray) -> np.ndarray:
     In C where it was built (`detector.native`), else `remove_staircases_numpy`."""
     if native.lib is None:
         return remove_staircases_numpy(skel)
-    pad = np.pad(skel, 1).astype(np.uint8)
+    pad = np.zeros((skel.shape[0] + 2, skel.shape[1] + 2), np.uint8)
+    pad[1:-1, 1:-1] = skel
     native.lib.remove_staircases(pad, pad.shape[0], pad.shape[1], _STAIR_BYTES)
     return pad[1:-1, 1:-1].astype(bool)
 
