@@ -413,8 +413,8 @@ done:
  * background estimate a few hundred), and a colour conversion is a function of the colour
  * alone: converting each distinct colour once and looking it up gives the same values.
  *
- * colour_index(bgr, n, index, colours, max_colours): index[i] = which distinct colour pixel i
- * has, colours (max_colours x 3) = those colours; returns how many, or -1 (index and colours
+ * colour_index(bgr, n, index, colours, max_colours): index[i] (uint16) = which distinct colour
+ * pixel i has, colours (max_colours x 3, max_colours <= 65536) = those colours; returns how many, or -1 (index and colours
  * then undefined) when there are more than max_colours, or when every 16th pixel alone shows
  * more than max_colours / 8: soon after the start, on an image too colourful to gain. */
 typedef struct {
@@ -479,11 +479,15 @@ static PyObject *colour_index(PyObject *self, PyObject *args)
         return NULL;
     PyObject *ret = NULL;
     colour_table t = {NULL, 12, 0};
-    if (check_size(&ib, 3 * n, "image") || check_size(&xb, n * (Py_ssize_t)sizeof(int32_t), "index") ||
+    if (check_size(&ib, 3 * n, "image") || check_size(&xb, n * (Py_ssize_t)sizeof(uint16_t), "index") ||
         check_size(&cb, 3 * max_colours, "colours"))
         goto done;
+    if (max_colours > 65536) {
+        PyErr_SetString(PyExc_ValueError, "max_colours: at most 65536 (16-bit indices)");
+        goto done;
+    }
     const uint8_t *px = ib.buf;
-    int32_t *index = xb.buf;
+    uint16_t *index = xb.buf;
     uint8_t *colours = cb.buf;
     t.slot = calloc((size_t)1 << t.bits, sizeof(uint64_t));
     if (!t.slot)
@@ -496,7 +500,7 @@ static PyObject *colour_index(PyObject *self, PyObject *args)
             goto too_many;
     }
     uint32_t last_key = 0;
-    int32_t last_id = 0;
+    uint16_t last_id = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         const uint8_t *p = px + 3 * i;
         uint32_t key;
@@ -514,7 +518,7 @@ static PyObject *colour_index(PyObject *self, PyObject *args)
             if (id == -2)
                 goto too_many;
             last_key = key;
-            last_id = (int32_t)id;
+            last_id = (uint16_t)id;
         }
         index[i] = last_id;
     }
@@ -536,7 +540,8 @@ done:
 /* --- foreground score ---------------------------------------------------------------------------
  * foreground_distance_indexed(index_a, lab_a, na, index_b, lab_b, nb, n, out):
  * out[i] = 2 sqrt((0.7 dL)^2 + da^2 + db^2) in float32, d the difference of pixel i's uint8 Lab
- * colours lab_a[index_a[i]] and lab_b[index_b[i]] (tables of na and nb triples), rounded step
+ * colours lab_a[index_a[i]] and lab_b[index_b[i]] (uint16 indices into tables of na and nb
+ * triples), rounded step
  * by step as strands_mask._distance_numpy rounds it. An empty index stands for 0, 1, ... n-1
  * (a table of every pixel). The squares are looked up (each the
  * float the inline arithmetic gives), the square roots taken in a loop of their own, where
@@ -549,7 +554,7 @@ static inline float weighted_square(const uint8_t *p, const uint8_t *q, const fl
     return s;
 }
 
-static void indexed_loop(const int32_t *restrict ia, const uint8_t *restrict la, const int32_t *restrict ib,
+static void indexed_loop(const uint16_t *restrict ia, const uint8_t *restrict la, const uint16_t *restrict ib,
                          const uint8_t *restrict lb, Py_ssize_t n, float *restrict out)
 {
     float sq_l[511], sq_ab[511];
@@ -575,11 +580,11 @@ static void indexed_loop(const int32_t *restrict ia, const uint8_t *restrict la,
         out[i] = sqrtf(out[i]) * 2.0f;
 }
 
-static int check_indices(const int32_t *idx, Py_ssize_t n, Py_ssize_t limit)
+static int check_indices(const uint16_t *idx, Py_ssize_t n, Py_ssize_t limit)
 {
-    uint32_t worst = 0; /* the largest index seen as unsigned: a negative one is huge */
+    uint16_t worst = 0;
     for (Py_ssize_t i = 0; i < n; i++)
-        worst = (uint32_t)idx[i] > worst ? (uint32_t)idx[i] : worst;
+        worst = idx[i] > worst ? idx[i] : worst;
     if (n && (Py_ssize_t)worst >= limit) {
         PyErr_SetString(PyExc_ValueError, "colour index out of range");
         return -1;
@@ -594,9 +599,9 @@ static PyObject *foreground_distance_indexed(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "y*y*ny*y*nnw*", &xa, &la, &na, &xb, &lb, &nb, &n, &o))
         return NULL;
     PyObject *ret = NULL;
-    const int32_t *ia = xa.len ? xa.buf : NULL, *ib = xb.len ? xb.buf : NULL;
-    if ((ia && check_size(&xa, n * (Py_ssize_t)sizeof(int32_t), "index_a")) || check_size(&la, 3 * na, "lab_a") ||
-        (ib && check_size(&xb, n * (Py_ssize_t)sizeof(int32_t), "index_b")) || check_size(&lb, 3 * nb, "lab_b") ||
+    const uint16_t *ia = xa.len ? xa.buf : NULL, *ib = xb.len ? xb.buf : NULL;
+    if ((ia && check_size(&xa, n * (Py_ssize_t)sizeof(uint16_t), "index_a")) || check_size(&la, 3 * na, "lab_a") ||
+        (ib && check_size(&xb, n * (Py_ssize_t)sizeof(uint16_t), "index_b")) || check_size(&lb, 3 * nb, "lab_b") ||
         check_size(&o, n * (Py_ssize_t)sizeof(float), "out") || (ia ? check_indices(ia, n, na) : na != n) ||
         (ib ? check_indices(ib, n, nb) : nb != n)) {
         if (!PyErr_Occurred())

@@ -61,7 +61,7 @@ def foreground_score(image: np.ndarray) -> np.ndarray:
     return np.clip(out, 0, 255, out=out).astype(np.uint8)
 
 
-_MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB
+_MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB; indices fit 16 bits
 
 
 def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,12 +73,12 @@ def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     whole: the index is then empty, which stands for every pixel its own row."""
     h, w = image.shape[:2]
     n = h * w
-    index = np.empty(n, np.int32)
+    index = np.empty(n, np.uint16)
     cap = min(n, _MAX_COLOURS)
     colours = np.empty((cap, 3), np.uint8)
     count = native.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
     if count < 0:
-        return np.zeros(0, np.int32), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
+        return np.zeros(0, np.uint16), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
     return index, np.ascontiguousarray(cv2.cvtColor(colours[None, :count], cv2.COLOR_BGR2LAB)[0])
 
 

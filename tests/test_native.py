@@ -148,10 +148,10 @@ def test_bad_buffers_raise_value_errors():
                                     0, 0, 7, 5)
     table, out = np.zeros((2, 3), np.uint8), np.zeros(4, np.float32)
     with pytest.raises(ValueError):  # an index beyond its table
-        native.lib.foreground_distance_indexed(np.array([0, 1, 2, 0], np.int32), table, 2,
-                                               np.zeros(4, np.int32), table, 2, 4, out)
+        native.lib.foreground_distance_indexed(np.array([0, 1, 2, 0], np.uint16), table, 2,
+                                               np.zeros(4, np.uint16), table, 2, 4, out)
     with pytest.raises(ValueError):
-        native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.int32), np.zeros((4, 3), np.uint8), 4)
+        native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4)
 
 
 
