@@ -72,12 +72,11 @@ class Images:
         p = np.asarray(pts, np.float32)
         if p.size:
             flat = p.reshape(-1, 2)
-            lo, hi = flat.min(axis=0), flat.max(axis=0)
-            if np.isfinite(lo).all() and np.isfinite(hi).all():
+            (lx, ly), (hx, hy) = flat.min(axis=0).tolist(), flat.max(axis=0).tolist()
+            if math.isfinite(lx) and math.isfinite(ly) and math.isfinite(hx) and math.isfinite(hy):
                 # remap reads floor(v) and floor(v) + 1 after rounding v to 1/32 px: one more
-                x0, y0 = (int(math.floor(v)) - 1 for v in lo)
-                x1, y1 = (int(math.floor(v)) + 3 for v in hi)
-                self._ensure(self.GROUPS[name], x0, y0, x1, y1)
+                self._ensure(self.GROUPS[name], math.floor(lx) - 1, math.floor(ly) - 1, math.floor(hx) + 3,
+                             math.floor(hy) + 3)
             else:
                 self._ensure(self.GROUPS[name], 0, 0, *self.size)
         return sample(self._arrays[name], p)
@@ -91,9 +90,10 @@ class Images:
         x1, y1 = max(min(x1, w), x0 + 1), max(min(y1, h), y0 + 1)
         tx0, ty0 = x0 // t, y0 // t
         tx1, ty1 = -(-x1 // t), -(-y1 // t)
-        todo = ~self._done[group][ty0:ty1, tx0:tx1]
-        if not todo.any():
+        done = self._done[group][ty0:ty1, tx0:tx1]
+        if done.all():
             return
+        todo = ~done
         rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
         ty0, ty1, tx0, tx1 = ty0 + rows[0], ty0 + rows[-1] + 1, tx0 + cols[0], tx0 + cols[-1] + 1
         self._compute(group, tx0 * t, ty0 * t, min(tx1 * t, w), min(ty1 * t, h))
@@ -167,7 +167,9 @@ def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
         grid = np.zeros((rows * cols, 2), np.float32)
         grid[:n] = flat
     out = cv2.remap(img, grid.reshape(rows, cols, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape((rows * cols,) + img.shape[2:])[:n].reshape(shape + img.shape[2:])
+    if rows * cols != n:
+        out = out.reshape((rows * cols,) + img.shape[2:])[:n]
+    return out.reshape(shape + img.shape[2:])
 
 
 def _region(f: Frame, reach: float):
