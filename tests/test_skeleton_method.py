@@ -357,3 +357,21 @@ def test_distance_over_the_bounding_box_is_the_whole_images():
             m = np.pad(m, ((int(rng.integers(0, 9)), int(rng.integers(0, 9))), (int(rng.integers(0, 9)), 0)))
         want = cv2.distanceTransform(m.view(np.uint8), cv2.DIST_L2, 5)
         assert np.array_equal(distance_to_background(m), want)
+
+
+def test_branches_come_in_the_order_opencv_labels_them():
+    """build_graph orders branches by their first 2x2 block in raster order, which is the order
+    of OpenCV's 8-connected labels (the order earlier versions took from a labelling)."""
+    rng = np.random.default_rng(12)
+    for _ in range(60):
+        mask = cv2.GaussianBlur((rng.random((60, 70)) < 0.5).astype(np.float32), (0, 0), 2.0) > 0.5
+        graph = build_graph(thin(mask))
+        paths = [b.path for b in graph.branches]
+        if len(paths) < 2:
+            continue
+        rest = np.zeros(mask.shape, np.uint8)
+        for p in paths:
+            rest[p[:, 1], p[:, 0]] = 1
+        _, labels = cv2.connectedComponents(rest, connectivity=8)
+        firsts = [int(labels[p[0, 1], p[0, 0]]) for p in paths]
+        assert firsts == sorted(firsts)
