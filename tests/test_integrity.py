@@ -77,12 +77,13 @@ def test_per_image_recordings_skip_bad_images(images, tmp_path):
 # --- interrupted runs -----------------------------------------------------------------------
 
 def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, Path]:
-    """Start a long recording run; once the recording has data, send `sig`. Thirty images
-    (several seconds) so that the signal lands mid-run even when the recorder flushes late."""
+    """Start a long recording run; once the recording has data, send `sig`. 120 images (some
+    ten seconds; the run is stopped long before) so that the signal lands mid-run even when
+    the recorder flushes late and the detector is fast."""
     _, demo = images
     out = tmp_path / "final" / "run.rrd"
     js = tmp_path / "final" / "run.jsonl"
-    proc = subprocess.Popen(cli("detect", *[demo] * 30, "--save", out, "--json", js), cwd=REPO, env=env(),
+    proc = subprocess.Popen(cli("detect", *[demo] * 120, "--save", out, "--json", js), cwd=REPO, env=env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
