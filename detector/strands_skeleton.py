@@ -89,15 +89,8 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
     where it was built (`detector.native`)."""
     if native.lib is None:
         return zhang_suen_numpy(mask, max_iterations)
-    out = np.zeros(mask.shape, bool)
-    x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
-    if bw == 0:
-        return out
-    img = np.zeros((bh + 2, bw + 2), np.uint8)  # the blank frame C expects
-    img[1:-1, 1:-1] = mask[y0:y0 + bh, x0:x0 + bw]
-    native.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES, _ZS2_BYTES, max_iterations)
-    out[y0:y0 + bh, x0:x0 + bw] = img[1:-1, 1:-1].view(bool)
-    return out
+    return _thin_bounding_box(mask, lambda img: native.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES,
+                                                                      _ZS2_BYTES, max_iterations))
 
 
 def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
@@ -109,12 +102,31 @@ def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray
     once a neighbour has gone: each table keeps a list of such pixels (at first every pixel
     with a background neighbour; an inner pixel, all eight neighbours set, never goes). The
     work per subiteration then follows what changed, not the image's size."""
+    return _thin_bounding_box(mask, lambda img: _zhang_suen_in_place(img, max_iterations))
+
+
+def _thin_bounding_box(mask: np.ndarray, thin_in_place) -> np.ndarray:
+    """Run `thin_in_place` on the mask's bounding box with a blank frame (uint8 0/1: no bounds
+    checks), and put the result back in an image of the mask's size."""
     out = np.zeros(mask.shape, bool)
     x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
     if bw == 0:
         return out
-    y1, x1 = y0 + bh, x0 + bw
-    img = np.pad(mask[y0:y1, x0:x1], 1).astype(np.uint8)  # a background frame: no bounds checks
+    img = framed(mask[y0:y0 + bh, x0:x0 + bw])
+    thin_in_place(img)
+    out[y0:y0 + bh, x0:x0 + bw] = img[1:-1, 1:-1].view(bool)
+    return out
+
+
+def framed(a: np.ndarray) -> np.ndarray:
+    """uint8 0/1 copy of a 2-D boolean mask with a blank one-pixel frame around it."""
+    out = np.zeros((a.shape[0] + 2, a.shape[1] + 2), np.uint8)
+    out[1:-1, 1:-1] = a
+    return out
+
+
+def _zhang_suen_in_place(img: np.ndarray, max_iterations: int) -> None:
+    """`zhang_suen_numpy` on a framed uint8 0/1 image, in place."""
     stride = img.shape[1]
     flat = img.reshape(-1)
     offsets = [dy * stride + dx for dy, dx in RING]
@@ -152,8 +164,6 @@ def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray
                 todo[u] = np.concatenate([todo[u], new])
         if not changed:
             break
-    out[y0:y1, x0:x1] = img[1:-1, 1:-1].astype(bool)
-    return out
 
 
 def remove_staircases(skel: np.ndarray) -> np.ndarray:
@@ -163,15 +173,14 @@ def remove_staircases(skel: np.ndarray) -> np.ndarray:
     In C where it was built (`detector.native`), else `remove_staircases_numpy`."""
     if native.lib is None:
         return remove_staircases_numpy(skel)
-    pad = np.zeros((skel.shape[0] + 2, skel.shape[1] + 2), np.uint8)
-    pad[1:-1, 1:-1] = skel
+    pad = framed(skel)
     native.lib.remove_staircases(pad, pad.shape[0], pad.shape[1], _STAIR_BYTES)
     return pad[1:-1, 1:-1].astype(bool)
 
 
 def remove_staircases_numpy(skel: np.ndarray) -> np.ndarray:
     """`remove_staircases` in numpy and Python: the candidates found at once, then one by one."""
-    pad = np.pad(skel, 1).astype(np.uint8)
+    pad = framed(skel)
     stride = pad.shape[1]
     flat = pad.reshape(-1)
     offsets = [dy * stride + dx for dy, dx in RING]
@@ -277,9 +286,9 @@ def build_graph(skel: np.ndarray) -> Graph:
     h, w = skel.shape
     stride = w + 2
     offsets = [dy * stride + dx for dy, dx in RING]
-    flat = np.zeros((h + 2) * stride, np.uint8)
-    flat.reshape(h + 2, stride)[1:-1, 1:-1] = skel
-    on = set_pixels(flat.reshape(h + 2, stride))
+    img = framed(skel)
+    flat = img.reshape(-1)
+    on = set_pixels(img)
     junction = on[POPCOUNT[codes_at(flat, on, offsets)] >= 3]
     # a cluster is the junction pixels plus their skeleton neighbours: what is left between
     # two clusters then never touches a branch of the other side diagonally
