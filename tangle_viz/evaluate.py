@@ -15,6 +15,7 @@ and accuracy against confidence as text and bar charts).
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import json
 import math
@@ -22,10 +23,13 @@ import multiprocessing as mp
 import os
 import signal
 import statistics
+import queue
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+import cv2
 
 import detector
 
@@ -256,30 +260,66 @@ def _dataset_meta(samples) -> dict:
 
 
 def _map(work, jobs):
-    """Results as they come: in this process for one job, else from a pool of fresh processes."""
+    """Results as they come: in this process for one job; for N jobs, in this process and in
+    N-1 fresh worker processes, each taking the next image not yet taken. This process works
+    too because a fresh worker takes about 0.4 s of a core to start (an interpreter importing
+    numpy, OpenCV and the detector): with N workers and an idle parent, `--jobs 2` of 100
+    images lost that on both cores."""
     if jobs == 1 or len(work) <= 1:
         yield from map(_run_one, work)
         return
-    # "spawn": a forked child would inherit the parent's rerun threads and locks half-held
-    ctx = mp.get_context("spawn")
-    # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
-    # oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
+    ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
+    taken = ctx.Value("q", 0)  # the index of the next image to take, shared with the workers
+    results = ctx.Queue()
+    workers = min(jobs, len(work)) - 1
+    pool = _start_pool(ctx, workers, (taken, results))
+    loops = [pool.apply_async(_work_through, (work,)) for _ in range(workers)]
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # as in the workers: N processes on N cores
     try:
-        pool = ctx.Pool(min(jobs, len(work)), initializer=_worker_init)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-    try:
-        yield from pool.imap_unordered(_run_in_worker, work, chunksize=1)
+        received = 0
+        while (i := _take(taken, len(work))) < len(work):
+            yield _run_one(work[i])
+            received += 1
+            while not results.empty():
+                yield results.get()
+                received += 1
+        while received < len(work):
+            try:
+                yield results.get(timeout=0.5)
+                received += 1
+            except queue.Empty:
+                for loop in loops:  # a worker's unexpected error is this run's
+                    if loop.ready() and not loop.successful():
+                        loop.get()
         pool.close()
     except BaseException:
         pool.terminate()
         raise
     finally:
+        cv2.setNumThreads(threads)
         pool.join()
+
+
+def _take(taken, n: int) -> int:
+    """The next image's index for this process to run (n when all are taken)."""
+    with taken.get_lock():
+        i = taken.value
+        taken.value = min(i + 1, n)
+    return i
+
+
+def _start_pool(ctx, workers: int, shared):
+    # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
+    # oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
+    try:
+        return ctx.Pool(workers, initializer=_worker_init, initargs=shared)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 def _map_on(cluster, work, limit):
@@ -294,12 +334,13 @@ def _map_on(cluster, work, limit):
 
 
 _busy = False  # a worker is running a job
+_shared = None  # a worker's (index of the next image to take, queue for the results)
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _worker_init():
+def _worker_init(taken, results):
     """One thread for OpenCV too (see `_map`). Ctrl-C is the parent's to handle. The parent's
     `terminate` (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it
     was writing is discarded, not left behind; an idle worker just exits."""
@@ -307,6 +348,8 @@ def _worker_init():
 
     from .memory import keep_freed_memory
 
+    global _shared
+    _shared = taken, results
     cv2.setNumThreads(1)
     keep_freed_memory()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -317,6 +360,13 @@ def _on_terminate(signum, frame):
     if _busy:
         raise KeyboardInterrupt
     os._exit(1)
+
+
+def _work_through(work):
+    """A worker's whole share: the next image not yet taken, until none is left."""
+    taken, results = _shared
+    while (i := _take(taken, len(work))) < len(work):
+        results.put(_run_in_worker(work[i]))
 
 
 def _run_in_worker(job: _Job):

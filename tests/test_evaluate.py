@@ -161,3 +161,30 @@ def test_an_image_that_does_not_fit_its_truth_is_left_out(tmp_path):
     assert "error" not in report["rows"][0]
     assert "240x320" in report["rows"][1]["error"]
     assert report["totals"]["images"] == 1 and report["totals"]["failed_images"] == 1
+
+
+def test_parallel_run_shares_the_images_with_this_process(tmp_path, monkeypatch):
+    """`--jobs 2` is this process and one worker, each taking the next image not yet taken
+    (a worker's start-up would otherwise idle both cores): both run some, none twice, and the
+    rows equal a one-job run's. This process is slowed so the worker surely gets a share."""
+    import time
+
+    from tangle_viz import evaluate as ev
+    from tangle_viz.datasets import load_dataset
+
+    _write_set(tmp_path / "set")
+    samples = load_dataset(tmp_path / "set") * 3  # nine images
+    alone = ev.evaluate(samples, None, jobs=1, progress=False)
+    here = []
+    run_one = ev._run_one
+
+    def slow_here(job):
+        here.append(job.index)
+        time.sleep(0.3)
+        return run_one(job)
+
+    monkeypatch.setattr(ev, "_run_one", slow_here)
+    shared = ev.evaluate(samples, None, jobs=2, progress=False)
+    untimed = [[{k: v for k, v in r.items() if k != "time_ms"} for r in rep["rows"]] for rep in (alone, shared)]
+    assert untimed[0] == untimed[1]
+    assert 0 < len(here) < len(samples) and len(set(here)) == len(here)
