@@ -46,6 +46,7 @@ import numpy as np  # noqa: E402
 import detector  # noqa: E402
 from detector import native, reference  # noqa: E402
 from detector.blur import gaussian_blur  # noqa: E402
+from detector.compass import MASKS, MAX_RESPONSE  # noqa: E402
 from detector.preprocess import select  # noqa: E402
 
 from . import draw, memory  # noqa: E402
@@ -126,6 +127,20 @@ def time_runs(fn, repeat: int, warmup: int = 1) -> list[float]:
     return out
 
 
+def yardstick(gray: np.ndarray) -> None:
+    """The issue's scale for the targets ("the eight compass convolutions plus eight Otsu
+    thresholds alone take about 6 ms here"), done the plain way with OpenCV: eight 3x3
+    correlations in float, clipped to 0..255, eight Otsu thresholds. Timed beside the detector,
+    it says how fast the machine is: 20 ms was set where this took about 6 ms."""
+    for mask in MASKS.values():
+        r = cv2.filter2D(gray, cv2.CV_32F, mask.astype(np.float32), borderType=cv2.BORDER_REPLICATE)
+        edge = cv2.convertScaleAbs(cv2.max(r, 0.0), alpha=255.0 / MAX_RESPONSE)
+        cv2.threshold(edge, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+
+
+YARDSTICK_TARGETS_MS = 6.0  # the yardstick's time where the targets were set (issue 6)
+
+
 def _reports_stages(method: str) -> bool:
     return "timings" in inspect.signature(detector.METHODS[method]).parameters
 
@@ -135,16 +150,24 @@ def bench_method(method: str, image: np.ndarray, params, repeat: int) -> dict:
     return bench_methods([(method, image, params)], repeat)[0]
 
 
-def bench_methods(cases, repeat: int) -> list[dict]:
+def bench_methods(cases, repeat: int, also=None) -> list[dict]:
     """`bench_method` of each (method, image, params), the runs interleaved (one of each case,
     `repeat` times over): a slow spell of a shared machine then falls on every case alike
-    rather than on one row of the table."""
+    rather than on one row of the table. `also` (a callable) is timed in the same rounds and
+    its median (ms) appended as the last item."""
     fns = [detector.METHODS[m] for m, _, _ in cases]
     stages = [_reports_stages(m) for m, _, _ in cases]
     for fn, (_, image, params) in zip(fns, cases):
         fn(image, params)  # warm-up
     totals, cpu, laps, results = ([[] for _ in cases] for _ in range(4))
+    extra = []
+    if also is not None:
+        also()
     for _ in range(repeat):
+        if also is not None:
+            t0 = time.perf_counter()
+            also()
+            extra.append(time.perf_counter() - t0)
         for k, (fn, (_, image, params)) in enumerate(zip(fns, cases)):
             t = {} if stages[k] else None
             c0, t0 = time.process_time(), time.perf_counter()
@@ -164,7 +187,7 @@ def bench_methods(cases, repeat: int) -> list[dict]:
         elif stages[k]:
             row["stages_ms"] = {name: _median_ms([t.get(name, 0.0) for t in laps[k]]) for name in stages_of(method)}
         rows.append(row)
-    return rows
+    return rows + ([_median_ms(extra)] if also is not None else [])
 
 
 def _paper_stage_medians(image, params, laps, repeat) -> dict:
@@ -341,9 +364,15 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
     params = detector.Params()
     images = {size: draw.demo_scene(size).image for size in SIZES}
     cases = [(method, images[size], params) for method in detector.METHODS for size in SIZES]
-    for row in bench_methods(cases, repeat):
+    gray = gaussian_blur(cv2.cvtColor(images[SIZES[0]], cv2.COLOR_BGR2GRAY), params.blur_sigma, params.blur_ksize)
+    *rows, scale = bench_methods(cases, repeat, also=lambda: yardstick(gray))
+    report["yardstick_ms"] = scale
+    log(f"  yardstick 640x480 (8 compass correlations + 8 Otsu, plain OpenCV): {scale:.1f} ms")
+    for row in rows:
+        row["times_yardstick"] = round(row["ms_per_image"] / scale, 2)
         report["methods"].append(row)
-        log(f"  {row['method']:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image")
+        log(f"  {row['method']:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image"
+            f" ({row['times_yardstick']}x the yardstick)")
     typical = {(r["method"], r["size"]): r["ms_per_image"] for r in report["methods"]}
     for method in detector.METHODS:
         small, large = typical[(method, "640x480")], typical[(method, "1280x720")]
@@ -404,6 +433,12 @@ def markdown(report: dict) -> str:
     for name, times in report.get("variants_640x480", {}).items():
         lines.append(f"- {name}, 640x480, in a process of its own: "
                      + ", ".join(f"`{k}` {v:.1f} ms" for k, v in times.items()) + ".")
+    if "yardstick_ms" in report:
+        y, target = report["yardstick_ms"], 20.0 / YARDSTICK_TARGETS_MS
+        per = [f"`{r['method']}` {r['times_yardstick']}x" for r in report["methods"] if r["size"] == "640x480"]
+        lines.append(f"- yardstick (issue 6's scale: the eight compass correlations and eight Otsu thresholds, plain"
+                     f" OpenCV, 640x480): {y:.1f} ms here, about {YARDSTICK_TARGETS_MS:.0f} ms where the targets were"
+                     f" set; per image {', '.join(per)} it (20 ms there is {target:.1f}x).")
     lines.append("")
     lines.append("Times in ms. " + "; ".join(f"{k}: 1280x720 takes {v}x the 640x480 time"
                                                for k, v in report["size_ratio_1280x720_to_640x480"].items()) + ".")

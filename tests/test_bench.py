@@ -21,6 +21,7 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     assert set(rows) == {(m, f"{w}x{h}") for m in detector.METHODS for w, h in bench.SIZES}
     for (method, _), row in rows.items():
         assert row["runs"] == 2 and row["ms_per_image"] > 0
+        assert row["times_yardstick"] == round(row["ms_per_image"] / report["yardstick_ms"], 2)
         assert set(bench.stages_of(method)) <= set(row["stages_ms"])
     assert report["machine"]["c_kernels"] == (native.lib is not None)
     assert set(report["variants_640x480"]) == set(bench.VARIANTS)
@@ -30,6 +31,7 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     assert {c["method"] for c in report["cliff"]} == set(detector.METHODS)
     assert all(c["warnings"] for c in report["cliff"])  # the filter passed most of the image
     table = md.read_text()
+    assert report["yardstick_ms"] > 0 and f"{report['yardstick_ms']:.1f} ms here" in table
     assert "| strands | 640x480 |" in table and "| paper | 1280x720 |" in table
     assert table in capsys.readouterr().out
 
