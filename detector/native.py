@@ -11,6 +11,9 @@ None; the tests run both and compare. What is in C, and why:
 - `otsu.thresholded_edge_maps`: the four compass correlations, the eight maps' histograms and
   their thresholding in two passes over the image row by row, instead of eight maps and eight
   binaries of the image's size streamed through memory one step at a time;
+- `patches.component_bound`: the rows of the eight summed-area tables of 2x2 quad codes that
+  the windows' corners read, in one pass per edge image skipping its empty quads eight at a
+  time, instead of five whole-image OpenCV steps per image;
 - `strands_mask.foreground_score`: each distinct colour converted to Lab once (a photo has a
   few thousand in 300,000 pixels) and the colour distance in one pass instead of a dozen.
 """

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import native
 from .contour import find_contours
 from .fit import Patch, make_patch
 
@@ -336,25 +337,31 @@ def component_bound(binaries: np.ndarray, boxes: np.ndarray, holes: list) -> np.
     n_pass, h, w = binaries.shape
     x0, y0, x1, y1 = (boxes[:, k] for k in range(4))
     bw, bh = int(x1[0] - x0[0]), int(y1[0] - y0[0])
+    rows = np.unique(np.concatenate([y0, y1 - 1]))
+    cols = np.unique(np.concatenate([x0, x1 - 1]))
+    i0, i1 = np.searchsorted(rows, y0), np.searchsorted(rows, y1 - 1)
     # quads wholly inside: top-left corner in [x0, x1-2] x [y0, y1-2]
     inner = np.empty((n_pass, len(boxes)), np.int64)
-    for p in range(n_pass):
-        b = binaries[p]
-        pair = cv2.add(b[:, :-1], cv2.add(b[:, 1:], b[:, 1:]))  # a + 2b along each row
-        pair4 = cv2.add(pair, pair)
-        code = cv2.add(pair[:-1], cv2.add(pair4, pair4)[1:])  # + 4c + 8d from the row below
-        sat = cv2.integral(cv2.LUT(code, _QUAD_EULER), sdepth=cv2.CV_32S)
-        inner[p] = sat[y1 - 1, x1 - 1] - sat[y0, x1 - 1] - sat[y1 - 1, x0] + sat[y0, x0]
+    if native.lib is not None and binaries.dtype == np.uint8 and binaries.flags.c_contiguous:
+        # the tables' rows that the boxes' corners read, in one pass per image
+        sat = np.empty((n_pass, len(rows), w), np.int32)
+        native.lib.quad_sum_rows(binaries, n_pass, h, w, _QUAD_EULER, rows.astype(np.int64), len(rows), sat)
+        inner[:] = sat[:, i1, x1 - 1] - sat[:, i0, x1 - 1] - sat[:, i1, x0] + sat[:, i0, x0]
+    else:
+        for p in range(n_pass):
+            b = binaries[p]
+            pair = cv2.add(b[:, :-1], cv2.add(b[:, 1:], b[:, 1:]))  # a + 2b along each row
+            pair4 = cv2.add(pair, pair)
+            code = cv2.add(pair[:-1], cv2.add(pair4, pair4)[1:])  # + 4c + 8d from the row below
+            sat = cv2.integral(cv2.LUT(code, _QUAD_EULER), sdepth=cv2.CV_32S)
+            inner[p] = sat[y1 - 1, x1 - 1] - sat[y0, x1 - 1] - sat[y1 - 1, x0] + sat[y0, x0]
     inner -= 2 * (bw - 1) * (bh - 1)
     # frame quads: switches along the top and bottom rows (with the zero padding at both
     # ends) and along the left and right columns (between their own pixels only)
-    rows = np.unique(np.concatenate([y0, y1 - 1]))
-    cols = np.unique(np.concatenate([x0, x1 - 1]))
     frame = np.zeros((n_pass, len(boxes)), np.int64)
     # border rows: switches between x0 and x1 - 1, plus the padding's at both ends
     r = binaries[:, rows, :]
     r_sw = _switches_before(r, cols)  # [pass, row, k]: switches left of column cols[k]
-    i0, i1 = np.searchsorted(rows, y0), np.searchsorted(rows, y1 - 1)
     k0, k1 = np.searchsorted(cols, x0), np.searchsorted(cols, x1 - 1)
     for i in (i0, i1):
         frame += r_sw[:, i, k1] - r_sw[:, i, k0] + r[:, i, x0] + r[:, i, x1 - 1]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import detector
-from detector import native, otsu, strands_mask, strands_skeleton
+from detector import native, otsu, patches, strands_mask, strands_skeleton
 from detector.preprocess import prepare
 from tangle_viz import draw, synth
 
@@ -91,6 +91,36 @@ def test_thresholded_edge_maps_match_numpy(numpy_only):
 
 
 @needs_native
+def test_window_component_bounds_match_numpy(monkeypatch):
+    """The Euler sums of the windows (`patches.component_bound`): the C rows of the quads'
+    summed-area tables against OpenCV's whole tables, on random edge images of any density,
+    0/1 and other levels (the quad codes saturate as cv2.add does), and the drawn scenes'."""
+    from detector.window import window_boxes
+
+    rng = np.random.default_rng(13)
+    cases = []
+    for i in range(120):
+        h, w = (int(v) for v in rng.integers(4, 120, 2))
+        b = (rng.random((int(rng.integers(1, 9)), h, w)) < rng.uniform(0.01, 0.8)).astype(np.uint8)
+        if i % 5 == 0:
+            b *= np.uint8(rng.choice([3, 200, 255]))
+        size = (int(rng.integers(2, w + 1)), int(rng.integers(2, h + 1)))
+        cases.append((b, np.array(window_boxes(w, h, *size, int(rng.integers(1, 16))), np.int64)))
+    for img in _scenes():
+        b = otsu.thresholded_edge_maps(prepare(img, detector.Params()).blurred)[0]
+        h, w = b.shape[1:]
+        cases.append((b, np.array(window_boxes(w, h, 64, 64, 32), np.int64)))
+    lib = native.lib
+    for b, boxes in cases:
+        holes = [patches.pass_components(x.copy(), 1).holes for x in b]
+        fast = patches.component_bound(b, boxes, holes)
+        monkeypatch.setattr(native, "lib", None)
+        assert np.array_equal(fast, patches.component_bound(b, boxes, holes))
+        monkeypatch.setattr(native, "lib", lib)
+    assert max(int(patches.component_bound(b, x, [np.zeros((0, 4), np.int64)] * len(b)).max()) for b, x in cases) > 5
+
+
+@needs_native
 def test_lab_tables_hold_what_converting_every_pixel_gives():
     rng = np.random.default_rng(3)
     noise = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)  # too many colours for a table
@@ -152,6 +182,12 @@ def test_bad_buffers_raise_value_errors():
                                                np.zeros(4, np.uint16), table, 2, 4, out)
     with pytest.raises(ValueError):
         native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4)
+    sat = np.zeros((1, 2, 6), np.int32)
+    for rows in ([3, 1], [0, 5]):  # not increasing; beyond the image
+        with pytest.raises(ValueError):
+            native.lib.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array(rows, np.int64), 2, sat)
+    with pytest.raises(ValueError):  # out too small
+        native.lib.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array([0, 1, 2], np.int64), 3, sat)
 
 
 
