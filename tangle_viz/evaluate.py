@@ -261,25 +261,29 @@ def _dataset_meta(samples) -> dict:
 
 def _map(work, jobs):
     """Results as they come: in this process for one job; for N jobs, in this process and in
-    N-1 fresh worker processes, each taking the next image not yet taken. This process works
+    N-1 fresh worker processes, each taking the next image from one queue. This process works
     too because a fresh worker takes about 0.4 s of a core to start (an interpreter importing
     numpy, OpenCV and the detector): with N workers and an idle parent, `--jobs 2` of 100
-    images lost that on both cores."""
+    images lost that on both cores. A worker holds one image's job at a time, never the list
+    (the truths of 1000 synthetic images take about 100 MB)."""
     if jobs == 1 or len(work) <= 1:
         yield from map(_run_one, work)
         return
     ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
-    taken = ctx.Value("q", 0)  # the index of the next image to take, shared with the workers
-    results = ctx.Queue()
     workers = min(jobs, len(work)) - 1
-    pool = _start_pool(ctx, workers, (taken, results))
-    loops = [pool.apply_async(_work_through, (work,)) for _ in range(workers)]
+    tasks, results = ctx.Queue(), ctx.Queue()
+    for job in work:
+        tasks.put(job)
+    for _ in range(workers + 1):
+        tasks.put(None)  # one stop for each process taking from the queue
+    pool = _start_pool(ctx, workers, (tasks, results))
+    loops = [pool.apply_async(_work_through) for _ in range(workers)]
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # as in the workers: N processes on N cores
     try:
         received = 0
-        while (i := _take(taken, len(work))) < len(work):
-            yield _run_one(work[i])
+        for job in iter(tasks.get, None):
+            yield _run_one(job)
             received += 1
             while not results.empty():
                 yield results.get()
@@ -294,19 +298,12 @@ def _map(work, jobs):
                         loop.get()
         pool.close()
     except BaseException:
+        tasks.cancel_join_thread()  # jobs not yet sent need not be: exit without flushing them
         pool.terminate()
         raise
     finally:
         cv2.setNumThreads(threads)
         pool.join()
-
-
-def _take(taken, n: int) -> int:
-    """The next image's index for this process to run (n when all are taken)."""
-    with taken.get_lock():
-        i = taken.value
-        taken.value = min(i + 1, n)
-    return i
 
 
 def _start_pool(ctx, workers: int, shared):
@@ -334,13 +331,13 @@ def _map_on(cluster, work, limit):
 
 
 _busy = False  # a worker is running a job
-_shared = None  # a worker's (index of the next image to take, queue for the results)
+_shared = None  # a worker's (queue of the jobs, queue for the results)
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _worker_init(taken, results):
+def _worker_init(tasks, results):
     """One thread for OpenCV too (see `_map`). Ctrl-C is the parent's to handle. The parent's
     `terminate` (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it
     was writing is discarded, not left behind; an idle worker just exits."""
@@ -349,7 +346,7 @@ def _worker_init(taken, results):
     from .memory import keep_freed_memory
 
     global _shared
-    _shared = taken, results
+    _shared = tasks, results
     cv2.setNumThreads(1)
     keep_freed_memory()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -362,11 +359,11 @@ def _on_terminate(signum, frame):
     os._exit(1)
 
 
-def _work_through(work):
-    """A worker's whole share: the next image not yet taken, until none is left."""
-    taken, results = _shared
-    while (i := _take(taken, len(work))) < len(work):
-        results.put(_run_in_worker(work[i]))
+def _work_through():
+    """A worker's whole share: the next job from the queue, until its stop."""
+    tasks, results = _shared
+    for job in iter(tasks.get, None):
+        results.put(_run_in_worker(job))
 
 
 def _run_in_worker(job: _Job):
