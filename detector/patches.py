@@ -345,7 +345,7 @@ def component_bound(binaries: np.ndarray, boxes: np.ndarray, holes: list) -> np.
     if native.lib is not None and binaries.dtype == np.uint8 and binaries.flags.c_contiguous:
         # the tables' rows that the boxes' corners read, in one pass per image
         sat = np.empty((n_pass, len(rows), w), np.int32)
-        native.lib.quad_sum_rows(binaries, n_pass, h, w, _QUAD_EULER, rows.astype(np.int64), len(rows), sat)
+        native.lib.quad_sum_rows(binaries, n_pass, h, w, _QUAD_EULER, np.ascontiguousarray(rows, np.int64), len(rows), sat)
         inner[:] = sat[:, i1, x1 - 1] - sat[:, i0, x1 - 1] - sat[:, i1, x0] + sat[:, i0, x0]
     else:
         for p in range(n_pass):

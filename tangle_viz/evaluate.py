@@ -15,15 +15,14 @@ and accuracy against confidence as text and bar charts).
 from __future__ import annotations
 
 import argparse
-import collections
 import contextlib
 import json
 import math
 import multiprocessing as mp
 import os
+import queue
 import signal
 import statistics
-import queue
 import sys
 import time
 from dataclasses import dataclass
@@ -341,8 +340,6 @@ def _worker_init(tasks, results):
     """One thread for OpenCV too (see `_map`). Ctrl-C is the parent's to handle. The parent's
     `terminate` (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it
     was writing is discarded, not left behind; an idle worker just exits."""
-    import cv2
-
     from .memory import keep_freed_memory
 
     global _shared
