@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 # the Makefile too: a change to what is installed here reaches existing venvs; the C code is
 # compiled by the install
-$(STAMP): pyproject.toml Makefile detector/_native.c
+$(STAMP): pyproject.toml Makefile detector/_native.c detector/_native_curves.c detector/_native.h
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,dask]'

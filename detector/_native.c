@@ -15,18 +15,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "_native.h"
+
 /* 8-neighbourhood, clockwise from north (detector.strands_skeleton.RING): bit k of a code. */
 static const int RING_DY[8] = {-1, -1, 0, 1, 1, 1, 0, -1};
 static const int RING_DX[8] = {0, 1, 1, 1, 0, -1, -1, -1};
-
-static int check_size(Py_buffer *b, Py_ssize_t n, const char *what)
-{
-    if (b->len != n) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", what, b->len, n);
-        return -1;
-    }
-    return 0;
-}
 
 static inline unsigned code_at(const uint8_t *p, const Py_ssize_t *off)
 {
@@ -718,6 +711,7 @@ static PyMethodDef methods[] = {
     {"colour_index", colour_index, METH_VARARGS, "Each pixel's distinct colour, and those colours."},
     {"foreground_distance_indexed", foreground_distance_indexed, METH_VARARGS, "Weighted Lab distance from colour tables, float32."},
     {"quad_sum_rows", quad_sum_rows, METH_VARARGS, "Rows of the summed-area tables of 2x2 quad codes."},
+    {"fit_patches", fit_patches, METH_VARARGS, "Polynomial fits of many patches (see batch_fit)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import native
 from .fit import Curve, Patch, fit_curve
 
 # A principal axis is trusted when the scatter's two eigenvalues differ by at least this share
@@ -126,7 +127,7 @@ def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, param
         out.mean[a:b] = np.add.reduceat(mids, mid_start, axis=0) / count[a:b, None]
         at = np.flatnonzero(fitted[a:b])
         if len(at):
-            exact.append(a + at[_fit_many(out, a + at, params, mids, mid_start[at])])
+            exact.append(a + at[_fit_chunk(out, a + at, params, mids, mid_start[at])])
     for i in np.concatenate(exact) if exact else []:
         _fit_exactly(out, int(i), params)
         out.exact += 1
@@ -139,6 +140,34 @@ def _fit_exactly(out: FitBatch, i: int, params) -> None:
     out.coeffs[i] = 0.0
     out.coeffs[i, :c.degree + 1] = c.coeffs
     out.degree[i], out.scale[i], out.u_min[i], out.u_max[i], out.rms[i] = c.degree, c.scale, c.u_min, c.u_max, c.rms
+
+
+def _fit_chunk(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_start: np.ndarray) -> np.ndarray:
+    """`_fit_many`, in C where it was built (`detector.native`): the same bits. The patches
+    that lost a Cholesky pivot (numpy's rank analysis decides them) and batches where
+    np.linspace would change its formula go to `_fit_many`."""
+    if native.lib is None:
+        return _fit_many(out, idx, params, mids, mid_start)
+    n, D = len(idx), params.max_degree
+    axis, normal, coeffs = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, D + 1))
+    degree, scale, u_min, u_max, rms = np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    status = np.empty(n, np.uint8)
+    origin = np.ascontiguousarray(out.mean[idx])
+    if not native.lib.fit_patches(np.ascontiguousarray(mids[:, 0]), np.ascontiguousarray(mids[:, 1]),
+                                  np.ascontiguousarray(mid_start, np.int64), np.ascontiguousarray(out.mid_count[idx]),
+                                  n, origin, D, float(params.fit_tolerance_px), axis, normal, coeffs, degree, scale,
+                                  u_min, u_max, rms, status):
+        return _fit_many(out, idx, params, mids, mid_start)
+    done = status != 1
+    at = idx[done]
+    out.origin[at], out.axis[at], out.normal[at], out.coeffs[at] = origin[done], axis[done], normal[done], coeffs[done]
+    out.degree[at], out.scale[at], out.u_min[at], out.u_max[at], out.rms[at] = (
+        degree[done], scale[done], u_min[done], u_max[done], rms[done])
+    exact = np.flatnonzero(status == 2)
+    redo = np.flatnonzero(~done)
+    if len(redo):
+        exact = np.sort(np.concatenate([exact, redo[_fit_many(out, idx[redo], params, mids, mid_start[redo])]]))
+    return exact
 
 
 def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_start: np.ndarray) -> np.ndarray:

@@ -32,6 +32,7 @@ if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") in ("", "0"):
     if lib is not None:
         # the build is optional, so a failed rebuild leaves the old module in place: use it
         # only if it is newer than its source
-        source = os.path.join(os.path.dirname(__file__), "_native.c")
-        if os.path.exists(source) and os.path.getmtime(source) > os.path.getmtime(lib.__file__):
+        here = os.path.dirname(__file__)
+        sources = [os.path.join(here, name) for name in ("_native.c", "_native_curves.c", "_native.h")]
+        if any(os.path.exists(s) and os.path.getmtime(s) > os.path.getmtime(lib.__file__) for s in sources):
             lib, stale = None, True
