@@ -712,6 +712,7 @@ static PyMethodDef methods[] = {
     {"foreground_distance_indexed", foreground_distance_indexed, METH_VARARGS, "Weighted Lab distance from colour tables, float32."},
     {"quad_sum_rows", quad_sum_rows, METH_VARARGS, "Rows of the summed-area tables of 2x2 quad codes."},
     {"fit_patches", fit_patches, METH_VARARGS, "Polynomial fits of many patches (see batch_fit)."},
+    {"decide_windows", decide_windows, METH_VARARGS, "Section VI's decision for many windows (see batch_decide)."},
     {NULL, NULL, 0, NULL},
 };
 

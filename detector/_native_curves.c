@@ -328,3 +328,363 @@ done:
     PyBuffer_Release(&stb);
     return ret;
 }
+
+/* --- decisions -----------------------------------------------------------------------------------
+ * decide_windows(origin, axis, normal, coeffs, n_coef, degree, scale, mean, fitted, n_patch,
+ * boxes, d_w, n_win, ent_window, ent_patch, n_ent, margin, min_angle, on_curve_tol, W, H,
+ * valid, x, y, over, under, confidence, over_angle, under_angle, distances):
+ * `batch_decide.decide_batch` (so `decide.decide`, window by window). The outputs come in
+ * zeroed (distances inf) and only decided windows are written. Returns False, having written
+ * nothing, when a window's region gives a curve a zero-length stretch (np.linspace would
+ * change its formula for the whole batch). */
+
+typedef struct {
+    const double *o, *a, *nrm, *c, *scale, *mean;
+    const int64_t *degree;
+    const uint8_t *fitted;
+    int n_coef; /* max_degree + 1: coeffs rows are zero-padded */
+} curves;
+
+#define N_SAMPLES 96      /* intersect.sample's default */
+#define N_ON_CURVE 192    /* intersect.distance_to_curve's */
+#define BLOCK 8           /* segments whose bounding box is tested at once */
+#define N_BLOCKS ((N_SAMPLES - 1 + BLOCK - 1) / BLOCK)
+
+/* np.remainder(a, b) (numpy's divmod rule: the result takes the divisor's sign) */
+static inline double py_mod(double a, double b)
+{
+    double mod = fmod(a, b);
+    if (!b)
+        return mod;
+    if (mod) {
+        if ((b < 0) != (mod < 0))
+            mod += b;
+    } else {
+        mod = copysign(0.0, b);
+    }
+    return mod;
+}
+
+static inline double crossing(double a, double b)
+{
+    double d = py_mod(fabs(a - b), 180.0), e = 180.0 - d;
+    return e < d ? e : d;
+}
+
+/* batch_decide._angles: the curve's direction where (x, y) projects onto it, [0, 180) deg */
+static double angle_at(const curves *cv, Py_ssize_t p, double x, double y)
+{
+    const double *o = cv->o + 2 * p, *a = cv->a + 2 * p, *nrm = cv->nrm + 2 * p, *c = cv->c + cv->n_coef * p;
+    double der[MAX_D + 1];
+    int n = cv->n_coef;
+    for (int j = 0; j < n; j++)
+        der[j] = 0.0;
+    for (int j = n - 1; j >= 1; j--)
+        der[j - 1] = (double)j * c[j];
+    double u = (x - o[0]) * a[0] + (y - o[1]) * a[1];
+    double slope = horner(der, n, u / cv->scale[p]) / cv->scale[p];
+    double dx = a[0] + slope * nrm[0], dy = a[1] + slope * nrm[1];
+    double ang = py_mod(atan2(dy, dx) * (180.0 / 3.14159265358979323846), 180.0);
+    return ang < 180.0 ? ang : 0.0;
+}
+
+/* the stretch of curve p's axis that covers `region` (intersect.sample's us.min(), us.max()) */
+static void axis_stretch(const curves *cv, Py_ssize_t p, const double *rg, double *lo, double *hi)
+{
+    const double *o = cv->o + 2 * p, *a = cv->a + 2 * p;
+    double cx[4] = {rg[0], rg[2], rg[0], rg[2]}, cy[4] = {rg[1], rg[1], rg[3], rg[3]};
+    for (int k = 0; k < 4; k++) {
+        double us = (cx[k] - o[0]) * a[0] + (cy[k] - o[1]) * a[1];
+        *lo = !k || us < *lo ? us : *lo;
+        *hi = !k || us > *hi ? us : *hi;
+    }
+}
+
+/* the curve's point at abscissa u, with the first `n` coefficients (x, y as _sample adds them) */
+static inline void point_at(const curves *cv, Py_ssize_t p, int n, double u, double *x, double *y)
+{
+    const double *o = cv->o + 2 * p, *a = cv->a + 2 * p, *nrm = cv->nrm + 2 * p;
+    double v = horner(cv->c + cv->n_coef * p, n, u / cv->scale[p]);
+    *x = o[0] + u * a[0] + v * nrm[0];
+    *y = o[1] + u * a[1] + v * nrm[1];
+}
+
+typedef struct {
+    double x[N_SAMPLES], y[N_SAMPLES];
+    double lo_x[N_BLOCKS], hi_x[N_BLOCKS], lo_y[N_BLOCKS], hi_y[N_BLOCKS];
+    double all_lo_x, all_hi_x, all_lo_y, all_hi_y, size;
+    Py_ssize_t patch;
+    int straight;
+    double direction;
+} polyline;
+
+static void make_polyline(const curves *cv, Py_ssize_t p, const double *rg, polyline *pl)
+{
+    double lo, hi;
+    axis_stretch(cv, p, rg, &lo, &hi);
+    int n = (int)cv->degree[p] + 1; /* _horner_by_degree: the padding skipped */
+    for (int i = 0; i < N_SAMPLES; i++)
+        point_at(cv, p, n, linspace_at(lo, hi, N_SAMPLES, i), &pl->x[i], &pl->y[i]);
+    double size = 0.0;
+    for (int b = 0; b < N_BLOCKS; b++) {
+        int i0 = b * BLOCK, i1 = i0 + BLOCK < N_SAMPLES - 1 ? i0 + BLOCK : N_SAMPLES - 1;
+        double lx = pl->x[i0], hx = lx, ly = pl->y[i0], hy = ly;
+        for (int i = i0 + 1; i <= i1; i++) {
+            lx = fmin(lx, pl->x[i]);
+            hx = fmax(hx, pl->x[i]);
+            ly = fmin(ly, pl->y[i]);
+            hy = fmax(hy, pl->y[i]);
+        }
+        pl->lo_x[b] = lx;
+        pl->hi_x[b] = hx;
+        pl->lo_y[b] = ly;
+        pl->hi_y[b] = hy;
+        pl->all_lo_x = b ? fmin(pl->all_lo_x, lx) : lx;
+        pl->all_hi_x = b ? fmax(pl->all_hi_x, hx) : hx;
+        pl->all_lo_y = b ? fmin(pl->all_lo_y, ly) : ly;
+        pl->all_hi_y = b ? fmax(pl->all_hi_y, hy) : hy;
+        size = fmax(size, fmax(fmax(fabs(lx), fabs(hx)), fmax(fabs(ly), fabs(hy))));
+    }
+    pl->size = size;
+    pl->patch = p;
+    pl->straight = cv->degree[p] == 1;
+    /* a straight fit has one direction everywhere: decide's angle test at a hit is this one */
+    if (pl->straight)
+        pl->direction = angle_at(cv, p, cv->o[2 * p], cv->o[2 * p + 1]);
+}
+
+typedef struct {
+    int found;
+    double key, x, y;
+    Py_ssize_t pair;
+    int i, j;
+} best_hit;
+
+static inline int before(const best_hit *b, double key, Py_ssize_t pair, int i, int j)
+{
+    if (!b->found || key < b->key)
+        return 1;
+    if (key > b->key)
+        return 0;
+    return pair < b->pair || (pair == b->pair && (i < b->i || (i == b->i && j < b->j)));
+}
+
+/* intersect.intersect of two polylines in `rg`, each hit put through decide's tests; boxes
+ * of BLOCK segments apart by more than `eps` (far above the rounding of the coordinates)
+ * cannot hold a hit, and are skipped. */
+static void pair_hits(const curves *cv, const polyline *A, const polyline *B, const double *rg, double W, double H,
+                      double min_angle, double cx, double cy, Py_ssize_t pair, best_hit *best)
+{
+    double eps = 1e-6 * (1.0 + fmax(A->size, B->size));
+    if (A->all_lo_x > B->all_hi_x + eps || B->all_lo_x > A->all_hi_x + eps || A->all_lo_y > B->all_hi_y + eps ||
+        B->all_lo_y > A->all_hi_y + eps)
+        return;
+    for (int ba = 0; ba < N_BLOCKS; ba++) {
+        if (A->lo_x[ba] > B->all_hi_x + eps || B->all_lo_x > A->hi_x[ba] + eps || A->lo_y[ba] > B->all_hi_y + eps ||
+            B->all_lo_y > A->hi_y[ba] + eps)
+            continue;
+        for (int bb = 0; bb < N_BLOCKS; bb++) {
+            if (A->lo_x[ba] > B->hi_x[bb] + eps || B->lo_x[bb] > A->hi_x[ba] + eps ||
+                A->lo_y[ba] > B->hi_y[bb] + eps || B->lo_y[bb] > A->hi_y[ba] + eps)
+                continue;
+            int i1 = ba * BLOCK + BLOCK < N_SAMPLES - 1 ? ba * BLOCK + BLOCK : N_SAMPLES - 1;
+            int j1 = bb * BLOCK + BLOCK < N_SAMPLES - 1 ? bb * BLOCK + BLOCK : N_SAMPLES - 1;
+            for (int i = ba * BLOCK; i < i1; i++) {
+                double px = A->x[i], py = A->y[i], rx = A->x[i + 1] - px, ry = A->y[i + 1] - py;
+                for (int j = bb * BLOCK; j < j1; j++) {
+                    double qx = B->x[j], qy = B->y[j], sx = B->x[j + 1] - qx, sy = B->y[j + 1] - qy;
+                    double denom = rx * sy - ry * sx;
+                    if (denom == 0)
+                        continue;
+                    double qpx = qx - px, qpy = qy - py;
+                    double t = (qpx * sy - qpy * sx) / denom, w = (qpx * ry - qpy * rx) / denom;
+                    if (!(t >= 0 && t < 1 && w >= 0 && w < 1))
+                        continue;
+                    double hx = px + t * rx, hy = py + t * ry;
+                    if (!(rg[0] <= hx && hx <= rg[2] && rg[1] <= hy && hy <= rg[3]))
+                        continue;
+                    if (!(hx >= 0 && hx < W && hy >= 0 && hy < H))
+                        continue;
+                    double key = hypot(hx - cx, hy - cy);
+                    if (!before(best, key, pair, i, j))
+                        continue;
+                    if (crossing(angle_at(cv, A->patch, hx, hy), angle_at(cv, B->patch, hx, hy)) < min_angle)
+                        continue;
+                    *best = (best_hit){1, key, hx, hy, pair, i, j};
+                }
+            }
+        }
+    }
+}
+
+/* intersect.distance_to_curve(curve p, (x, y), region) <= tol */
+static int on_curve(const curves *cv, Py_ssize_t p, const double *rg, double x, double y, double tol)
+{
+    double lo, hi;
+    axis_stretch(cv, p, rg, &lo, &hi);
+    for (int k = 0; k < N_ON_CURVE; k++) {
+        double qx, qy;
+        point_at(cv, p, cv->n_coef, linspace_at(lo, hi, N_ON_CURVE, k), &qx, &qy);
+        if (hypot(qx - x, qy - y) <= tol)
+            return 1;
+    }
+    return 0;
+}
+
+static void region_of(const int64_t *box, double margin, double *rg)
+{
+    double b0 = (double)box[0], b1 = (double)box[1], b2 = (double)box[2], b3 = (double)box[3];
+    double mx = margin * (b2 - b0), my = margin * (b3 - b1);
+    rg[0] = b0 - mx;
+    rg[1] = b1 - my;
+    rg[2] = b2 + mx;
+    rg[3] = b3 + my;
+}
+
+/* one window: its entries e0 .. e1-1 (patches in the window's order) */
+static void decide_one(const curves *cv, const int64_t *box, double d_w, const int64_t *ent_patch, Py_ssize_t e0,
+                       Py_ssize_t e1, Py_ssize_t w, double margin, double min_angle, double tol, double W, double H,
+                       polyline *pl, double *dist, uint8_t *valid, double *ox, double *oy, int64_t *over,
+                       int64_t *under, double *conf, double *a_over_out, double *a_under_out)
+{
+    double rg[4];
+    region_of(box, margin, rg);
+    double cx = ((double)box[0] + (double)box[2]) / 2, cy = ((double)box[1] + (double)box[3]) / 2;
+    int ns = 0;
+    for (Py_ssize_t e = e0; e < e1; e++)
+        if (cv->fitted[ent_patch[e]])
+            make_polyline(cv, ent_patch[e], rg, &pl[ns++]);
+    best_hit best = {0, 0.0, 0.0, 0.0, 0, 0, 0};
+    Py_ssize_t pair = 0;
+    for (int a = 0; a < ns; a++)
+        for (int b = a + 1; b < ns; b++, pair++) {
+            if (pl[a].straight && pl[b].straight && crossing(pl[a].direction, pl[b].direction) < min_angle)
+                continue; /* every hit of theirs fails the angle test */
+            pair_hits(cv, &pl[a], &pl[b], rg, W, H, min_angle, cx, cy, pair, &best);
+        }
+    if (!best.found)
+        return;
+    double px = best.x, py = best.y;
+    Py_ssize_t over_e = -1, n_through = 0;
+    for (Py_ssize_t e = e0; e < e1; e++) {
+        Py_ssize_t p = ent_patch[e];
+        if (!cv->fitted[p])
+            continue;
+        dist[e] = hypot(cv->mean[2 * p] - px, cv->mean[2 * p + 1] - py);
+    }
+    /* through the tangle: the on-curve test; on top, the least d_j (then the lowest index) */
+    uint8_t through[e1 - e0];
+    for (Py_ssize_t e = e0; e < e1; e++) {
+        Py_ssize_t p = ent_patch[e];
+        through[e - e0] = cv->fitted[p] && on_curve(cv, p, rg, px, py, tol);
+        if (through[e - e0]) {
+            n_through++;
+            if (over_e < 0 || dist[e] < dist[over_e])
+                over_e = e;
+        }
+    }
+    if (n_through < 2)
+        return;
+    double a_over = angle_at(cv, ent_patch[over_e], px, py), a_under = 0.0, best_cross = 0.0;
+    Py_ssize_t under_e = -1;
+    for (Py_ssize_t e = e0; e < e1; e++) { /* below: the widest crossing angle, then the lowest index */
+        if (!through[e - e0] || e == over_e)
+            continue;
+        double ang = angle_at(cv, ent_patch[e], px, py), cr = crossing(a_over, ang);
+        if (under_e < 0 || cr > best_cross) {
+            under_e = e;
+            best_cross = cr;
+            a_under = ang;
+        }
+    }
+    if (crossing(a_over, a_under) < min_angle)
+        return;
+    valid[w] = 1;
+    ox[w] = px;
+    oy[w] = py;
+    over[w] = over_e - e0;
+    under[w] = under_e - e0;
+    a_over_out[w] = a_over;
+    a_under_out[w] = a_under;
+    double c = (d_w - dist[over_e]) / d_w;
+    conf[w] = c < 0.0 ? 0.0 : (c > 1.0 ? 1.0 : c);
+}
+
+PyObject *decide_windows(PyObject *self, PyObject *args)
+{
+    enum { N_IN = 12, N_OUT = 9 };
+    Py_buffer b[N_IN + N_OUT];
+    Py_ssize_t n_coef, n_patch, n_win, n_ent;
+    double margin, min_angle, tol, W, H;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*ny*y*y*y*ny*y*ny*y*ndddddw*w*w*w*w*w*w*w*w*", &b[0], &b[1], &b[2], &b[3],
+                          &n_coef, &b[4], &b[5], &b[6], &b[7], &n_patch, &b[8], &b[9], &n_win, &b[10], &b[11], &n_ent,
+                          &margin, &min_angle, &tol, &W, &H, &b[12], &b[13], &b[14], &b[15], &b[16], &b[17], &b[18],
+                          &b[19], &b[20]))
+        return NULL;
+    PyObject *ret = NULL;
+    polyline *pl = NULL;
+    const Py_ssize_t f8 = 8, np_ = n_patch, nw = n_win, ne = n_ent;
+    const Py_ssize_t sizes[N_IN + N_OUT] = {2 * np_ * f8, 2 * np_ * f8, 2 * np_ * f8, n_coef * np_ * f8, np_ * 8,
+                                            np_ * f8, 2 * np_ * f8, np_, 4 * nw * 8, nw * f8, ne * 8, ne * 8,
+                                            nw, nw * f8, nw * f8, nw * 8, nw * 8, nw * f8, nw * f8, nw * f8, ne * f8};
+    static const char *names[N_IN + N_OUT] = {"origin", "axis", "normal", "coeffs", "degree", "scale", "mean",
+                                               "fitted", "boxes", "d_w", "ent_window", "ent_patch", "valid", "x", "y",
+                                               "over", "under", "confidence", "over_angle", "under_angle",
+                                               "distances"};
+    if (n_coef < 1 || n_coef > MAX_D + 1) {
+        PyErr_SetString(PyExc_ValueError, "n_coef: must be 1 to 10");
+        goto done;
+    }
+    for (int k = 0; k < N_IN + N_OUT; k++)
+        if (check_size(&b[k], sizes[k], names[k]))
+            goto done;
+    curves cv = {b[0].buf, b[1].buf, b[2].buf, b[3].buf, b[5].buf, b[6].buf, b[4].buf, b[7].buf, (int)n_coef};
+    const int64_t *boxes = b[8].buf, *ent_window = b[10].buf, *ent_patch = b[11].buf;
+    Py_ssize_t widest = 0, run = 0;
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        if (ent_window[e] < 0 || ent_window[e] >= nw || (e && ent_window[e] < ent_window[e - 1]) ||
+            ent_patch[e] < 0 || ent_patch[e] >= np_) {
+            PyErr_SetString(PyExc_ValueError, "ent_window, ent_patch: windows must not decrease, each index in range");
+            goto done;
+        }
+        run = e && ent_window[e] == ent_window[e - 1] ? run + 1 : 1;
+        widest = run > widest ? run : widest;
+        if (cv.degree[ent_patch[e]] < 0 || cv.degree[ent_patch[e]] >= n_coef) {
+            PyErr_SetString(PyExc_ValueError, "degree: must be below n_coef");
+            goto done;
+        }
+    }
+    /* a zero-length stretch changes np.linspace's formula for every curve sampled with it */
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        if (!cv.fitted[ent_patch[e]])
+            continue;
+        double rg[4], lo, hi;
+        region_of(boxes + 4 * ent_window[e], margin, rg);
+        axis_stretch(&cv, ent_patch[e], rg, &lo, &hi);
+        if ((hi - lo) / (N_SAMPLES - 1) == 0 || (hi - lo) / (N_ON_CURVE - 1) == 0) {
+            ret = Py_False;
+            Py_INCREF(ret);
+            goto done;
+        }
+    }
+    pl = malloc(sizeof(polyline) * (size_t)(widest ? widest : 1));
+    if (!pl) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t e0 = 0, e1; e0 < ne; e0 = e1) {
+        for (e1 = e0 + 1; e1 < ne && ent_window[e1] == ent_window[e0]; e1++)
+            ;
+        Py_ssize_t w = ent_window[e0];
+        decide_one(&cv, boxes + 4 * w, ((double *)b[9].buf)[w], ent_patch, e0, e1, w, margin, min_angle, tol, W, H,
+                   pl, b[20].buf, b[12].buf, b[13].buf, b[14].buf, b[15].buf, b[16].buf, b[17].buf, b[18].buf,
+                   b[19].buf);
+    }
+    ret = Py_True;
+    Py_INCREF(ret);
+done:
+    free(pl);
+    for (int k = 0; k < N_IN + N_OUT; k++)
+        PyBuffer_Release(&b[k]);
+    return ret;
+}

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import native
 from .batch_fit import FitBatch, _derivative, _horner
 from .decide import Decision
 
@@ -167,12 +168,12 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     nw = len(boxes)
     ne = len(ent_window)
     W, H = image_size
-    rank = np.arange(ne) - np.searchsorted(ent_window, ent_window)  # position within the window
     out = Decisions(np.zeros(nw, bool), np.zeros(nw), np.zeros(nw), np.zeros(nw, np.int64),
                     np.zeros(nw, np.int64), np.hypot(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]).astype(float),
                     np.zeros(nw), np.zeros(nw), np.zeros(nw), np.full(ne, np.inf))
-    if ne == 0:
+    if ne == 0 or (native.lib is not None and _decide_native(fb, boxes, ent_window, ent_patch, params, image_size, out)):
         return out
+    rank = np.arange(ne) - np.searchsorted(ent_window, ent_window)  # position within the window
     region = _regions(boxes, params.intersection_margin)
     # --- slots: one fitted patch in one window --------------------------------------------------
     slot = np.flatnonzero(fb.fitted[ent_patch])
@@ -265,6 +266,25 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     d_w = out.d_w[uw]
     out.confidence[uw] = np.clip((d_w - dist[orows]) / d_w, 0.0, 1.0)
     return out
+
+
+def _decide_native(fb: FitBatch, boxes, ent_window, ent_patch, params, image_size, out: Decisions) -> bool:
+    """decide_batch in C (`detector.native`), window by window, into `out` (as made by
+    decide_batch): the same bits. False, with `out` untouched, where a curve's stretch over
+    its region has zero length (np.linspace then changes its formula for the whole batch)."""
+    c = np.ascontiguousarray
+    f8 = lambda a: c(a, np.float64)  # noqa: E731
+    valid = np.zeros(len(boxes), np.uint8)
+    done = native.lib.decide_windows(
+        f8(fb.origin), f8(fb.axis), f8(fb.normal), f8(fb.coeffs), fb.coeffs.shape[1], c(fb.degree, np.int64),
+        f8(fb.scale), f8(fb.mean), c(fb.fitted, np.uint8), len(fb.fitted), c(boxes, np.int64), f8(out.d_w), len(boxes),
+        c(ent_window, np.int64), c(ent_patch, np.int64), len(ent_window), float(params.intersection_margin),
+        float(params.min_crossing_angle_deg), float(params.on_curve_tolerance_px), float(image_size[0]),
+        float(image_size[1]), valid, out.x, out.y, out.over, out.under, out.confidence, out.over_angle,
+        out.under_angle, out.distances)
+    if done:
+        out.valid = valid.view(bool)
+    return bool(done)
 
 
 _PAIR_CHUNK = 2048  # pairs handled together: keeps the (pairs x blocks) arrays in cache

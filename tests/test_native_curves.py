@@ -5,11 +5,17 @@ sums longer than numpy's pairwise blocks."""
 
 from __future__ import annotations
 
+import dataclasses
+import pathlib
+
+import cv2
+
 import numpy as np
 import pytest
 
 import detector
 from detector import batch_fit, native, otsu
+from detector.batch_decide import decide_batch
 from detector.paper import decide_windows
 from detector.preprocess import prepare
 from detector.window import window_boxes
@@ -147,3 +153,108 @@ def test_bad_fit_buffers_raise_value_errors():
         native.lib.fit_patches(f, f, np.array([0], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
                                np.zeros(2), np.zeros(2), np.zeros(5), np.zeros(1, np.int64), *(np.zeros(1),) * 4,
                                np.zeros(1, np.uint8))
+
+
+def _decide_both(b, boxes, cp, cw, params, size):
+    saved, out = native.lib, []
+    try:
+        for lib in (saved, None):
+            native.lib = lib
+            out.append(decide_windows(b, boxes, cp, cw, params, size).dec)
+    finally:
+        native.lib = saved
+    return out
+
+
+def _same_decisions(a, b) -> None:
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f.name
+
+
+@needs_native
+@pytest.mark.parametrize("params", [detector.Params(), detector.Params(
+    intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7)])
+def test_decisions_match_numpy(params):
+    decided = 0
+    for b, boxes, cp, cw, size in _scene_windows():
+        fast, slow = _decide_both(b, boxes, cp, cw, params, size)
+        _same_decisions(fast, slow)
+        decided += int(fast.valid.sum())
+    assert decided >= 30
+
+
+@needs_native
+def test_a_region_of_no_width_is_decided_by_numpy():
+    # a horizontal line one pixel wide fits the axis (1, 0) exactly: over a box of no width
+    # its stretch has no length, and C hands the windows back to numpy
+    img = np.zeros((80, 80), np.uint8)
+    img[39, 5:75] = 1
+    img[10:34, 30:32] = img[46:70, 44:46] = 1  # a slanting line below, cut by the other
+    found = detector.patches.find_patches(img[None], np.array([[0, 0, 80, 80]], np.int64), np.array([0]),
+                                          np.array([0]), detector.Params())
+    rows = np.flatnonzero(found.kept)
+    fb = batch_fit.fit_batch(found.points, found.start[rows], found.length[rows], detector.Params())
+    assert len(rows) == 3 and fb.fitted.all() and [1.0, 0.0] in fb.axis.tolist()
+    ent_patch = np.array([0, 1, 2], np.int64)
+    lib, calls = native.lib, []
+
+    class Recorder:
+        def __getattr__(self, name):
+            return getattr(lib, name)
+
+        def decide_windows(self, *args):
+            calls.append(lib.decide_windows(*args))
+            return calls[-1]
+
+    for box in ([20, 20, 60, 60], [40, 20, 40, 60]):
+        boxes, ent_window = np.array([box], np.int64), np.zeros(3, np.int64)
+        native.lib = Recorder()
+        try:
+            fast = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80))
+            native.lib = None
+            slow = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80))
+        finally:
+            native.lib = lib
+        _same_decisions(fast, slow)
+    assert calls == [True, False] and fast.valid.sum() == 0 < int(decide_batch(
+        fb, np.array([[20, 20, 60, 60]], np.int64), ent_window, ent_patch, detector.Params(), (80, 80)).valid.sum())
+
+
+@needs_native
+def test_bad_decide_buffers_raise_value_errors():
+    f = lambda n: np.zeros(n)  # noqa: E731
+    i = lambda *v: np.array(v, np.int64)  # noqa: E731
+    good = dict(ent_window=i(0, 0), ent_patch=i(0, 1))
+    for bad in (dict(ent_window=i(1, 0)), dict(ent_patch=i(0, 2)), dict(ent_window=i(0, 5))):
+        args = {**good, **bad}
+        with pytest.raises(ValueError):
+            native.lib.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
+                                      i(0, 0, 9, 9), f(1), 1, args["ent_window"], args["ent_patch"], 2, 0.25, 20.0,
+                                      1.5, 10.0, 10.0, np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1),
+                                      f(2))
+    with pytest.raises(ValueError):  # distances of the wrong size
+        native.lib.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
+                                  i(0, 0, 9, 9), f(1), 1, i(0, 0), i(0, 1), 2, 0.25, 20.0, 1.5, 10.0, 10.0,
+                                  np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1), f(3))
+
+
+MBEST = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest"
+
+
+@needs_native
+@pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbest is not here")
+def test_decisions_match_numpy_on_photographs():
+    # every window of real photographs: ties and near misses that drawn scenes do not make
+    params = detector.Params(intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7)
+    decided = 0
+    for path in sorted(MBEST.glob("S3/images/*.jpg")):
+        img = cv2.imread(str(path))
+        b = otsu.thresholded_edge_maps(prepare(img, params).blurred)[0]
+        h, w = b.shape[1:]
+        boxes = np.array(window_boxes(w, h, 64, 64, 32), np.int64)
+        cp, cw = np.nonzero(np.ones((len(b), len(boxes)), bool))
+        fast, slow = _decide_both(b, boxes, cp, cw, params, (w, h))
+        _same_decisions(fast, slow)
+        decided += int(fast.valid.sum())
+    assert decided > 1000
