@@ -81,6 +81,13 @@ class Images:
                 self._ensure(self.GROUPS[name], 0, 0, *self.size)
         return sample(self._arrays[name], p)
 
+    def prepare_around(self, centre, group: str, reach: float) -> None:
+        """Make the tiles of `group` within `reach` px of `centre` (x, y) now."""
+        x, y = float(centre[0]), float(centre[1])
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(reach):
+            self._ensure(group, math.floor(x - reach), math.floor(y - reach), math.ceil(x + reach) + 1,
+                         math.ceil(y + reach) + 1)
+
     def _ensure(self, group: str, x0: int, y0: int, x1: int, y1: int) -> None:
         """Compute the tiles of [x0, x1) x [y0, y1) not yet computed (their bounding box)."""
         t = self._TILE
@@ -345,6 +352,13 @@ def parmar_cue(im: Images, f: Frame, params) -> CueResult:
 def all_cues(im: Images, cands: list[Candidate], params, frames=None) -> list[dict[str, CueResult]]:
     """Every cue of every candidate crossing, in CUE_NAMES order (`frames`: theirs, if made)."""
     frames = [frame(c) for c in cands] if frames is None else frames
+    for f in frames:
+        # the tiles each crossing's cues read, made in one go per image group rather than a
+        # few at a time as samples ask for them: the colour cue's arm patches and the shadow
+        # cue's far samples reach furthest (more is made lazily, should a sample need it)
+        r = max(f.r)
+        im.prepare_around(f.c, "lab", r / f.sin + r / max(f.sin, 0.3) + 3.0 * r + 3.0)
+        im.prepare_around(f.c, "lum", r / f.sin + 5.0 * r + 3.0)
     parmar = parmar_cues(im, frames, params)
     return [{
         "colour": colour_cue(im, f, params.strands_colour_noise),
