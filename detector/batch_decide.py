@@ -18,6 +18,10 @@ for every window of an image together:
   over/under choice follow with grouped reductions in the order `decide` uses, so ties are
   broken the same way.
 
+In C where it was built (`detector.native`, `_decide_native`): `decide.decide` window by
+window with this module's arithmetic (and its cuts, in the form of bounding boxes of eight
+segments), the same bits.
+
 The per-window answers agree with `decide.decide` to rounding (checked by
 tests/test_fast_matches_reference.py).
 """

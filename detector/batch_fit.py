@@ -11,6 +11,8 @@ thousands of patches with a few dozen numpy calls instead of a few dozen per pat
 - coefficients are solved only for the degree chosen and for the degrees the wiggle test
   must look at, and that test uses the same Horner scheme as numpy's polyval.
 
+In C where it was built (`detector.native`, `_fit_chunk`), with the same bits.
+
 The results agree with `fit.fit_curve` to rounding (the fast path is checked against the
 straightforward one in tests/test_fast_matches_reference.py). Where rounding could matter, a
 patch is handed to `fit.fit_curve` itself: a nearly isotropic cloud of mid-points (its axis is

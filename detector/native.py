@@ -1,4 +1,5 @@
-"""The C versions of a few pixel loops (`detector/_native.c`), used when they were built.
+"""The C versions of a few pixel loops (`detector/_native.c`) and of Section VI's fits and
+decisions (`detector/_native_curves.c`), one module, used when it was built.
 
 `lib` is the compiled module, or None: not built (no C compiler at install time; the build is
 optional), older than its source (`stale`: a rebuild failed; reinstall to see why) or switched
@@ -15,7 +16,13 @@ None; the tests run both and compare. What is in C, and why:
   the windows' corners read, in one pass per edge image skipping its empty quads eight at a
   time, instead of five whole-image OpenCV steps per image;
 - `strands_mask.foreground_score`: each distinct colour converted to Lab once (a photo has a
-  few thousand in 300,000 pixels) and the colour distance in one pass instead of a dozen.
+  few thousand in 300,000 pixels) and the colour distance in one pass instead of a dozen;
+- `batch_fit._fit_many` and `batch_decide.decide_batch`: a patch's fit and a window's decision
+  cost about as much as their arithmetic, where numpy spends microseconds per call on arrays
+  of a few dozen values (the `paper` method's windows, the `strands` Parmar cue's sixteen).
+  Same arithmetic in the same order, numpy's pairwise sums included; the rare patches whose
+  fit numpy's rank analysis decides, and batches where np.linspace would change its formula,
+  are handed back to numpy.
 """
 
 from __future__ import annotations

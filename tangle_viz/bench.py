@@ -33,6 +33,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import inspect  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import re  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -52,7 +53,7 @@ from detector.preprocess import select  # noqa: E402
 from . import draw, memory  # noqa: E402
 from .argparse_util import Parser, int_at_least  # noqa: E402
 from .errors import UsageError  # noqa: E402
-from .imageio import write_text_atomic  # noqa: E402
+from .imageio import write_json_atomic, write_text_atomic  # noqa: E402
 
 SIZES = ((640, 480), (1280, 720))
 PAPER_STAGES = ("colour", "blur", "compass", "otsu", "windows+patches", "fit+decide", "merge")
@@ -267,33 +268,97 @@ def bench_reference(image, params, repeat: int, fast_ms: float) -> dict:
 
 # --- batch ---------------------------------------------------------------------------------------------
 
-def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path) -> dict:
+def _high_water_kb(pid) -> int | None:
+    """A process's peak resident memory since it started its program (Linux: VmHWM), or None.
+    Not getrusage's ru_maxrss: the kernel carries that over from the process that forked it
+    (a child's maxrss includes its parent's peak at the fork), which made a small eval look
+    as big as the bench process that started it."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def _children_of(pid: int) -> list[int]:
+    kids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    # the command name in parentheses may hold spaces: the parent pid follows it
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        kids.append(int(entry))
+            except (OSError, ValueError, IndexError):
+                pass
+    return kids
+
+
+def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: int | None = None) -> dict:
     """`tangle-viz eval` on the first n images in a fresh process: wall time, evaluate's own
-    wall time and the peak RSS of the process and of its largest worker."""
+    wall time and the peak resident memory of the process (its own, read as it ends). With
+    `checkpoint`, also its largest worker's (read every 50 ms while the workers run: not in
+    the timed runs, where the reading would take CPU from them) and both peaks so far when
+    the progress line says that many images are done ("at_checkpoint"): the same run's
+    processes, the same images up to there, so a rise after it is growth."""
     out = workdir / f"eval_{n}_{jobs}.json"
     usage = workdir / f"rusage_{n}_{jobs}.json"
     code = (
         "import json, resource, sys\n"
         "from tangle_viz.cli import main\n"
+        "from tangle_viz.bench import _high_water_kb\n"
         "rc = main(sys.argv[1:-1])\n"
         "me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)\n"
-        "json.dump({'rc': rc, 'self_kb': me.ru_maxrss, 'children_kb': kids.ru_maxrss,\n"
+        "json.dump({'rc': rc, 'self_kb': _high_water_kb('self'),\n"
         "           'cpu_s': me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime},\n"
         "          open(sys.argv[-1], 'w'))\n"
     )
-    argv = ["eval", dataset, "--limit", str(n), "--jobs", str(jobs), "--no-progress", "--json", str(out)]
+    argv = ["eval", dataset, "--limit", str(n), "--jobs", str(jobs), "--json", str(out)]
+    if checkpoint is None:
+        argv.append("--no-progress")
+    errors = workdir / f"stderr_{n}_{jobs}.txt"
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", code, *argv, str(usage)], capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    with open(errors, "w") as err:  # a file, not a pipe: nobody reads a pipe while this polls
+        child = subprocess.Popen([sys.executable, "-c", code, *argv, str(usage)], stdout=subprocess.DEVNULL,
+                                 stderr=err, env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+        workers, at_checkpoint = {}, None
+        while checkpoint is not None and child.poll() is None:
+            for pid in _children_of(child.pid):
+                kb = _high_water_kb(pid)
+                if kb is not None:
+                    workers[pid] = max(workers.get(pid, 0), kb)
+            if checkpoint is not None and at_checkpoint is None and _images_done(errors) >= checkpoint:
+                at_checkpoint = {"images_done": _images_done(errors), "peak_rss_kb": _high_water_kb(child.pid),
+                                 "peak_worker_rss_kb": max(workers.values()) if workers else None}
+            time.sleep(0.05)
+        child.wait()
     wall = time.perf_counter() - t0
-    if done.returncode not in (0, 1) or not usage.exists():
-        raise RuntimeError(f"eval failed: {done.stderr.strip()[-500:]}")
+    if child.returncode not in (0, 1) or not usage.exists():
+        raise RuntimeError(f"eval failed: {errors.read_text().strip()[-500:]}")
     ru = json.loads(usage.read_text())
     report = json.loads(out.read_text())
-    return {"images": n, "jobs": jobs, "wall_s": round(wall, 2), "eval_wall_s": report["totals"]["wall_s"],
-            "cpu_s": round(ru["cpu_s"], 2), "cores_busy": round(ru["cpu_s"] / wall, 2),
-            "load_average_after": round(os.getloadavg()[0], 2),
-            "peak_rss_mb": round(ru["self_kb"] / 1024, 1), "peak_worker_rss_mb": round(ru["children_kb"] / 1024, 1)}
+    mb = lambda kb: None if kb is None else round(kb / 1024, 1)  # noqa: E731
+    row = {"images": n, "jobs": jobs, "wall_s": round(wall, 2), "eval_wall_s": report["totals"]["wall_s"],
+           "cpu_s": round(ru["cpu_s"], 2), "cores_busy": round(ru["cpu_s"] / wall, 2),
+           "load_average_after": round(os.getloadavg()[0], 2),
+           "peak_rss_mb": mb(ru["self_kb"]), "peak_worker_rss_mb": mb(max(workers.values()) if workers else None)}
+    if at_checkpoint is not None:
+        row["at_checkpoint"] = {"images_done": at_checkpoint["images_done"],
+                                "peak_rss_mb": mb(at_checkpoint["peak_rss_kb"]),
+                                "peak_worker_rss_mb": mb(at_checkpoint["peak_worker_rss_kb"])}
+    return row
+
+
+def _images_done(progress_file: Path) -> int:
+    """The last "D/T" count that eval's progress lines (one per tenth) have written."""
+    try:
+        found = re.findall(r"\] (\d+)/\d+", progress_file.read_text())
+    except OSError:
+        return 0
+    return int(found[-1]) if found else 0
 
 
 def free_cores(n: int, seconds: float = 2.0) -> float:
@@ -306,7 +371,16 @@ def free_cores(n: int, seconds: float = 2.0) -> float:
     return round(sum(float(p.communicate()[0]) for p in procs), 2)
 
 
-def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: int) -> dict:
+def _ratio(a, b):
+    return None if a is None or not b else round(a / b, 3)
+
+
+BATCH_ROUNDS = 3  # pairs of eval runs (one worker, then N) for the speed-up: one pair varies by +-25 % here
+
+
+def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: int, rounds: int = BATCH_ROUNDS) -> dict:
+    """`tangle-viz eval` with one worker and with `jobs`, `rounds` pairs in turn (the speed-up
+    is the ratio of their medians), then the memory over `large` images against `small`."""
     from . import synth
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -319,19 +393,29 @@ def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: in
         else:
             made = None
         cores_before = free_cores(jobs)
-        one = _eval_in_child(dataset, small, 1, work)
-        many = _eval_in_child(dataset, small, jobs, work)
+        pairs = [(_eval_in_child(dataset, small, 1, work), _eval_in_child(dataset, small, jobs, work))
+                 for _ in range(rounds)]
         cores_after = free_cores(jobs)
-        big = _eval_in_child(dataset, large, jobs, work) if large > small else None
+        big = _eval_in_child(dataset, large, jobs, work, checkpoint=small) if large > small else None
+
+    def median_run(runs):  # the run with the median evaluate wall time
+        return sorted(runs, key=lambda r: r["eval_wall_s"])[len(runs) // 2]
+
+    one, many = median_run([a for a, _ in pairs]), median_run([b for _, b in pairs])
     out = {"dataset": "generated" if made is not None else dataset, "generated_s": made,
-           "speed": {"jobs_1": one, f"jobs_{jobs}": many,
+           "speed": {"jobs_1": one, f"jobs_{jobs}": many, "rounds": rounds,
+                     "eval_wall_s_each": {"jobs_1": [a["eval_wall_s"] for a, _ in pairs],
+                                          f"jobs_{jobs}": [b["eval_wall_s"] for _, b in pairs]},
                      "cores_free_for_the_workers": [cores_before, cores_after],
                      "speedup_eval_wall": round(one["eval_wall_s"] / many["eval_wall_s"], 2),
                      "speedup_process_wall": round(one["wall_s"] / many["wall_s"], 2)}}
     if big:
+        early = big.get("at_checkpoint") or {}
         out["memory"] = {"small": many, "large": big,
-                         "peak_rss_ratio": round(big["peak_rss_mb"] / many["peak_rss_mb"], 3),
-                         "peak_worker_rss_ratio": round(big["peak_worker_rss_mb"] / max(many["peak_worker_rss_mb"], 1e-9), 3)}
+                         "peak_rss_ratio": _ratio(big["peak_rss_mb"], many["peak_rss_mb"]),
+                         # the same run after `small` images and at its end: growth, not other images
+                         "in_run": early, "in_run_rss_ratio": _ratio(big["peak_rss_mb"], early.get("peak_rss_mb")),
+                         "in_run_worker_rss_ratio": _ratio(big["peak_worker_rss_mb"], early.get("peak_worker_rss_mb"))}
     return out
 
 
@@ -464,15 +548,25 @@ def markdown(report: dict) -> str:
     if b:
         sp = b["speed"]
         jobs = [k for k in sp if k.startswith("jobs_") and k != "jobs_1"][0]
+        each = sp.get("eval_wall_s_each", {})
+        rounds = (f" (medians of {sp['rounds']} runs each, in turn: {', '.join(map(str, each.get('jobs_1', [])))} s "
+                  f"and {', '.join(map(str, each.get(jobs, [])))} s)") if sp.get("rounds", 1) > 1 else ""
         lines.append(f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
-                     f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}: {sp['speedup_eval_wall']}x "
+                     f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}{rounds}: {sp['speedup_eval_wall']}x "
                      f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
                      f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after).")
         if "memory" in b:
             mem = b["memory"]
-            lines.append(f"Peak memory, {mem['small']['images']} vs {mem['large']['images']} images: "
-                         f"{mem['small']['peak_rss_mb']} vs {mem['large']['peak_rss_mb']} MB (main process), "
-                         f"{mem['small']['peak_worker_rss_mb']} vs {mem['large']['peak_worker_rss_mb']} MB (largest worker).")
+            small, large = mem["small"], mem["large"]
+            lines.append(f"Peak resident memory (each process's own, VmHWM) of the main process, runs of "
+                         f"{small['images']} and {large['images']} images: {small['peak_rss_mb']} vs "
+                         f"{large['peak_rss_mb']} MB.")
+            early = mem.get("in_run") or {}
+            if early:
+                lines.append(f"Within the {large['images']}-image run, after {early['images_done']} images vs at the "
+                             f"end: {early['peak_rss_mb']} vs {large['peak_rss_mb']} MB (main process, "
+                             f"{mem['in_run_rss_ratio']}x), {early['peak_worker_rss_mb']} vs "
+                             f"{large['peak_worker_rss_mb']} MB (largest worker, {mem['in_run_worker_rss_ratio']}x).")
     return "\n".join(lines) + "\n"
 
 
@@ -514,7 +608,7 @@ def bench_main(argv) -> int:
     table = markdown(report)
     print(table)
     if args.json:
-        write_text_atomic(args.json, json.dumps(report, indent=1) + "\n")
+        write_json_atomic(args.json, report)
         print(f"report written: {args.json}", file=sys.stderr)
     if args.markdown:
         write_text_atomic(args.markdown, table)

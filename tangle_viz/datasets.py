@@ -135,7 +135,9 @@ def _synth_sample(folder: str, t: dict) -> Sample:
             (c["over"],) if is_self else (c["over"], c["under"]),
             (c["over_angle_deg"], c["under_angle_deg"]),
         ))
-    strands = t.get("strands", [])
+    # a strand's description without its centre line: the points take about 100 KB an image as
+    # Python floats, and an evaluation of thousands of images would hold them all
+    strands = [{k: v for k, v in s.items() if k != "points"} for s in t.get("strands", [])]
     label = os.path.join(folder, t["label"]) if t.get("label") else None
     truth = Truth(
         int(t["width"]), int(t["height"]), tuple(crossings), tuple(s["id"] for s in strands), "synth", label,

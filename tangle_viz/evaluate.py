@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import multiprocessing as mp
 import os
@@ -34,7 +33,7 @@ import detector
 
 from . import metrics as M
 from .errors import InputError, UsageError
-from .imageio import read_image, write_text_atomic
+from .imageio import read_image, write_json_atomic
 
 
 def _get(obj, name, default=None):
@@ -635,7 +634,7 @@ def eval_main(argv) -> int:
         if "error" in row:
             print(f"tangle-viz eval: error: {row['error']}", file=sys.stderr)
     if args.json:
-        write_text_atomic(args.json, json.dumps(report, indent=1) + "\n")
+        write_json_atomic(args.json, report)
         print(f"report written: {args.json}", file=sys.stderr)
     if args.record:
         write_metrics_recording(args.record, report, str(args.dataset))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
 import os
 import re
 import stat
@@ -207,3 +208,13 @@ def current_umask() -> int:
 def write_text_atomic(path, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def write_json_atomic(path, obj) -> None:
+    """`obj` as indented JSON (and a newline), replacing `path` only when complete. Streamed:
+    json.dumps with an indent joins hundreds of thousands of small strings (about 15 MB for an
+    evaluation of 1000 images, whose text is 1.5 MB), json.dump writes them as they come."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=1)
+            f.write("\n")

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .imageio import write_text_atomic
+from .imageio import write_json_atomic, write_text_atomic
 
 MISSED = (255, 60, 60)
 FALSE = (255, 160, 0)
@@ -280,7 +280,7 @@ def write_index(review_dir, rows: list[dict], meta: dict) -> list[dict]:
         for name in stale - {e.get(k) for e in entries for k in ("recording", "picture")}:
             if isinstance(name, str) and Path(name).name == name and name.endswith((".rrd", ".png", ".jpg")):
                 (d / name).unlink(missing_ok=True)  # only files of our own earlier index, in the folder
-    write_text_atomic(d / INDEX_JSON, json.dumps({**meta, "failures": entries}, indent=1) + "\n")
+    write_json_atomic(d / INDEX_JSON, {**meta, "failures": entries})
     write_text_atomic(d / INDEX_MD, index_markdown(entries, meta))
     return entries
 

@@ -20,7 +20,6 @@ import concurrent.futures as cf
 import csv
 import io
 import itertools
-import json
 import math
 import multiprocessing as mp
 import sys
@@ -34,7 +33,7 @@ from .argparse_util import Parser, method_name
 from .cluster import Cluster, check as check_cluster
 from .config import build_params, parse_value, to_toml
 from .errors import InputError, UsageError
-from .imageio import write_text_atomic
+from .imageio import write_json_atomic, write_text_atomic
 from .memory import keep_freed_memory
 from .evaluate import Progress
 
@@ -724,7 +723,7 @@ def sweep_main(argv) -> int:
     report = _report(args, samples, method, radius, axes, base, proposer, rows, best, interrupted is None,
                      time.perf_counter() - t0)
     write_text_atomic(out / "sweep.csv", csv_text(rows, axes))
-    write_text_atomic(out / "sweep.json", json.dumps(report, indent=1) + "\n")
+    write_json_atomic(out / "sweep.json", report)
     print(terminal_table(rows, axes, best))
     if best is not None:
         write_text_atomic(out / "best.toml", to_toml(Params.from_dict(best["params"])))

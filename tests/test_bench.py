@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import detector
@@ -47,3 +50,42 @@ def test_same_tangles_tells_rounding_from_a_difference():
     assert not bench.same_tangles(result.tangles, far)
     assert not bench.same_tangles(result.tangles, other_top) or t.over_angle_deg == t.under_angle_deg
     assert not bench.same_tangles(result.tangles, result.tangles[1:])
+
+
+def test_a_childs_peak_memory_is_its_own():
+    # the kernel's ru_maxrss of a child starts from its parent's peak at the fork; the bench
+    # reads each process's own high-water mark instead
+    ballast = bytearray(300 * 2**20)
+    ballast[::4096] = b"\1" * len(ballast[::4096])  # resident, not just reserved
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time; sys.stdout.write('up\\n'); sys.stdout.flush(); "
+                              "time.sleep(30)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline() == "up\n"
+        kb = bench._high_water_kb(child.pid)
+        assert kb is not None and kb < 100 * 1024
+        assert bench._high_water_kb("self") > 300 * 1024
+        assert child.pid in bench._children_of(os.getpid())
+    finally:
+        child.kill()
+        child.wait()
+    del ballast
+
+
+def test_progress_lines_tell_how_many_images_are_done(tmp_path):
+    log = tmp_path / "stderr.txt"
+    assert bench._images_done(log) == 0  # not written yet
+    log.write_text("eval [##.....] 100/1000 3 s, ETA 27 s  img0099.jpg\nwarning: x\n"
+                   "eval [####...] 200/1000 6 s, ETA 24 s  img0201.png\n")
+    assert bench._images_done(log) == 200
+
+
+def test_batch_memory_is_read_within_one_run(tmp_path):
+    from tangle_viz import synth
+
+    synth.generate(str(tmp_path / "set"), n=6, seed=3)
+    run = bench._eval_in_child(str(tmp_path / "set"), 6, 2, tmp_path, checkpoint=3)
+    early = run["at_checkpoint"]
+    assert early["images_done"] >= 3 and 30 < early["peak_rss_mb"] <= run["peak_rss_mb"] < 1000
+    assert 30 < early["peak_worker_rss_mb"] <= run["peak_worker_rss_mb"] < 1000
+    timed = bench._eval_in_child(str(tmp_path / "set"), 6, 2, tmp_path)
+    assert "at_checkpoint" not in timed and timed["peak_worker_rss_mb"] is None  # not watched while timed

@@ -204,3 +204,12 @@ def test_mbest_smoke():
     one = datasets.load_dataset(MBEST / "S1", limit=1)[0]  # img0: a single tube, one loop
     assert len(one.truth.crossings) == 1
     assert one.truth.crossings[0].self_crossing and one.truth.crossings[0].over is None
+
+
+def test_synthetic_truths_keep_no_centre_lines(tmp_path):
+    # an evaluation holds every truth: the strands' points (about 100 KB an image as Python
+    # floats) are not needed for scoring and are left in the file
+    synth.generate(str(tmp_path), n=2, seed=5)
+    for s in datasets.load_dataset(tmp_path):
+        strands = s.truth.extra["strands"]
+        assert strands and all("points" not in st and {"id", "color", "thickness"} <= set(st) for st in strands)

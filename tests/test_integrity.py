@@ -168,3 +168,14 @@ def test_same_input_gives_byte_identical_json(images, tmp_path):
     assert b"elapsed_ms" in runs[0] and b'"tangles": [{' in runs[0]
     first, second = (ELAPSED.sub('"elapsed_ms": _', r.decode()) for r in runs)
     assert first == second
+
+
+def test_json_is_written_whole_or_not_at_all(tmp_path):
+    from tangle_viz.imageio import write_json_atomic
+
+    obj = {"rows": [{"x": 1.5, "name": "a"}] * 3, "n": None}
+    write_json_atomic(tmp_path / "r.json", obj)
+    assert (tmp_path / "r.json").read_text() == json.dumps(obj, indent=1) + "\n"
+    with pytest.raises(TypeError):
+        write_json_atomic(tmp_path / "bad.json", {"rows": [1, 2], "oops": object()})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no half-written file, no temp file
