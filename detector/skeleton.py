@@ -76,7 +76,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
         frames = [frame(c) for c in cands]
         # the edge maps are read in the Parmar cue's windows only
         boxes = [parmar_box(f, params, w, h) for f in frames]
-        images = Images(img, parmar_binaries(img, params, mask, boxes))
+        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored))
         clock.lap("edge maps")
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
             scores = {k: c.score for k, c in cues.items()}

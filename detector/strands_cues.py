@@ -303,11 +303,12 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     return CueResult(dark[1] - dark[0], detail)
 
 
-def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None) -> np.ndarray:
+def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None, colored=None) -> np.ndarray:
     """The paper's thresholded compass edge maps (Sections III-IV) that the nearest-patch cue
     reads: (passes, H, W) uint8 0/1, in the order of `compass.DIRECTIONS`; with `boxes` (the
-    cue's windows, `parmar_box`), made inside them only, 0 elsewhere."""
-    return thresholded_edge_maps(prepare(bgr, params, mask).blurred, boxes)[0]
+    cue's windows, `parmar_box`), made inside them only, 0 elsewhere. `colored`: the colour
+    filter's mask when the wire mask already made it (`StrandMask.colored`)."""
+    return thresholded_edge_maps(prepare(bgr, params, mask, colored=colored).blurred, boxes)[0]
 
 
 def parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:

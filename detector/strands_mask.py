@@ -32,6 +32,7 @@ class StrandMask:
     threshold: float  # Otsu threshold on the score (nan with an external mask)
     source: str  # "otsu", "color" or "mask"
     color_coverage: float | None = None  # share of the image the colour filter alone passed
+    colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -100,7 +101,7 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
     score = foreground_score(image)
     t = float(otsu_threshold(score))
-    raw, source, coverage = score >= t, "otsu", None
+    raw, source, coverage, colored = score >= t, "otsu", None, None
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
@@ -109,7 +110,7 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
         raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
     cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
                     params.strands_max_hole_px)
-    return StrandMask(cleaned, score, t, source, coverage)
+    return StrandMask(cleaned, score, t, source, coverage, colored)
 
 
 def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:

@@ -264,8 +264,13 @@ def _map(work, jobs):
     numpy, OpenCV and the detector): with N workers and an idle parent, `--jobs 2` of 100
     images lost that on both cores. A worker holds one image's job at a time, never the list
     (the truths of 1000 synthetic images take about 100 MB)."""
+    threads = cv2.getNumThreads()
     if jobs == 1 or len(work) <= 1:
-        yield from map(_run_one, work)
+        cv2.setNumThreads(1)  # --jobs N uses N cores: one process, one thread
+        try:
+            yield from map(_run_one, work)
+        finally:
+            cv2.setNumThreads(threads)
         return
     ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
     workers = min(jobs, len(work)) - 1
@@ -276,7 +281,6 @@ def _map(work, jobs):
         tasks.put(None)  # one stop for each process taking from the queue
     pool = _start_pool(ctx, workers, (tasks, results))
     loops = [pool.apply_async(_work_through) for _ in range(workers)]
-    threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # as in the workers: N processes on N cores
     try:
         received = 0
