@@ -375,7 +375,7 @@ def _ratio(a, b):
     return None if a is None or not b else round(a / b, 3)
 
 
-BATCH_ROUNDS = 3  # pairs of eval runs (one worker, then N) for the speed-up: one pair varies by +-25 % here
+BATCH_ROUNDS = 5  # pairs of eval runs (one worker, then N) for the speed-up: one pair varies by +-25 % here
 
 
 def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: int, rounds: int = BATCH_ROUNDS) -> dict:

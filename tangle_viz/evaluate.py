@@ -275,7 +275,9 @@ def _map(work, jobs):
     ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
     workers = min(jobs, len(work)) - 1
     tasks, results = ctx.Queue(), ctx.Queue()
-    for job in work:
+    # the largest images first: the run then ends on small ones, and no process is left with a
+    # large last image while the others wait (the rows keep the samples' order)
+    for job in sorted(work, key=_pixels, reverse=True):
         tasks.put(job)
     for _ in range(workers + 1):
         tasks.put(None)  # one stop for each process taking from the queue
@@ -306,6 +308,12 @@ def _map(work, jobs):
     finally:
         cv2.setNumThreads(threads)
         pool.join()
+
+
+def _pixels(job: _Job) -> int:
+    """The image's size as its truth gives it (0 where it does not)."""
+    w, h = _get(job.truth, "width"), _get(job.truth, "height")
+    return w * h if isinstance(w, int) and isinstance(h, int) else 0
 
 
 def _start_pool(ctx, workers: int, shared):
@@ -560,7 +568,8 @@ def parser():
     p.add_argument("--method", default=None,
                    help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
     p.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
-                   help="worker processes (default 1); with --cluster, tasks at a time (default: all at once)")
+                   help="processes, each with one OpenCV thread: N uses N cores (default 1); with --cluster, "
+                        "tasks at a time (default: all at once)")
     p.add_argument("--cluster", metavar="ADDR",
                    help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
                         "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths")
