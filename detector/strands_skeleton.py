@@ -388,7 +388,8 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> lis
     n = length[which] // 2 + 1
     step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     idx = np.repeat(head[which], n) + (np.repeat(start - head[which], n) + step) % np.repeat(length[which], n)
-    return np.split(pts[idx], np.cumsum(n)[:-1])
+    ordered, ends = pts[idx], np.cumsum(n).tolist()
+    return [ordered[a:b] for a, b in zip([0] + ends[:-1], ends)]  # np.split's views, without its per-piece overhead
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):

@@ -375,3 +375,13 @@ def test_branches_come_in_the_order_opencv_labels_them():
         _, labels = cv2.connectedComponents(rest, connectivity=8)
         firsts = [int(labels[p[0, 1], p[0, 0]]) for p in paths]
         assert firsts == sorted(firsts)
+
+
+def test_a_closed_loop_is_no_crossing():
+    # a rubber band: its skeleton is a ring with no end and no junction (this once raised an
+    # IndexError from an empty branch)
+    img = np.full((240, 320, 3), 230, np.uint8)
+    cv2.circle(img, (160, 120), 70, (40, 40, 200), 12)
+    skel = thin(strand_mask(img, Params()).mask)
+    assert skel.sum() > 300 and build_graph(skel).branches == []
+    assert detector.detect(img).tangles == ()
