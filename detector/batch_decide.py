@@ -28,6 +28,7 @@ tests/test_fast_matches_reference.py).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,8 +148,13 @@ def _angles(fb: FitBatch, patch: np.ndarray, x: np.ndarray, y: np.ndarray) -> np
     slope = _horner(_derivative(fb.coeffs[patch]), (u / scale)[:, None])[:, 0] / scale
     dx = a[:, 0] + slope * nrm[:, 0]
     dy = a[:, 1] + slope * nrm[:, 1]
-    ang = np.degrees(np.arctan2(dy, dx)) % 180.0
+    ang = np.degrees(_atan2(dy, dx).astype(float)) % 180.0
     return np.where(ang < 180.0, ang, 0.0)
+
+
+# the C library's atan2, as fit.Curve.angle_deg and the C decisions use it: numpy's arctan2
+# may take its own SIMD version (AVX-512 machines), whose last bits can differ
+_atan2 = np.frompyfunc(math.atan2, 2, 1)
 
 
 def _crossing_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
