@@ -544,30 +544,36 @@ def markdown(report: dict) -> str:
                      f"scene's time (CPU: {c['times_typical_cpu']}x), {c.get('times_typical_photo', '?')}x the synthetic "
                      f"photos'; warning: "
                      f"\"{'; '.join(c['warnings']) or 'none'}\".")
-    b = report.get("batch")
-    if b:
-        sp = b["speed"]
-        jobs = [k for k in sp if k.startswith("jobs_") and k != "jobs_1"][0]
-        each = sp.get("eval_wall_s_each", {})
-        rounds = (f" (medians of {sp['rounds']} runs each, in turn: {', '.join(map(str, each.get('jobs_1', [])))} s "
-                  f"and {', '.join(map(str, each.get(jobs, [])))} s)") if sp.get("rounds", 1) > 1 else ""
-        lines.append(f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
-                     f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}{rounds}: {sp['speedup_eval_wall']}x "
-                     f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
-                     f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after).")
-        if "memory" in b:
-            mem = b["memory"]
-            small, large = mem["small"], mem["large"]
-            lines.append(f"Peak resident memory (each process's own, VmHWM) of the main process, runs of "
-                         f"{small['images']} and {large['images']} images: {small['peak_rss_mb']} vs "
-                         f"{large['peak_rss_mb']} MB.")
-            early = mem.get("in_run") or {}
-            if early:
-                lines.append(f"Within the {large['images']}-image run, after {early['images_done']} images vs at the "
-                             f"end: {early['peak_rss_mb']} vs {large['peak_rss_mb']} MB (main process, "
-                             f"{mem['in_run_rss_ratio']}x), {early['peak_worker_rss_mb']} vs "
-                             f"{large['peak_worker_rss_mb']} MB (largest worker, {mem['in_run_worker_rss_ratio']}x).")
+    if report.get("batch"):
+        lines += batch_lines(report["batch"])
     return "\n".join(lines) + "\n"
+
+
+def batch_lines(b: dict) -> list[str]:
+    """The README's lines for `bench_batch`'s report: the eval speed-up and the memory."""
+    lines = []
+    sp = b["speed"]
+    jobs = [k for k in sp if k.startswith("jobs_") and k != "jobs_1"][0]
+    each = sp.get("eval_wall_s_each", {})
+    rounds = (f" (medians of {sp['rounds']} runs each, in turn: {', '.join(map(str, each.get('jobs_1', [])))} s "
+              f"and {', '.join(map(str, each.get(jobs, [])))} s)") if sp.get("rounds", 1) > 1 else ""
+    lines.append(f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
+                 f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}{rounds}: {sp['speedup_eval_wall']}x "
+                 f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
+                 f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after).")
+    if "memory" in b:
+        mem = b["memory"]
+        small, large = mem["small"], mem["large"]
+        lines.append(f"Peak resident memory (each process's own, VmHWM) of the main process, runs of "
+                     f"{small['images']} and {large['images']} images: {small['peak_rss_mb']} vs "
+                     f"{large['peak_rss_mb']} MB.")
+        early = mem.get("in_run") or {}
+        if early:
+            lines.append(f"Within the {large['images']}-image run, after {early['images_done']} images vs at the "
+                         f"end: {early['peak_rss_mb']} vs {large['peak_rss_mb']} MB (main process, "
+                         f"{mem['in_run_rss_ratio']}x), {early['peak_worker_rss_mb']} vs "
+                         f"{large['peak_worker_rss_mb']} MB (largest worker, {mem['in_run_worker_rss_ratio']}x).")
+    return lines
 
 
 def parser() -> Parser:

@@ -89,3 +89,18 @@ def test_batch_memory_is_read_within_one_run(tmp_path):
     assert 30 < early["peak_worker_rss_mb"] <= run["peak_worker_rss_mb"] < 1000
     timed = bench._eval_in_child(str(tmp_path / "set"), 6, 2, tmp_path)
     assert "at_checkpoint" not in timed and timed["peak_worker_rss_mb"] is None  # not watched while timed
+
+
+def test_batch_part_reports_the_speed_up_and_the_memory(tmp_path):
+    from tangle_viz import synth
+
+    synth.generate(str(tmp_path / "set"), n=6, seed=4)
+    b = bench.bench_batch(str(tmp_path / "set"), 3, 6, 2, 0, rounds=2)
+    sp, mem = b["speed"], b["memory"]
+    assert sp["rounds"] == 2 and len(sp["eval_wall_s_each"]["jobs_1"]) == len(sp["eval_wall_s_each"]["jobs_2"]) == 2
+    assert sp["jobs_1"]["eval_wall_s"] in sp["eval_wall_s_each"]["jobs_1"]
+    assert sp["speedup_eval_wall"] == round(sp["jobs_1"]["eval_wall_s"] / sp["jobs_2"]["eval_wall_s"], 2)
+    assert mem["in_run"]["images_done"] >= 3 and mem["in_run_rss_ratio"] >= 1.0
+    assert mem["in_run_rss_ratio"] == round(mem["large"]["peak_rss_mb"] / mem["in_run"]["peak_rss_mb"], 3)
+    text = "\n".join(bench.batch_lines(b))
+    assert "medians of 2 runs each" in text and f"after {mem['in_run']['images_done']} images vs at the end" in text
