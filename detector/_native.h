@@ -17,5 +17,4 @@ static inline int check_size(Py_buffer *b, Py_ssize_t n, const char *what)
 PyObject *fit_patches(PyObject *self, PyObject *args);
 PyObject *decide_windows(PyObject *self, PyObject *args);
 
-
 #endif

@@ -80,7 +80,7 @@ static inline double linspace_at(double lo, double hi, Py_ssize_t n, Py_ssize_t 
 #define MAX_D 9 /* Params.max_degree's upper bound */
 
 typedef struct {
-    double *q, *buf;
+    double *buf;
     Py_ssize_t cap;
 } scratch;
 
@@ -276,7 +276,7 @@ PyObject *fit_patches(PyObject *self, PyObject *args)
                           &cb, &db, &scb, &lob, &hib, &rb, &stb))
         return NULL;
     PyObject *ret = NULL;
-    scratch sc = {NULL, NULL, 0};
+    scratch sc = {NULL, 0};
     Py_ssize_t f8 = (Py_ssize_t)sizeof(double), M = xb.len / f8;
     if (D < 1 || D > MAX_D) {
         PyErr_SetString(PyExc_ValueError, "max_degree: must be 1 to 9");

@@ -330,8 +330,8 @@ def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: i
                 kb = _high_water_kb(pid)
                 if kb is not None:
                     workers[pid] = max(workers.get(pid, 0), kb)
-            if checkpoint is not None and at_checkpoint is None and _images_done(errors) >= checkpoint:
-                at_checkpoint = {"images_done": _images_done(errors), "peak_rss_kb": _high_water_kb(child.pid),
+            if at_checkpoint is None and (done := _images_done(errors)) >= checkpoint:
+                at_checkpoint = {"images_done": done, "peak_rss_kb": _high_water_kb(child.pid),
                                  "peak_worker_rss_kb": max(workers.values()) if workers else None}
             time.sleep(0.05)
         child.wait()

@@ -262,8 +262,7 @@ def _map(work, jobs):
     N-1 fresh worker processes, each taking the next image from one queue. This process works
     too because a fresh worker takes about 0.4 s of a core to start (an interpreter importing
     numpy, OpenCV and the detector): with N workers and an idle parent, `--jobs 2` of 100
-    images lost that on both cores. A worker holds one image's job at a time, never the list
-    (the truths of 1000 synthetic images take about 100 MB)."""
+    images lost that on both cores. A worker holds one image's job at a time, never the list."""
     threads = cv2.getNumThreads()
     if jobs == 1 or len(work) <= 1:
         cv2.setNumThreads(1)  # --jobs N uses N cores: one process, one thread
