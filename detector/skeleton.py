@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .convert import as_bgr8
+from .median import median
 from .result import Result, Tangle
 from .strands_combine import features, probability
 from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box
@@ -55,7 +56,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     radius_map = distance_to_background(wire)
     skel = thin(wire)
     on_skel = radius_map[skel]
-    width = 2.0 * float(np.median(on_skel)) if on_skel.size else 0.0
+    width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
     skel, graph = prune_spurs(skel, params.strands_spur_widths * width)
     wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
     if bridges:  # the skeleton of the mended mask

@@ -33,10 +33,13 @@ import numpy as np
 
 from .compass import DIRECTIONS
 from .intersect import crossing_angle
+from .median import median
 from .otsu import thresholded_edge_maps
 from .paper import decide_windows
 from .preprocess import prepare
 from .strands_junctions import Candidate
+
+_FAR = float(1 << 20)  # px: sample points beyond are treated as unbounded
 
 CUE_NAMES = ("colour", "core_shading", "axis_profile", "edges", "shadow", "parmar")
 
@@ -63,6 +66,7 @@ class Images:
         self.size = (w, h)
         tiles = (-(-h // self._TILE), -(-w // self._TILE))
         self._done = {"lum": np.zeros(tiles, bool), "lab": np.zeros(tiles, bool)}
+        self._ready: dict[str, list[tuple[int, int, int, int]]] = {"lum": [], "lab": []}  # boxes wholly made
         # empty, not zeros: only computed tiles are ever read (`_ensure`), and zeroing 7 MB a
         # crossing-or-two image does not need costs more than the tiles
         self._arrays = {name: np.empty((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
@@ -72,12 +76,13 @@ class Images:
         p = np.asarray(pts, np.float32)
         if p.size:
             flat = p.reshape(-1, 2)
-            (lx, ly), (hx, hy) = flat.min(axis=0).tolist(), flat.max(axis=0).tolist()
-            if math.isfinite(lx) and math.isfinite(ly) and math.isfinite(hx) and math.isfinite(hy):
+            # two OpenCV calls rather than numpy's min and max (a few us each, dozens of calls
+            # per crossing); boundingRect gives floor(min) and floor(max) - floor(min) + 1
+            if cv2.checkRange(flat, True, -_FAR, _FAR)[0]:
+                x, y, w, h = cv2.boundingRect(flat)
                 # remap reads floor(v) and floor(v) + 1 after rounding v to 1/32 px: one more
-                self._ensure(self.GROUPS[name], math.floor(lx) - 1, math.floor(ly) - 1, math.floor(hx) + 3,
-                             math.floor(hy) + 3)
-            else:
+                self._ensure(self.GROUPS[name], x - 1, y - 1, x + w + 2, y + h + 2)
+            else:  # NaN, infinite or far off: remap may read any border pixel
                 self._ensure(self.GROUPS[name], 0, 0, *self.size)
         return sample(self._arrays[name], p)
 
@@ -97,6 +102,9 @@ class Images:
         x1, y1 = max(min(x1, w), x0 + 1), max(min(y1, h), y0 + 1)
         tx0, ty0 = x0 // t, y0 // t
         tx1, ty1 = -(-x1 // t), -(-y1 // t)
+        for bx0, by0, bx1, by1 in self._ready[group]:
+            if bx0 <= x0 and by0 <= y0 and x1 <= bx1 and y1 <= by1:
+                return
         done = self._done[group][ty0:ty1, tx0:tx1]
         if done.all():
             return
@@ -105,6 +113,7 @@ class Images:
         ty0, ty1, tx0, tx1 = ty0 + rows[0], ty0 + rows[-1] + 1, tx0 + cols[0], tx0 + cols[-1] + 1
         self._compute(group, tx0 * t, ty0 * t, min(tx1 * t, w), min(ty1 * t, h))
         self._done[group][ty0:ty1, tx0:tx1] = True
+        self._ready[group].append((x0, y0, x1, y1))  # all made now: later calls inside it return at once
 
     def _compute(self, group: str, x0: int, y0: int, x1: int, y1: int) -> None:
         w, h = self.size
@@ -207,8 +216,9 @@ def colour_cue(im: Images, f: Frame, noise: float) -> CueResult:
     arms = [_arm_patch(f, k) for k in (0, 1)]
     if len(core) < 3 or min(len(a) for a in arms) < 3:
         return CueResult(0.0, {"why": "too few samples"})
-    c = np.median(im.sample("lab", core), axis=0)
-    ca, cb = (np.median(im.sample("lab", a), axis=0) for a in arms)
+    lab = im.sample("lab", np.concatenate([core] + arms))  # one call: each sample is its own pixel's
+    c = median(lab[:len(core)], axis=0)
+    ca, cb = median(lab[len(core):len(core) + len(arms[0])], axis=0), median(lab[len(core) + len(arms[0]):], axis=0)
     delta = ca - cb
     mid = 0.5 * (ca + cb)
     score = float(2.0 * (c - mid) @ delta / (delta @ delta + noise * noise))
@@ -254,8 +264,8 @@ def axis_profile_cue(im: Images, f: Frame) -> CueResult:
         if inner.sum() < 2 or left.sum() < 2 or right.sum() < 2:
             return CueResult(0.0, {"why": "too few samples"})
         # the outer parts joined by a straight line: how the strand would continue on top
-        sl, vl = s[left].mean(), np.median(vals[left])
-        sr, vr = s[right].mean(), np.median(vals[right])
+        sl, vl = s[left].mean(), median(vals[left])
+        sr, vr = s[right].mean(), median(vals[right])
         base = vl + (s - sl) * (vr - vl) / (sr - sl)
         level = max(0.5 * (vl + vr), 10.0)
         d = float(np.sqrt(np.mean((vals[inner] - base[inner]) ** 2)) / level)
@@ -274,10 +284,11 @@ def edges_cue(im: Images, f: Frame) -> CueResult:
         strength = []
         # the two boundary lines, a band of +-2 px around each: (side, offset) x points
         shift = np.array([[side * (f.r[k] + 0.5) + dv for dv in (-2.0, -1.0, 0.0, 1.0, 2.0)] for side in (-1.0, 1.0)])
-        for s in (inner_s, outer_s):
-            pts = f.axis_points(k, s)[None, None] + shift[:, :, None, None] * f.n[k]
-            g = np.abs(im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1])
-            best = np.zeros(len(s), np.float32)
+        # inner and outer samples in one call each for gx and gy
+        pts = f.axis_points(k, np.concatenate([inner_s, outer_s]))[None, None] + shift[:, :, None, None] * f.n[k]
+        g_all = np.abs(im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1])
+        for g in (g_all[:, :, :len(inner_s)], g_all[:, :, len(inner_s):]):
+            best = np.zeros(g.shape[2], np.float32)
             for per_side in g:
                 best = best + np.max(per_side, axis=0)
             strength.append(float(np.mean(best)) / 2.0)
@@ -294,8 +305,8 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
         near = np.concatenate([np.linspace(edge, edge + f.r[k], 5), -np.linspace(edge, edge + f.r[k], 5)])
         far = np.concatenate([np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
                               -np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
-        vn = im.sample("gray", f.axis_points(k, near))
-        vf = im.sample("gray", f.axis_points(k, far))
+        v = im.sample("gray", f.axis_points(k, np.concatenate([near, far])))
+        vn, vf = v[:len(near)], v[len(near):]
         # one side may be in shadow, the other not: take the darker side
         sides = [1.0 - float(vn[i:i + 5].mean()) / max(float(vf[i:i + 5].mean()), 10.0) for i in (0, 5)]
         dark.append(max(sides))

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .median import median
 from .strands_skeleton import Graph
 
 
@@ -45,13 +46,19 @@ class StrandAxis:
         return self.origin + u[..., None] * self.axis + (c0 + c1 * u + c2 * u * u)[..., None] * self.normal
 
     def tangent(self, u) -> np.ndarray:
-        c1, c2 = self.coeffs[1], self.coeffs[2]
-        d = self.axis + (c1 + 2 * c2 * u) * self.normal
-        return d / np.linalg.norm(d)
+        return np.array(self._tangent(float(u)))
 
     def angle_deg(self, u) -> float:
-        d = self.tangent(u)
-        return math.degrees(math.atan2(d[1], d[0])) % 180.0
+        tx, ty = self._tangent(float(u))
+        return math.degrees(math.atan2(ty, tx)) % 180.0
+
+    def _tangent(self, u: float) -> tuple[float, float]:
+        # in Python floats: numpy's overhead on 2-vectors is most of the cost here
+        (ax, ay), (nx, ny) = self.axis.tolist(), self.normal.tolist()
+        slope = self.coeffs[1] + 2 * self.coeffs[2] * u
+        dx, dy = ax + slope * nx, ay + slope * ny
+        n = math.sqrt(dx * dx + dy * dy)
+        return dx / n, dy / n
 
 
 @dataclass
@@ -100,14 +107,20 @@ def arm_samples(path: np.ndarray, centre, d0: float, d1: float, min_points: int 
 
 
 def _direction(points: np.ndarray, centre) -> np.ndarray:
-    q = points - points.mean(axis=0)
-    if len(points) >= 2 and np.abs(q).sum() > 0:
-        evals, evecs = np.linalg.eigh(q.T @ q)
-        d = evecs[:, 1]
+    """The samples' principal axis (unit), pointing away from `centre`."""
+    mean = points.mean(axis=0)
+    q = points - mean
+    x, y = q[:, 0], q[:, 1]
+    sxx, syy, sxy = float(x @ x), float(y @ y), float(x @ y)
+    mx, my = float(mean[0]) - float(centre[0]), float(mean[1]) - float(centre[1])
+    if len(points) >= 2 and sxx + syy > 0:
+        # the major axis of the 2x2 scatter matrix, in closed form
+        angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        dx, dy = math.cos(angle), math.sin(angle)
     else:
-        d = points.mean(axis=0) - centre
-    d = _unit(np.asarray(d, float))
-    return d if d @ (points.mean(axis=0) - centre) >= 0 else -d
+        n = math.hypot(mx, my)
+        dx, dy = (mx / n, my / n) if n > 0 else (1.0, 0.0)
+    return np.array([dx, dy] if dx * mx + dy * my >= 0 else [-dx, -dy])
 
 
 def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0, d1, d_fit) -> list[Arm]:
@@ -122,7 +135,7 @@ def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0
         near = arm_samples(path, centre, d0, d1)
         pts = arm_samples(path, centre, d0, max(d1, d_fit))
         ip = np.clip(pts.round().astype(int), 0, [radius_map.shape[1] - 1, radius_map.shape[0] - 1])
-        r = float(np.median(radius_map[ip[:, 1], ip[:, 0]]))
+        r = float(median(radius_map[ip[:, 1], ip[:, 0]]))
         arms.append(Arm(bi, pts, _direction(near, centre), r))
     return arms
 
@@ -130,8 +143,9 @@ def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0
 def pair_arms(arms: list[Arm]) -> tuple[tuple[int, int], tuple[int, int], tuple[float, float]]:
     """The pairing of four arms into two strands that bends them least: ((a, b), (c, d), bends)."""
     best = None
+    dirs = [arm.direction.tolist() for arm in arms]
     for (a, b), (c, d) in (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2))):
-        bends = tuple(math.degrees(math.acos(float(np.clip(-arms[i].direction @ arms[j].direction, -1, 1))))
+        bends = tuple(math.degrees(math.acos(min(1.0, max(-1.0, -(dirs[i][0] * dirs[j][0] + dirs[i][1] * dirs[j][1])))))
                       for i, j in ((a, b), (c, d)))
         cost = sum(1.0 - math.cos(math.radians(x)) for x in bends)
         if best is None or cost < best[0]:
@@ -147,35 +161,77 @@ def fit_strand(arms: list[Arm], pair: tuple[int, int], centre) -> StrandAxis:
     q = pts - centre
     u, v = q @ axis, q @ normal
     # a parabola needs samples on both sides of the junction; otherwise a line
-    spread = min(u.max(), -u.min()) if len(u) else 0.0
-    deg = 2 if spread > 2.0 and len(pts) >= 6 else 1
-    scale = max(float(np.abs(u).max()), 1.0)
-    c = np.linalg.lstsq(np.vander(u / scale, deg + 1, increasing=True), v, rcond=None)[0]
-    c = c / scale ** np.arange(deg + 1)
-    coeffs = (float(c[0]), float(c[1]), float(c[2]) if deg == 2 else 0.0)
+    lo, hi = (float(u.min()), float(u.max())) if len(u) else (0.0, 0.0)
+    deg = 2 if min(hi, -lo) > 2.0 and len(pts) >= 6 else 1
+    scale = max(hi, -lo, 1.0)
+    c = _least_squares_poly(u / scale, v, deg)
+    coeffs = (c[0], c[1] / scale, c[2] / (scale * scale) if deg == 2 else 0.0)
     return StrandAxis(np.asarray(centre, float), axis, normal, coeffs, pair, 0.5 * (a.radius + b.radius))
+
+
+def _least_squares_poly(x: np.ndarray, y: np.ndarray, deg: int) -> list[float]:
+    """Coefficients c_0..c_deg (increasing powers) of the least-squares polynomial through
+    (x, y), x within [-1, 1]: the normal equations, solved by elimination in Python floats
+    (numpy's lstsq costs about 40 us on a few dozen points). Left to lstsq when the points do
+    not pin the polynomial down (fewer distinct x than coefficients)."""
+    m = deg + 1
+    rows = np.empty((m + 1, len(x)))  # 1, x, (x^2,) y
+    rows[0], rows[1] = 1.0, x
+    if deg == 2:
+        np.multiply(x, x, out=rows[2])
+    rows[m] = y
+    g = (rows[:m] @ rows.T).tolist()  # the normal equations' matrix and right-hand side
+    scale = max(g[i][i] for i in range(m))
+    for col in range(m):
+        piv = col
+        for r in range(col + 1, m):
+            if abs(g[r][col]) > abs(g[piv][col]):
+                piv = r
+        if not abs(g[piv][col]) > 1e-9 * scale:
+            return [float(c) for c in np.linalg.lstsq(rows[:m].T, y, rcond=None)[0]]
+        g[col], g[piv] = g[piv], g[col]
+        for r in range(col + 1, m):
+            f = g[r][col] / g[col][col]
+            g[r] = [g[r][k] - f * g[col][k] for k in range(m + 1)]
+    c = [0.0] * m
+    for i in reversed(range(m)):
+        c[i] = (g[i][m] - sum(g[i][k] * c[k] for k in range(i + 1, m))) / g[i][i]
+    return c
 
 
 def meet(sa: StrandAxis, sb: StrandAxis, limit: float) -> tuple[float, float] | None:
     """Parameters (ua, ub) where the two centre lines cross (Newton from the centre), or None
     when they do not within `limit` px of the origin."""
+    # in Python floats, the 2x2 system solved by Cramer's rule: numpy's overhead on 2-vectors
+    # was most of the cost
+    (oxa, oya), (axa, aya), (nxa, nya) = sa.origin.tolist(), sa.axis.tolist(), sa.normal.tolist()
+    (oxb, oyb), (axb, ayb), (nxb, nyb) = sb.origin.tolist(), sb.axis.tolist(), sb.normal.tolist()
+    a0, a1, a2 = sa.coeffs
+    b0, b1, b2 = sb.coeffs
+
+    def gap(ua: float, ub: float) -> tuple[float, float]:  # sa.point(ua) - sb.point(ub)
+        va, vb = a0 + a1 * ua + a2 * ua * ua, b0 + b1 * ub + b2 * ub * ub
+        return (oxa + ua * axa + va * nxa) - (oxb + ub * axb + vb * nxb), \
+            (oya + ua * aya + va * nya) - (oyb + ub * ayb + vb * nyb)
+
     ua = ub = 0.0
     for _ in range(12):
-        f = sa.point(ua) - sb.point(ub)
-        ja = sa.axis + (sa.coeffs[1] + 2 * sa.coeffs[2] * ua) * sa.normal
-        jb = -(sb.axis + (sb.coeffs[1] + 2 * sb.coeffs[2] * ub) * sb.normal)
-        jac = np.stack([ja, jb], axis=1)
-        if abs(np.linalg.det(jac)) < 1e-6:
+        fx, fy = gap(ua, ub)
+        sla, slb = a1 + 2 * a2 * ua, b1 + 2 * b2 * ub
+        jax, jay = axa + sla * nxa, aya + sla * nya  # d point_a / d ua
+        jbx, jby = -(axb + slb * nxb), -(ayb + slb * nyb)  # d (-point_b) / d ub
+        det = jax * jby - jbx * jay
+        if abs(det) < 1e-6:
             return None
-        step = np.linalg.solve(jac, -f)
-        ua, ub = ua + step[0], ub + step[1]
+        da, db = (jbx * fy - fx * jby) / det, (fx * jay - jax * fy) / det
+        ua, ub = ua + da, ub + db
         if abs(ua) > limit or abs(ub) > limit:
             return None
-        if np.hypot(*step) < 1e-3:
+        if math.hypot(da, db) < 1e-3:
             break
-    if np.hypot(*(sa.point(ua) - sb.point(ub))) > 0.5:
+    if math.hypot(*gap(ua, ub)) > 0.5:
         return None
-    return float(ua), float(ub)
+    return ua, ub
 
 
 def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candidate], list[dict]]:
@@ -184,7 +240,7 @@ def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candi
     `radius_map` is the mask's distance transform (px to the nearest background pixel)."""
     n = len(graph.cluster_centres)
     on_skel = radius_map[graph.skeleton]
-    width = 2.0 * float(np.median(on_skel)) if on_skel.size else 10.0
+    width = 2.0 * float(median(on_skel)) if on_skel.size else 10.0
     ends_at: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
     for bi, b in enumerate(graph.branches):
         if b.start >= 0:
@@ -251,5 +307,5 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width)
 
 
 def _angle_between(a, b) -> float:
-    c = abs(float(a @ b))
-    return math.degrees(math.acos(min(1.0, c)))
+    (ax, ay), (bx, by) = a.tolist(), b.tolist()
+    return math.degrees(math.acos(min(1.0, abs(ax * bx + ay * by))))

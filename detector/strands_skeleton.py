@@ -295,10 +295,10 @@ def build_graph(skel: np.ndarray) -> Graph:
     near = (junction[:, None] + np.array(offsets)[None, :]).ravel()
     region = np.union1d(junction, near[flat[near] != 0])
     rx, ry = region % stride - 1, region // stride - 1
-    region_img = np.zeros((h, w), np.uint8)
-    region_img[ry, rx] = 1
-    n_cl, cl = cv2.connectedComponents(region_img, connectivity=8)
-    lab = cl[ry, rx]
+    lab = cluster_labels(region, rx, ry, offsets, w)
+    n_cl = int(lab.max(initial=0)) + 1
+    cl = np.zeros((h, w), np.int32)
+    cl[ry, rx] = lab
     count = np.bincount(lab, minlength=n_cl)[1:]
     centres = np.stack([np.bincount(lab, rx, n_cl)[1:] / count, np.bincount(lab, ry, n_cl)[1:] / count], axis=1)
     rest = flat.copy()
@@ -319,6 +319,35 @@ def build_graph(skel: np.ndarray) -> Graph:
             b.end = -1
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
+
+
+def cluster_labels(region: np.ndarray, x: np.ndarray, y: np.ndarray, offsets, width: int) -> np.ndarray:
+    """Labels 1.. of the 8-connected groups of the pixels `region` (ascending flat indices into
+    the framed image, at image coordinates x, y), numbered as cv2.connectedComponents numbers
+    them (see `_branch_paths`: by the first 2x2 block, in raster order of blocks, holding a pixel
+    of the group). Labelling the few junction pixels themselves, rather than a whole image of
+    them, is most of build_graph's saving on a large image."""
+    n = len(region)
+    if n == 0:
+        return np.zeros(0, np.int32)
+    near = region[:, None] + np.asarray(offsets)[None, :]
+    at = np.minimum(np.searchsorted(region, near), n - 1)
+    i, k = np.nonzero(region[at] == near)
+    j = at[i, k]
+    label = np.arange(n)
+    while True:  # the least index in each group: propagated along the links, then shortcut
+        new = label.copy()
+        np.minimum.at(new, i, label[j])
+        new = new[new]
+        if np.array_equal(new, label):
+            break
+        label = new
+    roots, group = np.unique(label, return_inverse=True)
+    first_block = np.full(len(roots), np.iinfo(np.int64).max)
+    np.minimum.at(first_block, group, (y // 2) * ((width + 1) // 2) + x // 2)
+    rank = np.empty(len(roots), np.int64)
+    rank[np.argsort(first_block, kind="stable")] = np.arange(1, len(roots) + 1)
+    return rank[group].astype(np.int32)
 
 
 def set_pixels(img: np.ndarray) -> np.ndarray:

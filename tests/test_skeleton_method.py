@@ -15,9 +15,10 @@ from detector import Params
 from detector.strands_combine import WEIGHTS, probability
 from detector.strands_cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
                                    parmar_binaries, parmar_cue, shadow_cue)
-from detector.strands_junctions import candidates
+from detector.strands_junctions import _least_squares_poly, candidates
 from detector.strands_mask import strand_mask
-from detector.strands_skeleton import POPCOUNT, build_graph, distance_to_background, neighbour_code, thin
+from detector.strands_skeleton import (POPCOUNT, RING, build_graph, cluster_labels, distance_to_background,
+                                      neighbour_code, thin)
 from detector.trace import Recorder
 from tangle_viz import draw
 
@@ -96,6 +97,21 @@ def test_an_x_of_two_bands_is_one_candidate_with_four_arms(angle):
     assert c.angle_deg == pytest.approx(angle, abs=3.0)
     if angle <= 30:
         assert len(c.clusters) == 2 and c.bridge_px > 0  # two forks joined by a bridge
+
+
+def test_strand_fits_are_least_squares_polynomials():
+    """The strands' parabolas are solved from the normal equations: numpy's lstsq answer, to
+    rounding, also where the points do not pin a parabola down (left to lstsq)."""
+    rng = np.random.default_rng(8)
+    for i in range(400):
+        deg, n = 1 + i % 2, int(rng.integers(2, 40))
+        x = rng.uniform(-1, 1, n)
+        x /= np.abs(x).max()
+        if i % 40 == 0:
+            x[:] = 1.0  # one distinct x: rank 1
+        y = rng.normal(size=n) * 20
+        want = np.linalg.lstsq(np.vander(x, deg + 1, increasing=True), y, rcond=None)[0]
+        assert np.allclose(_least_squares_poly(x, y, deg), want, rtol=1e-8, atol=1e-8), i
 
 
 def test_a_curved_wire_has_no_crossing():
@@ -272,6 +288,12 @@ def test_lazy_tiles_sample_what_the_whole_images_hold():
         pts = centre + rng.normal(0, 6, (25, 2))
         for name in ("gray", "gx", "gy", "lab"):
             assert np.array_equal(lazy.sample(name, pts), whole.sample(name, pts)), (name, centre)
+    # points remap may read anywhere (NaN, far off): made in full before they are read
+    for odd in (np.nan, np.inf, 3e7, -3e7):
+        fresh = Images(scene.image)
+        pts = np.array([[100.0, 70.0], [odd, 80.0], [120.0, odd]])
+        for name in ("gray", "gx", "gy", "lab"):
+            assert np.array_equal(fresh.sample(name, pts), whole.sample(name, pts), equal_nan=True), (name, odd)
 
 
 # --- the combination -------------------------------------------------------------------------------
@@ -375,6 +397,25 @@ def test_branches_come_in_the_order_opencv_labels_them():
         _, labels = cv2.connectedComponents(rest, connectivity=8)
         firsts = [int(labels[p[0, 1], p[0, 0]]) for p in paths]
         assert firsts == sorted(firsts)
+
+
+def test_junction_clusters_are_numbered_as_opencv_labels_them():
+    """cluster_labels labels the junction pixels themselves; the labels must be OpenCV's
+    8-connected labels of an image of those pixels (the order the clusters had before)."""
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        h, w = (int(v) for v in rng.integers(4, 80, 2))
+        img = (rng.random((h, w)) < rng.uniform(0.02, 0.5)).astype(np.uint8)
+        stride = w + 2
+        ys, xs = np.nonzero(img)
+        region = (ys + 1) * stride + xs + 1  # raster order: ascending
+        labels = cluster_labels(region, xs, ys, [dy * stride + dx for dy, dx in RING], w)
+        assert np.array_equal(labels, cv2.connectedComponents(img, connectivity=8)[1][ys, xs])
+    for _ in range(30):  # and in build_graph, on skeletons
+        mask = cv2.GaussianBlur((rng.random((60, 70)) < 0.5).astype(np.float32), (0, 0), 2.0) > 0.5
+        graph = build_graph(thin(mask))
+        ref = cv2.connectedComponents((graph.cluster_labels > 0).astype(np.uint8), connectivity=8)[1]
+        assert np.array_equal(graph.cluster_labels, ref)
 
 
 def test_a_closed_loop_is_no_crossing():
