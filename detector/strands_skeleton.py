@@ -247,7 +247,7 @@ def thin(mask: np.ndarray) -> np.ndarray:
 
 # --- graph ---------------------------------------------------------------------------------------
 
-@dataclass
+@dataclass(slots=True)  # thousands are made on a cluttered image
 class Branch:
     """A skeleton path between two ends; an end is a junction cluster id or -1 (a free end)."""
 
@@ -304,19 +304,14 @@ def build_graph(skel: np.ndarray) -> Graph:
     rest = flat.copy()
     rest[region] = 0
     paths = _branch_paths(rest, on[rest[on] != 0], stride, offsets)
-    branches = [Branch(path, a, b) for path, a, b in zip(paths, *_branch_ends(cl, paths))]
+    starts, ends = (np.array(v, np.int64) for v in _branch_ends(cl, paths))
     # a cluster with a single branch is a blob at a line's end (what is left of a pruned
-    # fork): that branch simply ends there
-    degree = np.zeros(max(n_cl - 1, 0), int)
-    for b in branches:
-        for e in (b.start, b.end):
-            if e >= 0:
-                degree[e] += 1
-    for b in branches:
-        if b.start >= 0 and degree[b.start] == 1:
-            b.start = -1
-        if b.end >= 0 and degree[b.end] == 1:
-            b.end = -1
+    # fork): that branch simply ends there (a cluttered image has thousands of branches: in
+    # numpy, not branch by branch)
+    degree = np.bincount(np.concatenate([starts[starts >= 0], ends[ends >= 0]]), minlength=max(n_cl - 1, 0))
+    starts, ends = (np.where((v >= 0) & (degree[np.maximum(v, 0)] == 1), -1, v) if len(degree) else v
+                    for v in (starts, ends))
+    branches = [Branch(path, a, b) for path, a, b in zip(paths, starts.tolist(), ends.tolist())]
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
 
