@@ -309,8 +309,8 @@ def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: i
     code = (
         "import json, resource, sys\n"
         "from tangle_viz.cli import main\n"
+        "rc = main(sys.argv[1:-1])\n"  # first: eval starts its workers before its imports, as on the command line
         "from tangle_viz.bench import _high_water_kb\n"
-        "rc = main(sys.argv[1:-1])\n"
         "me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)\n"
         "json.dump({'rc': rc, 'self_kb': _high_water_kb('self'),\n"
         "           'cpu_s': me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime},\n"

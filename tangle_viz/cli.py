@@ -9,6 +9,7 @@ import signal
 import sys
 import threading
 
+from . import workers
 from .errors import InputError, Terminated, UsageError
 from .memory import keep_freed_memory
 
@@ -49,6 +50,8 @@ def main(argv=None) -> int:
     keep_freed_memory()
     try:
         with _signals_as_interrupts():
+            if name == "eval":  # its workers import while this process does (tangle_viz.workers)
+                workers.start_early(rest)
             return int(getattr(importlib.import_module(module), func)(rest) or 0)
     except UsageError as e:
         print(f"tangle-viz {name}: error: {e}", file=sys.stderr)
@@ -69,6 +72,8 @@ def main(argv=None) -> int:
         where = f"{e.filename}: " if e.filename else ""
         print(f"tangle-viz {name}: error: {where}{(e.strerror or str(e)).lower()}", file=sys.stderr)
         return 1
+    finally:
+        workers.discard()  # early workers the command did not take (it failed, or ran in one process)
 
 
 @contextlib.contextmanager

@@ -17,10 +17,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import multiprocessing as mp
 import os
 import queue
-import signal
 import statistics
 import sys
 import time
@@ -32,6 +30,7 @@ import cv2
 import detector
 
 from . import metrics as M
+from . import workers
 from .errors import InputError, UsageError
 from .imageio import read_image, write_json_atomic
 
@@ -259,29 +258,28 @@ def _dataset_meta(samples) -> dict:
 
 def _map(work, jobs):
     """Results as they come: in this process for one job; for N jobs, in this process and in
-    N-1 fresh worker processes, each taking the next image from one queue. This process works
-    too because a fresh worker takes about 0.4 s of a core to start (an interpreter importing
-    numpy, OpenCV and the detector): with N workers and an idle parent, `--jobs 2` of 100
-    images lost that on both cores. A worker holds one image's job at a time, never the list."""
+    N-1 fresh worker processes (`tangle_viz.workers`), each taking the next image from one
+    queue. This process works too because a fresh worker takes about 0.25 s of a core to
+    start: with N workers and an idle parent, `--jobs 2` of 100 images lost that on both
+    cores. The command line starts the workers before its own imports (`workers.start_early`)."""
     threads = cv2.getNumThreads()
     if jobs == 1 or len(work) <= 1:
+        workers.discard()
         cv2.setNumThreads(1)  # --jobs N uses N cores: one process, one thread
         try:
             yield from map(_run_one, work)
         finally:
             cv2.setNumThreads(threads)
         return
-    ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
-    workers = min(jobs, len(work)) - 1
-    tasks, results = ctx.Queue(), ctx.Queue()
+    count = min(jobs, len(work)) - 1
+    pool = workers.claim(count) or workers.start(count)
+    tasks, results = pool.tasks, pool.results
     # the largest images first: the run then ends on small ones, and no process is left with a
     # large last image while the others wait (the rows keep the samples' order)
     for job in sorted(work, key=_pixels, reverse=True):
         tasks.put(job)
-    for _ in range(workers + 1):
+    for _ in range(count + 1):
         tasks.put(None)  # one stop for each process taking from the queue
-    pool = _start_pool(ctx, workers, (tasks, results))
-    loops = [pool.apply_async(_work_through) for _ in range(workers)]
     cv2.setNumThreads(1)  # as in the workers: N processes on N cores
     try:
         received = 0
@@ -296,36 +294,22 @@ def _map(work, jobs):
                 yield results.get(timeout=0.5)
                 received += 1
             except queue.Empty:
-                for loop in loops:  # a worker's unexpected error is this run's
+                for loop in pool.loops:  # a worker's unexpected error is this run's
                     if loop.ready() and not loop.successful():
                         loop.get()
-        pool.close()
+        pool.pool.close()
     except BaseException:
-        tasks.cancel_join_thread()  # jobs not yet sent need not be: exit without flushing them
-        pool.terminate()
+        pool.stop()
         raise
     finally:
         cv2.setNumThreads(threads)
-        pool.join()
+        pool.pool.join()
 
 
 def _pixels(job: _Job) -> int:
     """The image's size as its truth gives it (0 where it does not)."""
     w, h = _get(job.truth, "width"), _get(job.truth, "height")
     return w * h if isinstance(w, int) and isinstance(h, int) else 0
-
-
-def _start_pool(ctx, workers: int, shared):
-    # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
-    # oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
-    try:
-        return ctx.Pool(workers, initializer=_worker_init, initargs=shared)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
 
 
 def _map_on(cluster, work, limit):
@@ -337,51 +321,6 @@ def _map_on(cluster, work, limit):
                       "error": f"{job.image_path}: failed on the cluster ({type(error).__name__}: "
                                f"{' '.join(str(error).split())})"}, None
         yield result
-
-
-_busy = False  # a worker is running a job
-_shared = None  # a worker's (queue of the jobs, queue for the results)
-
-
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _worker_init(tasks, results):
-    """One thread for OpenCV too (see `_map`). Ctrl-C is the parent's to handle. The parent's
-    `terminate` (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it
-    was writing is discarded, not left behind; an idle worker just exits."""
-    from .memory import keep_freed_memory
-
-    global _shared
-    _shared = tasks, results
-    cv2.setNumThreads(1)
-    keep_freed_memory()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _on_terminate)
-
-
-def _on_terminate(signum, frame):
-    if _busy:
-        raise KeyboardInterrupt
-    os._exit(1)
-
-
-def _work_through():
-    """A worker's whole share: the next job from the queue, until its stop."""
-    tasks, results = _shared
-    for job in iter(tasks.get, None):
-        results.put(_run_in_worker(job))
-
-
-def _run_in_worker(job: _Job):
-    global _busy
-    _busy = True
-    try:
-        return _run_one(job)
-    except KeyboardInterrupt:
-        os._exit(1)  # cleaned up on the way here; the parent is stopping the pool
-    finally:
-        _busy = False
 
 
 # --- the terminal table -------------------------------------------------------------------------

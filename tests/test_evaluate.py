@@ -188,3 +188,50 @@ def test_parallel_run_shares_the_images_with_this_process(tmp_path, monkeypatch)
     untimed = [[{k: v for k, v in r.items() if k != "time_ms"} for r in rep["rows"]] for rep in (alone, shared)]
     assert untimed[0] == untimed[1]
     assert 0 < len(here) < len(samples) and len(set(here)) == len(here)
+
+
+def test_eval_starts_its_worker_first_and_takes_it(tmp_path, monkeypatch, capsys):
+    """`tangle-viz eval --jobs 2` starts its one worker before its own imports
+    (`tangle_viz.workers.start_early`: the two start side by side) and the run takes that
+    worker rather than starting another; the rows equal a one-process run's."""
+    import multiprocessing
+
+    from tangle_viz import workers
+
+    _write_set(tmp_path / "set")
+    started = []
+    real_start = workers.start
+    monkeypatch.setattr(workers, "start", lambda n: started.append(n) or real_start(n))
+    common = [str(tmp_path / "set"), "--method", "paper", "--no-progress", "--json"]
+    assert cli_main(["eval", *common, str(tmp_path / "two.json"), "--jobs", "2"]) == 0
+    assert started == [1]
+    assert cli_main(["eval", *common, str(tmp_path / "one.json")]) == 0
+    assert started == [1]  # one job: no worker
+    rows = [[{k: v for k, v in r.items() if k != "time_ms"} for r in json.loads((tmp_path / f).read_text())["rows"]]
+            for f in ("one.json", "two.json")]
+    assert rows[0] == rows[1]
+    assert multiprocessing.active_children() == [] and workers._early is None
+
+
+@pytest.mark.parametrize("argv", [["eval", "/nonexistent/set", "--jobs", "2"],
+                                  ["eval", "{set}", "--jobs=3", "--set", "window_width=2"],
+                                  ["eval", "{set}", "--jobs", "2", "--limit", "1"]])
+def test_early_workers_are_stopped_when_the_run_does_not_take_them(runs, argv, capsys):
+    import multiprocessing
+
+    from tangle_viz import workers
+
+    argv = [a.replace("{set}", str(runs["root"] / "set")) for a in argv] + ["--no-progress"]
+    assert cli_main(argv) in (0, 1, 2)
+    assert multiprocessing.active_children() == [] and workers._early is None
+
+
+def test_jobs_option_is_read_from_the_arguments():
+    from tangle_viz.workers import _jobs_option
+
+    assert _jobs_option(["set", "--jobs", "4"]) == 4
+    assert _jobs_option(["set", "--jobs=3", "--no-progress"]) == 3
+    assert _jobs_option(["set", "--jobs", "two"]) is None
+    assert _jobs_option(["set", "--jobs"]) is None
+    assert _jobs_option(["set", "--", "--jobs", "2"]) is None
+    assert _jobs_option(["set"]) is None
