@@ -16,7 +16,9 @@ None; the tests run both and compare. What is in C, and why:
   the windows' corners read, in one pass per edge image skipping its empty quads eight at a
   time, instead of five whole-image OpenCV steps per image;
 - `strands_mask.foreground_score`: each distinct colour converted to Lab once (a photo has a
-  few thousand in 300,000 pixels) and the colour distance in one pass instead of a dozen;
+  few thousand in 300,000 pixels) and the colour distance in one pass instead of a dozen; the
+  background estimate's quarter-size image (`quarter`: OpenCV's INTER_AREA resize goes
+  through a table of offsets per pixel, 0.4 ms on a 640x480 image, this 0.09 ms);
 - `batch_fit._fit_many` and `batch_decide.decide_batch`: a patch's fit and a window's decision
   cost about as much as their arithmetic, where numpy spends microseconds per call on arrays
   of a few dozen values (the `paper` method's windows, the `strands` Parmar cue's sixteen).
