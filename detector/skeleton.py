@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .convert import as_bgr8
-from .median import median
+from .small_arrays import median
 from .result import Result, Tangle
 from .strands_combine import features, probability
 from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box

@@ -33,7 +33,7 @@ import numpy as np
 
 from .compass import DIRECTIONS
 from .intersect import crossing_angle
-from .median import median
+from .small_arrays import linspace, median
 from .otsu import thresholded_edge_maps
 from .paper import decide_windows
 from .preprocess import prepare
@@ -143,6 +143,8 @@ class Frame:
     r: tuple[float, float]  # half widths
     sin: float  # sin of the crossing angle
     cand: Candidate
+    du_ds: tuple[float, float] = (1.0, 1.0)  # each parabola's parameter per px of arc at the crossing
+    _core: list = field(default_factory=list, compare=False, repr=False)  # core_points' region, made once
 
     def half_span(self, k: int) -> float:
         """How far strand k's axis runs inside the other strand's band, from the crossing."""
@@ -150,11 +152,8 @@ class Frame:
 
     def axis_points(self, k: int, s) -> np.ndarray:
         """Points on strand k's fitted centre line at arc offsets `s` (px) from the crossing."""
-        st = self.cand.strands[k]
-        u0 = self.cand.u[k]
         # the parabola's parameter is along its own axis; arc length differs little near the crossing
-        du = np.asarray(s, float) * float(st.tangent(u0) @ st.axis)
-        return st.point(u0 + du)
+        return self.cand.strands[k].point(self.cand.u[k] + np.asarray(s, float) * self.du_ds[k])
 
 
 def frame(cand: Candidate) -> Frame:
@@ -162,7 +161,8 @@ def frame(cand: Candidate) -> Frame:
     ns = tuple(np.array([-t[1], t[0]]) for t in ts)
     sin = abs(float(ts[0][0] * ts[1][1] - ts[0][1] * ts[1][0]))
     rs = tuple(max(float(s.radius), 1.5) for s in cand.strands)
-    return Frame(np.array([cand.x, cand.y]), ts, ns, rs, max(sin, 0.15), cand)
+    du_ds = tuple(float(t @ s.axis) for t, s in zip(ts, cand.strands))
+    return Frame(np.array([cand.x, cand.y]), ts, ns, rs, max(sin, 0.15), cand, du_ds)
 
 
 def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -205,8 +205,9 @@ class CueResult:
 
 
 def core_points(f: Frame, shrink: float = 0.8) -> np.ndarray:
-    reach = (max(f.r) / f.sin) + 2
-    p, _, v = _region(f, reach)
+    if not f._core:  # the same region for every shrink
+        f._core.append(_region(f, (max(f.r) / f.sin) + 2))
+    p, _, v = f._core[0]
     inside = (np.abs(v[0]) < shrink * f.r[0]) & (np.abs(v[1]) < shrink * f.r[1])
     return p[inside]
 
@@ -229,9 +230,9 @@ def colour_cue(im: Images, f: Frame, noise: float) -> CueResult:
 def _arm_patch(f: Frame, k: int) -> np.ndarray:
     """Centre-line band of strand k on both sides, clear of the other tube."""
     start = f.half_span(k) + f.r[k] / max(f.sin, 0.3) + 1.0
-    s = np.concatenate([np.linspace(start, start + 3 * f.r[k], 8), -np.linspace(start, start + 3 * f.r[k], 8)])
+    s = np.concatenate([linspace(start, start + 3 * f.r[k], 8), -linspace(start, start + 3 * f.r[k], 8)])
     axis = f.axis_points(k, s)
-    offs = np.linspace(-0.45, 0.45, 5) * f.r[k]
+    offs = linspace(-0.45, 0.45, 5) * f.r[k]
     return (axis[:, None, :] + offs[None, :, None] * f.n[k][None, None, :]).reshape(-1, 2)
 
 
@@ -249,7 +250,7 @@ def _profile(im: Images, f: Frame, k: int):
     """Brightness along strand k's axis: (offsets s, values, inner mask, outer mask)."""
     half = f.half_span(k)
     reach = half + f.r[k] / max(f.sin, 0.3) + 3.0 * f.r[k]
-    s = np.linspace(-reach, reach, int(2 * reach) + 1)
+    s = linspace(-reach, reach, int(2 * reach) + 1)
     vals = im.sample("gray", f.axis_points(k, s))
     inner = np.abs(s) <= half + 1.0
     outer = np.abs(s) >= half + f.r[k] / max(f.sin, 0.3) + 1.0
@@ -278,9 +279,9 @@ def edges_cue(im: Images, f: Frame) -> CueResult:
     ratios, detail = [], {}
     for k in (0, 1):
         half = f.half_span(k)
-        inner_s = np.linspace(-0.75 * half, 0.75 * half, max(5, int(1.5 * half)))
+        inner_s = linspace(-0.75 * half, 0.75 * half, max(5, int(1.5 * half)))
         start = half + f.r[k] / max(f.sin, 0.3) + 2.0
-        outer_s = np.concatenate([np.linspace(start, start + 2 * f.r[k], 6), -np.linspace(start, start + 2 * f.r[k], 6)])
+        outer_s = np.concatenate([linspace(start, start + 2 * f.r[k], 6), -linspace(start, start + 2 * f.r[k], 6)])
         strength = []
         # the two boundary lines, a band of +-2 px around each: (side, offset) x points
         shift = np.array([[side * (f.r[k] + 0.5) + dv for dv in (-2.0, -1.0, 0.0, 1.0, 2.0)] for side in (-1.0, 1.0)])
@@ -302,9 +303,9 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     dark, detail = [], {}
     for k in (0, 1):
         edge = f.r[1 - k] / f.sin + 1.0
-        near = np.concatenate([np.linspace(edge, edge + f.r[k], 5), -np.linspace(edge, edge + f.r[k], 5)])
-        far = np.concatenate([np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
-                              -np.linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
+        near = np.concatenate([linspace(edge, edge + f.r[k], 5), -linspace(edge, edge + f.r[k], 5)])
+        far = np.concatenate([linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
+                              -linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
         v = im.sample("gray", f.axis_points(k, np.concatenate([near, far])))
         vn, vf = v[:len(near)], v[len(near):]
         # one side may be in shadow, the other not: take the darker side

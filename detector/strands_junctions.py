@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .median import median
+from .small_arrays import median
 from .strands_skeleton import Graph
 
 

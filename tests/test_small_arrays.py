@@ -1,4 +1,4 @@
-"""detector.median: np.median's value, bit for bit, and its type."""
+"""detector.small_arrays: numpy's values, bit for bit, and their types."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from detector.median import median
+from detector.small_arrays import linspace, median
 
 
 def _same(a, b) -> bool:
@@ -41,3 +41,17 @@ def test_integers_and_empty_arrays_are_numpys():
 def test_other_axes_are_refused():
     with pytest.raises(ValueError):
         median(np.zeros((3, 3)), axis=1)
+
+
+def test_linspace_matches_numpy_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for i in range(5000):
+        start, stop = (float(v) for v in rng.normal(0, 10.0 ** rng.integers(-2, 4), 2))
+        if i % 10 == 0:
+            stop = -start
+        if i % 97 == 0:
+            stop = start  # a zero step: numpy's own
+        num = int(rng.integers(0, 60))
+        want, got = np.linspace(start, stop, num), linspace(start, stop, num)
+        assert got.dtype == want.dtype and np.array_equal(got.view(np.uint64), want.view(np.uint64)), (start, stop, num)
+    assert np.array_equal(linspace(5e-324, 1e-323, 3), np.linspace(5e-324, 1e-323, 3))  # denormal steps
