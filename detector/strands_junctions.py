@@ -93,10 +93,11 @@ def _outward_path(graph: Graph, bi: int, from_end: bool) -> np.ndarray:
     return path[::-1] if from_end else path
 
 
-def arm_samples(path: np.ndarray, centre, d0: float, d1: float, min_points: int = 4) -> np.ndarray:
+def arm_samples(path: np.ndarray, centre, d0: float, d1: float, min_points: int = 4, distance=None) -> np.ndarray:
     """The samples of an outward path between distances d0 and d1 from `centre` (walking out,
-    stopping at the first sample beyond d1). Short arms give their outermost few samples."""
-    d = np.hypot(*(path - centre).T)
+    stopping at the first sample beyond d1). Short arms give their outermost few samples.
+    `distance`: each sample's distance to `centre`, if made already."""
+    d = np.hypot(*(path - centre).T) if distance is None else distance
     beyond = np.nonzero(d > d1)[0]
     stop = beyond[0] if len(beyond) else len(path)
     sel = np.nonzero(d[:stop] >= d0)[0]
@@ -132,9 +133,10 @@ def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0
     arms = []
     for bi, from_end in ends:
         path = _outward_path(graph, bi, from_end)
-        near = arm_samples(path, centre, d0, d1)
-        pts = arm_samples(path, centre, d0, max(d1, d_fit))
-        ip = np.clip(pts.round().astype(int), 0, [radius_map.shape[1] - 1, radius_map.shape[0] - 1])
+        d = np.hypot(*(path - centre).T)
+        near = arm_samples(path, centre, d0, d1, distance=d)
+        pts = arm_samples(path, centre, d0, max(d1, d_fit), distance=d)
+        ip = pts.astype(np.intp)  # skeleton pixels: whole numbers, inside the image
         r = float(median(radius_map[ip[:, 1], ip[:, 0]]))
         arms.append(Arm(bi, pts, _direction(near, centre), r))
     return arms
