@@ -303,8 +303,9 @@ def build_graph(skel: np.ndarray) -> Graph:
     centres = np.stack([np.bincount(lab, rx, n_cl)[1:] / count, np.bincount(lab, ry, n_cl)[1:] / count], axis=1)
     rest = flat.copy()
     rest[region] = 0
-    paths = _branch_paths(rest, on[rest[on] != 0], stride, offsets)
-    starts, ends = (np.array(v, np.int64) for v in _branch_ends(cl, paths))
+    tips = []
+    paths = _branch_paths(rest, on[rest[on] != 0], stride, offsets, tips)
+    starts, ends = (np.array(v, np.int64) for v in _branch_ends(cl, paths, tips[0] if tips else None))
     # a cluster with a single branch is a blob at a line's end (what is left of a pruned
     # fork): that branch simply ends there (a cluttered image has thousands of branches: in
     # numpy, not branch by branch)
@@ -355,14 +356,16 @@ def set_pixels(img: np.ndarray) -> np.ndarray:
     return pts[:, 1] * img.shape[1] + pts[:, 0]
 
 
-def _branch_ends(cl: np.ndarray, paths: list[np.ndarray]) -> tuple[list[int], list[int]]:
+def _branch_ends(cl: np.ndarray, paths: list[np.ndarray], tips: np.ndarray | None = None) -> tuple[list[int], list[int]]:
     """The junction cluster at each end of each path: the lowest cluster id next to its first
     pixel, and next to its last pixel the lowest other than the first end's (a short branch
-    between two clusters touches both at each end); -1 where none is next to it."""
+    between two clusters touches both at each end); -1 where none is next to it. `tips`: the
+    paths' first and last pixels, (2B, 2) interleaved, if known."""
     if not paths:
         return [], []
     h, w = cl.shape
-    tips = np.array([[p[0], p[-1]] for p in paths]).reshape(-1, 2)  # (2B, 2): first, last of each
+    if tips is None:
+        tips = np.array([[p[0], p[-1]] for p in paths]).reshape(-1, 2)  # (2B, 2): first, last of each
     ring = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
     x = np.clip(tips[:, None, 0] + ring[None, :, 0], 0, w - 1)  # clipping repeats a pixel of the window
     y = np.clip(tips[:, None, 1] + ring[None, :, 1], 0, h - 1)
@@ -378,7 +381,7 @@ def _branch_ends(cl: np.ndarray, paths: list[np.ndarray]) -> tuple[list[int], li
     return start.tolist(), end.tolist()
 
 
-def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> list[np.ndarray]:
+def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, tips: list | None = None) -> list[np.ndarray]:
     """The branches (8-connected groups of the pixels `on`, ascending flat indices into the
     framed uint8 image `flat`) as (L, 2) int (x, y) paths, each from its first end (least x,
     then least y) to the other, in the order OpenCV's connectedComponents (8-connected) numbers
@@ -390,7 +393,9 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> lis
     Junction pixels have three or more skeleton neighbours and are not among these, so every
     pixel here has at most two neighbours: a branch is a simple path. Its traced border runs
     along it from one end to the other and back (2 L - 2 steps), so the path is the L steps
-    of the border from its first end: one border-following call orders every branch."""
+    of the border from its first end: one border-following call orders every branch. With
+    `tips` (a list), the paths' first and last pixels are appended to it as one (2B, 2) array
+    (a cluttered image has thousands of paths: not path by path)."""
     if len(on) == 0:
         return []
     is_end = np.zeros(flat.shape, bool)
@@ -412,7 +417,10 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> lis
     n = length[which] // 2 + 1
     step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     idx = np.repeat(head[which], n) + (np.repeat(start - head[which], n) + step) % np.repeat(length[which], n)
-    ordered, ends = pts[idx], np.cumsum(n).tolist()
+    ordered, cum = pts[idx], np.cumsum(n)
+    if tips is not None:
+        tips.append(np.stack([ordered[cum - n], ordered[cum - 1]], axis=1).reshape(-1, 2))
+    ends = cum.tolist()
     return [ordered[a:b] for a, b in zip([0] + ends[:-1], ends)]  # np.split's views, without its per-piece overhead
 
 
