@@ -14,6 +14,8 @@ import re
 import cv2
 import numpy as np
 
+from . import native
+
 # RGB values of the named colours (as a person would call a wire).
 NAMED_COLORS: dict[str, tuple[int, int, int]] = {
     "red": (220, 40, 40),
@@ -56,23 +58,39 @@ def _lab(bgr: np.ndarray) -> np.ndarray:
     return lab
 
 
-def color_mask(image: np.ndarray, colors, params) -> np.ndarray:
-    """Boolean HxW mask of the pixels whose colour matches any of `colors`."""
-    mask = np.zeros(image.shape[:2], bool)
+def color_mask(image: np.ndarray, colors, params, lab=None) -> np.ndarray:
+    """Boolean HxW mask of the pixels whose colour matches any of `colors`. `lab`: the image's
+    `lab_table`, if made already. In hue mode the test runs on the image's distinct colours
+    (`lab_table`, where the C code was built) and is looked up per pixel: a pixel's answer
+    depends on its colour alone, and a photo has a few thousand colours in 300,000 pixels."""
     if params.color_mode == "hue":
-        # the Lab planes and the chroma once for all colours, each plane contiguous (fast to scan)
-        lum, a, b_ = (plane.astype(np.float32) for plane in cv2.split(cv2.cvtColor(image, cv2.COLOR_BGR2LAB)))
-        a -= 128.0  # as _lab does
-        b_ -= 128.0
-        chroma = np.hypot(a, b_)
-        colourful = chroma >= params.min_chroma
+        if lab is None and native.lib is not None:
+            lab = lab_table(image)
+        if lab is None:
+            return _hue_mask(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), colors, params)
+        index, table = lab
+        rows = _hue_mask(table[:, None, :], colors, params)[:, 0]
+        return (rows[index] if len(index) else rows).reshape(image.shape[:2])
+    mask = np.zeros(image.shape[:2], bool)
     for spec in colors:
         r, g, b = parse_color(spec)
-        if params.color_mode == "rgb":
-            target = np.array([b, g, r], np.int16)
-            diff = np.abs(image.astype(np.int16) - target).max(axis=2)
-            mask |= diff <= params.rgb_tolerance
-            continue
+        target = np.array([b, g, r], np.int16)
+        diff = np.abs(image.astype(np.int16) - target).max(axis=2)
+        mask |= diff <= params.rgb_tolerance
+    return mask
+
+
+def _hue_mask(lab_image: np.ndarray, colors, params) -> np.ndarray:
+    """The hue test of `color_mask` on an 8-bit Lab image (HxWx3)."""
+    mask = np.zeros(lab_image.shape[:2], bool)
+    # the Lab planes and the chroma once for all colours, each plane contiguous (fast to scan)
+    lum, a, b_ = (plane.astype(np.float32) for plane in cv2.split(np.ascontiguousarray(lab_image)))
+    a -= 128.0  # as _lab does
+    b_ -= 128.0
+    chroma = np.hypot(a, b_)
+    colourful = chroma >= params.min_chroma
+    for spec in colors:
+        r, g, b = parse_color(spec)
         tl = _lab(np.array([[[b, g, r]]], np.uint8))[0, 0]
         t_chroma = float(np.hypot(tl[1], tl[2]))
         if t_chroma < params.min_chroma:  # a grey target: no hue to compare
@@ -88,3 +106,24 @@ def apply_mask(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     m = np.ascontiguousarray(mask)
     m = m.view(np.uint8) if m.dtype == bool else (m != 0).astype(np.uint8)
     return cv2.bitwise_and(image, image, mask=m)  # much faster than out[~mask] = 0
+
+
+_MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB; indices fit 16 bits
+
+
+def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index, table): pixel i's Lab colour (OpenCV's 8-bit Lab) is table[index[i]]. A photo
+    has far fewer colours than pixels (a few thousand in 300,000, its background estimate a
+    few hundred): each distinct colour is converted once (C, `detector.native`), the same
+    values as converting every pixel. With more than `_MAX_COLOURS` (the look-up table would
+    no longer stay in the cache, and converting every pixel is faster) the image is converted
+    whole: the index is then empty, which stands for every pixel its own row."""
+    h, w = image.shape[:2]
+    n = h * w
+    index = np.empty(n, np.uint16)
+    cap = min(n, _MAX_COLOURS)
+    colours = np.empty((cap, 3), np.uint8)
+    count = native.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
+    if count < 0:
+        return np.zeros(0, np.uint16), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
+    return index, np.ascontiguousarray(cv2.cvtColor(colours[None, :count], cv2.COLOR_BGR2LAB)[0])

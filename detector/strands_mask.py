@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from . import native
-from .color import color_mask
+from .color import color_mask, lab_table
 from .otsu import otsu_threshold
 from .patches import enclosed_pixels
 from .preprocess import external_mask
@@ -59,40 +59,20 @@ def quarter(image: np.ndarray) -> np.ndarray:
     return out
 
 
-def foreground_score(image: np.ndarray) -> np.ndarray:
+def foreground_score(image: np.ndarray, lab=None) -> np.ndarray:
     """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
     In C where it was built (`detector.native`), from each image's distinct colours converted
-    once (`lab_table`), else plane by plane: numpy is slow at sums over an axis of three."""
+    once (`color.lab_table`; `lab`: the image's, if made already), else plane by plane: numpy
+    is slow at sums over an axis of three."""
     bg = background(image)
     if native.lib is not None:
-        (ia, la), (ib, lb) = lab_table(image), lab_table(bg)
+        (ia, la), (ib, lb) = lab if lab is not None else lab_table(image), lab_table(bg)
         score = np.empty(image.shape[:2], np.float32)
         native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
     else:
         score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), cv2.cvtColor(bg, cv2.COLOR_BGR2LAB))
     out = cv2.GaussianBlur(score, (0, 0), 1.0)
     return np.clip(out, 0, 255, out=out).astype(np.uint8)
-
-
-_MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB; indices fit 16 bits
-
-
-def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(index, table): pixel i's Lab colour (OpenCV's 8-bit Lab) is table[index[i]]. A photo
-    has far fewer colours than pixels (a few thousand in 300,000, its background estimate a
-    few hundred): each distinct colour is converted once (C, `detector.native`), the same
-    values as converting every pixel. With more than `_MAX_COLOURS` (the look-up table would
-    no longer stay in the cache, and converting every pixel is faster) the image is converted
-    whole: the index is then empty, which stands for every pixel its own row."""
-    h, w = image.shape[:2]
-    n = h * w
-    index = np.empty(n, np.uint16)
-    cap = min(n, _MAX_COLOURS)
-    colours = np.empty((cap, 3), np.uint8)
-    count = native.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
-    if count < 0:
-        return np.zeros(0, np.uint16), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
-    return index, np.ascontiguousarray(cv2.cvtColor(colours[None, :count], cv2.COLOR_BGR2LAB)[0])
 
 
 def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:
@@ -111,14 +91,15 @@ def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
     """The wire mask of `image` (BGR uint8), cleaned up."""
     if mask is not None:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
-    score = foreground_score(image)
+    lab = lab_table(image) if native.lib is not None else None  # for the score and the colour filter
+    score = foreground_score(image, lab)
     t = float(otsu_threshold(score))
     raw, source, coverage, colored = score >= t, "otsu", None, None
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
         # the colour test, is filled in by the clean-up
-        colored = color_mask(image, params.colors, params)
+        colored = color_mask(image, params.colors, params, lab)
         raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
     cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
                     params.strands_max_hole_px)

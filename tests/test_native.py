@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import detector
-from detector import native, otsu, patches, strands_mask, strands_skeleton
+from detector import color, native, otsu, patches, strands_mask, strands_skeleton
 from detector.preprocess import prepare
 from tangle_viz import draw, synth
 
@@ -127,12 +127,12 @@ def test_lab_tables_hold_what_converting_every_pixel_gives():
     images = [noise, np.full((7, 9, 3), 77, np.uint8)] + list(_scenes())
     images += [strands_mask.background(img) for img in _scenes()]
     for img in images:
-        index, table = strands_mask.lab_table(img)
+        index, table = color.lab_table(img)
         if not len(index):  # every pixel its own row
             index = np.arange(img.shape[0] * img.shape[1])
         assert np.array_equal(table[index].reshape(img.shape), cv2.cvtColor(img, cv2.COLOR_BGR2LAB))
-    assert len(strands_mask.lab_table(draw.demo_scene().image)[1]) < 10000  # converted by colour
-    assert len(strands_mask.lab_table(noise)[0]) == 0  # converted whole
+    assert len(color.lab_table(draw.demo_scene().image)[1]) < 10000  # converted by colour
+    assert len(color.lab_table(noise)[0]) == 0  # converted whole
 
 
 @needs_native
@@ -142,11 +142,30 @@ def test_foreground_distance_matches_numpy():
              for _ in range(20)]
     pairs += [(img, strands_mask.background(img)) for img in _scenes()]
     for a, b in pairs:
-        (ia, la), (ib, lb) = strands_mask.lab_table(a), strands_mask.lab_table(b)
+        (ia, la), (ib, lb) = color.lab_table(a), color.lab_table(b)
         got = np.empty(a.shape[:2], np.float32)
         native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), got.size, got)
         want = strands_mask._distance_numpy(cv2.cvtColor(a, cv2.COLOR_BGR2LAB), cv2.cvtColor(b, cv2.COLOR_BGR2LAB))
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+@needs_native
+def test_colour_filter_on_distinct_colours_is_the_whole_images(numpy_only):
+    """color_mask's hue test run on each distinct colour and looked up per pixel gives what it
+    gives on every pixel (also where the image has too many colours for a table)."""
+    from detector.color import color_mask
+
+    rng = np.random.default_rng(9)
+    images = list(_scenes()) + [rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),  # more colours than a table
+                                (rng.integers(0, 8, (50, 70, 3)) * 32).astype(np.uint8)]
+    specs = [("red",), ("orange", "gray"), ("#1e78c8", "white", "black"), ("yellow", "green", "brown")]
+    params = [detector.Params(hue_tolerance_deg=t, min_chroma=c) for t, c in ((25.0, 18.0), (40.0, 8.0))]
+    cases = [(img, c, p) for img in images for c in specs for p in params]
+    by_table = [color_mask(img, c, p) for img, c, p in cases]
+    numpy_only()
+    for (img, c, p), got in zip(cases, by_table):
+        assert np.array_equal(got, color_mask(img, c, p)), c
+    assert sum(int(m.sum()) for m in by_table) > 10000
 
 
 @needs_native
