@@ -15,6 +15,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import threading
 from dataclasses import dataclass
 
 # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
@@ -43,9 +44,15 @@ def start(count: int) -> Workers:
     tasks, results = ctx.Queue(), ctx.Queue()
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
+    # Ctrl-C is the parent's to handle: a worker born with SIGINT ignored keeps it ignored
+    # (Python then installs no handler), so one still importing prints no traceback
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
     try:
         pool = ctx.Pool(count, initializer=_init, initargs=(tasks, results))
     finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, sigint)
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)

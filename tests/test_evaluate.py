@@ -235,3 +235,23 @@ def test_jobs_option_is_read_from_the_arguments():
     assert _jobs_option(["set", "--jobs"]) is None
     assert _jobs_option(["set", "--", "--jobs", "2"]) is None
     assert _jobs_option(["set"]) is None
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_workers_ignore_ctrl_c_from_their_start():
+    """A worker is born with SIGINT ignored (Ctrl-C is the parent's to handle): one still
+    importing when Ctrl-C comes prints no traceback. This process's handler stays as it was."""
+    import signal
+
+    from tangle_viz import workers
+
+    before = signal.getsignal(signal.SIGINT)
+    w = workers.start(1)
+    try:
+        pid = w.pool._pool[0].pid
+        ignored = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+                       if line.startswith("SigIgn:"))
+        assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
+        assert signal.getsignal(signal.SIGINT) is before
+    finally:
+        w.stop()
