@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 # the Makefile too: a change to what is installed here reaches existing venvs; the C code is
 # compiled by the install; the bytecode too, as a regular install makes it (where
-# PYTHONDONTWRITEBYTECODE is set, as in CI here, every command would compile the sources
+# PYTHONDONTWRITEBYTECODE is set, as on the machines here, every command would compile the sources
 # again: about 30 ms a process)
 $(STAMP): pyproject.toml Makefile detector/_native.c detector/_native_curves.c detector/_native.h
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
