@@ -297,7 +297,7 @@ def _map(work, jobs):
                 for loop in pool.loops:  # a worker's unexpected error is this run's
                     if loop.ready() and not loop.successful():
                         loop.get()
-        pool.pool.close()
+        pool.stop()  # every result is in: the idle workers exit at once (a closing pool's took 30 ms)
     except BaseException:
         pool.stop()
         raise
