@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from . import buffers
 from .compass import DIRECTIONS
 from .intersect import crossing_angle
 from .small_arrays import linspace, median
@@ -67,9 +68,9 @@ class Images:
         tiles = (-(-h // self._TILE), -(-w // self._TILE))
         self._done = {"lum": np.zeros(tiles, bool), "lab": np.zeros(tiles, bool)}
         self._ready: dict[str, list[tuple[int, int, int, int]]] = {"lum": [], "lab": []}  # boxes wholly made
-        # empty, not zeros: only computed tiles are ever read (`_ensure`), and zeroing 7 MB a
-        # crossing-or-two image does not need costs more than the tiles
-        self._arrays = {name: np.empty((h, w, 3) if name == "lab" else (h, w), np.float32) for name in self.GROUPS}
+        # uninitialised: only computed tiles are ever read (`_ensure`); kept for the next image
+        # of this size where the caller asked for it (`detector.buffers`)
+        self._arrays = buffers.lend(self, {name: (h, w, 3) if name == "lab" else (h, w) for name in self.GROUPS})
 
     def sample(self, name: str, pts) -> np.ndarray:
         """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""

@@ -7,6 +7,11 @@ image, so every image then faults those pages in again, fresh (about 1,500 page 
 `HEADROOM_MB` mapped above the top (mallopt M_TOP_PAD) stops that. It changes the whole
 process, so the command line sets it for its own processes (and its workers); the `detector`
 library leaves a caller's process as it is. TANGLE_VIZ_KEEP_FREED_MEMORY=0 turns it off.
+
+With it, the detector also keeps its cues' image-sized arrays for the next image of the same
+size (`detector.buffers`, TANGLE_VIZ_KEEP_BUFFERS=1, set here unless already set: the
+workers inherit it), so that a process's peak memory is reached with its first image of a
+size instead of creeping up over the run.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ def keep_freed_memory(headroom_mb: int = HEADROOM_MB) -> bool:
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     _applied = bool(mallopt(_M_TOP_PAD, headroom_mb << 20))
+    if _applied:
+        os.environ.setdefault("TANGLE_VIZ_KEEP_BUFFERS", "1")
     return _applied
 
 

@@ -27,8 +27,11 @@ print(json.dumps({"on": on, "faults_per_image": faults}))
 
 
 def _child(keep: bool, env=None) -> dict:
+    # a caller's process as it starts: not the settings the command line, run by other tests
+    # in this one, left in its environment
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_KEEP")}
     done = subprocess.run([sys.executable, "-c", CHILD, "1" if keep else "0"], capture_output=True, text=True,
-                          env={**os.environ, **(env or {})}, timeout=120)
+                          env={**clean, **(env or {})}, timeout=120)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -52,3 +55,17 @@ def test_the_command_line_turns_it_on(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0
     assert done.stderr.strip().splitlines()[-1] == ("ON" if sys.platform.startswith("linux") else "OFF")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+@pytest.mark.parametrize("env, want", [({}, "1"), ({"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"}, None),
+                                       ({"TANGLE_VIZ_KEEP_BUFFERS": "0"}, "0")])
+def test_the_command_lines_memory_setting_keeps_the_cue_arrays(env, want):
+    """keep_freed_memory also asks the detector to keep its cues' arrays (detector.buffers), in
+    this process and the workers it starts, unless switched off or set otherwise already."""
+    code = ("import os; from tangle_viz.memory import keep_freed_memory; keep_freed_memory(); "
+            "print(os.environ.get('TANGLE_VIZ_KEEP_BUFFERS'))")
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_KEEP")}
+    out = subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == str(want)

@@ -426,3 +426,37 @@ def test_a_closed_loop_is_no_crossing():
     skel = thin(strand_mask(img, Params()).mask)
     assert skel.sum() > 300 and build_graph(skel).branches == []
     assert detector.detect(img).tangles == ()
+
+
+def test_kept_cue_arrays_are_lent_and_never_read_stale(monkeypatch):
+    """With TANGLE_VIZ_KEEP_BUFFERS=1 (the command line's setting) the cues' arrays are kept
+    for the next image of the same size: lent to one `Images` at a time, and what an earlier
+    image left in them is never read (the samples equal a fresh whole computation)."""
+    import gc
+
+    monkeypatch.setenv("TANGLE_VIZ_KEEP_BUFFERS", "1")
+    a_img = draw.demo_scene((200, 150)).image
+    b_img = np.ascontiguousarray(a_img[::-1, ::-1])  # other content, same size
+    rng = np.random.default_rng(5)
+    first = Images(a_img)
+    for _ in range(20):
+        first.sample("lab", rng.uniform([0, 0], [200, 150], (9, 2)))
+        first.sample("gray", rng.uniform([0, 0], [200, 150], (9, 2)))
+    second = Images(b_img)  # while the first lives: arrays of its own
+    assert all(second._arrays[n] is not first._arrays[n] for n in Images.GROUPS)
+    kept = {n: first._arrays[n] for n in Images.GROUPS}
+    del second  # given back first, then replaced by the first's (the last given back stays)
+    gc.collect()
+    del first
+    gc.collect()
+    third = Images(b_img)  # the first's arrays back, full of the other image's tiles
+    assert any(third._arrays[n] is kept[n] for n in Images.GROUPS)
+    monkeypatch.setenv("TANGLE_VIZ_KEEP_BUFFERS", "0")
+    whole = Images(b_img)
+    whole._ensure("lum", 0, 0, 200, 150)
+    whole._ensure("lab", 0, 0, 200, 150)
+    for _ in range(30):
+        pts = rng.uniform([-20, -20], [220, 170], (12, 2))
+        for name in ("gray", "gx", "gy", "lab"):
+            assert np.array_equal(third.sample(name, pts), whole.sample(name, pts)), name
+    assert Images(b_img)._arrays["gray"] is not Images(b_img)._arrays["gray"]  # not kept: fresh each time
