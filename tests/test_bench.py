@@ -100,9 +100,9 @@ def test_batch_part_reports_the_speed_up_and_the_memory(tmp_path):
     assert sp["rounds"] == 2 and len(sp["eval_wall_s_each"]["jobs_1"]) == len(sp["eval_wall_s_each"]["jobs_2"]) == 2
     assert sp["jobs_1"]["eval_wall_s"] in sp["eval_wall_s_each"]["jobs_1"]
     assert sp["speedup_eval_wall"] == round(sp["jobs_1"]["eval_wall_s"] / sp["jobs_2"]["eval_wall_s"], 2)
-    # Linux updates a process's recorded high-water mark lazily (at unmaps, not when pages are
-    # given back by madvise), so a peak read in the run can exceed the one read at its end by a
-    # little: seen once, 0.999
+    # VmHWM is the larger of a recorded high-water mark (Linux records it only as memory is
+    # given back) and the current RSS, whose per-CPU counters are read approximately: a peak
+    # read in the run can exceed the one read at its end by a little (seen once: 0.999)
     assert mem["in_run"]["images_done"] >= 3 and mem["in_run_rss_ratio"] >= 0.98
     assert mem["in_run_rss_ratio"] == round(mem["large"]["peak_rss_mb"] / mem["in_run"]["peak_rss_mb"], 3)
     text = "\n".join(bench.batch_lines(b))
