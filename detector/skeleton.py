@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from .convert import as_bgr8
-from .small_arrays import median
 from .result import Result, Tangle
+from .small_arrays import median
 from .strands_combine import features, probability
 from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from .strands_junctions import candidates

@@ -34,10 +34,10 @@ import numpy as np
 from . import buffers
 from .compass import DIRECTIONS
 from .intersect import crossing_angle
-from .small_arrays import linspace, median
 from .otsu import thresholded_edge_maps
 from .paper import decide_windows
 from .preprocess import prepare
+from .small_arrays import linspace, median
 from .strands_junctions import Candidate
 
 _FAR = float(1 << 20)  # px: sample points beyond are treated as unbounded

@@ -303,9 +303,8 @@ def build_graph(skel: np.ndarray) -> Graph:
     centres = np.stack([np.bincount(lab, rx, n_cl)[1:] / count, np.bincount(lab, ry, n_cl)[1:] / count], axis=1)
     rest = flat.copy()
     rest[region] = 0
-    tips = []
-    paths = _branch_paths(rest, on[rest[on] != 0], stride, offsets, tips)
-    starts, ends = (np.array(v, np.int64) for v in _branch_ends(cl, paths, tips[0] if tips else None))
+    paths, tips = _branch_paths(rest, on[rest[on] != 0], stride, offsets)
+    starts, ends = (np.array(v, np.int64) for v in _branch_ends(cl, tips))
     # a cluster with a single branch is a blob at a line's end (what is left of a pruned
     # fork): that branch simply ends there (a cluttered image has thousands of branches: in
     # numpy, not branch by branch)
@@ -356,16 +355,14 @@ def set_pixels(img: np.ndarray) -> np.ndarray:
     return pts[:, 1] * img.shape[1] + pts[:, 0]
 
 
-def _branch_ends(cl: np.ndarray, paths: list[np.ndarray], tips: np.ndarray | None = None) -> tuple[list[int], list[int]]:
-    """The junction cluster at each end of each path: the lowest cluster id next to its first
-    pixel, and next to its last pixel the lowest other than the first end's (a short branch
-    between two clusters touches both at each end); -1 where none is next to it. `tips`: the
-    paths' first and last pixels, (2B, 2) interleaved, if known."""
-    if not paths:
+def _branch_ends(cl: np.ndarray, tips: np.ndarray) -> tuple[list[int], list[int]]:
+    """The junction cluster at each end of each path, from the paths' first and last pixels
+    (`tips`, (2B, 2), interleaved): the lowest cluster id next to its first pixel, and next to
+    its last pixel the lowest other than the first end's (a short branch between two clusters
+    touches both at each end); -1 where none is next to it."""
+    if not len(tips):
         return [], []
     h, w = cl.shape
-    if tips is None:
-        tips = np.array([[p[0], p[-1]] for p in paths]).reshape(-1, 2)  # (2B, 2): first, last of each
     ring = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
     x = np.clip(tips[:, None, 0] + ring[None, :, 0], 0, w - 1)  # clipping repeats a pixel of the window
     y = np.clip(tips[:, None, 1] + ring[None, :, 1], 0, h - 1)
@@ -381,7 +378,7 @@ def _branch_ends(cl: np.ndarray, paths: list[np.ndarray], tips: np.ndarray | Non
     return start.tolist(), end.tolist()
 
 
-def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, tips: list | None = None) -> list[np.ndarray]:
+def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> tuple[list[np.ndarray], np.ndarray]:
     """The branches (8-connected groups of the pixels `on`, ascending flat indices into the
     framed uint8 image `flat`) as (L, 2) int (x, y) paths, each from its first end (least x,
     then least y) to the other, in the order OpenCV's connectedComponents (8-connected) numbers
@@ -393,16 +390,16 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, tips: 
     Junction pixels have three or more skeleton neighbours and are not among these, so every
     pixel here has at most two neighbours: a branch is a simple path. Its traced border runs
     along it from one end to the other and back (2 L - 2 steps), so the path is the L steps
-    of the border from its first end: one border-following call orders every branch. With
-    `tips` (a list), the paths' first and last pixels are appended to it as one (2B, 2) array
-    (a cluttered image has thousands of paths: not path by path)."""
+    of the border from its first end: one border-following call orders every branch. Also
+    returned: the paths' first and last pixels, (2B, 2) interleaved (a cluttered image has
+    thousands of paths: taken in one step, not path by path)."""
     if len(on) == 0:
-        return []
+        return [], np.zeros((0, 2), np.int64)
     is_end = np.zeros(flat.shape, bool)
     is_end[on[POPCOUNT[codes_at(flat, on, offsets)] <= 1]] = True
     contours, _ = cv2.findContours(flat.reshape(-1, stride), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
-        return []
+        return [], np.zeros((0, 2), np.int64)
     length = np.fromiter(map(len, contours), np.int64, len(contours))
     head = np.cumsum(length) - length
     pts = np.concatenate(contours).reshape(-1, 2).astype(np.int64) - 1  # image (x, y), frame removed
@@ -418,10 +415,9 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets, tips: 
     step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     idx = np.repeat(head[which], n) + (np.repeat(start - head[which], n) + step) % np.repeat(length[which], n)
     ordered, cum = pts[idx], np.cumsum(n)
-    if tips is not None:
-        tips.append(np.stack([ordered[cum - n], ordered[cum - 1]], axis=1).reshape(-1, 2))
+    tips = np.stack([ordered[cum - n], ordered[cum - 1]], axis=1).reshape(-1, 2)
     ends = cum.tolist()
-    return [ordered[a:b] for a, b in zip([0] + ends[:-1], ends)]  # np.split's views, without its per-piece overhead
+    return [ordered[a:b] for a, b in zip([0] + ends[:-1], ends)], tips  # np.split's views, without its per-piece overhead
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):

@@ -297,13 +297,11 @@ def _map(work, jobs):
                 for loop in pool.loops:  # a worker's unexpected error is this run's
                     if loop.ready() and not loop.successful():
                         loop.get()
-        pool.stop()  # every result is in: the idle workers exit at once (a closing pool's took 30 ms)
-    except BaseException:
-        pool.stop()
-        raise
     finally:
         cv2.setNumThreads(threads)
-        pool.pool.join()
+        # done or not, the workers end at once: idle ones exit (a closing pool's took 30 ms),
+        # busy ones are interrupted, unsent jobs are dropped
+        pool.stop()
 
 
 def _pixels(job: _Job) -> int:
