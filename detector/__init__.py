@@ -1,4 +1,4 @@
-"""tangle-viz's detector: Parmar's method as pure functions on numpy arrays.
+"""tangle-viz's detector: two methods, pure functions on numpy arrays.
 
     from detector import detect, Params
     result = detect(bgr_image, Params(colors=("red",)))
@@ -8,12 +8,12 @@ It never imports rerun; pass `trace=` (see `detector.trace`) to see every interm
 
 from __future__ import annotations
 
-from . import paper, skeleton
-from .params import Params
-from .result import Result, Tangle
+from detector import paper, strands
+from detector.params import Params
+from detector.result import Result, Tangle
 
-METHODS = {paper.NAME: paper.detect, skeleton.NAME: skeleton.detect}
-DEFAULT_METHOD = skeleton.NAME  # beats `paper` on every data set we have (README: Results)
+METHODS = {paper.NAME: paper.detect, strands.NAME: strands.detect}
+DEFAULT_METHOD = strands.NAME  # beats `paper` on every data set we have (README: Results)
 
 
 def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None) -> Result:

@@ -35,7 +35,7 @@ lib = None
 stale = False  # built from an older _native.c than the one beside it (an editable install)
 if os.environ.get("TANGLE_VIZ_NO_NATIVE", "") in ("", "0"):
     try:
-        from . import _native as lib
+        from detector import _native as lib
     except ImportError:  # not built: the numpy code runs
         lib = None
     if lib is not None:

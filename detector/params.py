@@ -164,7 +164,7 @@ def _coerce(f: dataclasses.Field, value: Any) -> Any:
             value = [v for v in (s.strip() for s in value.split(",")) if v]
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise ValueError(f"{name} must be a list of colour names or #rrggbb strings, got {_show(raw)}")
-        from .color import parse_color  # local: params must not depend on colour at import time
+        from detector.common.color import parse_color  # local: params must not depend on colour at import time
 
         for v in value:
             try:

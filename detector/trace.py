@@ -2,7 +2,7 @@
 
 A trace is any callable `trace(event, **data)`. The detector calls it only when one is given
 (`if trace is not None`), and builds the data of per-window events only then, so running with
-no trace costs nothing. `detector` never imports rerun: `tangle_viz.recording` turns these
+no trace costs nothing. `detector` never imports rerun: `tangle_viz.viz.stream` turns these
 events into Rerun entities.
 
 Events, in the order they are emitted (arrays are numpy; points are (x, y) in image px):
@@ -14,11 +14,11 @@ Events, in the order they are emitted (arrays are numpy; points are (x, y) in im
 - `edges`      pass_index, direction, edge_map (uint8), threshold (float), binary (bool)
 - `window`     pass_index, direction, window_index, box (x0, y0, x1, y1), n_patches
                (emitted for every window position, also empty ones)
-- `patches`    pass_index, window_index, patches: list of `Patch` (see `detector.fit`)
-- `crossing`   pass_index, window_index, decision: `Decision` (see `detector.decide`)
+- `patches`    pass_index, window_index, patches: list of `Patch` (see `detector.paper.fit`)
+- `crossing`   pass_index, window_index, decision: `Decision` (see `detector.paper.decide`)
 - `tangles`    tangles: tuple of `Tangle` (final, after merging)
 
-Method `strands` (`detector.skeleton`) emits `input`, then these, then `tangles`:
+Method `strands` (`detector.strands.method`) emits `input`, then these, then `tangles`:
 
 - `strand_mask` mask (bool HxW, the wire pixels), score (uint8 HxW colour difference to the
                 estimated background, which Otsu's threshold split; None with an external mask),
@@ -29,13 +29,13 @@ Method `strands` (`detector.skeleton`) emits `input`, then these, then `tangles`
                 median tube width), bridges (list of (x0, y0, x1, y1): gaps in the mask that
                 were closed, a free end joined to the wire it faces)
 - `junctions`   clusters ((C, 2) float: junction cluster centres), degrees (branches at each),
-                candidates (list of `Candidate`, see `detector.strands_junctions`: the crossing,
+                candidates (list of `Candidate`, see `detector.strands.junctions`: the crossing,
                 its four arms and the two fitted strand axes), rejected (list of dicts x, y,
                 clusters, why: junctions that looked like a crossing but were not taken)
 - `cues`        one per candidate: index, candidate (`Candidate`), cues (dict cue name ->
-                `CueResult`, see `detector.strands_cues`: score > 0 says strand A on top, and
+                `CueResult`, see `detector.strands.cues`: score > 0 says strand A on top, and
                 the samples it looked at), features (dict cue name -> clipped score), probability
-                (P(strand A on top) from `detector.strands_combine`), over (0: A, 1: B on top)
+                (P(strand A on top) from `detector.strands.combine`), over (0: A, 1: B on top)
 """
 
 from __future__ import annotations

@@ -9,22 +9,22 @@ import signal
 import sys
 import threading
 
-from . import workers
-from .errors import InputError, Terminated, UsageError
-from .memory import keep_freed_memory
+from tangle_viz.evaluation import workers
+from tangle_viz.errors import InputError, Terminated, UsageError
+from tangle_viz.memory import keep_freed_memory
 
 # name -> (module, function, one-line help). Modules are imported only when used.
 COMMANDS = {
-    "detect": ("tangle_viz.detect_cmd", "main", "find the tangles in images, write JSON Lines and recordings"),
-    "view": ("tangle_viz.view_cmd", "main", "open or serve a saved recording in the Rerun viewer"),
-    "demo": ("tangle_viz.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
-    "params": ("tangle_viz.params_cmd", "main", "print every parameter (or --write FILE.toml)"),
-    "synth": ("tangle_viz.synth", "synth_main", "generate a TANGLED-style synthetic data set with exact ground truth"),
-    "eval": ("tangle_viz.evaluate", "eval_main", "measure the detector on a labelled data set (table, JSON, recordings)"),
-    "review": ("tangle_viz.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
-    "sweep": ("tangle_viz.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
-    "compare": ("tangle_viz.compare", "compare_main", "run two parameter files on one image, side by side in one recording"),
-    "bench": ("tangle_viz.bench", "bench_main", "time the detector per stage and per image on one core (--json, --batch)"),
+    "detect": ("tangle_viz.commands.detect", "main", "find the tangles in images, write JSON Lines and recordings"),
+    "view": ("tangle_viz.commands.view", "main", "open or serve a saved recording in the Rerun viewer"),
+    "demo": ("tangle_viz.commands.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
+    "params": ("tangle_viz.commands.params", "main", "print every parameter (or --write FILE.toml)"),
+    "synth": ("tangle_viz.scenes.synth", "synth_main", "generate a TANGLED-style synthetic data set with exact ground truth"),
+    "eval": ("tangle_viz.evaluation.evaluate", "eval_main", "measure the detector on a labelled data set (table, JSON, recordings)"),
+    "review": ("tangle_viz.evaluation.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
+    "sweep": ("tangle_viz.evaluation.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
+    "compare": ("tangle_viz.evaluation.compare", "compare_main", "run two parameter files on one image, side by side in one recording"),
+    "bench": ("tangle_viz.evaluation.bench", "bench_main", "time the detector per stage and per image on one core (--json, --batch)"),
 }
 
 
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     keep_freed_memory()
     try:
         with _signals_as_interrupts():
-            if name == "eval":  # its workers import while this process does (tangle_viz.workers)
+            if name == "eval":  # its workers import while this process does (tangle_viz.evaluation.workers)
                 workers.start_early(rest)
             return int(getattr(importlib.import_module(module), func)(rest) or 0)
     except UsageError as e:

@@ -9,7 +9,7 @@ from pathlib import Path
 from detector import Params
 from detector.params import range_text
 
-from .errors import UsageError
+from tangle_viz.errors import UsageError
 
 
 def parse_value(text: str):

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import InputError
+from tangle_viz.errors import InputError
 
 # Most bytes per pixel of any file we accept (16-bit BGRA, uncompressed), plus room for metadata:
 # a bigger file cannot hold an image under the pixel limit, so it is refused before it is read.

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tangle_viz import draw
+from tangle_viz.scenes import draw
 
 REPO = Path(__file__).resolve().parents[1]
 NOBODY = 65534

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import detector
 from detector import native
-from tangle_viz import bench
+from tangle_viz.evaluation import bench
 from tangle_viz.cli import main
 
 
@@ -80,7 +80,7 @@ def test_progress_lines_tell_how_many_images_are_done(tmp_path):
 
 
 def test_batch_memory_is_read_within_one_run(tmp_path):
-    from tangle_viz import synth
+    from tangle_viz.scenes import synth
 
     synth.generate(str(tmp_path / "set"), n=6, seed=3)
     run = bench._eval_in_child(str(tmp_path / "set"), 6, 2, tmp_path, checkpoint=3)
@@ -92,7 +92,7 @@ def test_batch_memory_is_read_within_one_run(tmp_path):
 
 
 def test_batch_part_reports_the_speed_up_and_the_memory(tmp_path):
-    from tangle_viz import synth
+    from tangle_viz.scenes import synth
 
     synth.generate(str(tmp_path / "set"), n=6, seed=4)
     b = bench.bench_batch(str(tmp_path / "set"), 3, 6, 2, 0, rounds=2)

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from detector.blur import gaussian_blur, gaussian_kernel, kernel_size
+from detector.common.blur import gaussian_blur, gaussian_kernel, kernel_size
 
 
 def _eq1(x, y, sigma):

@@ -22,9 +22,9 @@ import pytest
 import rerun as rr
 
 from detector import Params
-from tangle_viz.draw import demo_scene
-from tangle_viz.recording import write_recording
-from tangle_viz.webview import CHROMIUM, _group_members, _alive, is_loopback, screenshot_recording, serve_recording
+from tangle_viz.scenes.draw import demo_scene
+from tangle_viz.viz.stream import write_recording
+from tangle_viz.viz.webview import CHROMIUM, _group_members, _alive, is_loopback, screenshot_recording, serve_recording
 
 # --- fixture-free helpers --------------------------------------------------------------------------
 

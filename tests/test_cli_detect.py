@@ -13,7 +13,7 @@ import pytest
 
 import detector
 from detector import Params
-from tangle_viz import draw
+from tangle_viz.scenes import draw
 
 REPO = Path(__file__).resolve().parents[1]
 TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles"}
@@ -68,7 +68,7 @@ def test_one_image_gives_one_json_line_with_the_documented_keys(single):
     assert 0 < t["confidence"] <= 1
     assert 0 <= t["over_angle_deg"] < 180 and 0 <= t["under_angle_deg"] < 180
     # the deciding pass: a compass direction for `paper`, the method's name for `strands`
-    assert t["pass"] in (*detector.paper.DIRECTIONS, "strands") and t["pass"] in t["passes"]
+    assert t["pass"] in (*detector.paper.method.DIRECTIONS, "strands") and t["pass"] in t["passes"]
 
 
 def test_cli_output_is_the_library_result(single, images):

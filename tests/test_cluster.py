@@ -15,9 +15,9 @@ import cv2
 import pytest
 
 import detector
-from tangle_viz import cluster as tv_cluster
-from tangle_viz import draw, synth
-from tangle_viz import evaluate as ev
+from tangle_viz.evaluation import cluster as tv_cluster
+from tangle_viz.scenes import draw, synth
+from tangle_viz.evaluation import evaluate as ev
 from tangle_viz.cli import main as cli_main
 from tangle_viz.errors import InputError
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from detector import Params
-from detector.color import NAMED_COLORS, apply_mask, color_mask, parse_color
-from detector.preprocess import prepare, select
-from tangle_viz import draw
+from detector.common.color import NAMED_COLORS, apply_mask, color_mask, parse_color
+from detector.common.preprocess import prepare, select
+from tangle_viz.scenes import draw
 
 RED_BGR = (40, 40, 210)
 BLUE_BGR = (200, 120, 30)

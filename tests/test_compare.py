@@ -12,10 +12,11 @@ import pytest
 
 import detector
 from detector import Params
-from tangle_viz import cli, draw
-from tangle_viz.compare import match_tangles
+from tangle_viz import cli
+from tangle_viz.scenes import draw
+from tangle_viz.evaluation.compare import match_tangles
 from tangle_viz.config import to_toml
-from tangle_viz.rrdio import has_blueprint, read_entities
+from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
 RERUN = Path(sys.executable).parent / "rerun"
 # run b counts a crossing seen by a single pass: it finds more tangles than run a

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from detector.compass import DIRECTIONS, MASKS, MAX_RESPONSE, edge_map, edge_maps, robinson_masks, rotate45
+from detector.common.compass import DIRECTIONS, MASKS, MAX_RESPONSE, edge_map, edge_maps, robinson_masks, rotate45
 
 # Table 1 as printed in the paper, except E: the paper prints its last row as `1 1 -2`,
 # which is no rotation of N and not the negative of W; `1 0 -1` is (see PRINTED_E below).

@@ -9,10 +9,11 @@ import cv2
 import pytest
 
 from detector import Params
-from tangle_viz import cli, draw
+from tangle_viz import cli
+from tangle_viz.scenes import draw
 from tangle_viz.config import build_params, load_config, parse_value, to_toml
 from tangle_viz.errors import UsageError
-from tangle_viz.rrdio import read_entities
+from tangle_viz.viz.rrdio import read_entities
 
 
 def write(tmp_path, text, name="p.toml"):

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from detector.contour import find_contours, first_pixel, trace_boundary
+from detector.common.contour import find_contours, first_pixel, trace_boundary
 
 
 def _both(mask):

@@ -7,7 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from tangle_viz import datasets, synth
+from tangle_viz.evaluation import datasets
+from tangle_viz.scenes import synth
 
 MBEST = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest"
 

@@ -1,6 +1,6 @@
 """The whole `paper` pipeline on drawn tubes whose crossings are known exactly.
 
-`tangle_viz.draw` paints shaded tubes, the upper one casting a soft shadow on the lower one,
+`tangle_viz.scenes.draw` paints shaded tubes, the upper one casting a soft shadow on the lower one,
 and returns the true crossing: position, which strand is on top and both strands' directions.
 """
 
@@ -17,10 +17,10 @@ import pytest
 
 import detector
 from detector import Params
-from detector.convert import as_bgr8
+from detector.common.convert import as_bgr8
 from detector.trace import Recorder
-from detector.window import window_boxes
-from tangle_viz import draw
+from detector.paper.window import window_boxes
+from tangle_viz.scenes import draw
 
 REPO = Path(__file__).resolve().parents[1]
 POSITION_TOLERANCE_PX = 5.0
@@ -162,7 +162,7 @@ def test_x_with_both_wires_selected_by_colour_gives_the_same_single_tangle(color
 def test_windows_the_colour_filter_passes_whole_are_not_decided():
     # the bench's cliff: orange wires on a salmon wood floor, which the filter lets through,
     # so that every window is full of grain edges (max_window_wire_fraction)
-    from tangle_viz.bench import clutter_scene
+    from tangle_viz.evaluation.bench import clutter_scene
 
     img, params = clutter_scene((320, 240)), Params(colors=("orange",))
     n = len(window_boxes(320, 240, params.window_width, params.window_height, params.window_stride))
@@ -290,10 +290,10 @@ def test_trace_sees_every_event_and_changes_nothing():
     assert kinds.count("window") == 8 * n_windows
     assert rec.of("tangles")[0]["tangles"] == with_trace.tangles
     edges = rec.of("edges")
-    assert [e["direction"] for e in edges] == list(detector.paper.DIRECTIONS)
+    assert [e["direction"] for e in edges] == list(detector.paper.method.DIRECTIONS)
     assert all(e["binary"].shape == img.shape[:2] and e["binary"].dtype == bool for e in edges)
     # every decision that made the final tangle was traced
     t = with_trace.tangles[0]
     decisions = [(c["pass_index"], c["window_index"]) for c in rec.of("crossing")]
-    assert (detector.paper.DIRECTIONS.index(t.pass_name), t.window) in decisions
+    assert (detector.paper.method.DIRECTIONS.index(t.pass_name), t.window) in decisions
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import cv2
 import pytest
 
-from tangle_viz import draw
+from tangle_viz.scenes import draw
 from tangle_viz.cli import main as cli_main
-from tangle_viz.rrdio import read_entities
+from tangle_viz.viz.rrdio import read_entities
 
 RERUN = Path(sys.executable).parent / "rerun"
 
@@ -147,8 +147,8 @@ def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, capsys, argv, 
 
 
 def test_an_image_that_does_not_fit_its_truth_is_left_out(tmp_path):
-    from tangle_viz.datasets import Sample, Truth, TruthCrossing
-    from tangle_viz.evaluate import evaluate
+    from tangle_viz.evaluation.datasets import Sample, Truth, TruthCrossing
+    from tangle_viz.evaluation.evaluate import evaluate
 
     scene = draw.x_crossing((320, 240), length=180, widths=(10, 10))
     path = tmp_path / "a.png"
@@ -169,8 +169,8 @@ def test_parallel_run_shares_the_images_with_this_process(tmp_path, monkeypatch)
     rows equal a one-job run's. This process is slowed so the worker surely gets a share."""
     import time
 
-    from tangle_viz import evaluate as ev
-    from tangle_viz.datasets import load_dataset
+    from tangle_viz.evaluation import evaluate as ev
+    from tangle_viz.evaluation.datasets import load_dataset
 
     _write_set(tmp_path / "set")
     samples = load_dataset(tmp_path / "set") * 3  # nine images
@@ -192,11 +192,11 @@ def test_parallel_run_shares_the_images_with_this_process(tmp_path, monkeypatch)
 
 def test_eval_starts_its_worker_first_and_takes_it(tmp_path, monkeypatch, capsys):
     """`tangle-viz eval --jobs 2` starts its one worker before its own imports
-    (`tangle_viz.workers.start_early`: the two start side by side) and the run takes that
+    (`tangle_viz.evaluation.workers.start_early`: the two start side by side) and the run takes that
     worker rather than starting another; the rows equal a one-process run's."""
     import multiprocessing
 
-    from tangle_viz import workers
+    from tangle_viz.evaluation import workers
 
     _write_set(tmp_path / "set")
     started = []
@@ -219,7 +219,7 @@ def test_eval_starts_its_worker_first_and_takes_it(tmp_path, monkeypatch, capsys
 def test_early_workers_are_stopped_when_the_run_does_not_take_them(runs, argv, capsys):
     import multiprocessing
 
-    from tangle_viz import workers
+    from tangle_viz.evaluation import workers
 
     argv = [a.replace("{set}", str(runs["root"] / "set")) for a in argv] + ["--no-progress"]
     assert cli_main(argv) in (0, 1, 2)
@@ -227,7 +227,7 @@ def test_early_workers_are_stopped_when_the_run_does_not_take_them(runs, argv, c
 
 
 def test_jobs_option_is_read_from_the_arguments():
-    from tangle_viz.workers import _jobs_option
+    from tangle_viz.evaluation.workers import _jobs_option
 
     assert _jobs_option(["set", "--jobs", "4"]) == 4
     assert _jobs_option(["set", "--jobs=3", "--no-progress"]) == 3
@@ -243,7 +243,7 @@ def test_workers_ignore_ctrl_c_from_their_start():
     importing when Ctrl-C comes prints no traceback. This process's handler stays as it was."""
     import signal
 
-    from tangle_viz import workers
+    from tangle_viz.evaluation import workers
 
     before = signal.getsignal(signal.SIGINT)
     w = workers.start(1)

@@ -1,7 +1,7 @@
 """The fast `paper` implementation finds what the straightforward one finds, tangle for tangle.
 
-`detector.reference` does the paper's steps window by window (crop, label, trace with
-`contour.trace_boundary`, fit, decide, merge). `detector.paper` skips windows without labelling
+`paper_oracle` does the paper's steps window by window (crop, label, trace with
+`contour.trace_boundary`, fit, decide, merge). `detector.paper.method` skips windows without labelling
 them, traces all windows in one call and fits and decides in batches. The speed work must not
 change a result: same tangles at the same positions (within 1e-6 px, i.e. rounding), the same
 strand on top, the same passes; and the same window-by-window trace.
@@ -15,16 +15,18 @@ import cv2
 import numpy as np
 import pytest
 
-from detector import Params, paper, reference
-from detector import batch_decide
-from detector.batch_fit import fit_batch
-from detector.compass import DIRECTIONS, edge_maps
-from detector.fit import make_patch
-from detector.otsu import otsu_binaries, threshold
-from detector.patches import _large, _pixels, component_bound, count_inside, find_patches, pass_components
+from detector import Params
+from detector.paper import method as paper
+import paper_oracle as reference
+from detector.paper import batch_decide
+from detector.paper.batch_fit import fit_batch
+from detector.common.compass import DIRECTIONS, edge_maps
+from detector.paper.fit import make_patch
+from detector.common.otsu import otsu_binaries, threshold
+from detector.paper.patches import _large, _pixels, component_bound, count_inside, find_patches, pass_components
 from detector.trace import Recorder
-from detector.window import window_boxes
-from tangle_viz import draw, synth
+from detector.paper.window import window_boxes
+from tangle_viz.scenes import draw, synth
 
 TOL_PX = 1e-6
 TOL_DEG = 1e-6
@@ -32,7 +34,7 @@ SYNTH_SEED = 7
 SYNTH = (0, 2, 3, 4, 6, 7, 9, 15)  # 320x240 photos of seed 7: cloth, concrete, wood, grass, gradient, tiles
 
 
-def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_viz.bench.clutter_scene
+def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_viz.evaluation.bench.clutter_scene
     """An orange wire crossing another on a floor of about the same colour, with wood grain:
     the colour filter passes most of the image and the edge maps fill it. With `floor_share`
     < 1, only that share of the floor (from the left) is salmon, the rest dark grey grain."""
@@ -162,7 +164,7 @@ def test_trace_reports_the_reference_windows_patches_and_decisions(name):
 # --- the shortcuts, one by one -------------------------------------------------------------------
 
 def _binaries(image, params):
-    from detector.preprocess import prepare
+    from detector.common.preprocess import prepare
 
     maps = edge_maps(prepare(image, params).blurred)
     return np.stack([threshold(maps[d])[1] for d in DIRECTIONS]).view(np.uint8), maps

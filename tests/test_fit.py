@@ -5,8 +5,8 @@ import pytest
 from numpy.polynomial import polynomial as P
 
 from detector import Params
-from detector.contour import find_contours
-from detector.fit import Curve, fit_curve, make_patch, pair_midpoints
+from detector.common.contour import find_contours
+from detector.paper.fit import Curve, fit_curve, make_patch, pair_midpoints
 
 
 def test_pair_midpoints_of_a_hand_made_contour():

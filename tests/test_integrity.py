@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import pytest
 
-from tangle_viz import draw
+from tangle_viz.scenes import draw
 
 REPO = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).parent / "rerun"
@@ -147,7 +147,7 @@ def test_loopback_needs_no_warning(images):
 
 
 def test_default_bind_is_loopback():
-    from tangle_viz.detect_cmd import parser
+    from tangle_viz.commands.detect import parser
 
     assert parser().parse_args(["x.png", "--serve"]).bind == "127.0.0.1"
 

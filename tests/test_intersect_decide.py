@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from detector import Params
-from detector.decide import decide
-from detector.fit import Patch, fit_curve
-from detector.intersect import crossing_angle, distance_to_curve, expand, intersect
+from detector.paper.decide import decide
+from detector.paper.fit import Patch, fit_curve
+from detector.paper.intersect import crossing_angle, distance_to_curve, expand, intersect
 
 BOX = (0, 0, 64, 64)
 D_W = math.hypot(64, 64)

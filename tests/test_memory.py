@@ -12,7 +12,8 @@ import pytest
 
 CHILD = r"""
 import json, resource, sys
-from tangle_viz import draw, memory
+from tangle_viz.scenes import draw
+from tangle_viz import memory
 import detector
 on = memory.keep_freed_memory() if sys.argv[1] == "1" else False
 img = draw.demo_scene().image

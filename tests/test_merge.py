@@ -5,8 +5,8 @@ import random
 import numpy as np
 import pytest
 
-from detector.compass import DIRECTIONS
-from detector.merge import Vote, merge
+from detector.common.compass import DIRECTIONS
+from detector.paper.merge import Vote, merge
 from detector.result import Tangle
 
 

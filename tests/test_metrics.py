@@ -1,4 +1,4 @@
-"""Each metric of tangle_viz.metrics on small hand-made cases."""
+"""Each metric of tangle_viz.evaluation.metrics on small hand-made cases."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from detector import Tangle
-from tangle_viz import metrics as M
+from tangle_viz.evaluation import metrics as M
 
 
 def tangle(x, y, over=0.0, under=90.0, confidence=0.9):

@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 
 import detector
-from detector import color, native, otsu, patches, strands_mask, strands_skeleton
-from detector.preprocess import prepare
-from tangle_viz import draw, synth
+from detector.common import color, otsu
+from detector import native
+from detector.paper import patches
+from detector.strands import mask as strands_mask, skeleton as strands_skeleton
+from detector.common.preprocess import prepare
+from tangle_viz.scenes import draw, synth
 
 needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native not built")
 
@@ -95,7 +98,7 @@ def test_window_component_bounds_match_numpy(monkeypatch):
     """The Euler sums of the windows (`patches.component_bound`): the C rows of the quads'
     summed-area tables against OpenCV's whole tables, on random edge images of any density,
     0/1 and other levels (the quad codes saturate as cv2.add does), and the drawn scenes'."""
-    from detector.window import window_boxes
+    from detector.paper.window import window_boxes
 
     rng = np.random.default_rng(13)
     cases = []
@@ -153,7 +156,7 @@ def test_foreground_distance_matches_numpy():
 def test_colour_filter_on_distinct_colours_is_the_whole_images(numpy_only):
     """color_mask's hue test run on each distinct colour and looked up per pixel gives what it
     gives on every pixel (also where the image has too many colours for a table)."""
-    from detector.color import color_mask
+    from detector.common.color import color_mask
 
     rng = np.random.default_rng(9)
     images = list(_scenes()) + [rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),  # more colours than a table

@@ -14,12 +14,14 @@ import numpy as np
 import pytest
 
 import detector
-from detector import batch_fit, native, otsu
-from detector.batch_decide import decide_batch
-from detector.paper import decide_windows
-from detector.preprocess import prepare
-from detector.window import window_boxes
-from tangle_viz import draw
+from detector.paper import batch_fit
+from detector import native
+from detector.common import otsu
+from detector.paper.batch_decide import decide_batch
+from detector.paper.method import decide_windows
+from detector.common.preprocess import prepare
+from detector.paper.window import window_boxes
+from tangle_viz.scenes import draw
 
 needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native not built")
 
@@ -136,7 +138,7 @@ def _scene_windows():
 @needs_native
 def test_scene_patches_fit_as_numpy_fits_them():
     for b, boxes, cp, cw, size in _scene_windows():
-        found = detector.patches.find_patches(b, boxes, cp, cw, detector.Params())
+        found = detector.paper.patches.find_patches(b, boxes, cp, cw, detector.Params())
         rows = np.flatnonzero(found.kept)
         contours = [found.contour(r) for r in rows]
         _same_fits(_fit(contours, detector.Params(), native.lib), _fit(contours, detector.Params(), None))
@@ -191,7 +193,7 @@ def test_a_region_of_no_width_is_decided_by_numpy():
     img = np.zeros((80, 80), np.uint8)
     img[39, 5:75] = 1
     img[10:34, 30:32] = img[46:70, 44:46] = 1  # a slanting line below, cut by the other
-    found = detector.patches.find_patches(img[None], np.array([[0, 0, 80, 80]], np.int64), np.array([0]),
+    found = detector.paper.patches.find_patches(img[None], np.array([[0, 0, 80, 80]], np.int64), np.array([0]),
                                           np.array([0]), detector.Params())
     rows = np.flatnonzero(found.kept)
     fb = batch_fit.fit_batch(found.points, found.start[rows], found.length[rows], detector.Params())

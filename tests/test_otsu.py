@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from detector.otsu import otsu_threshold, otsu_threshold_from_histogram, threshold
+from detector.common.otsu import otsu_threshold, otsu_threshold_from_histogram, threshold
 
 
 def _between_by_the_papers_steps(levels: np.ndarray, t: int) -> float:

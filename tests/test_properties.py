@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import detector
-from detector.convert import MIN_SIDE_PX
-from tangle_viz import draw
+from detector.common.convert import MIN_SIDE_PX
+from tangle_viz.scenes import draw
 from tangle_viz.errors import InputError
 from tangle_viz.imageio import header_size, read_image
 
@@ -32,7 +32,7 @@ ARRAYS = st.one_of(hnp.arrays(IMAGE_DTYPE, IMAGE_SHAPE), hnp.arrays(ANY_DTYPE, A
 
 
 def _documented_as_accepted(image) -> bool:
-    """What `detect`'s docstring (and detector.convert) promise to accept."""
+    """What `detect`'s docstring (and detector.common.convert) promise to accept."""
     if image.ndim == 3 and image.shape[2] in (1, 3, 4):
         h, w = image.shape[:2]
     elif image.ndim == 2:

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 import detector
-from detector.compass import DIRECTIONS
-from tangle_viz import draw
-from tangle_viz.recording import write_recording
-from tangle_viz.rrdio import has_blueprint, read_entities
+from detector.common.compass import DIRECTIONS
+from tangle_viz.scenes import draw
+from tangle_viz.viz.stream import write_recording
+from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
 RERUN = Path(sys.executable).parent / "rerun"
 
@@ -56,7 +56,7 @@ def test_every_window_moves_the_box(x_recording):
     """Scrubbing shows the raster scan: one box per window position, empty windows too."""
     _, _, ents, scene = x_recording
     h, w = scene.image.shape[:2]
-    from detector.window import window_boxes
+    from detector.paper.window import window_boxes
 
     p = detector.Params()
     n = len(window_boxes(w, h, p.window_width, p.window_height, p.window_stride))

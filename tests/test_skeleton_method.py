@@ -12,15 +12,15 @@ import pytest
 
 import detector
 from detector import Params
-from detector.strands_combine import WEIGHTS, probability
-from detector.strands_cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
+from detector.strands.combine import WEIGHTS, probability
+from detector.strands.cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
                                    parmar_binaries, parmar_cue, shadow_cue)
-from detector.strands_junctions import _least_squares_poly, candidates
-from detector.strands_mask import strand_mask
-from detector.strands_skeleton import (POPCOUNT, RING, build_graph, cluster_labels, distance_to_background,
+from detector.strands.junctions import _least_squares_poly, candidates
+from detector.strands.mask import strand_mask
+from detector.strands.skeleton import (POPCOUNT, RING, build_graph, cluster_labels, distance_to_background,
                                       neighbour_code, thin)
 from detector.trace import Recorder
-from tangle_viz import draw
+from tangle_viz.scenes import draw
 
 SIZE = (320, 240)
 RED, BLUE = (60, 60, 200), (200, 120, 30)
@@ -189,7 +189,7 @@ def test_colour_hint_replaces_otsu():
 def test_a_floor_of_the_wires_colour_is_reported():
     """The bench's cliff: orange wires on a salmon wood floor. The colour filter passes most of
     the image; the result says so, and a colour that only the wires have does not."""
-    from tangle_viz.bench import clutter_scene
+    from tangle_viz.evaluation.bench import clutter_scene
 
     img = clutter_scene((320, 240))
     result = detector.detect(img, Params(colors=("orange",)), method="strands")
@@ -311,8 +311,8 @@ def test_probability_is_odd_and_monotone():
 # --- the recording -----------------------------------------------------------------------------------
 
 def test_recording_shows_the_strands_cues(tmp_path):
-    from tangle_viz.recording import write_recording
-    from tangle_viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
+    from tangle_viz.viz.rrdio import read_entities
 
     scene = crossing_scene(colors=(RED, RED), first_on_top=True)
     path = tmp_path / "strands.rrd"

@@ -1,4 +1,4 @@
-"""detector.small_arrays: numpy's values, bit for bit, and their types."""
+"""detector.common.small_arrays: numpy's values, bit for bit, and their types."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from detector.small_arrays import linspace, median
+from detector.common.small_arrays import linspace, median
 
 
 def _same(a, b) -> bool:

@@ -13,13 +13,14 @@ import cv2
 import pytest
 
 from detector import Params
-from tangle_viz import cli, draw
+from tangle_viz import cli
+from tangle_viz.scenes import draw
 from tangle_viz.config import build_params
-from tangle_viz.datasets import load_dataset
+from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.errors import UsageError
-from tangle_viz.evaluate import evaluate
-from tangle_viz.rrdio import has_blueprint, read_entities
-from tangle_viz.sweep import apply_setting, grid_settings, metrics_of, parse_grid, rank_key
+from tangle_viz.evaluation.evaluate import evaluate
+from tangle_viz.viz.rrdio import has_blueprint, read_entities
+from tangle_viz.evaluation.sweep import apply_setting, grid_settings, metrics_of, parse_grid, rank_key
 
 RERUN = Path(sys.executable).parent / "rerun"
 SIGMAS = (1.5, 3.0)
@@ -31,7 +32,7 @@ EXACT = ("f1", "precision", "recall", "f1_with_top", "over_under_accuracy", "acc
 def write_drawn_dataset(folder: Path) -> None:
     """Three drawn images in the layout `tangle-viz synth` writes (imgNNNN.png + imgNNNN.json).
 
-    Drawn with tangle_viz.draw on plain backgrounds rather than with synth's textured scenes,
+    Drawn with tangle_viz.scenes.draw on plain backgrounds rather than with synth's textured scenes,
     which take the detector seconds per image: the test must stay fast."""
     folder.mkdir(parents=True, exist_ok=True)
     scenes = [draw.demo_scene((320, 240)), draw.x_crossing((200, 160), length=200),
@@ -240,7 +241,7 @@ def test_cluster_runs_trials_on_dask(tmp_path, dataset, swept):
 
 def test_interrupted_sweep_keeps_the_finished_trials(tmp_path, dataset, capsys, monkeypatch):
     """Ctrl-C during the second trial: exit 130, and the files hold the first trial, complete."""
-    import tangle_viz.sweep as sweep
+    import tangle_viz.evaluation.sweep as sweep
 
     calls = []
 

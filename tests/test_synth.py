@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tangle_viz import draw, synth
+from tangle_viz.scenes import draw, synth
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from detector.window import diagonal, window_boxes
+from detector.paper.window import diagonal, window_boxes
 
 
 def test_raster_order_left_to_right_then_top_to_bottom():

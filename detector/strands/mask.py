@@ -1,0 +1,174 @@
+"""The `strands` method, step 1: which pixels belong to a wire.
+
+Without colour hints the background is taken to be plain or finely textured, varying only
+slowly (the mBEST photographs: tubes on black; a floor, a table): it is estimated by a wide
+median filter, a pixel's *foreground score* is its colour difference to that estimate, and
+Otsu's threshold on the score splits wire from background. With `--color` the colour filter of
+Section III (`detector.common.color.color_mask`) keeps the wires of interest among those pixels; an
+external mask wins over both.
+The clean-up closes thin dark lines (a tube's rim drawn across the tube below it), opens away
+parts narrower than a wire (grout lines, wood grain), fills small holes (highlights, a rope's
+grooves) and drops specks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from detector import native
+from detector.common.color import color_mask, lab_table
+from detector.common.otsu import otsu_threshold
+from detector.common.contour import enclosed_pixels
+from detector.common.preprocess import external_mask
+
+
+@dataclass(frozen=True)
+class StrandMask:
+    mask: np.ndarray  # bool HxW: wire pixels
+    score: np.ndarray | None  # uint8 HxW foreground score (None with an external mask)
+    threshold: float  # Otsu threshold on the score (nan with an external mask)
+    source: str  # "otsu", "color" or "mask"
+    color_coverage: float | None = None  # share of the image the colour filter alone passed
+    colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
+
+
+def background(image: np.ndarray) -> np.ndarray:
+    """The image without its wires: a median over windows 40 % of the image's shorter side
+    (far wider than a wire, so that wires stay a minority in every window, even at a
+    crossing), computed at quarter resolution and scaled back up."""
+    h, w = image.shape[:2]
+    f = 0.25 if min(h, w) >= 64 else 1.0
+    small = quarter(image) if f < 1 else image
+    k = max(3, int(min(small.shape[:2]) * 0.4) | 1)
+    bg = cv2.medianBlur(small, min(k, 255))
+    return cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR) if f < 1 else bg
+
+
+def quarter(image: np.ndarray) -> np.ndarray:
+    """cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA) of a uint8
+    image: in C where it was built (the same pixels, about a tenth of OpenCV's time on one core)."""
+    h, w = image.shape[:2]
+    dh, dw = round(h * 0.25), round(w * 0.25)  # as OpenCV rounds the size: halves to even
+    if native.lib is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(dh, dw) < 1:
+        return cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+    out = np.empty((dh, dw, 3), np.uint8)
+    native.lib.area_quarter(np.ascontiguousarray(image), h, w, 3, out, dh, dw)
+    return out
+
+
+def foreground_score(image: np.ndarray, lab=None) -> np.ndarray:
+    """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
+    In C where it was built (`detector.native`), from each image's distinct colours converted
+    once (`color.lab_table`; `lab`: the image's, if made already), else plane by plane: numpy
+    is slow at sums over an axis of three."""
+    bg = background(image)
+    if native.lib is not None:
+        (ia, la), (ib, lb) = lab if lab is not None else lab_table(image), lab_table(bg)
+        score = np.empty(image.shape[:2], np.float32)
+        native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
+    else:
+        score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), cv2.cvtColor(bg, cv2.COLOR_BGR2LAB))
+    out = cv2.GaussianBlur(score, (0, 0), 1.0)
+    return np.clip(out, 0, 255, out=out).astype(np.uint8)
+
+
+def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:
+    """float32 2 |(0.7 dL, da, db)| of two uint8 Lab images, rounded as the C code rounds it."""
+    d = [cv2.subtract(p, q, dtype=cv2.CV_32F) for p, q in zip(cv2.split(lab), cv2.split(lab_bg))]
+    d[0] *= 0.7
+    score = np.multiply(d[0], d[0], out=d[0])
+    score += np.multiply(d[1], d[1], out=d[1])
+    score += np.multiply(d[2], d[2], out=d[2])
+    np.sqrt(score, out=score)
+    score *= 2.0
+    return score
+
+
+def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
+    """The wire mask of `image` (BGR uint8), cleaned up."""
+    if mask is not None:
+        return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
+    lab = lab_table(image) if native.lib is not None else None  # for the score and the colour filter
+    score = foreground_score(image, lab)
+    t = float(otsu_threshold(score))
+    raw, source, coverage, colored = score >= t, "otsu", None, None
+    if params.colors:
+        # the wires of interest: their colour, where the image stands out from its background
+        # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
+        # the colour test, is filled in by the clean-up
+        colored = color_mask(image, params.colors, params, lab)
+        raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
+    cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
+                    params.strands_max_hole_px)
+    return StrandMask(cleaned, score, t, source, coverage, colored)
+
+
+def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:
+    """Close gaps narrower than 2 `close_px` + 1, open away parts narrower than `min_width_px`,
+    drop components below `min_area_px` (8-connected), then fill holes (4-connected background
+    not reaching the image's edge) smaller than `max_hole_px`."""
+    m = raw.view(np.uint8).copy() if raw.dtype == bool else (raw > 0).astype(np.uint8)  # cleaned in place below
+    if close_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    if min_width_px > 1:
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (min_width_px,) * 2))
+    out = _clean_by_borders(m.copy(), min_area_px, max_hole_px)
+    return out if out is not None else _clean_by_labels(m, min_area_px, max_hole_px)
+
+
+def _clean_by_borders(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.ndarray | None:
+    """`_clean_by_labels` from the traced borders alone, in place: one border-following call
+    instead of two labellings of the whole image. A component's pixels and a hole's are
+    counted from their borders (Pick's theorem, `contour.enclosed_pixels`); a small component is
+    erased and a small hole filled by filling its border. None in the rare nestings where a
+    filled border would also cover what must stay (a hole, or a wire, three levels down)."""
+    contours, hierarchy = cv2.findContours(m, cv2.RETR_TREE, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return m.view(bool)
+    parent = hierarchy[0][:, 3]
+    n = len(contours)
+    length = np.fromiter(map(len, contours), np.int64, n)
+    head = (np.cumsum(length) - length).astype(np.int64)
+    on_or_in, strictly_in = enclosed_pixels(np.concatenate(contours).reshape(-1, 2), head, length)
+    depth = np.zeros(n, np.int64)  # even: a component's outer border; odd: a hole's border
+    up = parent.copy()
+    while (up >= 0).any():
+        depth += up >= 0
+        up = np.where(up >= 0, parent[np.maximum(up, 0)], -1)
+    outer = depth % 2 == 0
+    enclosed = np.where(outer, on_or_in, strictly_in)
+    has_parent = parent >= 0
+    # a component's pixels: what its outer border encloses less what its holes enclose
+    holes_of = np.bincount(parent[has_parent & ~outer], weights=enclosed[has_parent & ~outer], minlength=n)
+    erase = outer & (enclosed - holes_of.astype(np.int64) < min_area_px)
+    # a hole's pixels: what its border encloses less the components kept inside it
+    kept_inside = has_parent & outer & ~erase
+    inside = np.bincount(parent[kept_inside], weights=enclosed[kept_inside], minlength=n).astype(np.int64)
+    fill = ~outer & ~erase[np.maximum(parent, 0)] & (enclosed - inside < max_hole_px)
+    # filling a border covers everything inside it: only safe with nothing two levels down
+    grandparent = np.where(has_parent, parent[np.maximum(parent, 0)], -1)
+    if (np.bincount(grandparent[grandparent >= 0], minlength=n)[erase | fill] > 0).any():
+        return None
+    for which, value in ((erase, 0), (fill, 1)):
+        if which.any():
+            cv2.drawContours(m, [contours[i] for i in np.flatnonzero(which)], -1, value, cv2.FILLED)
+    return m.view(bool)
+
+
+def _clean_by_labels(m: np.ndarray, min_area_px: int, max_hole_px: int) -> np.ndarray:
+    """Drop small components and fill small holes by labelling the image: the general case."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
+    fg = keep[lab]
+    # small holes (background enclosed by wire) are highlights, a rope's grooves or noise
+    n, lab, stats, _ = cv2.connectedComponentsWithStats((~fg).view(np.uint8), connectivity=4)
+    small = np.zeros(n, bool)
+    small[1:] = stats[1:, cv2.CC_STAT_AREA] < max_hole_px
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    small[border] = False
+    return fg | small[lab]

@@ -1,0 +1,97 @@
+"""The `strands` method: crossings from the wires' skeleton, over/under from combined cues.
+
+1. wire mask (`strands_mask`): Otsu on the colour difference to the background (estimated by
+   a wide median), narrowed to the colours of `--color` when given, or an external mask;
+2. skeleton and its graph (`strands_skeleton`): thinning, junction clusters, branches, spurs
+   pruned, and the gaps a top tube's dark rim cuts into the tube below bridged;
+3. crossing candidates (`strands_junctions`): 4-way junctions and pairs of 3-way junctions
+   joined by a short bridge, their four arms paired into two strands by direction continuity;
+4. cues (`strands_cues`): colour, core shading, axis profile, T-junction edges, shadow and
+   Parmar's nearest-patch rule, each a signed score;
+5. a logistic combination (`strands_combine`) gives P(A on top); the tangle reports the more
+   likely strand on top with that probability as its confidence.
+
+Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
+candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage (STAGES).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from detector.common.convert import as_bgr8
+from detector.result import Result, Tangle
+from detector.common.small_arrays import median
+from detector.strands.combine import features, probability
+from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
+from detector.strands.junctions import candidates
+from detector.strands.mask import strand_mask
+from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
+from detector.common.timing import Clock
+
+NAME = "strands"
+STAGES = ("mask", "skeleton", "junctions", "edge maps", "cues")
+
+
+def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
+    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
+    clock = Clock(timings)
+    img = as_bgr8(image, params.max_megapixels)
+    h, w = img.shape[:2]
+    if trace is not None:
+        trace("input", image=img)
+    sm = strand_mask(img, params, mask)
+    clock.lap("mask")
+    if trace is not None:
+        trace("strand_mask", mask=sm.mask, score=sm.score, threshold=sm.threshold, source=sm.source)
+    warnings = []
+    if sm.color_coverage is not None and sm.color_coverage > 0.5:
+        # the floor has the wires' colour: only its contrast to the floor tells a wire, and
+        # texture can pass for one
+        warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
+    coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
+    if coverage > 0.5:
+        warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
+    wire = sm.mask
+    radius_map = distance_to_background(wire)
+    skel = thin(wire)
+    on_skel = radius_map[skel]
+    width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width)
+    wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
+    if bridges:  # the skeleton of the mended mask
+        radius_map = distance_to_background(wire)
+        skel, graph = prune_spurs(thin(wire), params.strands_spur_widths * width)
+    if trace is not None:
+        trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),
+              width=width, bridges=bridges)
+    clock.lap("skeleton")
+    cands, rejected = candidates(graph, radius_map, params)
+    clock.lap("junctions")
+    if trace is not None:
+        trace("junctions", clusters=graph.cluster_centres,
+              degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
+              candidates=cands, rejected=rejected)
+    tangles = []
+    if cands:
+        frames = [frame(c) for c in cands]
+        # the edge maps are read in the Parmar cue's windows only
+        boxes = [parmar_box(f, params, w, h) for f in frames]
+        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored))
+        clock.lap("edge maps")
+        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
+            scores = {k: c.score for k, c in cues.items()}
+            p_a = probability(scores)
+            over = 0 if p_a >= 0.5 else 1
+            if trace is not None:
+                trace("cues", index=i, candidate=cand, cues=cues, features=features(scores), probability=p_a,
+                      over=over)
+            angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
+            tangles.append(Tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], NAME, -1,
+                                  (NAME,), 1))
+    tangles.sort(key=lambda t: (t.y, t.x))
+    tangles = tuple(tangles)
+    clock.lap("cues")
+    if trace is not None:
+        trace("tangles", tangles=tangles)
+    return Result(w, h, NAME, tangles, tuple(warnings))

@@ -1,0 +1,45 @@
+"""An ArgumentParser whose errors become UsageError (one line, exit code 2)."""
+
+from __future__ import annotations
+
+import argparse
+
+from tangle_viz.errors import UsageError
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would print usage and exit itself
+        raise UsageError(message)
+
+
+def int_at_least(lo: int):
+    """An argparse `type` for whole numbers of at least `lo` (counts, seeds, job numbers)."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo}: {v}")
+        return v
+    return parse
+
+
+def method_name(name: str | None) -> str:
+    """The method to run: `name`, or the default; an unknown name is bad usage."""
+    import detector
+
+    method = name or detector.DEFAULT_METHOD
+    if method not in detector.METHODS:
+        raise UsageError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    return method
+
+
+def add_params_options(p: argparse.ArgumentParser) -> None:
+    """The options every command that runs the detector shares."""
+    p.add_argument("--color", action="append", default=[], metavar="C",
+                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
+    p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire) instead of colours")
+    p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
+    p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")

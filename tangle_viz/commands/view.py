@@ -1,0 +1,43 @@
+"""`tangle-viz view RECORDING.rrd`: open a saved recording.
+
+With a display, the native viewer opens it; on a headless machine (or with --web) the bundled
+web viewer serves it on 127.0.0.1 and the URL is printed. Ctrl-C stops the server.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tangle_viz.commands.args import Parser
+from tangle_viz.errors import UsageError
+
+
+def main(argv) -> int:
+    p = Parser(prog="tangle-viz view", description="Open or serve a saved recording in the Rerun viewer.")
+    p.add_argument("recording", metavar="RECORDING.rrd")
+    p.add_argument("--web", action="store_true", help="serve in the web viewer even where there is a display")
+    p.add_argument("--native", action="store_true", help="open the native viewer (needs a display)")
+    p.add_argument("--bind", default="127.0.0.1", help="address the web viewer binds (default: %(default)s)")
+    p.add_argument("--port", type=int, help="gRPC port the recording streams from (default: a free one)")
+    p.add_argument("--web-port", type=int, help="HTTP port of the viewer page (default: a free one)")
+    args = p.parse_args(argv)
+    rrd = Path(args.recording)
+    if not rrd.is_file():
+        raise UsageError(f"{rrd}: no such recording")
+    from tangle_viz.viz import webview
+
+    if args.native or (not args.web and os.environ.get("DISPLAY")):
+        return subprocess.call([str(webview.rerun_executable()), str(rrd)])
+    with webview.serve_recording(rrd, port=args.port, web_port=args.web_port, bind=args.bind) as viewer:
+        print(f"serving {rrd} at {viewer.url}", flush=True)
+        print("press Ctrl-C to stop", file=sys.stderr, flush=True)
+        try:
+            while viewer.process.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+    return 0

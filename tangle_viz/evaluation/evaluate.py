@@ -1,0 +1,591 @@
+"""Run the detector over a labelled data set and measure it (`tangle-viz eval`).
+
+`evaluate(samples, params)` runs every image (in parallel with `jobs` worker processes, or
+as tasks on a dask.distributed cluster: `tangle_viz.evaluation.cluster`), scores it with
+`tangle_viz.evaluation.metrics` (definitions there) and returns a JSON-ready dict: the totals, one row
+per image and the time per image. With `review_dir`, every image with a
+missed crossing, a false tangle or a wrong strand on top gets a recording with the ground
+truth beside the detector's trace (`tangle_viz.evaluation.review`).
+
+`eval_main` is the command line: a table on the terminal, `--json` for the whole report,
+`--record` for the metrics as a Rerun recording (per image on the `image` timeline; the totals
+and accuracy against confidence as text and bar charts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import queue
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+
+import detector
+
+from tangle_viz.evaluation import metrics as M
+from tangle_viz.evaluation import workers
+from tangle_viz.errors import InputError, UsageError
+from tangle_viz.imageio import read_image, write_json_atomic
+
+
+def _get(obj, name, default=None):
+    return obj.get(name, default) if isinstance(obj, dict) else getattr(obj, name, default)
+
+
+def crossings_of(truth) -> list:
+    """The true crossings of a sample's truth (an object or dict with `crossings`, or a list)."""
+    found = _get(truth, "crossings")
+    return list(truth if found is None else found)
+
+
+# --- one image (runs in a worker process or on a cluster's worker) ------------------------------
+
+@dataclass(frozen=True)
+class _Job:
+    index: int
+    image_path: str
+    truth: object
+    params: detector.Params
+    method: str
+    radius: float
+    review_dir: str | None
+    root: str = ""  # relative image paths are read from here: a cluster's workers run elsewhere
+
+
+def _review_name(index: int, image_path: str) -> str:
+    return f"{index:04d}_{Path(image_path).stem}.rrd"
+
+
+def _run_one(job: _Job):
+    """Detect, time and score one image; write its review recording when it failed."""
+    row = {"index": job.index, "image": job.image_path}
+    path = os.path.join(job.root, job.image_path)
+    try:
+        image = read_image(path)
+        t0 = time.perf_counter()
+        result = detector.detect(image, job.params, method=job.method)
+        elapsed_ms = (time.perf_counter() - t0) * 1000.0
+    except (InputError, ValueError) as e:
+        msg = str(e).replace(path, job.image_path)  # the row names the image as the data set does
+        row["error"] = msg if msg.startswith(job.image_path) else f"{job.image_path}: {e}"
+        return row, None
+    size = (_get(job.truth, "width"), _get(job.truth, "height"))
+    if None not in size and size != (result.width, result.height):
+        # the truth's coordinates would not mean the same pixels: scoring would be nonsense
+        row["error"] = (f"{job.image_path}: the image is {result.width}x{result.height} but its truth is "
+                        f"{size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)")
+        return row, None
+    truth = crossings_of(job.truth)
+    from detector.paper.window import window_boxes
+
+    p = job.params
+    boxes = window_boxes(result.width, result.height, p.window_width, p.window_height, p.window_stride)
+    score = M.score_image(truth, result.tangles, result.width, result.height, job.radius, boxes)
+    row.update(_row(score, result, elapsed_ms))
+    if job.review_dir and score.errors:
+        from tangle_viz.evaluation.review import write_failure_picture, write_review_recording
+
+        name = _review_name(job.index, job.image_path)
+        same = write_review_recording(Path(job.review_dir) / name, image, job.image_path, job.params,
+                                      job.method, truth, score, result.tangles)
+        row["review"] = name
+        row["picture"] = name[:-4] + ".jpg"  # truth beside result, for the index
+        write_failure_picture(Path(job.review_dir) / row["picture"], image, truth, result.tangles, score)
+        if not same:
+            row["warning"] = "the traced run found other tangles than the timed run"
+    return row, score
+
+
+def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
+    c = score.crossing
+    errs = score.position_errors
+    return {
+        "width": result.width, "height": result.height,
+        "n_truth": score.n_truth, "n_tangles": score.n_tangles,
+        "tp": c.tp, "fp": c.fp, "fn": c.fn, "tn": c.tn,
+        "top_known": sum(ok is not None for ok in score.tops),
+        "top_correct": sum(ok is True for ok in score.tops),
+        "wrong_top": len(score.wrong_top),
+        "precision": M.round_or_none(c.precision), "recall": M.round_or_none(c.recall), "f1": M.round_or_none(c.f1),
+        "position_error_px": M.round_or_none(statistics.median(errs), 3) if errs else None,
+        "windows": {k: getattr(score.windows, k) for k in ("tp", "tn", "fp", "fn")},
+        "time_ms": round(elapsed_ms, 2),
+        "errors": score.errors,
+        "match_radius_px": round(score.radius_px, 2),
+        "matches": [{"truth": m.truth, "tangle": m.tangle, "distance_px": round(m.distance, 2),
+                     "top": {True: "right", False: "wrong", None: "unknown"}[ok]}
+                    for m, ok in zip(score.matches, score.tops)],
+        "missed": score.missed,
+        "false": score.false,
+        "tangles": [t.to_json() for t in result.tangles],
+        "review": None,
+        "picture": None,
+    }
+
+
+# --- progress -----------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line progress bar on stderr; when stderr is not a terminal, a line per 10 % (or,
+    with `every_step`, a line per step: sweep trials are few and slow)."""
+
+    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 28, label: str = "eval",
+                 unit: str = "", every_step: bool = False):
+        self.total, self.enabled, self.width = total, enabled, width
+        self.label, self.unit, self.every_step = label, f" {unit}" if unit else "", every_step
+        self.stream = stream or sys.stderr
+        self.t0 = time.monotonic()
+        self.tty = self.enabled and self.stream.isatty()
+        self.last_decile = -1
+
+    def update(self, done: int, note: str = "") -> None:
+        if not self.enabled or not self.total:
+            return
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / done * (self.total - done) if done else 0.0
+        fill = int(self.width * done / self.total)
+        text = (f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
+                f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}")
+        if self.tty:
+            self.stream.write("\r" + text[:118].ljust(118))
+            self.stream.flush()
+        else:
+            decile = 10 * done // self.total
+            if self.every_step or decile != self.last_decile:
+                self.last_decile = decile
+                self.stream.write(text + "\n")
+                self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --- a data set ---------------------------------------------------------------------------------
+
+def truth_colors(truth) -> list[str]:
+    """The colours of an image's strands where its ground truth knows them (synthetic sets)."""
+    extra = _get(truth, "extra", None) or {}
+    return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
+
+
+def evaluate(samples, params, method=None, jobs: int | None = 1, progress: bool = True, review_dir=None,
+             radius: float = M.DEFAULT_RADIUS, bins: int = 10, colors_from_truth: bool = False,
+             cluster=None) -> dict:
+    """Run and score every sample (objects with `image_path` and `truth`); see the module doc.
+
+    With `cluster` (a connected `tangle_viz.evaluation.cluster.Cluster`) every image is a task on it, at
+    most `jobs` at a time (None: no limit); its workers must see the images and `review_dir`
+    at the same paths. Returns {"method", "params", "match_radius_at_640x480", "jobs",
+    "totals", "rows"} (and "cluster"). Rows are in sample order, the same wherever they ran;
+    images that cannot be read, or whose size differs from their truth's, get a row with
+    "error" and are left out of the totals.
+    """
+    params = params or detector.Params()
+    method = method or detector.DEFAULT_METHOD
+    if method not in detector.METHODS:
+        raise ValueError(f"unknown method {method!r}: choose from {', '.join(detector.METHODS)}")
+    if jobs is None and cluster is None:
+        jobs = 1
+    if jobs is not None and jobs < 1:
+        raise ValueError("jobs must be at least 1")
+    if review_dir is not None:
+        Path(review_dir).mkdir(parents=True, exist_ok=True)
+
+    def params_for(truth):
+        # the paper's setting: the wires of interest are known by their colours
+        cols = truth_colors(truth) if colors_from_truth else []
+        return params.with_updates(colors=cols) if cols else params
+
+    root = os.getcwd() if cluster is not None else ""
+    review_to = None if review_dir is None else os.path.abspath(review_dir)
+    work = [_Job(i, str(_get(s, "image_path")), _get(s, "truth"), params_for(_get(s, "truth")), method,
+                 float(radius), review_to, root) for i, s in enumerate(samples)]
+    bar = Progress(len(work), progress)
+    results = [None] * len(work)
+    t0 = time.perf_counter()
+    running = _map(work, jobs) if cluster is None else _map_on(cluster, work, jobs)
+    try:
+        for done, (row, score) in enumerate(running, 1):
+            results[row["index"]] = (row, score)
+            bar.update(done, Path(row["image"]).name)
+    finally:
+        running.close()  # now, not when the traceback lets go: stops the pool, cancels the tasks
+        bar.close()
+    wall = time.perf_counter() - t0
+    rows = [r for r, _ in results]
+    scores = [s for _, s in results if s is not None]
+    times = [r["time_ms"] for r in rows if "time_ms" in r]
+    totals = M.summarize(scores, bins)
+    totals["failed_images"] = sum("error" in r for r in rows)
+    totals["time_ms_per_image"] = {
+        "mean": round(statistics.fmean(times), 2) if times else None,
+        "median": round(statistics.median(times), 2) if times else None,
+        "max": round(max(times), 2) if times else None,
+    }
+    totals["wall_s"] = round(wall, 2)
+    report = {
+        "method": method,
+        "params": params.to_dict(),
+        "match_radius_at_640x480": float(radius),
+        "jobs": jobs,
+        "totals": totals,
+        "rows": rows,
+    }
+    if cluster is not None:
+        report["cluster"] = cluster.address
+    if review_dir is not None:
+        from tangle_viz.evaluation.review import write_index
+
+        meta = {"method": method, "images": len(rows), "match_radius_at_640x480": float(radius)}
+        report["review"] = {"dir": str(review_dir),
+                            "failures": len(write_index(review_dir, rows, {**meta, **_dataset_meta(samples)}))}
+    return report
+
+
+def _dataset_meta(samples) -> dict:
+    paths = [str(_get(s, "image_path")) for s in samples]
+    return {"dataset": os.path.commonpath(paths) if paths else ""}
+
+
+def _map(work, jobs):
+    """Results as they come: in this process for one job; for N jobs, in this process and in
+    N-1 fresh worker processes (`tangle_viz.evaluation.workers`), each taking the next image from one
+    queue. This process works too because a fresh worker takes about 0.25 s of a core to
+    start: with N workers and an idle parent, `--jobs 2` of 100 images lost that on both
+    cores. The command line starts the workers before its own imports (`workers.start_early`)."""
+    threads = cv2.getNumThreads()
+    if jobs == 1 or len(work) <= 1:
+        workers.discard()
+        cv2.setNumThreads(1)  # --jobs N uses N cores: one process, one thread
+        try:
+            yield from map(_run_one, work)
+        finally:
+            cv2.setNumThreads(threads)
+        return
+    count = min(jobs, len(work)) - 1
+    pool = workers.claim(count) or workers.start(count)
+    tasks, results = pool.tasks, pool.results
+    # the largest images first: the run then ends on small ones, and no process is left with a
+    # large last image while the others wait (the rows keep the samples' order)
+    for job in sorted(work, key=_pixels, reverse=True):
+        tasks.put(job)
+    for _ in range(count + 1):
+        tasks.put(None)  # one stop for each process taking from the queue
+    cv2.setNumThreads(1)  # as in the workers: N processes on N cores
+    try:
+        received = 0
+        for job in iter(tasks.get, None):
+            yield _run_one(job)
+            received += 1
+            while not results.empty():
+                yield results.get()
+                received += 1
+        while received < len(work):
+            try:
+                yield results.get(timeout=0.5)
+                received += 1
+            except queue.Empty:
+                for loop in pool.loops:  # a worker's unexpected error is this run's
+                    if loop.ready() and not loop.successful():
+                        loop.get()
+    finally:
+        cv2.setNumThreads(threads)
+        # done or not, the workers end at once: idle ones exit (a closing pool's took 30 ms),
+        # busy ones are interrupted, unsent jobs are dropped
+        pool.stop()
+
+
+def _pixels(job: _Job) -> int:
+    """The image's size as its truth gives it (0 where it does not)."""
+    w, h = _get(job.truth, "width"), _get(job.truth, "height")
+    return w * h if isinstance(w, int) and isinstance(h, int) else 0
+
+
+def _map_on(cluster, work, limit):
+    """Results as they come from the cluster's workers; a task that failed there (a worker
+    without tangle-viz, or one that died) is that image's error row, not the end of the run."""
+    for job, result, error in cluster.map_unordered(_run_one, work, limit):
+        if error is not None:
+            result = {"index": job.index, "image": job.image_path,
+                      "error": f"{job.image_path}: failed on the cluster ({type(error).__name__}: "
+                               f"{' '.join(str(error).split())})"}, None
+        yield result
+
+
+# --- the terminal table -------------------------------------------------------------------------
+
+def _ms(v) -> str:
+    return "-" if v is None else f"{v:.0f} ms"
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.1f}%"
+
+
+def _ran_on(report: dict) -> str:
+    if "cluster" not in report:
+        return f"with {report['jobs']} job(s)"
+    return f"on {report['cluster']}" + (f", {report['jobs']} task(s) at a time" if report["jobs"] else "")
+
+
+def format_table(report: dict, dataset: str = "") -> str:
+    t = report["totals"]
+    lines = [
+        f"data set {dataset or '?'}: {t['images']} images, {t['true_crossings']} true crossings, "
+        f"{t['tangles']} tangles; method {report['method']}; matching radius "
+        f"{report['match_radius_at_640x480']:g} px at 640x480 (scaled by the image diagonal)",
+        "",
+        f"{'eq. 6 accuracy':<22}{'TP':>7}{'TN':>8}{'FP':>7}{'FN':>7}{'accuracy':>10}"
+        f"{'precision':>11}{'recall':>8}{'F1':>8}",
+    ]
+    for key, name in (("per_window", "per window"), ("per_crossing", "per crossing"),
+                      ("per_crossing_with_top", "per crossing + top"), ("per_image", "per image")):
+        c = t[key]
+        lines.append(f"{name:<22}{c['tp']:>7}{c['tn']:>8}{c['fp']:>7}{c['fn']:>7}{_pct(c['accuracy']):>10}"
+                     f"{_pct(c['precision']):>11}{_pct(c['recall']):>8}{_pct(c['f1']):>8}")
+    ou, pe, tm, cf = t["over_under"], t["position_error_px"], t["time_ms_per_image"], t["confidence"]
+    med = "-" if pe["median"] is None else f"{pe['median']:.1f} px"
+    mean = "-" if pe["mean"] is None else f"{pe['mean']:.1f} px"
+    lines += [
+        "",
+        f"over/under accuracy     {_pct(ou['accuracy'])} ({ou['correct']} of {ou['matched_with_known_top']} "
+        "matched crossings with a known top)",
+        f"position error          median {med}, mean {mean} ({pe['matched']} matched)",
+        f"time per image          mean {_ms(tm['mean'])}, median {_ms(tm['median'])}, max {_ms(tm['max'])} "
+        f"(wall {t['wall_s']} s {_ran_on(report)})",
+        f"confidence              ROC AUC {cf['roc_auc']}, calibration error {cf['expected_calibration_error']} "
+        f"({cf['right']} of {cf['tangles']} tangles right)",
+        "  right by confidence   " + "  ".join(f"[{b['lo']:.3f}, {b['hi']:.3f}]: {_pct(b['right'])} of {b['n']}"
+                         for b in cf["quantile_bins"] if b["n"]),
+    ]
+    if t["failed_images"]:
+        lines.append(f"{t['failed_images']} image(s) left out: unreadable, or not the size of their truth "
+                     "(see 'error' in the rows)")
+    if "review" in report:
+        lines.append(f"failure cases: {report['review']['failures']} recordings, index in "
+                     f"{Path(report['review']['dir']) / 'index.md'}")
+    return "\n".join(lines)
+
+
+# --- the metrics recording ----------------------------------------------------------------------
+
+def metrics_blueprint():
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(name="rates per image", origin="/metrics/image/rates"),
+                rrb.TimeSeriesView(name="counts per image", origin="/metrics/image/counts"),
+                rrb.TimeSeriesView(name="time per image (ms)", origin="/metrics/image/time_ms"),
+            ),
+            rrb.Horizontal(
+                rrb.TextDocumentView(name="totals", origin="/metrics/totals"),
+                rrb.BarChartView(name="fraction right per confidence bin (equal counts)",
+                                 origin="/metrics/confidence/right"),
+                rrb.BarChartView(name="tangles per confidence bin (0.1 wide)", origin="/metrics/confidence/count"),
+                rrb.TextLogView(name="images", origin="/metrics/log"),
+            ),
+        ),
+        rrb.TimePanel(state="expanded", timeline="image"),
+        collapse_panels=False,
+    )
+
+
+def totals_markdown(report: dict, dataset: str = "") -> str:
+    t = report["totals"]
+    lines = [f"# {dataset or 'evaluation'}", "", f"method `{report['method']}`, matching radius "
+             f"{report['match_radius_at_640x480']:g} px at 640x480", "",
+             "| definition | TP | TN | FP | FN | accuracy (eq. 6) | precision | recall | F1 |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for key in ("per_window", "per_crossing", "per_crossing_with_top", "per_image"):
+        c = t[key]
+        lines.append(f"| {key.replace('_', ' ')} | {c['tp']} | {c['tn']} | {c['fp']} | {c['fn']} | "
+                     f"{_pct(c['accuracy'])} | {_pct(c['precision'])} | {_pct(c['recall'])} | {_pct(c['f1'])} |")
+    ou, cf = t["over_under"], t["confidence"]
+    lines += ["", f"over/under accuracy: {_pct(ou['accuracy'])} of {ou['matched_with_known_top']}",
+              f"median position error: {t['position_error_px']['median']} px",
+              f"time per image: mean {t['time_ms_per_image']['mean']} ms", "",
+              f"confidence ROC AUC {cf['roc_auc']} (0.5 = says nothing), calibration error "
+              f"{cf['expected_calibration_error']}", "",
+              "| confidence bin | tangles | fraction right |", "|---|---:|---:|"]
+    lines += [f"| {b['lo']:.2f} - {b['hi']:.2f} | {b['n']} | {_pct(b['right'])} |" for b in cf["bins"]]
+    return "\n".join(lines) + "\n"
+
+
+def write_metrics_recording(path, report: dict, dataset: str = "") -> None:
+    """Metrics of every image on the `image` timeline, the totals as text and bar charts."""
+    import numpy as np
+    import rerun as rr
+
+    from tangle_viz.viz.stream import Stream
+
+    stream = Stream(Path(path), blueprint=metrics_blueprint())
+    rec = stream.rec
+    try:
+        for name in ("precision", "recall", "f1", "over_under"):
+            rec.log(f"metrics/image/rates/{name}", rr.SeriesPoints(names=[name], marker_sizes=[3.0]), static=True)
+        for name in ("tp", "fp", "fn", "wrong_top"):
+            rec.log(f"metrics/image/counts/{name}", rr.SeriesLines(names=[name]), static=True)
+        for row in report["rows"]:
+            rec.set_time("image", sequence=row["index"])
+            if "error" in row:
+                rec.log("metrics/log", rr.TextLog(row["error"], level="ERROR"))
+                continue
+            ou = row["top_correct"] / row["top_known"] if row["top_known"] else None
+            for name, v in (("precision", row["precision"]), ("recall", row["recall"]), ("f1", row["f1"]),
+                            ("over_under", ou)):
+                if v is not None:
+                    rec.log(f"metrics/image/rates/{name}", rr.Scalars(v))
+            for name in ("tp", "fp", "fn", "wrong_top"):
+                rec.log(f"metrics/image/counts/{name}", rr.Scalars(row[name]))
+            rec.log("metrics/image/time_ms", rr.Scalars(row["time_ms"]))
+            if row["position_error_px"] is not None:
+                rec.log("metrics/image/position_error_px", rr.Scalars(row["position_error_px"]))
+            level = "WARN" if row["errors"] else "INFO"
+            rec.log("metrics/log", rr.TextLog(
+                f"{row['image']}: {row['tp']} hit, {row['fn']} missed, {row['fp']} false, "
+                f"{row['wrong_top']} wrong top, {row['time_ms']:.0f} ms", level=level))
+        rec.reset_time()
+        rec.log("metrics/totals", rr.TextDocument(totals_markdown(report, dataset),
+                                                  media_type=rr.MediaType.MARKDOWN), static=True)
+        conf = report["totals"]["confidence"]
+
+        def bars(rows, key):
+            rows = [b for b in rows if b["n"]]
+            centres = np.array([(b["lo"] + b["hi"]) / 2 for b in rows], float)
+            widths = np.maximum(np.array([b["hi"] - b["lo"] for b in rows], float) * 0.9, 0.002)
+            return rr.BarChart(np.array([float(b[key]) for b in rows], float), abscissa=centres, widths=widths)
+
+        # equal-count bins: the confidences crowd near 1, where fixed bins would hold almost all
+        if any(b["n"] for b in conf["quantile_bins"]):
+            rec.log("metrics/confidence/right", bars(conf["quantile_bins"], "right"), static=True)
+            rec.log("metrics/confidence/count", bars(conf["bins"], "n"), static=True)
+        # the fraction right per fixed bin as scalars on a `confidence_pct` timeline (bin centre, %)
+        for b in conf["bins"]:
+            if b["n"]:
+                c = (b["lo"] + b["hi"]) / 2
+                rec.set_time("confidence_pct", sequence=int(round(100 * c)))
+                rec.log("metrics/confidence/right_series", rr.Scalars(b["right"]))
+                rec.log("metrics/confidence/ideal", rr.Scalars(float(c)))
+    except BaseException:
+        stream.discard()
+        raise
+    stream.close()
+
+
+# --- tangle-viz eval ----------------------------------------------------------------------------
+
+def _radius(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be 0 or more: {text}")
+    return v
+
+
+def parser():
+    from tangle_viz.commands.args import Parser, int_at_least
+
+    p = Parser(prog="tangle-viz eval", description="Measure the detector on a labelled data set.")
+    p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set "
+                                                      "such as ../shared/data/mbest/S1")
+    p.add_argument("--method", default=None,
+                   help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
+    p.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
+                   help="processes, each with one OpenCV thread: N uses N cores (default 1); with --cluster, "
+                        "tasks at a time (default: all at once)")
+    p.add_argument("--cluster", metavar="ADDR",
+                   help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
+                        "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths")
+    p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
+    p.add_argument("--match-radius", type=_radius, default=M.DEFAULT_RADIUS, metavar="PX",
+                   help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)")
+    p.add_argument("--review", metavar="DIR", help="write a recording per failure case and an index to DIR")
+    p.add_argument("--json", metavar="OUT", help="write the whole report (totals and per-image rows) as JSON")
+    p.add_argument("--record", metavar="OUT.rrd", help="write the metrics as a Rerun recording")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--color", action="append", default=[], metavar="C",
+                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
+    p.add_argument("--colors-from-truth", action="store_true",
+                   help="select each image's wires by the colours its ground truth gives (synthetic sets): "
+                        "the paper's setting, where the wires of interest are known by colour")
+    p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+    return p
+
+
+def _check_output(path, what):
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{what} {path}: is a directory")
+    if p.parent != Path("") and p.parent.exists() and not p.parent.is_dir():
+        raise UsageError(f"{what} {path}: {p.parent} is not a directory")
+
+
+def _connected(address):
+    if address is None:
+        return contextlib.nullcontext()
+    from tangle_viz.evaluation.cluster import Cluster
+
+    cluster = Cluster(address)
+    if not cluster.threads():
+        print(f"tangle-viz eval: {address} has no workers yet; the images wait for one", file=sys.stderr)
+    return cluster
+
+
+def eval_main(argv) -> int:
+    from tangle_viz.commands.args import method_name
+    from tangle_viz.config import build_params
+    from tangle_viz.evaluation.datasets import load_dataset
+
+    args = parser().parse_args(argv)
+    params = build_params(args.config, args.set, args.color)
+    method = method_name(args.method)
+    _check_output(args.json, "--json")
+    _check_output(args.record, "--record")
+    if args.review and Path(args.review).exists() and not Path(args.review).is_dir():
+        raise UsageError(f"--review {args.review}: exists and is not a directory")
+    if args.cluster is not None:
+        from tangle_viz.evaluation.cluster import check
+
+        check(args.cluster)  # a bad address or a missing extra, before the data set loads
+    try:
+        samples = load_dataset(args.dataset, limit=args.limit)  # the limit applies per label set there
+    except ValueError as e:
+        msg = str(e)
+        raise InputError(msg if str(args.dataset) in msg else f"{args.dataset}: {msg}") from None
+    except (OSError, KeyError, TypeError) as e:
+        raise InputError(f"{args.dataset}: cannot load data set ({e})") from None
+    samples = list(samples)[: args.limit] if args.limit else list(samples)
+    if not samples:
+        raise InputError(f"{args.dataset}: no images")
+    with _connected(args.cluster) as cluster:
+        report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
+                          review_dir=args.review, radius=args.match_radius,
+                          colors_from_truth=args.colors_from_truth, cluster=cluster)
+    report["dataset"] = str(args.dataset)
+    print(format_table(report, str(args.dataset)))
+    for row in report["rows"]:
+        if "error" in row:
+            print(f"tangle-viz eval: error: {row['error']}", file=sys.stderr)
+    if args.json:
+        write_json_atomic(args.json, report)
+        print(f"report written: {args.json}", file=sys.stderr)
+    if args.record:
+        write_metrics_recording(args.record, report, str(args.dataset))
+        print(f"recording written: {args.record}", file=sys.stderr)
+    return 1 if report["totals"]["failed_images"] else 0

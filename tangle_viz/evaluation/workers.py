@@ -1,0 +1,153 @@
+"""The worker processes of `eval --jobs N`, and starting them before this process's imports.
+
+A fresh worker takes about 0.25 s of a core to start: an interpreter importing numpy, OpenCV
+and the detector. The command line (`tangle_viz.cli`) starts them first thing (`start_early`),
+so that they import while this process imports the same and loads the data set, rather than
+after; `evaluate._map` then takes them (`claim`). This module imports nothing heavy itself.
+
+A worker takes jobs from one queue until its stop (None) and puts each result on another;
+the parent process takes jobs from the same queue too. A worker holds one image's job at a
+time, never the list.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import threading
+from dataclasses import dataclass
+
+# One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
+# oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass
+class Workers:
+    count: int
+    tasks: object  # multiprocessing Queue of jobs, then one None per process taking from it
+    results: object  # multiprocessing Queue of (row, score)
+    pool: object  # multiprocessing Pool
+    loops: list  # AsyncResult of each worker's `_work_through`
+
+    def stop(self) -> None:
+        """End the workers at once (unsent jobs are not flushed)."""
+        self.tasks.cancel_join_thread()
+        self.pool.terminate()
+        self.pool.join()
+
+
+def start(count: int) -> Workers:
+    """`count` fresh worker processes, each waiting on an empty job queue."""
+    ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
+    tasks, results = ctx.Queue(), ctx.Queue()
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
+    # Ctrl-C is the parent's to handle: a worker born with SIGINT ignored keeps it ignored
+    # (Python then installs no handler), so one still importing prints no traceback
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        pool = ctx.Pool(count, initializer=_init, initargs=(tasks, results))
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, sigint)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+    return Workers(count, tasks, results, pool, [pool.apply_async(_work_through) for _ in range(count)])
+
+
+_early: Workers | None = None
+
+
+def start_early(argv: list[str]) -> None:
+    """Start `eval`'s workers now if its arguments ask for two or more processes (`--jobs N`,
+    no `--cluster`); anything unclear is left to the command's own parser, without workers."""
+    global _early
+    jobs = _jobs_option(argv)
+    if jobs is not None and jobs >= 2 and not any(a == "--cluster" or a.startswith("--cluster=") for a in argv):
+        _early = start(jobs - 1)
+
+
+def _jobs_option(argv: list[str]) -> int | None:
+    value = None
+    for i, a in enumerate(argv):
+        if a == "--":
+            break
+        if a == "--jobs" and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif a.startswith("--jobs="):
+            value = a.split("=", 1)[1]
+    try:
+        return int(value) if value is not None else None
+    except ValueError:
+        return None
+
+
+def claim(count: int) -> Workers | None:
+    """The early workers if there are `count` of them (else they are stopped): at most once."""
+    global _early
+    early, _early = _early, None
+    if early is not None and early.count != count:
+        early.stop()
+        early = None
+    return early
+
+
+def discard() -> None:
+    """Stop early workers nobody claimed (the command failed, or ran in one process)."""
+    global _early
+    early, _early = _early, None
+    if early is not None:
+        early.stop()
+
+
+# --- in a worker ---------------------------------------------------------------------------------
+
+_busy = False  # a worker is running a job
+_shared = None  # a worker's (queue of the jobs, queue for the results)
+
+
+def _init(tasks, results):
+    """One thread for OpenCV too. Ctrl-C is the parent's to handle. The parent's `terminate`
+    (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it was writing is
+    discarded, not left behind; an idle worker just exits."""
+    global _shared
+    import cv2  # the heavy imports, here in the worker: this is the start they overlap
+
+    from tangle_viz.evaluation import evaluate  # noqa: F401  (numpy, OpenCV, the detector: ready for the first job)
+    from tangle_viz.memory import keep_freed_memory
+
+    _shared = tasks, results
+    cv2.setNumThreads(1)
+    keep_freed_memory()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _on_terminate)
+
+
+def _on_terminate(signum, frame):
+    if _busy:
+        raise KeyboardInterrupt
+    os._exit(1)
+
+
+def _work_through():
+    """A worker's whole share: the next job from the queue, until its stop."""
+    from tangle_viz.evaluation.evaluate import _run_one
+
+    tasks, results = _shared
+    for job in iter(tasks.get, None):
+        results.put(_run(_run_one, job))
+
+
+def _run(run_one, job):
+    global _busy
+    _busy = True
+    try:
+        return run_one(job)
+    except KeyboardInterrupt:
+        os._exit(1)  # cleaned up on the way here; the parent is stopping the pool
+    finally:
+        _busy = False

@@ -1,0 +1,164 @@
+"""Where recordings go: a file (written atomically), a live web viewer, a native viewer or a
+running viewer's URL. One `RecordingStream` per output; one `ImageLogger` per image."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import rerun as rr
+
+from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
+from tangle_viz.imageio import current_umask
+from tangle_viz.viz.log import ImageLogger, log_static_styling
+
+APP_ID = "tangle-viz"
+RECORDINGS = Path("recordings")
+
+
+class Stream:
+    """A RecordingStream plus the temporary file it writes, renamed into place by `close`."""
+
+    def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
+        self.rec = rr.RecordingStream(APP_ID, send_properties=False)
+        self.save = Path(save) if save else None
+        self.tmp = None
+        self.next_step = 0
+        self.images = 0
+        sinks = []
+        if self.save:
+            self.save.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.save.name}.", suffix=".tmp", dir=self.save.parent)
+            os.close(fd)
+            self.tmp = Path(tmp)
+            sinks.append(rr.FileSink(str(self.tmp)))
+        try:
+            if grpc_url:
+                sinks.append(rr.GrpcSink(grpc_url))
+            bp = blueprint if blueprint is not None else detector_blueprint()
+            self.rec.set_sinks(*sinks, default_blueprint=bp)
+            if styling:  # the detector's annotation contexts and series styles; not for sweep plots
+                log_static_styling(self.rec)
+        except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
+            self.discard()
+            raise
+
+    def logger(self, name: str) -> ImageLogger:
+        log = ImageLogger(self.rec, self.images, self.next_step, name)
+        self.images += 1
+        return log
+
+    def advance(self, log: ImageLogger) -> None:
+        self.next_step = log.step + 1
+
+    def close(self, keep: bool = True) -> Path | None:
+        """Flush and finish the stream; the file appears under its final name only now."""
+        self.rec.flush()
+        self.rec.disconnect()  # writes the footer: the file is complete only after this
+        if self.tmp is None:
+            return None
+        if keep:
+            os.chmod(self.tmp, 0o666 & ~current_umask())
+            os.replace(self.tmp, self.save)
+            return self.save
+        self.tmp.unlink(missing_ok=True)
+        return None
+
+    def discard(self) -> None:
+        self.close(keep=False)
+
+
+class ImageRecording:
+    """What `detect` holds while one image runs: the trace, then the final result."""
+
+    def __init__(self, stream: Stream, name: str, params, method: str, own_stream: bool):
+        self.stream = stream
+        self.trace = stream.logger(name)
+        self.trace.log_params(params, method)
+        self.own_stream = own_stream
+
+    def finish(self, result) -> None:
+        self.stream.advance(self.trace)
+        if self.own_stream:
+            path = self.stream.close()
+            print(f"recording written: {path}", file=sys.stderr)
+
+    def abandon(self) -> None:
+        self.stream.advance(self.trace)
+        if self.own_stream:
+            self.stream.discard()
+
+
+class Sinks:
+    """The outputs chosen on the command line (`--save`, `--record`, `--serve`, `--spawn`,
+    `--connect`). `begin` gives an ImageRecording for each image, or None when nothing records."""
+
+    def __init__(self, params, method, save=None, record=False, serve=False, spawn=False, connect=None,
+                 bind="127.0.0.1"):
+        self.params, self.method, self.record = params, method, record
+        self.viewer = None
+        url = connect
+        if serve or spawn:
+            from tangle_viz.viz import webview
+
+            if serve:
+                self.viewer = webview.serve_live(bind=bind)
+                url = self.viewer.grpc_url
+                print(f"viewer: {self.viewer.url}", file=sys.stderr)
+            else:
+                port = webview.free_ports("127.0.0.1", 1)[0]
+                rr.spawn(port=port, connect=False)  # the native viewer, listening on loopback
+                url = f"rerun+http://127.0.0.1:{port}/proxy"
+        self.shared = Stream(save, url, blueprint_for(method)) if (save or url) else None
+
+    def begin(self, index: int, path: str) -> ImageRecording | None:
+        if self.record:
+            out = RECORDINGS / (Path(path).stem + ".rrd")
+            return ImageRecording(Stream(out, blueprint=blueprint_for(self.method)), str(path), self.params,
+                                  self.method, own_stream=True)
+        if self.shared:
+            return ImageRecording(self.shared, str(path), self.params, self.method, own_stream=False)
+        return None
+
+    def discard(self) -> None:
+        """The run was interrupted: drop the unfinished shared recording and stop any viewer."""
+        if self.shared:
+            self.shared.discard()
+        if self.viewer:
+            self.viewer.stop()
+
+    def close(self) -> None:
+        if self.shared:
+            path = self.shared.close()
+            if path:
+                print(f"recording written: {path}", file=sys.stderr)
+        if self.viewer:
+            print(f"serving at {self.viewer.url} — press Ctrl-C to stop", file=sys.stderr)
+            try:
+                self.viewer.wait()
+            except KeyboardInterrupt:
+                pass
+            finally:
+                self.viewer.stop()
+
+
+def sinks_from_args(args, params, method) -> Sinks:
+    return Sinks(params, method, save=args.save, record=args.record, serve=args.serve, spawn=args.spawn,
+                 connect=args.connect, bind=args.bind)
+
+
+def write_recording(path, image, params, method=None, mask=None):
+    """Run the detector on one image and save everything it computes to `path`; returns the Result."""
+    import detector
+
+    stream = Stream(Path(path), blueprint=blueprint_for(method))
+    try:
+        rec = ImageRecording(stream, str(path), params, method or detector.DEFAULT_METHOD, own_stream=False)
+        result = detector.detect(image, params, rec.trace, method=method, mask=mask)
+    except BaseException:
+        stream.discard()
+        raise
+    stream.close()
+    return result

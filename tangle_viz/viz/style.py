@@ -1,0 +1,29 @@
+"""Colours and class ids shared by every recording (logged once, as static data)."""
+
+from __future__ import annotations
+
+import rerun as rr
+
+from detector.common.compass import DIRECTIONS
+
+CROSSHAIR = (255, 230, 0)  # yellow, as in the paper's Fig. 11
+OVER = (0, 230, 120)  # strand on top: bold green
+UNDER = (255, 80, 200)  # strand below: thin magenta
+TRUTH = (0, 180, 255)  # ground truth in review recordings
+
+# one hue per compass pass, 45 degrees apart like the masks
+PASS_COLORS = {
+    d: tuple(int(c) for c in rgb)
+    for d, rgb in zip(DIRECTIONS, [
+        (230, 25, 75), (245, 130, 48), (255, 225, 25), (60, 180, 75),
+        (70, 240, 240), (0, 130, 200), (145, 30, 180), (240, 50, 230),
+    ])
+}
+
+# patches in a window: ids 1.. get distinct colours; id 0 is the background
+_PATCH_COLORS = [(255, 99, 71), (30, 144, 255), (50, 205, 50), (255, 215, 0), (238, 130, 238),
+                 (0, 206, 209), (255, 140, 0), (173, 255, 47), (220, 20, 60), (135, 206, 250)]
+
+ANNOTATIONS = [rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))] + [
+    rr.AnnotationInfo(id=i + 1, label=f"patch {i + 1}", color=c) for i, c in enumerate(_PATCH_COLORS)
+]
