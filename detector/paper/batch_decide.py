@@ -23,7 +23,7 @@ window with this module's arithmetic (and its cuts, in the form of bounding boxe
 segments), the same bits.
 
 The per-window answers agree with `decide.decide` to rounding (checked by
-tests/test_fast_matches_reference.py).
+tests/detector/paper/test_fast_matches_reference.py).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ thousands of patches with a few dozen numpy calls instead of a few dozen per pat
 In C where it was built (`detector.native`, `_fit_chunk`), with the same bits.
 
 The results agree with `fit.fit_curve` to rounding (the fast path is checked against the
-straightforward one in tests/test_fast_matches_reference.py). Where rounding could matter, a
+straightforward one in tests/detector/paper/test_fast_matches_reference.py). Where rounding could matter, a
 patch is handed to `fit.fit_curve` itself: a nearly isotropic cloud of mid-points (its axis is
 ill-defined), an ill-conditioned Gram matrix, or an RMS residual within rounding of the
 tolerance.

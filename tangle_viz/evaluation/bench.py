@@ -246,7 +246,7 @@ def bench_variants(repeat: int) -> dict:
 
 
 def same_tangles(a, b, tol: float = 1e-6) -> bool:
-    """The same tangles up to rounding, as tests/test_fast_matches_reference.py compares them:
+    """The same tangles up to rounding, as tests/detector/paper/test_fast_matches_reference.py compares them:
     positions and angles within `tol` (px, degrees), the same passes and votes, confidences
     within 1e-9."""
     def angle(u, v):
@@ -259,9 +259,9 @@ def same_tangles(a, b, tol: float = 1e-6) -> bool:
 
 
 def _oracle():
-    """The window-by-window implementation of the paper (tests/paper/paper_oracle.py), which only
+    """The window-by-window implementation of the paper (tests/detector/paper/paper_oracle.py), which only
     a source checkout has; None elsewhere."""
-    here = Path(__file__).resolve().parents[2] / "tests" / "paper"
+    here = Path(__file__).resolve().parents[2] / "tests" / "detector" / "paper"
     if not (here / "paper_oracle.py").is_file():
         return None
     if str(here) not in sys.path:

@@ -18,7 +18,7 @@ import pytest
 
 from tangle_viz.scenes import draw
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 RERUN = Path(sys.executable).parent / "rerun"
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from tangle_viz.imageio import read_image
 
-MBEST = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest"
+MBEST = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
 
 
 @pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbest is not here")

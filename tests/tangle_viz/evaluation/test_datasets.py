@@ -10,7 +10,7 @@ import pytest
 from tangle_viz.evaluation import datasets
 from tangle_viz.scenes import synth
 
-MBEST = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest"
+MBEST = pathlib.Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
 
 
 def _line(labels, p, q, sid, width):

@@ -5,7 +5,7 @@ Every window is cropped, labelled, each patch traced with the paper's own contou
 the decisions merged, with no shortcut of any kind: no window is skipped before it is
 labelled and no result is shared between windows or passes. It is slow on purpose. It is the
 yardstick for the fast implementation in `detector.paper.method`: the two must find the same
-tangles (tests/test_fast_matches_reference.py), and `tangle-viz bench` times both.
+tangles (tests/detector/paper/test_fast_matches_reference.py), and `tangle-viz bench` times both.
 
 It is not registered in `detector.METHODS`; call `paper_oracle.detect` directly.
 """

@@ -241,7 +241,7 @@ def test_bad_decide_buffers_raise_value_errors():
                                   np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1), f(3))
 
 
-MBEST = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest"
+MBEST = pathlib.Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
 
 
 @needs_native

@@ -15,7 +15,7 @@ import detector
 from detector import Params
 from tangle_viz.scenes import draw
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles"}
 TANGLE_KEYS = {"x", "y", "confidence", "over_angle_deg", "under_angle_deg", "pass"}
 TANGLE_EXTRA_KEYS = {"window", "passes", "votes"}  # documented in the README as well

@@ -334,8 +334,8 @@ def test_recording_shows_the_strands_cues(tmp_path):
 
 # --- real photographs: the hand labels of mBEST S1 ------------------------------------------------
 
-LABELS = Path(__file__).resolve().parent / "data" / "s1_over_labels.json"
-MBEST_S1 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mbest" / "S1"
+LABELS = Path(__file__).resolve().parents[2] / "data" / "s1_over_labels.json"
+MBEST_S1 = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest" / "S1"
 
 
 def test_hand_labels_are_well_formed():

@@ -25,7 +25,7 @@ import pytest
 
 from tangle_viz.scenes import draw
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 NOBODY = 65534
 
 

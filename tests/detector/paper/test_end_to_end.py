@@ -22,7 +22,7 @@ from detector.trace import Recorder
 from detector.paper.window import window_boxes
 from tangle_viz.scenes import draw
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 POSITION_TOLERANCE_PX = 5.0
 ANGLE_TOLERANCE_DEG = 12.0
 
