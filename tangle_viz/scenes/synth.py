@@ -132,7 +132,7 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
         })
         if progress:
             progress(i, entries[-1])
-    index = {"generator": "tangle_viz.scenes.synth", "version": 1, "seed": seed, "n": n, "images": entries}
+    index = {"generator": "tangle_viz.synth", "version": 1, "seed": seed, "n": n, "images": entries}
     _write_atomic(index_path, _json_bytes(index))
     return entries
 
