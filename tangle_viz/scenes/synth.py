@@ -37,24 +37,20 @@ Files written to the output folder:
 - ``dataset.json``: the index: generator, seed, n and one entry per image (image, truth, label,
   width, height, number of crossings).
 
-`synth_main` is the ``tangle-viz synth OUT --n N --seed S`` command.
+``tangle-viz synth OUT --n N --seed S`` (`tangle_viz.commands.synth`) is the command.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
-import sys
-import time
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from tangle_viz.scenes import draw
-from tangle_viz.commands.args import int_at_least
 
 SMALL, LARGE = (640, 480), (1280, 720)
 LARGE_SHARE = 0.30  # paper: 70 of 100 images at 640x480, 30 at 1280x720
@@ -692,40 +688,3 @@ def _bg_grass(rng, w, h):
     img = shade[..., None] * base
     img[..., 2] *= 0.9 + 0.25 * _noise(rng, w, h, 60)  # some dry, yellowish bits
     return img
-
-
-# --- command line -----------------------------------------------------------------------------
-
-class _OneLineParser(argparse.ArgumentParser):
-    """Bad arguments: one line on stderr, exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def synth_main(argv=None) -> int:
-    """``tangle-viz synth OUT --n N --seed S``: write a synthetic data set to folder OUT."""
-    parser = _OneLineParser(
-        prog="tangle-viz synth",
-        description="Write a TANGLED-100-like synthetic data set with exact crossing ground truth.",
-    )
-    parser.add_argument("out", metavar="OUT", help="output folder (created if missing)")
-    parser.add_argument("--n", type=int_at_least(1), default=100, help="number of images (default 100)")
-    parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)")
-    args = parser.parse_args(argv)
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        parser.error(f"OUT exists and is not a folder: {args.out}")
-    t0 = time.perf_counter()
-    try:
-        entries = generate(args.out, args.n, args.seed)
-    except OSError as e:
-        print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
-        return 1
-    n_cross = sum(e["crossings"] for e in entries)
-    print(f"wrote {len(entries)} images with {n_cross} crossings to {args.out} "
-          f"in {time.perf_counter() - t0:.1f} s")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(synth_main())

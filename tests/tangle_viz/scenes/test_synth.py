@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from tangle_viz.commands import synth as synth_command
 from tangle_viz.scenes import draw, synth
 
 
@@ -142,7 +143,7 @@ def test_some_images_have_self_crossing_loops():
 def test_cli_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
     for argv in ([str(tmp_path / "o"), "--n", "0"], [str(tmp_path / "o"), "--n", "x"], [], [__file__]):
         with pytest.raises(SystemExit) as e:
-            synth.synth_main(argv)
+            synth_command.main(argv)
         assert e.value.code == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error" in err
@@ -150,7 +151,7 @@ def test_cli_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
 
 
 def test_cli_writes_the_set(tmp_path, capsys):
-    assert synth.synth_main([str(tmp_path / "o"), "--n", "1", "--seed", "2"]) == 0
+    assert synth_command.main([str(tmp_path / "o"), "--n", "1", "--seed", "2"]) == 0
     assert "wrote 1 images" in capsys.readouterr().out
     names = os.listdir(tmp_path / "o")
     assert "dataset.json" in names and "img0000.json" in names
