@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 # compiled by the install; the bytecode too, as a regular install makes it (where
 # PYTHONDONTWRITEBYTECODE is set, as on the machines here, every command would compile the sources
 # again: about 30 ms a process)
-$(STAMP): pyproject.toml Makefile detector/_native.c detector/_native_curves.c detector/_native.h
+$(STAMP): pyproject.toml Makefile $(wildcard detector/*.c detector/*.h detector/*/*.c)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,dask]'
@@ -20,6 +20,7 @@ demo: $(STAMP)
 	$(BIN)/tangle-viz demo
 
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

@@ -11,20 +11,24 @@ from __future__ import annotations
 from detector import paper, strands
 from detector.params import Params
 from detector.result import Result, Tangle
+from detector.workspace import Workspace
 
 METHODS = {paper.NAME: paper.detect, strands.NAME: strands.detect}
 DEFAULT_METHOD = strands.NAME  # beats `paper` on every data set we have (README: Results)
 
 
-def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None) -> Result:
+def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None,
+           workspace: Workspace | None = None) -> Result:
     """Find the tangles in `image` (BGR uint8; grayscale, BGRA and 16-bit are converted).
 
-    `mask` (HxW, non-zero = wire) replaces the colour filter. Raises ValueError on bad input.
+    `mask` (HxW, non-zero = wire) replaces the colour filter. `workspace` chooses how to compute
+    (compiled kernels or numpy, scratch arrays kept between images): see `detector.workspace`.
+    Raises ValueError on bad input.
     """
     name = method or DEFAULT_METHOD
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}: choose from {', '.join(METHODS)}")
-    return METHODS[name](image, params or Params(), trace=trace, mask=mask)
+    return METHODS[name](image, params or Params(), trace=trace, mask=mask, workspace=workspace)
 
 
-__all__ = ["detect", "Params", "Result", "Tangle", "METHODS", "DEFAULT_METHOD"]
+__all__ = ["detect", "Params", "Result", "Tangle", "Workspace", "METHODS", "DEFAULT_METHOD"]

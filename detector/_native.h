@@ -1,4 +1,4 @@
-/* What detector/_native.c and detector/_native_curves.c share: one module, two sources. */
+/* What the sources of the one compiled module `detector._native` share (see _native.c). */
 #ifndef TANGLE_VIZ_NATIVE_H
 #define TANGLE_VIZ_NATIVE_H
 
@@ -14,6 +14,14 @@ static inline int check_size(Py_buffer *b, Py_ssize_t n, const char *what)
     return 0;
 }
 
+PyObject *zhang_suen(PyObject *self, PyObject *args);
+PyObject *remove_staircases(PyObject *self, PyObject *args);
+PyObject *compass_histograms(PyObject *self, PyObject *args);
+PyObject *compass_binaries(PyObject *self, PyObject *args);
+PyObject *colour_index(PyObject *self, PyObject *args);
+PyObject *area_quarter(PyObject *self, PyObject *args);
+PyObject *foreground_distance_indexed(PyObject *self, PyObject *args);
+PyObject *quad_sum_rows(PyObject *self, PyObject *args);
 PyObject *fit_patches(PyObject *self, PyObject *args);
 PyObject *decide_windows(PyObject *self, PyObject *args);
 

@@ -9,9 +9,10 @@ process, so the command line sets it for its own processes (and its workers); th
 library leaves a caller's process as it is. TANGLE_VIZ_KEEP_FREED_MEMORY=0 turns it off.
 
 With it, the detector also keeps its cues' image-sized arrays for the next image of the same
-size (`detector.buffers`, TANGLE_VIZ_KEEP_BUFFERS=1, set here unless already set: the
-workers inherit it), so that a process's peak memory is reached with its first image of a
-size instead of creeping up over the run.
+size (`workspace()`: a `detector.Workspace(keep_buffers=True)` for this process), so that a
+process's peak memory is reached with its first image of a size instead of creeping up over the
+run. TANGLE_VIZ_NO_NATIVE=1 makes that workspace run the numpy code instead of the compiled
+kernels (the bench compares the two).
 """
 
 from __future__ import annotations
@@ -39,10 +40,25 @@ def keep_freed_memory(headroom_mb: int = HEADROOM_MB) -> bool:
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     _applied = bool(mallopt(_M_TOP_PAD, headroom_mb << 20))
-    if _applied:
-        os.environ.setdefault("TANGLE_VIZ_KEEP_BUFFERS", "1")
     return _applied
 
 
 def in_effect() -> bool:
     return _applied
+
+
+_workspace = None
+
+
+def workspace():
+    """The `detector.Workspace` this process's detector calls use: the compiled kernels unless
+    TANGLE_VIZ_NO_NATIVE=1, and the cues' arrays kept between images where freed memory is kept
+    (`keep_freed_memory`; TANGLE_VIZ_KEEP_BUFFERS=0 turns just this off)."""
+    global _workspace
+    if _workspace is None:
+        from detector import Workspace
+
+        native = os.environ.get("TANGLE_VIZ_NO_NATIVE", "") in ("", "0")
+        keep = _applied and os.environ.get("TANGLE_VIZ_KEEP_BUFFERS", "1") != "0"
+        _workspace = Workspace(native=native, keep_buffers=keep)
+    return _workspace

@@ -14,7 +14,7 @@ import re
 import cv2
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 
 # RGB values of the named colours (as a person would call a wire).
 NAMED_COLORS: dict[str, tuple[int, int, int]] = {
@@ -58,14 +58,14 @@ def _lab(bgr: np.ndarray) -> np.ndarray:
     return lab
 
 
-def color_mask(image: np.ndarray, colors, params, lab=None) -> np.ndarray:
+def color_mask(image: np.ndarray, colors, params, lab=None, ws=DEFAULT) -> np.ndarray:
     """Boolean HxW mask of the pixels whose colour matches any of `colors`. `lab`: the image's
     `lab_table`, if made already. In hue mode the test runs on the image's distinct colours
     (`lab_table`, where the C code was built) and is looked up per pixel: a pixel's answer
     depends on its colour alone, and a photo has a few thousand colours in 300,000 pixels."""
     if params.color_mode == "hue":
-        if lab is None and native.lib is not None:
-            lab = lab_table(image)
+        if lab is None:
+            lab = lab_table(image, ws)
         if lab is None:
             return _hue_mask(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), colors, params)
         index, table = lab
@@ -111,19 +111,22 @@ def apply_mask(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
 _MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB; indices fit 16 bits
 
 
-def lab_table(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def lab_table(image: np.ndarray, ws=DEFAULT) -> tuple[np.ndarray, np.ndarray] | None:
     """(index, table): pixel i's Lab colour (OpenCV's 8-bit Lab) is table[index[i]]. A photo
     has far fewer colours than pixels (a few thousand in 300,000, its background estimate a
-    few hundred): each distinct colour is converted once (C, `detector.native`), the same
+    few hundred): each distinct colour is converted once (C, `detector.workspace`), the same
     values as converting every pixel. With more than `_MAX_COLOURS` (the look-up table would
     no longer stay in the cache, and converting every pixel is faster) the image is converted
-    whole: the index is then empty, which stands for every pixel its own row."""
+    whole: the index is then empty, which stands for every pixel its own row. None where the
+    workspace has no compiled kernels (converting every pixel is then faster)."""
+    if ws.lib is None:
+        return None
     h, w = image.shape[:2]
     n = h * w
     index = np.empty(n, np.uint16)
     cap = min(n, _MAX_COLOURS)
     colours = np.empty((cap, 3), np.uint8)
-    count = native.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
+    count = ws.lib.colour_index(np.ascontiguousarray(image), n, index, colours, cap)
     if count < 0:
         return np.zeros(0, np.uint16), cv2.cvtColor(image, cv2.COLOR_BGR2LAB).reshape(n, 3)
     return index, np.ascontiguousarray(cv2.cvtColor(colours[None, :count], cv2.COLOR_BGR2LAB)[0])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 from detector.common.compass import DIRECTIONS, MASKS, edge_maps
 
 
@@ -81,27 +81,27 @@ def otsu_binaries(maps: dict) -> tuple[np.ndarray, list[int]]:
     return out, thresholds
 
 
-def edge_histograms(gray: np.ndarray) -> np.ndarray:
+def edge_histograms(gray: np.ndarray, ws=DEFAULT) -> np.ndarray:
     """(passes, 256) histograms of the eight edge maps of an 8-bit image (`compass.edge_maps`),
-    computed in C without keeping the maps (`detector.native`), else from the maps."""
-    if native.lib is None or gray.dtype != np.uint8:
+    computed in C without keeping the maps (`detector.workspace`), else from the maps."""
+    if ws.lib is None or gray.dtype != np.uint8:
         maps = edge_maps(gray)
         return np.stack([histogram(maps[d]) for d in DIRECTIONS])
     gray = np.ascontiguousarray(gray)
     hists = np.zeros((len(DIRECTIONS), 256), np.int64)
-    native.lib.compass_histograms(gray, gray.shape[0], gray.shape[1], _MASKS_C, hists)
+    ws.lib.compass_histograms(gray, gray.shape[0], gray.shape[1], _MASKS_C, hists)
     hists[:, 0] = gray.size - hists[:, 1:].sum(axis=1)
     return hists
 
 
-def thresholded_edge_maps(gray: np.ndarray, boxes=None, hists=None) -> tuple[np.ndarray, list[int]]:
+def thresholded_edge_maps(gray: np.ndarray, boxes=None, hists=None, ws=DEFAULT) -> tuple[np.ndarray, list[int]]:
     """`otsu_binaries(compass.edge_maps(gray))`: (passes x H x W uint8 0/1, thresholds); with
     `boxes` ((n, 4) x0, y0, x1, y1), binaries inside those boxes only and 0 elsewhere (the
     thresholds are still the whole maps'). In C where it was built: a pass for the histograms
     and one for the binaries, the responses made again row by row rather than stored as eight
     maps (on a large image they do not stay in the cache); `hists`, from `edge_histograms`, saves
     the first pass."""
-    if native.lib is None or gray.dtype != np.uint8:
+    if ws.lib is None or gray.dtype != np.uint8:
         binaries, thresholds = otsu_binaries(edge_maps(gray))
         if boxes is None:
             return binaries, thresholds
@@ -112,19 +112,19 @@ def thresholded_edge_maps(gray: np.ndarray, boxes=None, hists=None) -> tuple[np.
         return binaries, thresholds
     gray = np.ascontiguousarray(gray)
     h, w = gray.shape
-    hists = edge_histograms(gray) if hists is None else hists
+    hists = edge_histograms(gray, ws) if hists is None else hists
     thresholds = [int(t) for t in otsu_thresholds(hists)]
     # a flat map (nothing to separate) gives no pixels: a threshold no map reaches
     limits = np.array([t if np.count_nonzero(hist) > 1 else 256 for t, hist in zip(thresholds, hists)], np.int32)
     if boxes is None:
         out = np.empty((len(DIRECTIONS), h, w), np.uint8)
-        native.lib.compass_binaries(gray, h, w, _MASKS_C, limits, out, 0, 0, w, h)
+        ws.lib.compass_binaries(gray, h, w, _MASKS_C, limits, out, 0, 0, w, h)
         return out, thresholds
     out = np.zeros((len(DIRECTIONS), h, w), np.uint8)
     for x0, y0, x1, y1 in np.asarray(boxes, np.int64).reshape(-1, 4).tolist():
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         if x1 > x0 and y1 > y0:
-            native.lib.compass_binaries(gray, h, w, _MASKS_C, limits, out, x0, y0, x1, y1)
+            ws.lib.compass_binaries(gray, h, w, _MASKS_C, limits, out, x0, y0, x1, y1)
     return out, thresholds
 
 

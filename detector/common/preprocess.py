@@ -9,6 +9,7 @@ import numpy as np
 
 from detector.common.blur import gaussian_blur
 from detector.common.color import apply_mask, color_mask
+from detector.workspace import DEFAULT
 
 
 @dataclass(frozen=True)
@@ -30,13 +31,13 @@ def external_mask(mask, shape) -> np.ndarray:
 
 
 def select(image: np.ndarray, params, mask: np.ndarray | None = None,
-           colored: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+           colored: np.ndarray | None = None, ws=DEFAULT) -> tuple[np.ndarray, np.ndarray]:
     """(mask, filtered): an external mask wins, then the colours; with neither, everything.
     `colored`, if given, is `color.color_mask`'s answer for these colours, made already."""
     if mask is not None:
         m = external_mask(mask, image.shape)
     elif params.colors:
-        m = color_mask(image, params.colors, params) if colored is None else colored
+        m = color_mask(image, params.colors, params, ws=ws) if colored is None else colored
         m = close_mask(m, params.color_close_px)
     else:
         return np.ones(image.shape[:2], bool), image
@@ -52,8 +53,8 @@ def close_mask(mask: np.ndarray, radius: int) -> np.ndarray:
     return cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_CLOSE, disc).view(bool)
 
 
-def prepare(image: np.ndarray, params, mask=None, trace=None, colored=None) -> Prepared:
-    m, filtered = select(image, params, mask, colored)
+def prepare(image: np.ndarray, params, mask=None, trace=None, colored=None, ws=DEFAULT) -> Prepared:
+    m, filtered = select(image, params, mask, colored, ws)
     if trace is not None:
         trace("color", filtered=filtered, mask=m)
     gray = cv2.cvtColor(filtered, cv2.COLOR_BGR2GRAY)

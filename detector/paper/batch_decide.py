@@ -18,7 +18,7 @@ for every window of an image together:
   over/under choice follow with grouped reductions in the order `decide` uses, so ties are
   broken the same way.
 
-In C where it was built (`detector.native`, `_decide_native`): `decide.decide` window by
+In C where it was built (`detector.workspace`, `_decide_native`): `decide.decide` window by
 window with this module's arithmetic (and its cuts, in the form of bounding boxes of eight
 segments), the same bits.
 
@@ -33,9 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector import native
 from detector.paper.batch_fit import FitBatch, _derivative, _horner
 from detector.paper.decide import Decision
+from detector.workspace import DEFAULT
 
 _SAMPLES = 96  # intersect.sample's default
 _ON_CURVE_SAMPLES = 192  # intersect.distance_to_curve's
@@ -172,7 +172,7 @@ def _group_first(group: np.ndarray, *keys) -> np.ndarray:
 
 
 def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_patch: np.ndarray,
-                 params, image_size) -> Decisions:
+                 params, image_size, ws=DEFAULT) -> Decisions:
     """decide.decide for windows `boxes` (n, 4); entries (ent_window, ent_patch) list each
     window's patches in the window's order (rows grouped by window, ascending)."""
     nw = len(boxes)
@@ -181,7 +181,7 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     out = Decisions(np.zeros(nw, bool), np.zeros(nw), np.zeros(nw), np.zeros(nw, np.int64),
                     np.zeros(nw, np.int64), np.hypot(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]).astype(float),
                     np.zeros(nw), np.zeros(nw), np.zeros(nw), np.full(ne, np.inf))
-    if ne == 0 or (native.lib is not None and _decide_native(fb, boxes, ent_window, ent_patch, params, image_size, out)):
+    if ne == 0 or (ws.lib is not None and _decide_native(ws.lib, fb, boxes, ent_window, ent_patch, params, image_size, out)):
         return out
     rank = np.arange(ne) - np.searchsorted(ent_window, ent_window)  # position within the window
     region = _regions(boxes, params.intersection_margin)
@@ -278,14 +278,14 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     return out
 
 
-def _decide_native(fb: FitBatch, boxes, ent_window, ent_patch, params, image_size, out: Decisions) -> bool:
-    """decide_batch in C (`detector.native`), window by window, into `out` (as made by
+def _decide_native(lib, fb: FitBatch, boxes, ent_window, ent_patch, params, image_size, out: Decisions) -> bool:
+    """decide_batch in C (`detector.workspace`), window by window, into `out` (as made by
     decide_batch): the same bits. False, with `out` untouched, where a curve's stretch over
     its region has zero length (np.linspace then changes its formula for the whole batch)."""
     c = np.ascontiguousarray
     f8 = lambda a: c(a, np.float64)  # noqa: E731
     valid = np.zeros(len(boxes), np.uint8)
-    done = native.lib.decide_windows(
+    done = lib.decide_windows(
         f8(fb.origin), f8(fb.axis), f8(fb.normal), f8(fb.coeffs), fb.coeffs.shape[1], c(fb.degree, np.int64),
         f8(fb.scale), f8(fb.mean), c(fb.fitted, np.uint8), len(fb.fitted), c(boxes, np.int64), f8(out.d_w), len(boxes),
         c(ent_window, np.int64), c(ent_patch, np.int64), len(ent_window), float(params.intersection_margin),

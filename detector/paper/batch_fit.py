@@ -11,7 +11,7 @@ thousands of patches with a few dozen numpy calls instead of a few dozen per pat
 - coefficients are solved only for the degree chosen and for the degrees the wiggle test
   must look at, and that test uses the same Horner scheme as numpy's polyval.
 
-In C where it was built (`detector.native`, `_fit_chunk`), with the same bits.
+In C where it was built (`detector.workspace`, `_fit_chunk`), with the same bits.
 
 The results agree with `fit.fit_curve` to rounding (the fast path is checked against the
 straightforward one in tests/detector/paper/test_fast_matches_reference.py). Where rounding could matter, a
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 from detector.paper.fit import Curve, Patch, fit_curve
 
 # A principal axis is trusted when the scatter's two eigenvalues differ by at least this share
@@ -110,7 +110,7 @@ def _derivative(coeffs: np.ndarray) -> np.ndarray:
     return der
 
 
-def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, params) -> FitBatch:
+def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, params, ws=DEFAULT) -> FitBatch:
     """`fit.make_patch` for every contour (points[starts[i]:starts[i]+lengths[i]])."""
     starts = np.asarray(starts, np.int64)
     lengths = np.asarray(lengths, np.int64)
@@ -129,7 +129,7 @@ def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, param
         out.mean[a:b] = np.add.reduceat(mids, mid_start, axis=0) / count[a:b, None]
         at = np.flatnonzero(fitted[a:b])
         if len(at):
-            exact.append(a + at[_fit_chunk(out, a + at, params, mids, mid_start[at])])
+            exact.append(a + at[_fit_chunk(out, a + at, params, mids, mid_start[at], ws.lib)])
     for i in np.concatenate(exact) if exact else []:
         _fit_exactly(out, int(i), params)
         out.exact += 1
@@ -144,18 +144,18 @@ def _fit_exactly(out: FitBatch, i: int, params) -> None:
     out.degree[i], out.scale[i], out.u_min[i], out.u_max[i], out.rms[i] = c.degree, c.scale, c.u_min, c.u_max, c.rms
 
 
-def _fit_chunk(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_start: np.ndarray) -> np.ndarray:
-    """`_fit_many`, in C where it was built (`detector.native`): the same bits. The patches
+def _fit_chunk(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_start: np.ndarray, lib) -> np.ndarray:
+    """`_fit_many`, in C where it was built (`detector.workspace`): the same bits. The patches
     that lost a Cholesky pivot (numpy's rank analysis decides them) and batches where
     np.linspace would change its formula go to `_fit_many`."""
-    if native.lib is None:
+    if lib is None:
         return _fit_many(out, idx, params, mids, mid_start)
     n, D = len(idx), params.max_degree
     axis, normal, coeffs = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, D + 1))
     degree, scale, u_min, u_max, rms = np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     status = np.empty(n, np.uint8)
     origin = np.ascontiguousarray(out.mean[idx])
-    if not native.lib.fit_patches(np.ascontiguousarray(mids[:, 0]), np.ascontiguousarray(mids[:, 1]),
+    if not lib.fit_patches(np.ascontiguousarray(mids[:, 0]), np.ascontiguousarray(mids[:, 1]),
                                   np.ascontiguousarray(mid_start, np.int64), np.ascontiguousarray(out.mid_count[idx]),
                                   n, origin, D, float(params.fit_tolerance_px), axis, normal, coeffs, degree, scale,
                                   u_min, u_max, rms, status):

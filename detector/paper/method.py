@@ -34,7 +34,6 @@ from dataclasses import fields
 import cv2
 import numpy as np
 
-from detector import native
 from detector.paper.batch_decide import Decisions, decide_batch
 from detector.paper.batch_fit import fit_batch
 from detector.common.compass import DIRECTIONS, MASKS, edge_maps
@@ -45,6 +44,7 @@ from detector.paper.patches import component_bound, count_inside, find_patches, 
 from detector.common.preprocess import prepare
 from detector.result import Result
 from detector.common.timing import Clock
+from detector.workspace import DEFAULT
 from detector.paper.window import starts, window_boxes
 
 NAME = "paper"
@@ -101,28 +101,30 @@ def window_edge_counts(binaries: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return out
 
 
-def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
-    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
+def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
+    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it.
+    `workspace` (`detector.Workspace`): how to compute (compiled kernels or numpy, the same results)."""
+    ws = workspace or DEFAULT
     clock = Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
-    prep = prepare(img, params, mask, trace)
+    prep = prepare(img, params, mask, trace, ws=ws)
     boxes = _boxes(w, h, params)
     filled = filled_windows(prep.mask, boxes, params, mask)
     warnings = coverage_warnings(prep.mask, params, mask) + filled_warnings(filled)
     clock.lap("preprocess")
-    if trace is None and native.lib is not None:  # C: the eight maps are never stored
-        maps, hists = None, edge_histograms(prep.blurred)
+    if trace is None and ws.lib is not None:  # C: the eight maps are never stored
+        maps, hists = None, edge_histograms(prep.blurred, ws)
         clock.lap("compass")
-        binaries, thresholds = thresholded_edge_maps(prep.blurred, hists=hists)
+        binaries, thresholds = thresholded_edge_maps(prep.blurred, hists=hists, ws=ws)
     else:
         maps = edge_maps(prep.blurred)
         clock.lap("compass")
         binaries, thresholds = otsu_binaries(maps)
     clock.lap("otsu")
-    stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock)
+    stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock, ws)
     voting = np.flatnonzero(stages.valid & (stages.confidence >= params.min_confidence))
     columns = (stages.x, stages.y, stages.confidence, stages.over_angle, stages.under_angle, stages.cand_pass,
                stages.cand_window)
@@ -144,7 +146,7 @@ class WindowStages:
     angles."""
 
 
-def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock) -> WindowStages:
+def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock, ws) -> WindowStages:
     clean = binaries.copy() if want_all else binaries  # the trace shows the binaries as thresholded
     comps = [pass_components(b, params.min_patch_pixels, in_place=True) for b in clean]  # specks erased
     if want_all:  # every window that can hold a patch, so that the trace sees them all
@@ -154,15 +156,15 @@ def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock)
         # windows that can hold two patches, and not more than max_patches_per_window for
         # certain: a component that lies inside a window, off its border, is one of its patches;
         # and not passed whole by the wire filter (those are not decided, so not traced either)
-        maybe = component_bound(clean, boxes, [c.holes for c in comps]) >= 2
+        maybe = component_bound(clean, boxes, [c.holes for c in comps], ws) >= 2
         whole = count_inside(boxes, [c.big for c in comps], margin=1)
         cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window) & ~filled)
     return decide_windows(clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock,
-                          undecided=filled[cand_window])
+                          undecided=filled[cand_window], ws=ws)
 
 
 def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, want_all: bool = False,
-                   clock=None, undecided=None) -> WindowStages:
+                   clock=None, undecided=None, ws=DEFAULT) -> WindowStages:
     """Sections V-VI for the candidate windows: the patches of binaries[cand_pass[c]] in
     boxes[cand_window[c]], their fits and the window's decision, as `window_patches` and
     `decide.decide` give them one window at a time. With `want_all`, every kept patch is
@@ -185,14 +187,14 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
     rows = kept if want_all else kept[to_decide[k_cand]]
     # a patch that overlapping windows capture whole has the same contour in each: fit it once
     fit_of, firsts = _same_contours(found, rows, st.cand_pass[found.cand[rows]], *image_size)
-    fb = fit_batch(found.points, found.start[firsts], found.length[firsts], params)
+    fb = fit_batch(found.points, found.start[firsts], found.length[firsts], params, ws)
     fit_of_row = np.full(len(found.cand), -1, np.int64)
     fit_of_row[rows] = fit_of
     # decisions of the windows with two to max_patches_per_window patches, two of them fitted
     dec_rows = kept[to_decide[k_cand]]
     dec_cands, ent_window = np.unique(found.cand[dec_rows], return_inverse=True)
     dec = _decide_in_chunks(fb, boxes[st.cand_window[dec_cands]], ent_window.astype(np.int64),
-                            fit_of_row[dec_rows], params, image_size)
+                            fit_of_row[dec_rows], params, image_size, ws)
     clock.lap("fit+decide")
     st.valid = np.zeros(nc, bool)
     st.valid[dec_cands] = dec.valid
@@ -208,15 +210,15 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
 _DECIDE_CHUNK = 512  # windows decided together: bounds the memory of the sampled curves
 
 
-def _decide_in_chunks(fb, boxes, ent_window, ent_patch, params, image_size):
+def _decide_in_chunks(fb, boxes, ent_window, ent_patch, params, image_size, ws):
     """decide_batch over groups of windows (each window's decision is its own), joined."""
     if len(boxes) <= _DECIDE_CHUNK:
-        return decide_batch(fb, boxes, ent_window, ent_patch, params, image_size)
+        return decide_batch(fb, boxes, ent_window, ent_patch, params, image_size, ws)
     parts = []
     for a in range(0, len(boxes), _DECIDE_CHUNK):
         b = min(a + _DECIDE_CHUNK, len(boxes))
         lo, hi = np.searchsorted(ent_window, [a, b])
-        parts.append(decide_batch(fb, boxes[a:b], ent_window[lo:hi] - a, ent_patch[lo:hi], params, image_size))
+        parts.append(decide_batch(fb, boxes[a:b], ent_window[lo:hi] - a, ent_patch[lo:hi], params, image_size, ws))
     return Decisions(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Decisions)))
 
 

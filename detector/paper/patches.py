@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 from detector.common.contour import enclosed_pixels, find_contours
 from detector.paper.fit import Patch, make_patch
 
@@ -304,7 +304,7 @@ def _switches_before(lines: np.ndarray, at: np.ndarray) -> np.ndarray:
     return before[..., np.searchsorted(starts, at)]
 
 
-def component_bound(binaries: np.ndarray, boxes: np.ndarray, holes: list) -> np.ndarray:
+def component_bound(binaries: np.ndarray, boxes: np.ndarray, holes: list, ws=DEFAULT) -> np.ndarray:
     """(passes, windows): at least the number of 8-connected components of every window's
     crop, without labelling any crop.
 
@@ -323,10 +323,10 @@ def component_bound(binaries: np.ndarray, boxes: np.ndarray, holes: list) -> np.
     i0, i1 = np.searchsorted(rows, y0), np.searchsorted(rows, y1 - 1)
     # quads wholly inside: top-left corner in [x0, x1-2] x [y0, y1-2]
     inner = np.empty((n_pass, len(boxes)), np.int64)
-    if native.lib is not None and binaries.dtype == np.uint8 and binaries.flags.c_contiguous:
+    if ws.lib is not None and binaries.dtype == np.uint8 and binaries.flags.c_contiguous:
         # the tables' rows that the boxes' corners read, in one pass per image
         sat = np.empty((n_pass, len(rows), w), np.int32)
-        native.lib.quad_sum_rows(binaries, n_pass, h, w, _QUAD_EULER, np.ascontiguousarray(rows, np.int64), len(rows), sat)
+        ws.lib.quad_sum_rows(binaries, n_pass, h, w, _QUAD_EULER, np.ascontiguousarray(rows, np.int64), len(rows), sat)
         inner[:] = sat[:, i1, x1 - 1] - sat[:, i0, x1 - 1] - sat[:, i1, x0] + sat[:, i0, x0]
     else:
         for p in range(n_pass):

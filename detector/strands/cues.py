@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from detector import buffers
 from detector.common.compass import DIRECTIONS
 from detector.paper.intersect import crossing_angle
 from detector.common.otsu import thresholded_edge_maps
@@ -39,6 +38,7 @@ from detector.paper import decide_windows
 from detector.common.preprocess import prepare
 from detector.common.small_arrays import linspace, median
 from detector.strands.junctions import Candidate
+from detector.workspace import DEFAULT
 
 _FAR = float(1 << 20)  # px: sample points beyond are treated as unbounded
 
@@ -60,8 +60,9 @@ class Images:
     _TILE = 32  # px; a multiple of the widest vector of floats (16)
     _MARGIN = 8  # rows: the widest filter chain (blur, then Sobel) reaches 5
 
-    def __init__(self, bgr: np.ndarray, parmar_binaries: np.ndarray | None = None):
+    def __init__(self, bgr: np.ndarray, parmar_binaries: np.ndarray | None = None, ws=DEFAULT):
         self.bgr = bgr
+        self.ws = ws
         self.parmar_binaries = parmar_binaries
         h, w = bgr.shape[:2]
         self.size = (w, h)
@@ -69,8 +70,8 @@ class Images:
         self._done = {"lum": np.zeros(tiles, bool), "lab": np.zeros(tiles, bool)}
         self._ready: dict[str, list[tuple[int, int, int, int]]] = {"lum": [], "lab": []}  # boxes wholly made
         # uninitialised: only computed tiles are ever read (`_ensure`); kept for the next image
-        # of this size where the caller asked for it (`detector.buffers`)
-        self._arrays = buffers.lend(self, {name: (h, w, 3) if name == "lab" else (h, w) for name in self.GROUPS})
+        # of this size where the caller asked for it (`Workspace.keep_buffers`)
+        self._arrays = ws.lend(self, {name: (h, w, 3) if name == "lab" else (h, w) for name in self.GROUPS})
 
     def sample(self, name: str, pts) -> np.ndarray:
         """Bilinear samples of image `name` at (..., 2) points (x, y); see `sample`."""
@@ -316,12 +317,12 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     return CueResult(dark[1] - dark[0], detail)
 
 
-def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None, colored=None) -> np.ndarray:
+def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None, colored=None, ws=DEFAULT) -> np.ndarray:
     """The paper's thresholded compass edge maps (Sections III-IV) that the nearest-patch cue
     reads: (passes, H, W) uint8 0/1, in the order of `compass.DIRECTIONS`; with `boxes` (the
     cue's windows, `parmar_box`), made inside them only, 0 elsewhere. `colored`: the colour
     filter's mask when the wire mask already made it (`StrandMask.colored`)."""
-    return thresholded_edge_maps(prepare(bgr, params, mask, colored=colored).blurred, boxes)[0]
+    return thresholded_edge_maps(prepare(bgr, params, mask, colored=colored, ws=ws).blurred, boxes, ws=ws)[0]
 
 
 def parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:
@@ -342,7 +343,7 @@ def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
     boxes = [parmar_box(f, params, w, h) for f in frames]
     passes = len(DIRECTIONS)
     st = decide_windows(im.parmar_binaries, np.array(boxes, np.int64), np.tile(np.arange(passes), len(frames)),
-                        np.repeat(np.arange(len(frames)), passes), params, (w, h))
+                        np.repeat(np.arange(len(frames)), passes), params, (w, h), ws=im.ws)
     out = []
     for i, f in enumerate(frames):
         angles = [f.cand.strands[k].angle_deg(f.cand.u[k]) for k in (0, 1)]

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 from detector.common.color import color_mask, lab_table
 from detector.common.otsu import otsu_threshold
 from detector.common.contour import enclosed_pixels
@@ -35,40 +35,40 @@ class StrandMask:
     colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
 
 
-def background(image: np.ndarray) -> np.ndarray:
+def background(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
     """The image without its wires: a median over windows 40 % of the image's shorter side
     (far wider than a wire, so that wires stay a minority in every window, even at a
     crossing), computed at quarter resolution and scaled back up."""
     h, w = image.shape[:2]
     f = 0.25 if min(h, w) >= 64 else 1.0
-    small = quarter(image) if f < 1 else image
+    small = quarter(image, ws) if f < 1 else image
     k = max(3, int(min(small.shape[:2]) * 0.4) | 1)
     bg = cv2.medianBlur(small, min(k, 255))
     return cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR) if f < 1 else bg
 
 
-def quarter(image: np.ndarray) -> np.ndarray:
+def quarter(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
     """cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA) of a uint8
     image: in C where it was built (the same pixels, about a tenth of OpenCV's time on one core)."""
     h, w = image.shape[:2]
     dh, dw = round(h * 0.25), round(w * 0.25)  # as OpenCV rounds the size: halves to even
-    if native.lib is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(dh, dw) < 1:
+    if ws.lib is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(dh, dw) < 1:
         return cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
     out = np.empty((dh, dw, 3), np.uint8)
-    native.lib.area_quarter(np.ascontiguousarray(image), h, w, 3, out, dh, dw)
+    ws.lib.area_quarter(np.ascontiguousarray(image), h, w, 3, out, dh, dw)
     return out
 
 
-def foreground_score(image: np.ndarray, lab=None) -> np.ndarray:
+def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT) -> np.ndarray:
     """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
-    In C where it was built (`detector.native`), from each image's distinct colours converted
+    In C where it was built (`detector.workspace`), from each image's distinct colours converted
     once (`color.lab_table`; `lab`: the image's, if made already), else plane by plane: numpy
     is slow at sums over an axis of three."""
-    bg = background(image)
-    if native.lib is not None:
-        (ia, la), (ib, lb) = lab if lab is not None else lab_table(image), lab_table(bg)
+    bg = background(image, ws)
+    if ws.lib is not None:
+        (ia, la), (ib, lb) = lab if lab is not None else lab_table(image, ws), lab_table(bg, ws)
         score = np.empty(image.shape[:2], np.float32)
-        native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
+        ws.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
     else:
         score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), cv2.cvtColor(bg, cv2.COLOR_BGR2LAB))
     out = cv2.GaussianBlur(score, (0, 0), 1.0)
@@ -87,19 +87,19 @@ def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:
     return score
 
 
-def strand_mask(image: np.ndarray, params, mask=None) -> StrandMask:
+def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     """The wire mask of `image` (BGR uint8), cleaned up."""
     if mask is not None:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
-    lab = lab_table(image) if native.lib is not None else None  # for the score and the colour filter
-    score = foreground_score(image, lab)
+    lab = lab_table(image, ws)  # for the score and the colour filter (None without the C code)
+    score = foreground_score(image, lab, ws)
     t = float(otsu_threshold(score))
     raw, source, coverage, colored = score >= t, "otsu", None, None
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
         # the colour test, is filled in by the clean-up
-        colored = color_mask(image, params.colors, params, lab)
+        colored = color_mask(image, params.colors, params, lab, ws)
         raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
     cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
                     params.strands_max_hole_px)

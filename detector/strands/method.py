@@ -28,19 +28,22 @@ from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
 from detector.common.timing import Clock
+from detector.workspace import DEFAULT
 
 NAME = "strands"
 STAGES = ("mask", "skeleton", "junctions", "edge maps", "cues")
 
 
-def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
-    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it."""
+def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
+    """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it.
+    `workspace` (`detector.Workspace`): how to compute (compiled kernels or numpy, kept buffers)."""
+    ws = workspace or DEFAULT
     clock = Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
-    sm = strand_mask(img, params, mask)
+    sm = strand_mask(img, params, mask, ws)
     clock.lap("mask")
     if trace is not None:
         trace("strand_mask", mask=sm.mask, score=sm.score, threshold=sm.threshold, source=sm.source)
@@ -54,14 +57,14 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     wire = sm.mask
     radius_map = distance_to_background(wire)
-    skel = thin(wire)
+    skel = thin(wire, ws)
     on_skel = radius_map[skel]
     width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
-    skel, graph = prune_spurs(skel, params.strands_spur_widths * width)
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws)
     wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
     if bridges:  # the skeleton of the mended mask
         radius_map = distance_to_background(wire)
-        skel, graph = prune_spurs(thin(wire), params.strands_spur_widths * width)
+        skel, graph = prune_spurs(thin(wire, ws), params.strands_spur_widths * width, ws=ws)
     if trace is not None:
         trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),
               width=width, bridges=bridges)
@@ -77,7 +80,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
         frames = [frame(c) for c in cands]
         # the edge maps are read in the Parmar cue's windows only
         boxes = [parmar_box(f, params, w, h) for f in frames]
-        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored))
+        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored, ws), ws)
         clock.lap("edge maps")
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
             scores = {k: c.score for k, c in cues.items()}

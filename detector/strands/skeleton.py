@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detector import native
+from detector.workspace import DEFAULT
 
 # Neighbour k of the 8-neighbourhood code, clockwise from north (Zhang-Suen's P2..P9): (dy, dx).
 RING = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
@@ -84,13 +84,13 @@ def neighbour_code(img: np.ndarray) -> np.ndarray:
     return code
 
 
-def zhang_suen(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
+def zhang_suen(mask: np.ndarray, max_iterations: int = 1000, ws=DEFAULT) -> np.ndarray:
     """Thin a boolean mask to (mostly) one-pixel-wide lines: `zhang_suen_numpy`'s result, in C
-    where it was built (`detector.native`)."""
-    if native.lib is None:
+    where it was built (`detector.workspace`)."""
+    if ws.lib is None:
         return zhang_suen_numpy(mask, max_iterations)
-    return _thin_bounding_box(mask, lambda img: native.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES,
-                                                                      _ZS2_BYTES, max_iterations))
+    return _thin_bounding_box(mask, lambda img: ws.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES,
+                                                                  _ZS2_BYTES, max_iterations))
 
 
 def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
@@ -166,15 +166,15 @@ def _zhang_suen_in_place(img: np.ndarray, max_iterations: int) -> None:
             break
 
 
-def remove_staircases(skel: np.ndarray) -> np.ndarray:
+def remove_staircases(skel: np.ndarray, ws=DEFAULT) -> np.ndarray:
     """Drop pixels that only thicken a line: two edge neighbours set that touch each other
     (N and E, say) while the pixel's neighbours stay one 8-connected group without it.
     Sequential, in raster order, because dropping two such pixels at once can cut a line.
-    In C where it was built (`detector.native`), else `remove_staircases_numpy`."""
-    if native.lib is None:
+    In C where it was built (`detector.workspace`), else `remove_staircases_numpy`."""
+    if ws.lib is None:
         return remove_staircases_numpy(skel)
     pad = framed(skel)
-    native.lib.remove_staircases(pad, pad.shape[0], pad.shape[1], _STAIR_BYTES)
+    ws.lib.remove_staircases(pad, pad.shape[0], pad.shape[1], _STAIR_BYTES)
     return pad[1:-1, 1:-1].astype(bool)
 
 
@@ -240,9 +240,9 @@ def distance_to_background(mask: np.ndarray) -> np.ndarray:
     return out
 
 
-def thin(mask: np.ndarray) -> np.ndarray:
+def thin(mask: np.ndarray, ws=DEFAULT) -> np.ndarray:
     """One-pixel-wide skeleton of a boolean mask."""
-    return remove_staircases(zhang_suen(mask))
+    return remove_staircases(zhang_suen(mask, ws=ws), ws)
 
 
 # --- graph ---------------------------------------------------------------------------------------
@@ -469,7 +469,7 @@ def _is_spur(b: Branch) -> bool:
     return (b.start < 0) != (b.end < 0) or (b.start < 0 and b.end < 0) or b.start == b.end
 
 
-def prune_spurs(mask_skel: np.ndarray, max_length: float, rounds: int = 3) -> tuple[np.ndarray, Graph]:
+def prune_spurs(mask_skel: np.ndarray, max_length: float, rounds: int = 3, ws=DEFAULT) -> tuple[np.ndarray, Graph]:
     """Remove spurs (see `_is_spur`) shorter than `max_length` px; repeat, since a spur removed
     can leave a shorter one. Returns (skeleton, graph)."""
     skel = mask_skel
@@ -482,6 +482,6 @@ def prune_spurs(mask_skel: np.ndarray, max_length: float, rounds: int = 3) -> tu
         for b in spurs:
             skel[b.path[:, 1], b.path[:, 0]] = False
         # the junction a spur hung off is now a thick bit of line: thin it again
-        skel = thin(skel)
+        skel = thin(skel, ws)
         graph = build_graph(skel)
     return skel, graph

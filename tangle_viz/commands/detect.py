@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import detector
+from tangle_viz import memory
 
 from tangle_viz.commands.args import Parser, add_params_options, method_name
 from tangle_viz.config import build_params
@@ -67,7 +68,7 @@ def main(argv) -> int:
                     rec = sinks.begin(index, path)
                     trace = rec.trace if rec else None
                     t0 = time.perf_counter()
-                    result = detector.detect(image, params, trace, method=method, mask=mask)
+                    result = detector.detect(image, params, trace, method=method, mask=mask, workspace=memory.workspace())
                     elapsed = (time.perf_counter() - t0) * 1000
                     record = result_record(path, result, params, elapsed)
                     notes += _size_warnings(result, params)

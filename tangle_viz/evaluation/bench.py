@@ -30,6 +30,7 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import functools  # noqa: E402
 import inspect  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
@@ -45,7 +46,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import detector  # noqa: E402
-from detector import native  # noqa: E402
+from detector.workspace import COMPILED  # noqa: E402
 from detector.common.blur import gaussian_blur  # noqa: E402
 from detector.common.compass import MASKS, MAX_RESPONSE  # noqa: E402
 from detector.common.preprocess import select  # noqa: E402
@@ -103,7 +104,7 @@ def machine() -> dict:
         "opencv": cv2.__version__,
         "opencv_threads": cv2.getNumThreads(),
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-        "c_kernels": native.lib is not None,
+        "c_kernels": COMPILED is not None,
         "keep_freed_memory": memory.in_effect(),
     }
 
@@ -154,7 +155,8 @@ def bench_methods(cases, repeat: int, also=None) -> list[dict]:
     `repeat` times over): a slow spell of a shared machine then falls on every case alike
     rather than on one row of the table. `also` (a callable) is timed in the same rounds and
     its median (ms) appended as the last item."""
-    fns = [detector.METHODS[m] for m, _, _ in cases]
+    ws = memory.workspace()  # the command line's: compiled kernels unless TANGLE_VIZ_NO_NATIVE=1
+    fns = [functools.partial(detector.METHODS[m], workspace=ws) for m, _, _ in cases]
     stages = [_reports_stages(m) for m, _, _ in cases]
     for fn, (_, image, params) in zip(fns, cases):
         fn(image, params)  # warm-up

@@ -11,14 +11,16 @@ import numpy as np
 import pytest
 
 import detector
+from detector import workspace
 from detector.common import color, otsu
-from detector import native
-from detector.paper import patches
-from detector.strands import mask as strands_mask, skeleton as strands_skeleton
 from detector.common.preprocess import prepare
-from tangle_viz.scenes import draw, synth
+from detector.paper import patches
+from detector.strands import mask as strands_mask
+from detector.strands import skeleton as strands_skeleton
+from helpers import demo_scene, x_crossing
+from tangle_viz.scenes import synth
 
-needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native not built")
+needs_native = pytest.mark.skipif(workspace.COMPILED is None, reason="detector._native not built")
 
 
 def test_native_is_built_where_a_compiler_is():
@@ -28,21 +30,21 @@ def test_native_is_built_where_a_compiler_is():
         pytest.skip("switched off by TANGLE_VIZ_NO_NATIVE")
     if not (shutil.which("cc") or shutil.which("gcc")):
         pytest.skip("no C compiler: the optional build is skipped")
-    assert not native.stale, "detector/_native.c is newer than its build: reinstall (pip install -e .) to see why"
-    assert native.lib is not None, "detector._native was not built: reinstall (pip install -e .)"
+    assert not workspace.STALE, "detector/_native.c is newer than its build: reinstall (pip install -e .) to see why"
+    assert workspace.COMPILED is not None, "detector._native was not built: reinstall (pip install -e .)"
 
 
 @pytest.fixture
 def numpy_only(monkeypatch):
     """Run the block with the numpy code paths."""
     def off():
-        monkeypatch.setattr(native, "lib", None)
+        monkeypatch.setattr(workspace.DEFAULT, "lib", None)
     return off
 
 
 def _scenes():
-    yield draw.demo_scene().image
-    yield draw.x_crossing().image
+    yield demo_scene().image
+    yield x_crossing().image
     for i in range(6):
         yield synth.make_image(np.random.default_rng([11, i]), (320, 240), True)[0]
 
@@ -113,13 +115,13 @@ def test_window_component_bounds_match_numpy(monkeypatch):
         b = otsu.thresholded_edge_maps(prepare(img, detector.Params()).blurred)[0]
         h, w = b.shape[1:]
         cases.append((b, np.array(window_boxes(w, h, 64, 64, 32), np.int64)))
-    lib = native.lib
+    lib = workspace.DEFAULT.lib
     for b, boxes in cases:
         holes = [patches.pass_components(x.copy(), 1).holes for x in b]
         fast = patches.component_bound(b, boxes, holes)
-        monkeypatch.setattr(native, "lib", None)
+        monkeypatch.setattr(workspace.DEFAULT, "lib", None)
         assert np.array_equal(fast, patches.component_bound(b, boxes, holes))
-        monkeypatch.setattr(native, "lib", lib)
+        monkeypatch.setattr(workspace.DEFAULT, "lib", lib)
     assert max(int(patches.component_bound(b, x, [np.zeros((0, 4), np.int64)] * len(b)).max()) for b, x in cases) > 5
 
 
@@ -134,7 +136,7 @@ def test_lab_tables_hold_what_converting_every_pixel_gives():
         if not len(index):  # every pixel its own row
             index = np.arange(img.shape[0] * img.shape[1])
         assert np.array_equal(table[index].reshape(img.shape), cv2.cvtColor(img, cv2.COLOR_BGR2LAB))
-    assert len(color.lab_table(draw.demo_scene().image)[1]) < 10000  # converted by colour
+    assert len(color.lab_table(demo_scene().image)[1]) < 10000  # converted by colour
     assert len(color.lab_table(noise)[0]) == 0  # converted whole
 
 
@@ -147,7 +149,7 @@ def test_foreground_distance_matches_numpy():
     for a, b in pairs:
         (ia, la), (ib, lb) = color.lab_table(a), color.lab_table(b)
         got = np.empty(a.shape[:2], np.float32)
-        native.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), got.size, got)
+        workspace.COMPILED.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), got.size, got)
         want = strands_mask._distance_numpy(cv2.cvtColor(a, cv2.COLOR_BGR2LAB), cv2.cvtColor(b, cv2.COLOR_BGR2LAB))
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
 
@@ -190,20 +192,19 @@ def test_quarter_size_is_opencvs_area_resize():
             continue
         assert np.array_equal(strands_mask.quarter(img), want), img.shape
     with pytest.raises(ValueError):  # an output larger than the image's blocks
-        native.lib.area_quarter(np.zeros((8, 8, 3), np.uint8), 8, 8, 3, np.zeros((3, 2, 3), np.uint8), 3, 2)
+        workspace.COMPILED.area_quarter(np.zeros((8, 8, 3), np.uint8), 8, 8, 3, np.zeros((3, 2, 3), np.uint8), 3, 2)
 
 
 @needs_native
 @pytest.mark.parametrize("method", ["strands", "paper"])
-def test_both_methods_find_the_same_tangles_with_and_without_c(method, numpy_only):
-    cases = []
+def test_both_methods_find_the_same_tangles_with_and_without_c(method):
+    numpy = detector.Workspace(native=False)
+    assert numpy.lib is None and detector.Workspace().lib is workspace.COMPILED
+    found = 0
     for i, img in enumerate(_scenes()):
         params = detector.Params(colors=("red", "blue", "yellow", "green") if method == "paper" and i % 2 else ())
-        cases.append((img, params, detector.detect(img, params, method=method)))
-    numpy_only()
-    found = 0
-    for img, params, with_c in cases:
-        without = detector.detect(img, params, method=method)
+        with_c = detector.detect(img, params, method=method)
+        without = detector.detect(img, params, method=method, workspace=numpy)
         assert with_c.tangles == without.tangles
         assert with_c.warnings == without.warnings
         found += len(with_c.tangles)
@@ -214,24 +215,24 @@ def test_both_methods_find_the_same_tangles_with_and_without_c(method, numpy_onl
 def test_bad_buffers_raise_value_errors():
     img = np.zeros((5, 6), np.uint8)
     with pytest.raises(ValueError):
-        native.lib.zhang_suen(img, 6, 6, bytes(256), bytes(256), 10)
+        workspace.COMPILED.zhang_suen(img, 6, 6, bytes(256), bytes(256), 10)
     with pytest.raises(ValueError):
-        native.lib.remove_staircases(img, 5, 6, bytes(255))
+        workspace.COMPILED.remove_staircases(img, 5, 6, bytes(255))
     with pytest.raises(ValueError):
-        native.lib.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8),
+        workspace.COMPILED.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8),
                                     0, 0, 7, 5)
     table, out = np.zeros((2, 3), np.uint8), np.zeros(4, np.float32)
     with pytest.raises(ValueError):  # an index beyond its table
-        native.lib.foreground_distance_indexed(np.array([0, 1, 2, 0], np.uint16), table, 2,
+        workspace.COMPILED.foreground_distance_indexed(np.array([0, 1, 2, 0], np.uint16), table, 2,
                                                np.zeros(4, np.uint16), table, 2, 4, out)
     with pytest.raises(ValueError):
-        native.lib.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4)
+        workspace.COMPILED.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4)
     sat = np.zeros((1, 2, 6), np.int32)
     for rows in ([3, 1], [0, 5]):  # not increasing; beyond the image
         with pytest.raises(ValueError):
-            native.lib.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array(rows, np.int64), 2, sat)
+            workspace.COMPILED.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array(rows, np.int64), 2, sat)
     with pytest.raises(ValueError):  # out too small
-        native.lib.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array([0, 1, 2], np.int64), 3, sat)
+        workspace.COMPILED.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array([0, 1, 2], np.int64), 3, sat)
 
 
 
@@ -244,7 +245,7 @@ def test_compass_kernels_take_any_masks():
     for masks in (otsu._MASKS_C, others.astype(np.int32)):
         masks = np.ascontiguousarray(masks)
         hists = np.zeros((8, 256), np.int64)
-        native.lib.compass_histograms(gray, 23, 31, masks, hists)
+        workspace.COMPILED.compass_histograms(gray, 23, 31, masks, hists)
         want = np.zeros((8, 256), np.int64)
         for d in range(4):
             r = cv2.filter2D(gray, cv2.CV_32F, masks[d].astype(np.float32), borderType=cv2.BORDER_REPLICATE)
@@ -253,4 +254,34 @@ def test_compass_kernels_take_any_masks():
                 want[k] = np.bincount(levels[levels > 0], minlength=256)[:256]
         assert np.array_equal(hists, want)
     with pytest.raises(ValueError):  # levels beyond 255
-        native.lib.compass_histograms(gray, 23, 31, np.full((4, 3, 3), 1, np.int32), hists)
+        workspace.COMPILED.compass_histograms(gray, 23, 31, np.full((4, 3, 3), 1, np.int32), hists)
+
+
+class _Spy:
+    """The compiled module, recording which kernels were called through it."""
+
+    def __init__(self, lib):
+        self._lib, self.called = lib, set()
+
+    def __getattr__(self, name):
+        self.called.add(name)
+        return getattr(self._lib, name)
+
+
+@needs_native
+@pytest.mark.parametrize("method, colors, kernels", [
+    ("strands", (), {"zhang_suen", "remove_staircases", "colour_index", "area_quarter", "foreground_distance_indexed",
+                     "compass_histograms", "compass_binaries", "fit_patches", "decide_windows"}),
+    ("paper", ("red", "blue"), {"colour_index", "compass_histograms", "compass_binaries", "quad_sum_rows",
+                                "fit_patches", "decide_windows"}),
+])
+def test_every_kernel_is_called_through_the_callers_workspace(method, colors, kernels, monkeypatch):
+    """The workspace a caller passes reaches every stage: each kernel the method uses is called
+    through it, and none through the default workspace (which would ignore `native=False`)."""
+    monkeypatch.setattr(workspace.DEFAULT, "lib", _Spy(workspace.COMPILED))
+    ws = detector.Workspace()
+    ws.lib = _Spy(workspace.COMPILED)
+    result = detector.detect(demo_scene().image, detector.Params(colors=colors), method=method, workspace=ws)
+    assert result.tangles
+    assert ws.lib.called == kernels
+    assert workspace.DEFAULT.lib.called == set()

@@ -1,4 +1,4 @@
-"""The C fits and decisions (`detector/_native_curves.c`) give what the numpy code they replace
+"""The C fits and decisions (`detector/paper/_curves.c`) give what the numpy code they replace
 gives (`batch_fit._fit_many`, `batch_decide.decide_batch`), bit for bit, on the patches of
 drawn scenes and on made-up clouds that reach every branch: the exact fit, the lost pivots,
 sums longer than numpy's pairwise blocks."""
@@ -6,24 +6,22 @@ sums longer than numpy's pairwise blocks."""
 from __future__ import annotations
 
 import dataclasses
-import pathlib
 
 import cv2
-
 import numpy as np
 import pytest
 
 import detector
-from detector.paper import batch_fit
-from detector import native
+from detector import workspace
 from detector.common import otsu
+from detector.common.preprocess import prepare
+from detector.paper import batch_fit
 from detector.paper.batch_decide import decide_batch
 from detector.paper.method import decide_windows
-from detector.common.preprocess import prepare
 from detector.paper.window import window_boxes
-from tangle_viz.scenes import draw
+from helpers import MBEST, demo_scene, needs_mbest
 
-needs_native = pytest.mark.skipif(native.lib is None, reason="detector._native not built")
+needs_native = pytest.mark.skipif(workspace.COMPILED is None, reason="detector._native not built")
 
 
 def _strip(rng, n: int, degree: int, width: float, noise: float, angle: float, at=(300.0, 200.0)) -> np.ndarray:
@@ -54,7 +52,7 @@ def _clouds(seed: int = 5) -> list[np.ndarray]:
 
 
 class _Recorder:
-    """native.lib, recording what each fit_patches call returned and its patches' status."""
+    """workspace.COMPILED, recording what each fit_patches call returned and its patches' status."""
 
     def __init__(self, lib):
         self.lib, self.calls = lib, []
@@ -68,15 +66,17 @@ class _Recorder:
         return done
 
 
+def _with_lib(lib) -> workspace.Workspace:
+    """A workspace that calls `lib` (the compiled module, a recorder of it, or None: numpy)."""
+    ws = workspace.Workspace()
+    ws.lib = lib
+    return ws
+
+
 def _fit(contours, params, lib):
-    saved = native.lib
-    native.lib = lib
-    try:
-        lengths = np.array([len(c) for c in contours], np.int64)
-        starts = np.cumsum(lengths) - lengths
-        return batch_fit.fit_batch(np.concatenate(contours), starts, lengths, params)
-    finally:
-        native.lib = saved
+    lengths = np.array([len(c) for c in contours], np.int64)
+    starts = np.cumsum(lengths) - lengths
+    return batch_fit.fit_batch(np.concatenate(contours), starts, lengths, params, _with_lib(lib))
 
 
 def _same_fits(a, b) -> None:
@@ -92,7 +92,7 @@ def _same_fits(a, b) -> None:
 def test_fits_match_numpy(tolerance):
     params = detector.Params(fit_tolerance_px=tolerance)
     clouds = _clouds()
-    rec = _Recorder(native.lib)
+    rec = _Recorder(workspace.COMPILED)
     fast, slow = _fit(clouds, params, rec), _fit(clouds, params, None)
     _same_fits(fast, slow)
     assert len(rec.calls) == 1 and rec.calls[0][0], "C handed the batch back"
@@ -109,7 +109,7 @@ def test_a_residual_at_the_tolerance_goes_to_the_exact_fit():
     first = _fit(clouds, detector.Params(), None)
     i = int(np.flatnonzero(first.fitted & (first.degree == 2))[0])
     params = detector.Params(fit_tolerance_px=float(first.rms[i]))  # within rounding of patch i's residual
-    rec = _Recorder(native.lib)
+    rec = _Recorder(workspace.COMPILED)
     _same_fits(_fit(clouds, params, rec), _fit(clouds, params, None))
     assert rec.calls[0][0] and rec.calls[0][1][2] >= 1
 
@@ -120,14 +120,14 @@ def test_a_batch_with_one_spot_is_fitted_by_numpy_whole():
     # whole batch: C hands the batch back
     rng = np.random.default_rng(1)
     clouds = [_strip(rng, 40, 2, 2.0, 0.3, 0.5) for _ in range(5)] + [np.array([[5, 5]] * 12, np.int32)]
-    rec = _Recorder(native.lib)
+    rec = _Recorder(workspace.COMPILED)
     fb = _fit(clouds, detector.Params(), rec)
     _same_fits(fb, _fit(clouds, detector.Params(), None))
     assert [done for done, _ in rec.calls] == [False]
 
 
 def _scene_windows():
-    for img in (draw.demo_scene().image, draw.demo_scene((320, 240)).image):
+    for img in (demo_scene().image, demo_scene((320, 240)).image):
         b = otsu.thresholded_edge_maps(prepare(img, detector.Params()).blurred)[0]
         h, w = b.shape[1:]
         boxes = np.array(window_boxes(w, h, 60, 60, 30), np.int64)
@@ -137,35 +137,29 @@ def _scene_windows():
 
 @needs_native
 def test_scene_patches_fit_as_numpy_fits_them():
-    for b, boxes, cp, cw, size in _scene_windows():
+    for b, boxes, cp, cw, _size in _scene_windows():
         found = detector.paper.patches.find_patches(b, boxes, cp, cw, detector.Params())
         rows = np.flatnonzero(found.kept)
         contours = [found.contour(r) for r in rows]
-        _same_fits(_fit(contours, detector.Params(), native.lib), _fit(contours, detector.Params(), None))
+        _same_fits(_fit(contours, detector.Params(), workspace.COMPILED), _fit(contours, detector.Params(), None))
 
 
 @needs_native
 def test_bad_fit_buffers_raise_value_errors():
     f = np.zeros(4)
     with pytest.raises(ValueError):  # a patch reaching past the mid-points
-        native.lib.fit_patches(f, f, np.array([2], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
+        workspace.COMPILED.fit_patches(f, f, np.array([2], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
                                np.zeros(2), np.zeros(2), np.zeros(6), np.zeros(1, np.int64), *(np.zeros(1),) * 4,
                                np.zeros(1, np.uint8))
     with pytest.raises(ValueError):  # coeffs of the wrong size
-        native.lib.fit_patches(f, f, np.array([0], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
+        workspace.COMPILED.fit_patches(f, f, np.array([0], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
                                np.zeros(2), np.zeros(2), np.zeros(5), np.zeros(1, np.int64), *(np.zeros(1),) * 4,
                                np.zeros(1, np.uint8))
 
 
 def _decide_both(b, boxes, cp, cw, params, size):
-    saved, out = native.lib, []
-    try:
-        for lib in (saved, None):
-            native.lib = lib
-            out.append(decide_windows(b, boxes, cp, cw, params, size).dec)
-    finally:
-        native.lib = saved
-    return out
+    return [decide_windows(b, boxes, cp, cw, params, size, ws=_with_lib(lib)).dec
+            for lib in (workspace.COMPILED, None)]
 
 
 def _same_decisions(a, b) -> None:
@@ -199,7 +193,7 @@ def test_a_region_of_no_width_is_decided_by_numpy():
     fb = batch_fit.fit_batch(found.points, found.start[rows], found.length[rows], detector.Params())
     assert len(rows) == 3 and fb.fitted.all() and [1.0, 0.0] in fb.axis.tolist()
     ent_patch = np.array([0, 1, 2], np.int64)
-    lib, calls = native.lib, []
+    lib, calls = workspace.COMPILED, []
 
     class Recorder:
         def __getattr__(self, name):
@@ -211,13 +205,8 @@ def test_a_region_of_no_width_is_decided_by_numpy():
 
     for box in ([20, 20, 60, 60], [40, 20, 40, 60]):
         boxes, ent_window = np.array([box], np.int64), np.zeros(3, np.int64)
-        native.lib = Recorder()
-        try:
-            fast = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80))
-            native.lib = None
-            slow = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80))
-        finally:
-            native.lib = lib
+        fast = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80), _with_lib(Recorder()))
+        slow = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80), _with_lib(None))
         _same_decisions(fast, slow)
     assert calls == [True, False] and fast.valid.sum() == 0 < int(decide_batch(
         fb, np.array([[20, 20, 60, 60]], np.int64), ent_window, ent_patch, detector.Params(), (80, 80)).valid.sum())
@@ -231,21 +220,18 @@ def test_bad_decide_buffers_raise_value_errors():
     for bad in (dict(ent_window=i(1, 0)), dict(ent_patch=i(0, 2)), dict(ent_window=i(0, 5))):
         args = {**good, **bad}
         with pytest.raises(ValueError):
-            native.lib.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
+            workspace.COMPILED.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
                                       i(0, 0, 9, 9), f(1), 1, args["ent_window"], args["ent_patch"], 2, 0.25, 20.0,
                                       1.5, 10.0, 10.0, np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1),
                                       f(2))
     with pytest.raises(ValueError):  # distances of the wrong size
-        native.lib.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
+        workspace.COMPILED.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
                                   i(0, 0, 9, 9), f(1), 1, i(0, 0), i(0, 1), 2, 0.25, 20.0, 1.5, 10.0, 10.0,
                                   np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1), f(3))
 
 
-MBEST = pathlib.Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
-
-
 @needs_native
-@pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbest is not here")
+@needs_mbest
 def test_decisions_match_numpy_on_photographs():
     # every window of real photographs: ties and near misses that drawn scenes do not make
     params = detector.Params(intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7)

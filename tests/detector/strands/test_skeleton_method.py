@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -13,13 +12,31 @@ import pytest
 import detector
 from detector import Params
 from detector.strands.combine import WEIGHTS, probability
-from detector.strands.cues import (CUE_NAMES, Images, axis_profile_cue, colour_cue, core_shading_cue, edges_cue, frame,
-                                   parmar_binaries, parmar_cue, shadow_cue)
+from detector.strands.cues import (
+    CUE_NAMES,
+    Images,
+    axis_profile_cue,
+    colour_cue,
+    core_shading_cue,
+    edges_cue,
+    frame,
+    parmar_binaries,
+    parmar_cue,
+    shadow_cue,
+)
 from detector.strands.junctions import _least_squares_poly, candidates
 from detector.strands.mask import strand_mask
-from detector.strands.skeleton import (POPCOUNT, RING, build_graph, cluster_labels, distance_to_background,
-                                      neighbour_code, thin)
+from detector.strands.skeleton import (
+    POPCOUNT,
+    RING,
+    build_graph,
+    cluster_labels,
+    distance_to_background,
+    neighbour_code,
+    thin,
+)
 from detector.trace import Recorder
+from helpers import DATA, MBEST, curved_wire, demo_scene, needs_mbest, x_crossing
 from tangle_viz.scenes import draw
 
 SIZE = (320, 240)
@@ -115,7 +132,7 @@ def test_strand_fits_are_least_squares_polynomials():
 
 
 def test_a_curved_wire_has_no_crossing():
-    result, rec = run(draw.curved_wire(SIZE))
+    result, rec = run(curved_wire(SIZE))
     assert result.tangles == ()
     assert rec.of("junctions")[0]["candidates"] == []
 
@@ -277,7 +294,7 @@ def test_lazy_tiles_sample_what_the_whole_images_hold():
     """`Images` computes its images tile by tile where samples fall; they must read what the
     images computed whole would give, bit for bit, wherever the points are (outside the
     image too: the border is replicated), in any order of requests."""
-    scene = draw.demo_scene((200, 150))
+    scene = demo_scene((200, 150))
     whole = Images(scene.image)
     whole._ensure("lum", 0, 0, 200, 150)
     whole._ensure("lab", 0, 0, 200, 150)
@@ -311,8 +328,8 @@ def test_probability_is_odd_and_monotone():
 # --- the recording -----------------------------------------------------------------------------------
 
 def test_recording_shows_the_strands_cues(tmp_path):
-    from tangle_viz.viz.stream import write_recording
     from tangle_viz.viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
 
     scene = crossing_scene(colors=(RED, RED), first_on_top=True)
     path = tmp_path / "strands.rrd"
@@ -334,8 +351,8 @@ def test_recording_shows_the_strands_cues(tmp_path):
 
 # --- real photographs: the hand labels of mBEST S1 ------------------------------------------------
 
-LABELS = Path(__file__).resolve().parents[2] / "data" / "s1_over_labels.json"
-MBEST_S1 = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest" / "S1"
+LABELS = DATA / "s1_over_labels.json"
+MBEST_S1 = MBEST / "S1"
 
 
 def test_hand_labels_are_well_formed():
@@ -351,7 +368,7 @@ def test_hand_labels_are_well_formed():
         assert c["certainty"] in ("clear", "unsure")
 
 
-@pytest.mark.skipif(not MBEST_S1.exists(), reason="../shared/data/mbest is not here")
+@needs_mbest
 def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
     from tangle_viz.imageio import read_image
 
@@ -371,7 +388,7 @@ def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
 
 def test_distance_over_the_bounding_box_is_the_whole_images():
     rng = np.random.default_rng(8)
-    masks = [strand_mask(img, Params()).mask for img in (draw.demo_scene().image, draw.x_crossing().image)]
+    masks = [strand_mask(img, Params()).mask for img in (demo_scene().image, x_crossing().image)]
     masks += [cv2.GaussianBlur((rng.random((40, 50)) < 0.5).astype(np.float32), (0, 0), 2.0) > 0.5 for _ in range(50)]
     masks += [np.zeros((6, 6), bool), np.ones((5, 8), bool)]
     for m in masks:
@@ -428,31 +445,32 @@ def test_a_closed_loop_is_no_crossing():
     assert detector.detect(img).tangles == ()
 
 
-def test_kept_cue_arrays_are_lent_and_never_read_stale(monkeypatch):
-    """With TANGLE_VIZ_KEEP_BUFFERS=1 (the command line's setting) the cues' arrays are kept
+def test_kept_cue_arrays_are_lent_and_never_read_stale():
+    """With Workspace(keep_buffers=True) (the command line's setting) the cues' arrays are kept
     for the next image of the same size: lent to one `Images` at a time, and what an earlier
     image left in them is never read (the samples equal a fresh whole computation)."""
     import gc
 
-    monkeypatch.setenv("TANGLE_VIZ_KEEP_BUFFERS", "1")
-    a_img = draw.demo_scene((200, 150)).image
+    from detector import Workspace
+
+    ws = Workspace(keep_buffers=True)
+    a_img = demo_scene((200, 150)).image
     b_img = np.ascontiguousarray(a_img[::-1, ::-1])  # other content, same size
     rng = np.random.default_rng(5)
-    first = Images(a_img)
+    first = Images(a_img, ws=ws)
     for _ in range(20):
         first.sample("lab", rng.uniform([0, 0], [200, 150], (9, 2)))
         first.sample("gray", rng.uniform([0, 0], [200, 150], (9, 2)))
-    second = Images(b_img)  # while the first lives: arrays of its own
+    second = Images(b_img, ws=ws)  # while the first lives: arrays of its own
     assert all(second._arrays[n] is not first._arrays[n] for n in Images.GROUPS)
     kept = {n: first._arrays[n] for n in Images.GROUPS}
     del second  # given back first, then replaced by the first's (the last given back stays)
     gc.collect()
     del first
     gc.collect()
-    third = Images(b_img)  # the first's arrays back, full of the other image's tiles
+    third = Images(b_img, ws=ws)  # the first's arrays back, full of the other image's tiles
     assert any(third._arrays[n] is kept[n] for n in Images.GROUPS)
-    monkeypatch.setenv("TANGLE_VIZ_KEEP_BUFFERS", "0")
-    whole = Images(b_img)
+    whole = Images(b_img)  # the default workspace keeps nothing
     whole._ensure("lum", 0, 0, 200, 150)
     whole._ensure("lab", 0, 0, 200, 150)
     for _ in range(30):

@@ -9,9 +9,9 @@ import sys
 from dataclasses import replace
 
 import detector
-from detector import native
-from tangle_viz.evaluation import bench
+from detector import workspace
 from tangle_viz.cli import main
+from tangle_viz.evaluation import bench
 
 
 def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
@@ -26,7 +26,7 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
         assert row["runs"] == 2 and row["ms_per_image"] > 0
         assert row["times_yardstick"] == round(row["ms_per_image"] / report["yardstick_ms"], 2)
         assert set(bench.stages_of(method)) <= set(row["stages_ms"])
-    assert report["machine"]["c_kernels"] == (native.lib is not None)
+    assert report["machine"]["c_kernels"] == (workspace.COMPILED is not None)
     assert set(report["variants_640x480"]) == set(bench.VARIANTS)
     for times in report["variants_640x480"].values():
         assert set(times) == set(detector.METHODS) and all(t > 0 for t in times.values())
@@ -39,8 +39,8 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     assert table in capsys.readouterr().out
 
 
-def test_same_tangles_tells_rounding_from_a_difference():
-    result = detector.detect(bench.draw.demo_scene().image, method="paper")
+def test_same_tangles_tells_rounding_from_a_difference(demo_scene):
+    result = detector.detect(demo_scene.image, method="paper")
     assert result.tangles
     t = result.tangles[0]
     near = (replace(t, x=t.x + 1e-9),) + result.tangles[1:]

@@ -59,14 +59,19 @@ def test_the_command_line_turns_it_on(tmp_path):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-@pytest.mark.parametrize("env, want", [({}, "1"), ({"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"}, None),
-                                       ({"TANGLE_VIZ_KEEP_BUFFERS": "0"}, "0")])
-def test_the_command_lines_memory_setting_keeps_the_cue_arrays(env, want):
-    """keep_freed_memory also asks the detector to keep its cues' arrays (detector.buffers), in
-    this process and the workers it starts, unless switched off or set otherwise already."""
-    code = ("import os; from tangle_viz.memory import keep_freed_memory; keep_freed_memory(); "
-            "print(os.environ.get('TANGLE_VIZ_KEEP_BUFFERS'))")
-    clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_KEEP")}
+@pytest.mark.parametrize("env, want", [({}, "True True"), ({"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"}, "True False"),
+                                       ({"TANGLE_VIZ_KEEP_BUFFERS": "0"}, "True False"),
+                                       ({"TANGLE_VIZ_NO_NATIVE": "1"}, "False True")])
+def test_the_command_lines_workspace_follows_its_memory_setting(env, want):
+    """The command line's workspace keeps the cues' arrays where freed memory is kept, unless
+    switched off; TANGLE_VIZ_NO_NATIVE=1 runs the numpy code. The detector itself reads none of
+    these: it is handed the workspace."""
+    code = ("from tangle_viz import memory; memory.keep_freed_memory(); ws = memory.workspace(); "
+            "print(ws.native, ws.keep_buffers)")
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_")}
     out = subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True,
                          check=True).stdout.strip()
-    assert out == str(want)
+    if want.startswith("True") and "NO_NATIVE" not in str(env):
+        from detector import workspace
+        want = want.replace("True", str(workspace.COMPILED is not None), 1)
+    assert out == want
