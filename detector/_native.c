@@ -6,7 +6,7 @@
  *   common/_color.c     colour_index                           (common/color.py)
  *   paper/_patches.c    quad_sum_rows                          (paper/patches.py)
  *   paper/_curves.c     fit_patches, decide_windows            (paper/batch_fit.py, batch_decide.py)
- *   strands/_mask.c     area_quarter, foreground_distance_indexed (strands/mask.py)
+ *   strands/_mask.c     foreground_distance_indexed            (strands/mask.py)
  *   strands/_skeleton.c zhang_suen, remove_staircases          (strands/skeleton.py)
  *
  * Arrays come in through the buffer protocol (C-contiguous, checked by the Python wrappers),
@@ -22,7 +22,6 @@ static PyMethodDef methods[] = {
     {"compass_binaries", compass_binaries, METH_VARARGS, "Thresholded compass edge maps in a box."},
     {"colour_index", colour_index, METH_VARARGS, "Each pixel's distinct colour, and those colours."},
     {"foreground_distance_indexed", foreground_distance_indexed, METH_VARARGS, "Weighted Lab distance from colour tables, float32."},
-    {"area_quarter", area_quarter, METH_VARARGS, "cv2.resize to a quarter by INTER_AREA, uint8."},
     {"quad_sum_rows", quad_sum_rows, METH_VARARGS, "Rows of the summed-area tables of 2x2 quad codes."},
     {"fit_patches", fit_patches, METH_VARARGS, "Polynomial fits of many patches (see batch_fit)."},
     {"decide_windows", decide_windows, METH_VARARGS, "Section VI's decision for many windows (see batch_decide)."},

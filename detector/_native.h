@@ -19,7 +19,6 @@ PyObject *remove_staircases(PyObject *self, PyObject *args);
 PyObject *compass_histograms(PyObject *self, PyObject *args);
 PyObject *compass_binaries(PyObject *self, PyObject *args);
 PyObject *colour_index(PyObject *self, PyObject *args);
-PyObject *area_quarter(PyObject *self, PyObject *args);
 PyObject *foreground_distance_indexed(PyObject *self, PyObject *args);
 PyObject *quad_sum_rows(PyObject *self, PyObject *args);
 PyObject *fit_patches(PyObject *self, PyObject *args);

@@ -1,5 +1,4 @@
-/* The wire mask's foreground score and quarter-size background in C (`detector/strands/mask.py`:
- * foreground_score, quarter): the same values as the numpy/OpenCV code beside them.
+/* The wire mask's foreground score in C (`detector/strands/mask.py`: foreground_score): the same values as the numpy/OpenCV code beside them.
  * Built with -ffp-contract=off: the score must round as numpy's float32 does. */
 
 #define PY_SSIZE_T_CLEAN
@@ -64,80 +63,6 @@ static int check_indices(const uint16_t *idx, Py_ssize_t n, Py_ssize_t limit)
         return -1;
     }
     return 0;
-}
-
-/* area_quarter(src, h, w, channels, out, dh, dw): cv2.resize(src, None, fx=0.25, fy=0.25,
- * interpolation=cv2.INTER_AREA) of a uint8 image, bit for bit (dh, dw = round(h / 4), round(w / 4),
- * halves to even): each output pixel the mean of its 4x4 block, rounded half to even; a block
- * cut by the image's edge the mean of the pixels it has, (float)sum / count rounded so, as
- * OpenCV's integer-scale area path computes them. OpenCV's own takes about 0.8 ms on a 640x480
- * colour image on one core, through a table of offsets per pixel; this about a tenth. */
-PyObject *area_quarter(PyObject *self, PyObject *args)
-{
-    Py_buffer sb, ob;
-    Py_ssize_t h, w, cn, dh, dw;
-    if (!PyArg_ParseTuple(args, "y*nnnw*nn", &sb, &h, &w, &cn, &ob, &dh, &dw))
-        return NULL;
-    PyObject *ret = NULL;
-    if (check_size(&sb, h * w * cn, "src") || check_size(&ob, dh * dw * cn, "out"))
-        goto done;
-    if (h < 1 || w < 1 || cn < 1 || cn > 4 || dh < 1 || dw < 1 || 4 * (dh - 1) >= h || 4 * (dw - 1) >= w) {
-        PyErr_SetString(PyExc_ValueError, "sizes: every output pixel needs a pixel of its block");
-        goto done;
-    }
-    const uint8_t *src = sb.buf;
-    uint8_t *out = ob.buf;
-    Py_ssize_t row = w * cn;
-    uint16_t *restrict acc = malloc((size_t)row * sizeof(uint16_t)); /* a block row's column sums */
-    if (!acc) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    for (Py_ssize_t dy = 0; dy < dh; dy++) {
-        Py_ssize_t rows = h - 4 * dy < 4 ? h - 4 * dy : 4;
-        const uint8_t *restrict r = src + 4 * dy * row;
-        if (rows == 4) {
-            for (Py_ssize_t i = 0; i < row; i++)
-                acc[i] = (uint16_t)(r[i] + r[row + i] + r[2 * row + i] + r[3 * row + i]);
-        } else {
-            for (Py_ssize_t i = 0; i < row; i++)
-                acc[i] = r[i];
-            for (Py_ssize_t y = 1; y < rows; y++)
-                for (Py_ssize_t i = 0; i < row; i++)
-                    acc[i] += r[y * row + i];
-        }
-        uint8_t *o = out + dy * dw * cn;
-        Py_ssize_t dx = 0;
-        if (rows == 4 && cn == 3) /* the common case, unrolled: whole blocks of a colour image */
-            for (; dx < dw && 4 * dx + 4 <= w; dx++) {
-                const uint16_t *a = acc + 12 * dx;
-                for (int c = 0; c < 3; c++) {
-                    unsigned sum = (unsigned)a[c] + a[3 + c] + a[6 + c] + a[9 + c];
-                    o[3 * dx + c] = (uint8_t)((sum + 7 + ((sum >> 4) & 1)) >> 4);
-                }
-            }
-        for (; dx < dw; dx++) {
-            Py_ssize_t cols = w - 4 * dx < 4 ? w - 4 * dx : 4;
-            const uint16_t *a = acc + 4 * dx * cn;
-            for (Py_ssize_t c = 0; c < cn; c++) {
-                unsigned sum = 0, v;
-                for (Py_ssize_t x = 0; x < cols; x++)
-                    sum += a[x * cn + c];
-                if (rows == 4 && cols == 4)
-                    v = (sum + 7 + ((sum >> 4) & 1)) >> 4; /* sum / 16, half to even */
-                else
-                    v = (unsigned)lrintf((float)sum / (float)(rows * cols));
-                o[dx * cn + c] = (uint8_t)(v > 255 ? 255 : v);
-            }
-        }
-    }
-    free(acc);
-    ret = Py_None;
-    Py_INCREF(ret);
-done:
-    PyBuffer_Release(&sb);
-    PyBuffer_Release(&ob);
-    return ret;
 }
 
 PyObject *foreground_distance_indexed(PyObject *self, PyObject *args)

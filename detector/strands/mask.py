@@ -35,28 +35,21 @@ class StrandMask:
     colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
 
 
-def background(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
+def background(image: np.ndarray) -> np.ndarray:
     """The image without its wires: a median over windows 40 % of the image's shorter side
     (far wider than a wire, so that wires stay a minority in every window, even at a
     crossing), computed at quarter resolution and scaled back up."""
     h, w = image.shape[:2]
     f = 0.25 if min(h, w) >= 64 else 1.0
-    small = quarter(image, ws) if f < 1 else image
+    small = quarter(image) if f < 1 else image
     k = max(3, int(min(small.shape[:2]) * 0.4) | 1)
     bg = cv2.medianBlur(small, min(k, 255))
     return cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR) if f < 1 else bg
 
 
-def quarter(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
-    """cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA) of a uint8
-    image: in C where it was built (the same pixels, about a tenth of OpenCV's time on one core)."""
-    h, w = image.shape[:2]
-    dh, dw = round(h * 0.25), round(w * 0.25)  # as OpenCV rounds the size: halves to even
-    if ws.lib is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(dh, dw) < 1:
-        return cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
-    out = np.empty((dh, dw, 3), np.uint8)
-    ws.lib.area_quarter(np.ascontiguousarray(image), h, w, 3, out, dh, dw)
-    return out
+def quarter(image: np.ndarray) -> np.ndarray:
+    """The image at a quarter of its size (OpenCV's INTER_AREA: each pixel the mean of a 4x4 block)."""
+    return cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
 
 
 def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT) -> np.ndarray:
@@ -64,7 +57,7 @@ def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT) -> np.ndarray:
     In C where it was built (`detector.workspace`), from each image's distinct colours converted
     once (`color.lab_table`; `lab`: the image's, if made already), else plane by plane: numpy
     is slow at sums over an axis of three."""
-    bg = background(image, ws)
+    bg = background(image)
     if ws.lib is not None:
         (ia, la), (ib, lb) = lab if lab is not None else lab_table(image, ws), lab_table(bg, ws)
         score = np.empty(image.shape[:2], np.float32)

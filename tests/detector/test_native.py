@@ -174,28 +174,6 @@ def test_colour_filter_on_distinct_colours_is_the_whole_images(numpy_only):
 
 
 @needs_native
-def test_quarter_size_is_opencvs_area_resize():
-    """The background's quarter-size image (C) against cv2.resize(INTER_AREA), bit for bit: any
-    size (blocks cut by the edge, sizes rounded half to even), exact halves, saturated pixels."""
-    rng = np.random.default_rng(6)
-    images = list(_scenes())
-    for i in range(600):
-        h, w = (int(v) for v in rng.integers(1, 90, 2))
-        img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-        images.append(img // 16 * 16 + 8 if i % 3 == 0 else np.full_like(img, 255) if i % 7 == 0 else img)
-    for img in images:
-        try:
-            want = cv2.resize(img, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
-        except cv2.error:  # a side of 1 or 2 px rounds to nothing: OpenCV's error, as before
-            with pytest.raises(cv2.error):
-                strands_mask.quarter(img)
-            continue
-        assert np.array_equal(strands_mask.quarter(img), want), img.shape
-    with pytest.raises(ValueError):  # an output larger than the image's blocks
-        workspace.COMPILED.area_quarter(np.zeros((8, 8, 3), np.uint8), 8, 8, 3, np.zeros((3, 2, 3), np.uint8), 3, 2)
-
-
-@needs_native
 @pytest.mark.parametrize("method", ["strands", "paper"])
 def test_both_methods_find_the_same_tangles_with_and_without_c(method):
     numpy = detector.Workspace(native=False)
@@ -270,7 +248,7 @@ class _Spy:
 
 @needs_native
 @pytest.mark.parametrize("method, colors, kernels", [
-    ("strands", (), {"zhang_suen", "remove_staircases", "colour_index", "area_quarter", "foreground_distance_indexed",
+    ("strands", (), {"zhang_suen", "remove_staircases", "colour_index", "foreground_distance_indexed",
                      "compass_histograms", "compass_binaries", "fit_patches", "decide_windows"}),
     ("paper", ("red", "blue"), {"colour_index", "compass_histograms", "compass_binaries", "quad_sum_rows",
                                 "fit_patches", "decide_windows"}),
