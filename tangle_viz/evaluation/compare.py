@@ -148,8 +148,8 @@ def compare_main(argv) -> int:
         raise UsageError(f"--save {save}: the file name must end in .rrd")
 
     from tangle_viz.viz.blueprint import compare_blueprint  # rerun is imported only once the arguments are good
-    from tangle_viz.viz.log import ImageLogger, log_static_styling
-    from tangle_viz.viz.stream import Stream
+    from tangle_viz.viz.log import log_static_styling
+    from tangle_viz.viz.stream import Stream, logger_for
 
     names = [Path(c).name for c in args.config]
     stream = Stream(save, args.connect, blueprint=compare_blueprint(*names), styling=False)  # styled per run below
@@ -157,7 +157,7 @@ def compare_main(argv) -> int:
         results, elapsed = [], []
         for run, method, p in zip(RUNS, methods, params):
             log_static_styling(stream.rec, prefix=run)
-            trace = ImageLogger(stream.rec, 0, 0, str(args.image), prefix=run)
+            trace = logger_for(method)(stream.rec, 0, 0, str(args.image), prefix=run)
             trace.log_params(p, method)
             t0 = time.perf_counter()
             try:

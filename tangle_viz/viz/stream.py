@@ -1,5 +1,7 @@
 """Where recordings go: a file (written atomically), a live web viewer, a native viewer or a
-running viewer's URL. One `RecordingStream` per output; one `ImageLogger` per image."""
+running viewer's URL. One `RecordingStream` per output (`Stream`, a context manager: the file
+appears when the block ends, and not at all when it fails); one trace logger per image, of the
+image's method (`logger_for`)."""
 
 from __future__ import annotations
 
@@ -12,14 +14,25 @@ import rerun as rr
 
 from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.imageio import current_umask
-from tangle_viz.viz.log import ImageLogger, log_static_styling
+from tangle_viz.viz.log import TraceLogger, log_static_styling
+from tangle_viz.viz.log_paper import PaperLogger
+from tangle_viz.viz.log_strands import StrandsLogger
 
 APP_ID = "tangle-viz"
 RECORDINGS = Path("recordings")
+LOGGERS = {"paper": PaperLogger, "strands": StrandsLogger}  # method -> its trace logger
+
+
+def logger_for(method: str) -> type[TraceLogger]:
+    """The trace logger class of a method of `detector.METHODS`."""
+    return LOGGERS[method]
 
 
 class Stream:
-    """A RecordingStream plus the temporary file it writes, renamed into place by `close`."""
+    """A RecordingStream plus the temporary file it writes, renamed into place by `close`.
+
+    As a context manager: `close` when the block ends, `discard` when it raises (an error,
+    Ctrl-C, SIGTERM), so no recording is left half-written; `written` is then the file."""
 
     def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
@@ -27,6 +40,8 @@ class Stream:
         self.tmp = None
         self.next_step = 0
         self.images = 0
+        self.closed = False
+        self.written = None
         sinks = []
         if self.save:
             self.save.parent.mkdir(parents=True, exist_ok=True)
@@ -45,16 +60,26 @@ class Stream:
             self.discard()
             raise
 
-    def logger(self, name: str) -> ImageLogger:
-        log = ImageLogger(self.rec, self.images, self.next_step, name)
+    def __enter__(self) -> Stream:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(keep=exc_type is None)
+
+    def logger(self, name: str, method: str) -> TraceLogger:
+        log = logger_for(method)(self.rec, self.images, self.next_step, name)
         self.images += 1
         return log
 
-    def advance(self, log: ImageLogger) -> None:
+    def advance(self, log: TraceLogger) -> None:
         self.next_step = log.step + 1
 
     def close(self, keep: bool = True) -> Path | None:
-        """Flush and finish the stream; the file appears under its final name only now."""
+        """Flush and finish the stream; the file appears under its final name only now.
+        Only the first call does anything; it returns (and sets `written` to) the file kept."""
+        if self.closed:
+            return self.written
+        self.closed = True
         self.rec.flush()
         self.rec.disconnect()  # writes the footer: the file is complete only after this
         if self.tmp is None:
@@ -62,6 +87,7 @@ class Stream:
         if keep:
             os.chmod(self.tmp, 0o666 & ~current_umask())
             os.replace(self.tmp, self.save)
+            self.written = self.save
             return self.save
         self.tmp.unlink(missing_ok=True)
         return None
@@ -75,7 +101,7 @@ class ImageRecording:
 
     def __init__(self, stream: Stream, name: str, params, method: str, own_stream: bool):
         self.stream = stream
-        self.trace = stream.logger(name)
+        self.trace = stream.logger(name, method)
         self.trace.log_params(params, method)
         self.own_stream = own_stream
 
@@ -153,12 +179,8 @@ def write_recording(path, image, params, method=None, mask=None):
     """Run the detector on one image and save everything it computes to `path`; returns the Result."""
     import detector
 
-    stream = Stream(Path(path), blueprint=blueprint_for(method))
-    try:
+    from tangle_viz import memory
+
+    with Stream(Path(path), blueprint=blueprint_for(method)) as stream:
         rec = ImageRecording(stream, str(path), params, method or detector.DEFAULT_METHOD, own_stream=False)
-        result = detector.detect(image, params, rec.trace, method=method, mask=mask)
-    except BaseException:
-        stream.discard()
-        raise
-    stream.close()
-    return result
+        return detector.detect(image, params, rec.trace, method=method, mask=mask, workspace=memory.workspace())
