@@ -33,7 +33,6 @@ import detector
 from detector.strands.combine import CLIP
 from detector.strands.cues import CUE_NAMES
 from detector.trace import Recorder
-
 from tangle_viz.scenes import draw, synth
 
 PASTELS = [(120, 110, 215), (130, 200, 200), (170, 215, 150), (200, 200, 230), (110, 150, 200),
@@ -69,7 +68,7 @@ def plain_scene(rng, size=(640, 480)):
     one_colour = rng.random() < 0.6
     base = PASTELS[int(rng.integers(len(PASTELS)))]
     strands = []
-    for i in range(n):
+    for _ in range(n):
         col = base if one_colour else PASTELS[int(rng.integers(len(PASTELS)))]
         col = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in col)
         width = float(rng.uniform(8, 24))

@@ -197,14 +197,15 @@ def test_bad_buffers_raise_value_errors():
     with pytest.raises(ValueError):
         workspace.COMPILED.remove_staircases(img, 5, 6, bytes(255))
     with pytest.raises(ValueError):
-        workspace.COMPILED.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8),
-                                    0, 0, 7, 5)
+        workspace.COMPILED.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32),
+                                            np.zeros((8, 5, 6), np.uint8), 0, 0, 7, 5)
     table, out = np.zeros((2, 3), np.uint8), np.zeros(4, np.float32)
     with pytest.raises(ValueError):  # an index beyond its table
         workspace.COMPILED.foreground_distance_indexed(np.array([0, 1, 2, 0], np.uint16), table, 2,
-                                               np.zeros(4, np.uint16), table, 2, 4, out)
+                                                       np.zeros(4, np.uint16), table, 2, 4, out)
     with pytest.raises(ValueError):
-        workspace.COMPILED.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4)
+        workspace.COMPILED.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16),
+                                        np.zeros((4, 3), np.uint8), 4)
     sat = np.zeros((1, 2, 6), np.int32)
     for rows in ([3, 1], [0, 5]):  # not increasing; beyond the image
         with pytest.raises(ValueError):

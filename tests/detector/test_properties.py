@@ -15,9 +15,9 @@ from hypothesis.extra import numpy as hnp
 
 import detector
 from detector.common.convert import MIN_SIDE_PX
-from tangle_viz.scenes import draw
 from tangle_viz.errors import InputError
 from tangle_viz.imageio import header_size, read_image
+from tangle_viz.scenes import draw
 
 QUICK = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

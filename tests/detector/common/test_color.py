@@ -97,8 +97,8 @@ def test_rgb_mode_is_the_per_channel_check():
     assert m.tolist() == [[True, True, False, False, True]]
 
 
-def test_multiple_colours_take_the_union():
-    sc = draw.x_crossing(colors=(RED_BGR, BLUE_BGR))
+def test_multiple_colours_take_the_union(x_crossing):
+    sc = x_crossing(colors=(RED_BGR, BLUE_BGR))
     red, blue = sc.owner == 0, sc.owner == 1
     p = Params()
     m_red = color_mask(sc.image, ("red",), p)
@@ -167,8 +167,8 @@ def test_no_colours_select_everything_unchanged():
     np.testing.assert_array_equal(filtered, sc.image)
 
 
-def test_external_mask_wins_over_colours():
-    sc = draw.x_crossing(size=(200, 160), length=180)
+def test_external_mask_wins_over_colours(x_crossing):
+    sc = x_crossing(size=(200, 160), length=180)
     ext = np.zeros(sc.image.shape[:2], np.uint8)
     ext[:, :100] = 255
     m, filtered = select(sc.image, Params(colors=("blue",)), mask=ext)
@@ -183,8 +183,8 @@ def test_external_mask_of_the_wrong_size_is_refused():
         select(sc.image, Params(), mask=np.ones((5, 5), bool))
 
 
-def test_prepare_filters_then_blurs_the_grey_image():
-    sc = draw.x_crossing(size=(200, 160), length=180)
+def test_prepare_filters_then_blurs_the_grey_image(x_crossing):
+    sc = x_crossing(size=(200, 160), length=180)
     prep = prepare(sc.image, Params(colors=("red",), blur_sigma=0))
     assert prep.blurred.dtype == np.uint8 and prep.blurred.shape == sc.image.shape[:2]
     np.testing.assert_array_equal(prep.blurred, cv2.cvtColor(prep.filtered, cv2.COLOR_BGR2GRAY))

@@ -18,15 +18,15 @@ import numpy as np
 from detector.common.compass import DIRECTIONS, MASKS, edge_map
 from detector.common.contour import trace_boundary
 from detector.common.convert import as_bgr8
+from detector.common.otsu import threshold
+from detector.common.preprocess import prepare
 from detector.paper.decide import decide
 from detector.paper.fit import make_patch
 from detector.paper.merge import Vote, merge
-from detector.common.otsu import threshold
 from detector.paper.method import coverage_warnings, filled_warnings
 from detector.paper.patches import border_fraction
-from detector.common.preprocess import prepare
-from detector.result import Result
 from detector.paper.window import window_boxes
+from detector.result import Result
 
 NAME = "paper"  # the method it implements; only the implementation differs
 

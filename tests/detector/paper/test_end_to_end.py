@@ -9,7 +9,6 @@ import math
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -18,11 +17,11 @@ import pytest
 import detector
 from detector import Params
 from detector.common.convert import as_bgr8
-from detector.trace import Recorder
 from detector.paper.window import window_boxes
+from detector.trace import Recorder
+from helpers import REPO, curved_wire, straight_wire, x_crossing
 from tangle_viz.scenes import draw
 
-REPO = Path(__file__).resolve().parents[3]
 POSITION_TOLERANCE_PX = 5.0
 ANGLE_TOLERANCE_DEG = 12.0
 
@@ -50,24 +49,23 @@ def detect(image, params=None, trace=None, **kw):
     return detector.detect(image, params, trace, **kw)
 
 
-@functools.lru_cache(maxsize=None)
 def scene(kind: str):
     if kind == "x":
-        return draw.x_crossing()
+        return x_crossing()
     if kind == "x_swapped":  # the same two tubes, the other one on top
-        return draw.x_crossing(angles=(125.0, 30.0))
+        return x_crossing(angles=(125.0, 30.0))
     if kind == "vertical_over_horizontal":
-        return draw.x_crossing(angles=(0.0, 90.0))
+        return x_crossing(angles=(0.0, 90.0))
     if kind == "horizontal_over_vertical":
-        return draw.x_crossing(angles=(90.0, 0.0))
+        return x_crossing(angles=(90.0, 0.0))
     if kind == "straight":
-        return draw.render([draw.Strand(draw.line((320, 240), 20.0, 420.0), 16.0, (40, 160, 220))])
+        return straight_wire(width=16.0, color=(40, 160, 220))
     if kind == "curved":
-        return draw.curved_wire()
+        return curved_wire()
     raise KeyError(kind)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def detected(kind: str):
     return detect(scene(kind).image)
 

@@ -15,17 +15,18 @@ import cv2
 import numpy as np
 import pytest
 
-from detector import Params
-from detector.paper import method as paper
 import paper_oracle as reference
-from detector.paper import batch_decide
-from detector.paper.batch_fit import fit_batch
+from detector import Params
 from detector.common.compass import DIRECTIONS, edge_maps
-from detector.paper.fit import make_patch
 from detector.common.otsu import otsu_binaries, threshold
+from detector.paper import batch_decide
+from detector.paper import method as paper
+from detector.paper.batch_fit import fit_batch
+from detector.paper.fit import make_patch
 from detector.paper.patches import _large, _pixels, component_bound, count_inside, find_patches, pass_components
-from detector.trace import Recorder
 from detector.paper.window import window_boxes
+from detector.trace import Recorder
+from helpers import demo_scene, x_crossing
 from tangle_viz.scenes import draw, synth
 
 TOL_PX = 1e-6
@@ -51,13 +52,13 @@ def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_
     return draw.render(strands, size, np.clip(floor, 0, 255)).image
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def case(name: str):
     """(image, params) of a named test image."""
     if name == "demo":
-        return draw.demo_scene().image, Params()
+        return demo_scene().image, Params()
     if name == "x":
-        return draw.x_crossing().image, Params()
+        return x_crossing().image, Params()
     if name == "clutter":  # the filter passes every window whole: none is decided
         return clutter_image(), Params(colors=("orange",))
     if name == "clutter-half":  # ... some windows whole, the others decided
@@ -72,7 +73,7 @@ def case(name: str):
 CASES = ["demo", "x", "clutter", "clutter-half", "clutter-all"] + [f"synth{i}" for i in SYNTH]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def traced(name: str):
     """(fast result, reference result, fast trace, reference trace)."""
     image, params = case(name)

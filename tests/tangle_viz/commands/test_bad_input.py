@@ -23,16 +23,14 @@ import cv2
 import numpy as np
 import pytest
 
-from tangle_viz.scenes import draw
+from helpers import REPO, repo_env
 
-REPO = Path(__file__).resolve().parents[3]
 NOBODY = 65534
 
 
 def run_cli(*args, cwd=None, timeout=60, launcher=()) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run([*launcher, sys.executable, "-m", "tangle_viz.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=env)
+                          capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=repo_env())
 
 
 def one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
@@ -81,8 +79,8 @@ def usage_error(*args, needles=()) -> str:
 
 
 @pytest.fixture(scope="module")
-def scene():
-    return draw.x_crossing(size=(200, 160), length=150, widths=(12.0, 12.0))
+def scene(x_crossing):
+    return x_crossing(size=(200, 160), length=150, widths=(12.0, 12.0))
 
 
 @pytest.fixture(scope="module")

@@ -1,21 +1,17 @@
 """`tangle-viz detect` through the real command line, on drawn PNGs."""
 
-import functools
 import json
 import math
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import cv2
 import pytest
 
 import detector
 from detector import Params
-from tangle_viz.scenes import draw
+from helpers import REPO, repo_env, straight_wire, x_crossing
 
-REPO = Path(__file__).resolve().parents[3]
 TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles"}
 TANGLE_KEYS = {"x", "y", "confidence", "over_angle_deg", "under_angle_deg", "pass"}
 TANGLE_EXTRA_KEYS = {"window", "passes", "votes"}  # documented in the README as well
@@ -25,17 +21,15 @@ def tangle_viz(*args, cwd):
     """Run the installed `tangle-viz` (or the module, if the venv has no script yet)."""
     script = REPO / ".venv" / "bin" / "tangle-viz"
     cmd = [str(script)] if script.exists() else [sys.executable, "-m", "tangle_viz.cli"]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd + list(args), cwd=cwd, capture_output=True, text=True, timeout=180, env=env)
+    return subprocess.run(cmd + list(args), cwd=cwd, capture_output=True, text=True, timeout=180, env=repo_env())
 
 
 def lines(text: str) -> list[dict]:
     return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
-@functools.lru_cache(maxsize=None)
 def _scenes():
-    return {"x": draw.x_crossing(), "straight": draw.render([draw.Strand(draw.line((320, 240), 20.0, 420.0))])}
+    return {"x": x_crossing(), "straight": straight_wire()}
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,6 @@ import pytest
 
 from detector import Params
 from tangle_viz import cli
-from tangle_viz.scenes import draw
 from tangle_viz.config import build_params, load_config, parse_value, to_toml
 from tangle_viz.errors import UsageError
 from tangle_viz.viz.rrdio import read_entities
@@ -240,10 +239,10 @@ def test_params_write_needs_toml_name(tmp_path, capsys):
     assert code == 2 and ".toml" in err and not (tmp_path / "p.txt").exists()
 
 
-def test_parameters_are_stored_in_json_line_and_recording(tmp_path, capsys):
+def test_parameters_are_stored_in_json_line_and_recording(tmp_path, capsys, x_crossing):
     """`detect` writes the parameters it used into every JSON line and into the recording."""
     image = tmp_path / "x.png"
-    cv2.imwrite(str(image), draw.x_crossing((160, 120), length=160).image)
+    cv2.imwrite(str(image), x_crossing((160, 120), length=160).image)
     config = write(tmp_path, "[params]\nwindow_width = 48\nwindow_height = 40\n")
     rrd = tmp_path / "x.rrd"
     code, out, err = run(capsys, "detect", str(image), str(image), "--config", str(config),

@@ -1,16 +1,12 @@
 """A JPEG's EXIF orientation is applied, so images line up with their labels."""
 
-from pathlib import Path
-
 import cv2
-import pytest
 
+from helpers import MBEST, needs_mbest
 from tangle_viz.imageio import read_image
 
-MBEST = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
 
-
-@pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbest is not here")
+@needs_mbest
 def test_rotated_jpeg_matches_its_label():
     # S2 img8 is stored sideways with an orientation tag; its label is upright
     img = read_image(MBEST / "S2" / "images" / "img8.jpg")

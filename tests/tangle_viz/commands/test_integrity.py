@@ -5,7 +5,6 @@ file under the final name; servers stay on loopback unless asked; output is dete
 from __future__ import annotations
 
 import json
-import os
 import re
 import signal
 import subprocess
@@ -16,36 +15,22 @@ from pathlib import Path
 import cv2
 import pytest
 
-from tangle_viz.scenes import draw
-
-REPO = Path(__file__).resolve().parents[3]
-RERUN = Path(sys.executable).parent / "rerun"
+from helpers import REPO, repo_env, rrd_verify
 
 
 def cli(*args) -> list[str]:
     return [sys.executable, "-m", "tangle_viz.cli", *map(str, args)]
 
 
-def env() -> dict:
-    return dict(os.environ, PYTHONPATH=str(REPO))
-
-
 def run_cli(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
-    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=env())
-
-
-def rrd_verify(path: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=repo_env())
 
 
 @pytest.fixture(scope="module")
-def images(tmp_path_factory):
-    d = tmp_path_factory.mktemp("images")
-    small = d / "small_x.png"
-    cv2.imwrite(str(small), draw.x_crossing(size=(200, 160), length=150, widths=(12.0, 12.0)).image)
-    demo = d / "demo.png"
-    cv2.imwrite(str(demo), draw.demo_scene().image)
-    return small, demo
+def images(tmp_path_factory, demo_image_path, x_crossing):
+    small = tmp_path_factory.mktemp("images") / "small_x.png"
+    cv2.imwrite(str(small), x_crossing(size=(200, 160), length=150, widths=(12.0, 12.0)).image)
+    return small, demo_image_path
 
 
 def test_saved_recording_and_json_are_complete(images, tmp_path):
@@ -83,7 +68,7 @@ def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, 
     _, demo = images
     out = tmp_path / "final" / "run.rrd"
     js = tmp_path / "final" / "run.jsonl"
-    proc = subprocess.Popen(cli("detect", *[demo] * 120, "--save", out, "--json", js), cwd=REPO, env=env(),
+    proc = subprocess.Popen(cli("detect", *[demo] * 120, "--save", out, "--json", js), cwd=REPO, env=repo_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:

@@ -15,11 +15,11 @@ import cv2
 import pytest
 
 import detector
-from tangle_viz.evaluation import cluster as tv_cluster
-from tangle_viz.scenes import draw, synth
-from tangle_viz.evaluation import evaluate as ev
 from tangle_viz.cli import main as cli_main
 from tangle_viz.errors import InputError
+from tangle_viz.evaluation import cluster as tv_cluster
+from tangle_viz.evaluation import evaluate as ev
+from tangle_viz.scenes import synth
 
 
 @pytest.fixture(scope="module")
@@ -178,11 +178,11 @@ def test_missing_extra_is_a_clear_error(tmp_path, dataset, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_relative_image_paths_are_read_from_the_clients_folder(tmp_path, monkeypatch):
+def test_relative_image_paths_are_read_from_the_clients_folder(tmp_path, monkeypatch, x_crossing):
     """A worker started in another folder reads `set/a.png` from the client's folder; rows and
     errors still name the image as the data set does."""
     (tmp_path / "set").mkdir()
-    cv2.imwrite(str(tmp_path / "set" / "a.png"), draw.x_crossing((200, 160), length=150).image)
+    cv2.imwrite(str(tmp_path / "set" / "a.png"), x_crossing((200, 160), length=150).image)
     elsewhere = tmp_path / "worker"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)

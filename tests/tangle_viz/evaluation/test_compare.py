@@ -3,22 +3,18 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import cv2
 import pytest
 
 import detector
 from detector import Params
+from helpers import demo_scene, rrd_verify
 from tangle_viz import cli
-from tangle_viz.scenes import draw
-from tangle_viz.evaluation.compare import match_tangles
 from tangle_viz.config import to_toml
+from tangle_viz.evaluation.compare import match_tangles
 from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
-RERUN = Path(sys.executable).parent / "rerun"
 # run b counts a crossing seen by a single pass: it finds more tangles than run a
 SETTING_A = Params()
 SETTING_B = Params(min_passes=1, blur_sigma=2.0)
@@ -28,13 +24,13 @@ SETTING_B = Params(min_passes=1, blur_sigma=2.0)
 def compared(tmp_path_factory):
     d = tmp_path_factory.mktemp("compare")
     image = d / "demo.png"
-    cv2.imwrite(str(image), draw.demo_scene((320, 240)).image)
+    cv2.imwrite(str(image), demo_scene((320, 240)).image)
     a, b = d / "a.toml", d / "b.toml"
     a.write_text(to_toml(SETTING_A))
     b.write_text(to_toml(SETTING_B))
     rrd, js = d / "out" / "cmp.rrd", d / "cmp.json"
-    code = cli.main(["compare", str(image), "--method", "paper", "--config", str(a), "--config", str(b), "--save", str(rrd),
-                     "--json", str(js)])
+    code = cli.main(["compare", str(image), "--method", "paper", "--config", str(a), "--config", str(b),
+                     "--save", str(rrd), "--json", str(js)])
     assert code == 0
     return {"dir": d, "image": image, "rrd": rrd, "summary": json.loads(js.read_text()),
             "ents": read_entities(rrd), "a": a, "b": b}
@@ -98,7 +94,7 @@ def test_tangles_found_by_one_run_only_are_ringed(compared):
 
 def test_recording_verifies_and_no_temp_file(compared):
     rrd = compared["rrd"]
-    out = subprocess.run([str(RERUN), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    out = rrd_verify(rrd)
     assert out.returncode == 0, out.stderr
     assert sorted(p.name for p in rrd.parent.iterdir()) == ["cmp.rrd"]
 

@@ -7,10 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
+from helpers import MBEST, needs_mbest
 from tangle_viz.evaluation import datasets
 from tangle_viz.scenes import synth
-
-MBEST = pathlib.Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mbest"
 
 
 def _line(labels, p, q, sid, width):
@@ -190,7 +189,7 @@ def test_synthetic_set_loads_with_exact_truth_and_its_labels_agree(tmp_path):
     assert total > 0 and matched >= 0.8 * total
 
 
-@pytest.mark.skipif(not MBEST.is_dir(), reason="mBEST images not available")
+@needs_mbest
 def test_mbest_smoke():
     two = datasets.load_dataset(MBEST / "S3", limit=2)
     assert len(two) == 2

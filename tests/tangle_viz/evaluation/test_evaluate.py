@@ -3,40 +3,26 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import pytest
 
-from tangle_viz.scenes import draw
+from helpers import curved_wire, rrd_verify, write_labelled_set, x_crossing
 from tangle_viz.cli import main as cli_main
+from tangle_viz.scenes import draw
 from tangle_viz.viz.rrdio import read_entities
-
-RERUN = Path(sys.executable).parent / "rerun"
 
 
 def _write_set(folder: Path) -> list[draw.Scene]:
     """Three drawn images with their truth in the synthetic set's JSON layout."""
     small = (320, 240)  # small images keep the traced review runs quick
     scenes = [
-        draw.x_crossing(small, length=180, widths=(10, 10)),  # an easy crossing
-        draw.curved_wire(small, width=10),  # no crossing at all
-        draw.x_crossing(small, angles=(10.0, 25.0), length=180, widths=(10, 10)),  # shallow: hard
+        x_crossing(small, length=180, widths=(10, 10)),  # an easy crossing
+        curved_wire(small, width=10),  # no crossing at all
+        x_crossing(small, angles=(10.0, 25.0), length=180, widths=(10, 10)),  # shallow: hard
     ]
-    folder.mkdir(parents=True, exist_ok=True)
-    for i, s in enumerate(scenes):
-        name = f"img{i:04d}.png"
-        cv2.imwrite(str(folder / name), s.image)
-        truth = {
-            "image": name, "width": s.image.shape[1], "height": s.image.shape[0],
-            "strands": [{"id": k + 1} for k in range(len(s.strands))],
-            "crossings": [{"x": c.x, "y": c.y, "over": c.over + 1, "under": c.under + 1,
-                           "over_angle_deg": c.over_angle_deg, "under_angle_deg": c.under_angle_deg,
-                           "self": c.over == c.under} for c in s.crossings],
-        }
-        (folder / f"img{i:04d}.json").write_text(json.dumps(truth))
+    write_labelled_set(folder, scenes)
     return scenes
 
 
@@ -46,10 +32,11 @@ def runs(tmp_path_factory):
     every true crossing is missed and has a review recording), and in this process."""
     root = tmp_path_factory.mktemp("eval")
     scenes = _write_set(root / "set")
-    strict = cli_main(["eval", str(root / "set"), "--method", "paper", "--jobs", "2", "--match-radius", "0", "--no-progress",
-                       "--json", str(root / "strict.json"), "--review", str(root / "review"),
+    strict = cli_main(["eval", str(root / "set"), "--method", "paper", "--jobs", "2", "--match-radius", "0",
+                       "--no-progress", "--json", str(root / "strict.json"), "--review", str(root / "review"),
                        "--record", str(root / "metrics.rrd")])
-    default = cli_main(["eval", str(root / "set"), "--method", "paper", "--no-progress", "--json", str(root / "default.json")])
+    default = cli_main(["eval", str(root / "set"), "--method", "paper", "--no-progress",
+                        "--json", str(root / "default.json")])
     return {
         "root": root, "scenes": scenes, "codes": (strict, default),
         "strict": json.loads((root / "strict.json").read_text()),
@@ -98,8 +85,7 @@ def test_review_has_a_verified_recording_per_failure_worst_first(runs):
         picture = cv2.imread(str(review / e["picture"]))
         assert picture is not None and picture.shape[1] > 2 * 320 and f"]({e['picture']})" in md
     files = [review / e["recording"] for e in index["failures"]]
-    done = subprocess.run([str(RERUN), "rrd", "verify", *map(str, files)], capture_output=True, text=True,
-                          timeout=120)
+    done = rrd_verify(*files)
     assert done.returncode == 0, done.stderr
     first = next(e for e in index["failures"] if e["image"].endswith("img0000.png"))
     ents = read_entities(review / first["recording"])
@@ -112,7 +98,7 @@ def test_review_has_a_verified_recording_per_failure_worst_first(runs):
 
 def test_metrics_recording_has_per_image_series_and_totals(runs):
     path = runs["root"] / "metrics.rrd"
-    done = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    done = rrd_verify(path, timeout=60)
     assert done.returncode == 0, done.stderr
     ents = read_entities(path)
     missed = sorted((r for r in ents["/metrics/image/counts/fn"] if r.get("Scalars:scalars")),
@@ -150,7 +136,7 @@ def test_an_image_that_does_not_fit_its_truth_is_left_out(tmp_path):
     from tangle_viz.evaluation.datasets import Sample, Truth, TruthCrossing
     from tangle_viz.evaluation.evaluate import evaluate
 
-    scene = draw.x_crossing((320, 240), length=180, widths=(10, 10))
+    scene = x_crossing((320, 240), length=180, widths=(10, 10))
     path = tmp_path / "a.png"
     cv2.imwrite(str(path), scene.image)
     c = scene.crossings[0]

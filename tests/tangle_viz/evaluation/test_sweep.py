@@ -5,24 +5,21 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import pytest
 
 from detector import Params
+from helpers import curved_wire, demo_scene, rrd_verify, write_labelled_set, x_crossing
 from tangle_viz import cli
-from tangle_viz.scenes import draw
 from tangle_viz.config import build_params
-from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.errors import UsageError
+from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.evaluation.evaluate import evaluate
-from tangle_viz.viz.rrdio import has_blueprint, read_entities
 from tangle_viz.evaluation.sweep import apply_setting, grid_settings, metrics_of, parse_grid, rank_key
+from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
-RERUN = Path(sys.executable).parent / "rerun"
 SIGMAS = (1.5, 3.0)
 # every metric except the time, which differs from run to run
 EXACT = ("f1", "precision", "recall", "f1_with_top", "over_under_accuracy", "accuracy_per_window",
@@ -34,21 +31,8 @@ def write_drawn_dataset(folder: Path) -> None:
 
     Drawn with tangle_viz.scenes.draw on plain backgrounds rather than with synth's textured scenes,
     which take the detector seconds per image: the test must stay fast."""
-    folder.mkdir(parents=True, exist_ok=True)
-    scenes = [draw.demo_scene((320, 240)), draw.x_crossing((200, 160), length=200),
-              draw.curved_wire((200, 160))]  # 2, 1 and 0 crossings
-    for i, scene in enumerate(scenes):
-        name = f"img{i:04d}.png"
-        cv2.imwrite(str(folder / name), scene.image)
-        h, w = scene.image.shape[:2]
-        truth = {
-            "image": name, "width": w, "height": h,
-            "strands": [{"id": k + 1} for k in range(len(scene.strands))],
-            "crossings": [{"x": c.x, "y": c.y, "over": c.over + 1, "under": c.under + 1,
-                           "over_angle_deg": c.over_angle_deg, "under_angle_deg": c.under_angle_deg,
-                           "self": c.over == c.under} for c in scene.crossings],
-        }
-        (folder / f"img{i:04d}.json").write_text(json.dumps(truth))
+    scenes = [demo_scene((320, 240)), x_crossing((200, 160), length=200), curved_wire((200, 160))]  # 2, 1, 0 crossings
+    write_labelled_set(folder, scenes)
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +50,8 @@ def expected(dataset):
 
 
 def run_sweep(out, dataset, *extra):
-    argv = ["sweep", str(dataset), "--method", "paper", "--grid", "sigma=" + ",".join(map(str, SIGMAS)), "--out", str(out),
-            "--no-progress", *extra]
+    argv = ["sweep", str(dataset), "--method", "paper", "--grid", "sigma=" + ",".join(map(str, SIGMAS)),
+            "--out", str(out), "--no-progress", *extra]
     return cli.main(argv)
 
 
@@ -125,7 +109,8 @@ def test_recording_has_one_point_per_trial(swept):
         want = [(int(r["trial"]), float(r[column])) for r in rows if r[column] != ""]
         assert [t for t, _ in points] == [t for t, _ in want], entity
         assert [v for _, v in points] == pytest.approx([v for _, v in want], abs=1e-4), entity
-    sigma = sorted((r["trial"], r["Scalars:scalars"][0]) for r in ents["/sweep/setting/sigma"] if "Scalars:scalars" in r)
+    sigma = sorted((r["trial"], r["Scalars:scalars"][0])
+                   for r in ents["/sweep/setting/sigma"] if "Scalars:scalars" in r)
     assert sigma == [(0, 1.5), (1, 3.0)]
     logs = [r["TextLog:text"][0] for r in ents["/sweep/log"]]
     assert len(logs) == 2 and logs[0].startswith("trial 0: sigma=1.5")
@@ -139,8 +124,7 @@ def test_recording_has_one_point_per_trial(swept):
 
 
 def test_recording_verifies(swept):
-    out = subprocess.run([str(RERUN), "rrd", "verify", str(swept["out"] / "sweep.rrd")], capture_output=True,
-                         text=True, timeout=120)
+    out = rrd_verify(swept["out"] / "sweep.rrd")
     assert out.returncode == 0, out.stderr
 
 

@@ -22,9 +22,9 @@ import pytest
 import rerun as rr
 
 from detector import Params
-from tangle_viz.scenes.draw import demo_scene
+from tangle_viz.scenes import draw
 from tangle_viz.viz.stream import write_recording
-from tangle_viz.viz.webview import CHROMIUM, _group_members, _alive, is_loopback, screenshot_recording, serve_recording
+from tangle_viz.viz.webview import CHROMIUM, _alive, _group_members, is_loopback, screenshot_recording, serve_recording
 
 # --- fixture-free helpers --------------------------------------------------------------------------
 
@@ -66,7 +66,10 @@ class Match:
         return (slice(self.y, self.y + round(h * self.scale)), slice(self.x, self.x + round(w * self.scale)))
 
 
-def find_image(shot: np.ndarray, image: np.ndarray, scales=np.geomspace(0.2, 3.0, 48)) -> Match:
+SCALES = np.geomspace(0.2, 3.0, 48)  # the displayed sizes searched for, relative to the image's
+
+
+def find_image(shot: np.ndarray, image: np.ndarray, scales=SCALES) -> Match:
     """Where and how large `image` is shown in `shot`: a coarse multi-scale template search at
     quarter resolution, refined at full resolution around the best scale."""
     coarse = 0.25
@@ -114,7 +117,7 @@ def shown_tube_fraction(shot: np.ndarray, image: np.ndarray, match: Match, refer
 
 
 def assert_shows_image(shot: np.ndarray, image: np.ndarray, tube_colours, min_score=0.8,
-                       scales=np.geomspace(0.2, 3.0, 48)) -> Match:
+                       scales=SCALES) -> Match:
     """The screenshot contains `image` (found by template search) and its tubes in their colours."""
     match = find_image(shot, image, scales)
     assert match.score >= min_score, f"input image not found in the screenshot: {match}"
@@ -130,11 +133,11 @@ RED, BLUE = (45, 45, 205), (205, 110, 35)  # demo_scene's red and blue tubes, BG
 
 
 @pytest.mark.browser
-def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path):
+def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path, demo_scene):
     """The product's own recording (every stage of the detector, its blueprint) opens in the
     web viewer with the input image on screen, not an empty viewer."""
     require_chromium()
-    scene = demo_scene()
+    scene = demo_scene
     rrd = tmp_path / "demo.rrd"
     write_recording(rrd, scene.image, Params())
     red_in_input = int(tube_colour_mask(scene.image, RED).sum())
@@ -164,7 +167,7 @@ def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path):
 
 def test_served_viewer_answers_and_stops_completely(tmp_path):
     rrd = tmp_path / "image.rrd"
-    write_image_recording(rrd, demo_scene((160, 120)).image)
+    write_image_recording(rrd, draw.demo_scene((160, 120)).image)
     with serve_recording(rrd) as viewer:
         assert viewer.url == (f"http://127.0.0.1:{viewer.web_port}/?url="
                               f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{viewer.grpc_port}%2Fproxy")

@@ -4,22 +4,19 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 import detector
 from detector.common.compass import DIRECTIONS
-from tangle_viz.scenes import draw
-from tangle_viz.viz.stream import write_recording
+from helpers import rrd_verify
 from tangle_viz.viz.rrdio import has_blueprint, read_entities
-
-RERUN = Path(sys.executable).parent / "rerun"
+from tangle_viz.viz.stream import write_recording
 
 
 @pytest.fixture(scope="module")
-def x_recording(tmp_path_factory):
-    scene = draw.x_crossing()
+def x_recording(tmp_path_factory, x_crossing):
+    scene = x_crossing()
     path = tmp_path_factory.mktemp("rec") / "x.rrd"
     result = write_recording(path, scene.image, detector.Params(), method="paper")
     return path, result, read_entities(path), scene
@@ -27,7 +24,7 @@ def x_recording(tmp_path_factory):
 
 def test_rrd_verify_passes(x_recording):
     path = x_recording[0]
-    out = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    out = rrd_verify(path)
     assert out.returncode == 0, out.stderr
 
 
@@ -102,13 +99,9 @@ def test_blueprint_is_embedded(x_recording):
     assert has_blueprint(x_recording[0])
 
 
-def test_detect_cli_save(tmp_path):
-    import cv2
-
-    img = tmp_path / "x.png"
-    cv2.imwrite(str(img), draw.x_crossing().image)
+def test_detect_cli_save(tmp_path, x_image_path):
     out = tmp_path / "sub" / "x.rrd"
-    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(img), "--method", "paper", "--save", str(out)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(x_image_path), "--method", "paper",
+                        "--save", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert out.exists() and "/passes/NW/edges" in read_entities(out)
