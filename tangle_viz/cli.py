@@ -20,10 +20,10 @@ COMMANDS = {
     "demo": ("tangle_viz.commands.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
     "params": ("tangle_viz.commands.params", "main", "print every parameter (or --write FILE.toml)"),
     "synth": ("tangle_viz.commands.synth", "main", "generate a TANGLED-style synthetic data set with exact ground truth"),
-    "eval": ("tangle_viz.evaluation.evaluate", "eval_main", "measure the detector on a labelled data set (table, JSON, recordings)"),
-    "review": ("tangle_viz.evaluation.review", "review_main", "step through the failure cases 'eval --review DIR' wrote"),
-    "sweep": ("tangle_viz.evaluation.sweep", "sweep_main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
-    "compare": ("tangle_viz.evaluation.compare", "compare_main", "run two parameter files on one image, side by side in one recording"),
+    "eval": ("tangle_viz.commands.eval", "main", "measure the detector on a labelled data set (table, JSON, recordings)"),
+    "review": ("tangle_viz.commands.review", "main", "step through the failure cases 'eval --review DIR' wrote"),
+    "sweep": ("tangle_viz.commands.sweep", "main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
+    "compare": ("tangle_viz.commands.compare", "main", "run two parameter files on one image, side by side in one recording"),
     "bench": ("tangle_viz.commands.bench", "main", "time the detector per stage and per image on one core (--json, --batch)"),
 }
 

@@ -5,18 +5,16 @@ as tasks on a dask.distributed cluster: `tangle_viz.evaluation.cluster`), scores
 `tangle_viz.evaluation.metrics` (definitions there) and returns a JSON-ready dict: the totals, one row
 per image and the time per image. With `review_dir`, every image with a
 missed crossing, a false tangle or a wrong strand on top gets a recording with the ground
-truth beside the detector's trace (`tangle_viz.evaluation.review`).
+truth beside the detector's trace (`tangle_viz.viz.review_view`), indexed by
+`tangle_viz.evaluation.review`. `format_table` is the terminal table, `totals_markdown` the
+totals as markdown.
 
-`eval_main` is the command line: a table on the terminal, `--json` for the whole report,
-`--record` for the metrics as a Rerun recording (per image on the `image` timeline; the totals
-and accuracy against confidence as text and bar charts).
+`tangle-viz eval` is `tangle_viz.commands.eval`; `--record` draws the report as a Rerun
+recording with `tangle_viz.viz.eval_view`.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import math
 import os
 import queue
 import statistics
@@ -28,11 +26,12 @@ from pathlib import Path
 import cv2
 
 import detector
+from tangle_viz import memory
 
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
-from tangle_viz.errors import InputError, UsageError
-from tangle_viz.imageio import read_image, write_json_atomic
+from tangle_viz.errors import InputError
+from tangle_viz.imageio import read_image
 
 
 def _get(obj, name, default=None):
@@ -70,7 +69,7 @@ def _run_one(job: _Job):
     try:
         image = read_image(path)
         t0 = time.perf_counter()
-        result = detector.detect(image, job.params, method=job.method)
+        result = detector.detect(image, job.params, method=job.method, workspace=memory.workspace())
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
     except (InputError, ValueError) as e:
         msg = str(e).replace(path, job.image_path)  # the row names the image as the data set does
@@ -90,7 +89,7 @@ def _run_one(job: _Job):
     score = M.score_image(truth, result.tangles, result.width, result.height, job.radius, boxes)
     row.update(_row(score, result, elapsed_ms))
     if job.review_dir and score.errors:
-        from tangle_viz.evaluation.review import write_failure_picture, write_review_recording
+        from tangle_viz.viz.review_view import write_failure_picture, write_review_recording
 
         name = _review_name(job.index, job.image_path)
         same = write_review_recording(Path(job.review_dir) / name, image, job.image_path, job.params,
@@ -376,30 +375,7 @@ def format_table(report: dict, dataset: str = "") -> str:
     return "\n".join(lines)
 
 
-# --- the metrics recording ----------------------------------------------------------------------
-
-def metrics_blueprint():
-    import rerun.blueprint as rrb
-
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.TimeSeriesView(name="rates per image", origin="/metrics/image/rates"),
-                rrb.TimeSeriesView(name="counts per image", origin="/metrics/image/counts"),
-                rrb.TimeSeriesView(name="time per image (ms)", origin="/metrics/image/time_ms"),
-            ),
-            rrb.Horizontal(
-                rrb.TextDocumentView(name="totals", origin="/metrics/totals"),
-                rrb.BarChartView(name="fraction right per confidence bin (equal counts)",
-                                 origin="/metrics/confidence/right"),
-                rrb.BarChartView(name="tangles per confidence bin (0.1 wide)", origin="/metrics/confidence/count"),
-                rrb.TextLogView(name="images", origin="/metrics/log"),
-            ),
-        ),
-        rrb.TimePanel(state="expanded", timeline="image"),
-        collapse_panels=False,
-    )
-
+# --- the totals as markdown (the text of the metrics recording) -------------------------------
 
 def totals_markdown(report: dict, dataset: str = "") -> str:
     t = report["totals"]
@@ -420,172 +396,3 @@ def totals_markdown(report: dict, dataset: str = "") -> str:
               "| confidence bin | tangles | fraction right |", "|---|---:|---:|"]
     lines += [f"| {b['lo']:.2f} - {b['hi']:.2f} | {b['n']} | {_pct(b['right'])} |" for b in cf["bins"]]
     return "\n".join(lines) + "\n"
-
-
-def write_metrics_recording(path, report: dict, dataset: str = "") -> None:
-    """Metrics of every image on the `image` timeline, the totals as text and bar charts."""
-    import numpy as np
-    import rerun as rr
-
-    from tangle_viz.viz.stream import Stream
-
-    stream = Stream(Path(path), blueprint=metrics_blueprint())
-    rec = stream.rec
-    try:
-        for name in ("precision", "recall", "f1", "over_under"):
-            rec.log(f"metrics/image/rates/{name}", rr.SeriesPoints(names=[name], marker_sizes=[3.0]), static=True)
-        for name in ("tp", "fp", "fn", "wrong_top"):
-            rec.log(f"metrics/image/counts/{name}", rr.SeriesLines(names=[name]), static=True)
-        for row in report["rows"]:
-            rec.set_time("image", sequence=row["index"])
-            if "error" in row:
-                rec.log("metrics/log", rr.TextLog(row["error"], level="ERROR"))
-                continue
-            ou = row["top_correct"] / row["top_known"] if row["top_known"] else None
-            for name, v in (("precision", row["precision"]), ("recall", row["recall"]), ("f1", row["f1"]),
-                            ("over_under", ou)):
-                if v is not None:
-                    rec.log(f"metrics/image/rates/{name}", rr.Scalars(v))
-            for name in ("tp", "fp", "fn", "wrong_top"):
-                rec.log(f"metrics/image/counts/{name}", rr.Scalars(row[name]))
-            rec.log("metrics/image/time_ms", rr.Scalars(row["time_ms"]))
-            if row["position_error_px"] is not None:
-                rec.log("metrics/image/position_error_px", rr.Scalars(row["position_error_px"]))
-            level = "WARN" if row["errors"] else "INFO"
-            rec.log("metrics/log", rr.TextLog(
-                f"{row['image']}: {row['tp']} hit, {row['fn']} missed, {row['fp']} false, "
-                f"{row['wrong_top']} wrong top, {row['time_ms']:.0f} ms", level=level))
-        rec.reset_time()
-        rec.log("metrics/totals", rr.TextDocument(totals_markdown(report, dataset),
-                                                  media_type=rr.MediaType.MARKDOWN), static=True)
-        conf = report["totals"]["confidence"]
-
-        def bars(rows, key):
-            rows = [b for b in rows if b["n"]]
-            centres = np.array([(b["lo"] + b["hi"]) / 2 for b in rows], float)
-            widths = np.maximum(np.array([b["hi"] - b["lo"] for b in rows], float) * 0.9, 0.002)
-            return rr.BarChart(np.array([float(b[key]) for b in rows], float), abscissa=centres, widths=widths)
-
-        # equal-count bins: the confidences crowd near 1, where fixed bins would hold almost all
-        if any(b["n"] for b in conf["quantile_bins"]):
-            rec.log("metrics/confidence/right", bars(conf["quantile_bins"], "right"), static=True)
-            rec.log("metrics/confidence/count", bars(conf["bins"], "n"), static=True)
-        # the fraction right per fixed bin as scalars on a `confidence_pct` timeline (bin centre, %)
-        for b in conf["bins"]:
-            if b["n"]:
-                c = (b["lo"] + b["hi"]) / 2
-                rec.set_time("confidence_pct", sequence=int(round(100 * c)))
-                rec.log("metrics/confidence/right_series", rr.Scalars(b["right"]))
-                rec.log("metrics/confidence/ideal", rr.Scalars(float(c)))
-    except BaseException:
-        stream.discard()
-        raise
-    stream.close()
-
-
-# --- tangle-viz eval ----------------------------------------------------------------------------
-
-def _radius(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be 0 or more: {text}")
-    return v
-
-
-def parser():
-    from tangle_viz.commands.args import Parser, int_at_least
-
-    p = Parser(prog="tangle-viz eval", description="Measure the detector on a labelled data set.")
-    p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set "
-                                                      "such as ../shared/data/mbest/S1")
-    p.add_argument("--method", default=None,
-                   help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
-    p.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
-                   help="processes, each with one OpenCV thread: N uses N cores (default 1); with --cluster, "
-                        "tasks at a time (default: all at once)")
-    p.add_argument("--cluster", metavar="ADDR",
-                   help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
-                        "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths")
-    p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
-    p.add_argument("--match-radius", type=_radius, default=M.DEFAULT_RADIUS, metavar="PX",
-                   help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)")
-    p.add_argument("--review", metavar="DIR", help="write a recording per failure case and an index to DIR")
-    p.add_argument("--json", metavar="OUT", help="write the whole report (totals and per-image rows) as JSON")
-    p.add_argument("--record", metavar="OUT.rrd", help="write the metrics as a Rerun recording")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--color", action="append", default=[], metavar="C",
-                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
-    p.add_argument("--colors-from-truth", action="store_true",
-                   help="select each image's wires by the colours its ground truth gives (synthetic sets): "
-                        "the paper's setting, where the wires of interest are known by colour")
-    p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
-    return p
-
-
-def _check_output(path, what):
-    if path is None:
-        return
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{what} {path}: is a directory")
-    if p.parent != Path("") and p.parent.exists() and not p.parent.is_dir():
-        raise UsageError(f"{what} {path}: {p.parent} is not a directory")
-
-
-def _connected(address):
-    if address is None:
-        return contextlib.nullcontext()
-    from tangle_viz.evaluation.cluster import Cluster
-
-    cluster = Cluster(address)
-    if not cluster.threads():
-        print(f"tangle-viz eval: {address} has no workers yet; the images wait for one", file=sys.stderr)
-    return cluster
-
-
-def eval_main(argv) -> int:
-    from tangle_viz.commands.args import method_name
-    from tangle_viz.config import build_params
-    from tangle_viz.evaluation.datasets import load_dataset
-
-    args = parser().parse_args(argv)
-    params = build_params(args.config, args.set, args.color)
-    method = method_name(args.method)
-    _check_output(args.json, "--json")
-    _check_output(args.record, "--record")
-    if args.review and Path(args.review).exists() and not Path(args.review).is_dir():
-        raise UsageError(f"--review {args.review}: exists and is not a directory")
-    if args.cluster is not None:
-        from tangle_viz.evaluation.cluster import check
-
-        check(args.cluster)  # a bad address or a missing extra, before the data set loads
-    try:
-        samples = load_dataset(args.dataset, limit=args.limit)  # the limit applies per label set there
-    except ValueError as e:
-        msg = str(e)
-        raise InputError(msg if str(args.dataset) in msg else f"{args.dataset}: {msg}") from None
-    except (OSError, KeyError, TypeError) as e:
-        raise InputError(f"{args.dataset}: cannot load data set ({e})") from None
-    samples = list(samples)[: args.limit] if args.limit else list(samples)
-    if not samples:
-        raise InputError(f"{args.dataset}: no images")
-    with _connected(args.cluster) as cluster:
-        report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
-                          review_dir=args.review, radius=args.match_radius,
-                          colors_from_truth=args.colors_from_truth, cluster=cluster)
-    report["dataset"] = str(args.dataset)
-    print(format_table(report, str(args.dataset)))
-    for row in report["rows"]:
-        if "error" in row:
-            print(f"tangle-viz eval: error: {row['error']}", file=sys.stderr)
-    if args.json:
-        write_json_atomic(args.json, report)
-        print(f"report written: {args.json}", file=sys.stderr)
-    if args.record:
-        write_metrics_recording(args.record, report, str(args.dataset))
-        print(f"recording written: {args.record}", file=sys.stderr)
-    return 1 if report["totals"]["failed_images"] else 0

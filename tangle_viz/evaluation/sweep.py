@@ -7,11 +7,14 @@ sampler) is evaluated on the data set with `tangle_viz.evaluation.evaluate` (the
 - `sweep.csv`: one row per trial: the swept knobs, then the metrics.
 - `sweep.json`: the same with the full parameters of every trial, the grid and the best trial.
 - `sweep.rrd`: one point per trial on the `trial` timeline: F1, precision, recall, over/under
-  accuracy and time per image as plots, the swept values, a log line per trial and the table.
+  accuracy and time per image as plots, the swept values, a log line per trial and the table
+  (`tangle_viz.viz.sweep_view`).
 - `best.toml`: the best setting as a parameters file (`tangle-viz detect --config best.toml`).
 
 Grid values: `KEY=V1,V2,...`, or `KEY=LO:HI:STEP` (inclusive), or, with `--optimize` only,
 `KEY=LO:HI` (any value in the range). KEY is a parameter name or one of the aliases below.
+Here: the grid, the runners, the proposers, the tables and the report; the command is
+`tangle_viz.commands.sweep`.
 """
 
 from __future__ import annotations
@@ -22,20 +25,14 @@ import io
 import itertools
 import math
 import multiprocessing as mp
-import sys
-import time
 from dataclasses import dataclass
-from pathlib import Path
 
 from detector import Params
 
-from tangle_viz.commands.args import Parser, method_name
-from tangle_viz.evaluation.cluster import Cluster, check as check_cluster
-from tangle_viz.config import build_params, parse_value, to_toml
+from tangle_viz.evaluation.cluster import Cluster
+from tangle_viz.config import parse_value
 from tangle_viz.errors import InputError, UsageError
-from tangle_viz.imageio import write_json_atomic, write_text_atomic
 from tangle_viz.memory import keep_freed_memory
-from tangle_viz.evaluation.evaluate import Progress
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
 ALIASES = {
@@ -352,109 +349,6 @@ class OptunaProposer:
             self.study.tell(trial, value)
 
 
-# --- progress ----------------------------------------------------------------------------------------
-
-# --- the recording -----------------------------------------------------------------------------------
-
-PLOTS = {  # entity under sweep/ -> (metric, series name, colour)
-    "detection/f1": ("f1", "F1", (0, 200, 120)),
-    "detection/precision": ("precision", "precision", (70, 140, 255)),
-    "detection/recall": ("recall", "recall", (255, 170, 40)),
-    "detection/f1_with_top": ("f1_with_top", "F1 with strand on top", (200, 80, 220)),
-    "over_under/accuracy": ("over_under_accuracy", "over/under accuracy", (255, 90, 90)),
-    "over_under/accuracy_per_window": ("accuracy_per_window", "eq. 6 accuracy per window", (150, 150, 150)),
-    "time/ms_per_image": ("time_ms_per_image", "time per image (ms)", (60, 200, 230)),
-}
-
-
-def sweep_blueprint(axes: list[Axis], n_trials: int):
-    """Top: the metrics per trial (rates on a fixed 0..1 axis, so plots compare at a glance).
-    Bottom: the value of each swept key per trial, the table of trials best first, the log.
-    Every plot spans all planned trials with a trial's margin, so none sits on the edge."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    from tangle_viz.viz.blueprint import side_panels
-
-    trials = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seq=-1),
-                                                  end=rr.TimeRangeBoundary.absolute(seq=n_trials)))
-
-    unit = rrb.ScalarAxis(range=(0.0, 1.04), zoom_lock=False)  # a little headroom: 100 % stays visible
-    # legends where the points rarely are: detection rates of the paper's method sit low, the
-    # over/under and per-window accuracies high
-    low_legend, high_legend = rrb.PlotLegend(rrb.Corner2D.LeftBottom), rrb.PlotLegend(rrb.Corner2D.LeftTop)
-    settings = [rrb.TimeSeriesView(name=f"{a.key} per trial", origin=f"/sweep/setting/{a.key}", axis_x=trials,
-                                   plot_legend=rrb.PlotLegend(visible=False)) for a in axes]
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.TimeSeriesView(name="detection: F1, precision, recall", origin="/sweep/detection",
-                                   axis_x=trials, axis_y=unit, plot_legend=high_legend),
-                rrb.TimeSeriesView(name="strand on top: over/under accuracy", origin="/sweep/over_under",
-                                   axis_x=trials, axis_y=unit, plot_legend=low_legend),
-                rrb.TimeSeriesView(name="time per image (ms)", origin="/sweep/time", axis_x=trials,
-                                   plot_legend=rrb.PlotLegend(visible=False)),
-            ),
-            rrb.Horizontal(
-                rrb.Vertical(*settings, name="swept values"),
-                rrb.Tabs(rrb.TextDocumentView(name="trials, best first", origin="/sweep/table"),
-                         rrb.TextDocumentView(name="parameters", origin="/sweep/params")),
-                rrb.TextLogView(name="trials", origin="/sweep/log"),
-                column_shares=[1, 2, 1],
-            ),
-            row_shares=[3, 2],
-        ),
-        *side_panels("trial"),
-    )
-
-
-class SweepRecording:
-    """One point per trial on the `trial` timeline; the table of trials at the end."""
-
-    def __init__(self, path: Path | None, connect: str | None, axes: list[Axis], n_trials: int, base: Params,
-                 method: str):
-        import rerun as rr
-
-        from tangle_viz.viz.stream import Stream
-
-        self.rr = rr
-        self.stream = Stream(path, connect, blueprint=sweep_blueprint(axes, n_trials), styling=False)
-        rec = self.stream.rec
-        for entity, (_, name, color) in PLOTS.items():
-            rec.log(f"sweep/{entity}", rr.SeriesLines(names=[name], colors=[color], widths=[1.5]), static=True)
-            rec.log(f"sweep/{entity}", rr.SeriesPoints(names=[name], colors=[color], markers="circle",
-                                                       marker_sizes=[4.0]), static=True)
-        for a in axes:
-            rec.log(f"sweep/setting/{a.key}", rr.SeriesPoints(names=[a.key], markers="diamond",
-                                                             marker_sizes=[4.0]), static=True)
-        rec.log("sweep/params", rr.TextDocument(params_markdown(axes, base, method),
-                                                media_type=rr.MediaType.MARKDOWN), static=True)
-
-    def log_trial(self, row: dict) -> None:
-        rr, rec = self.rr, self.stream.rec
-        rec.set_time("trial", sequence=row["trial"])
-        m = row["metrics"]
-        if m is None:
-            rec.log("sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {row['error']}",
-                                            level="ERROR"))
-            return
-        for entity, (metric, _, _) in PLOTS.items():
-            if m.get(metric) is not None:
-                rec.log(f"sweep/{entity}", rr.Scalars(float(m[metric])))
-        for key, value in row["setting"].items():
-            if isinstance(value, (int, float)):
-                rec.log(f"sweep/setting/{key}", rr.Scalars(float(value)))
-        rec.log("sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {summary_text(m)}",
-                                        level="INFO"))
-
-    def log_table(self, markdown: str) -> None:
-        self.stream.rec.log("sweep/table", self.rr.TextDocument(markdown, media_type=self.rr.MediaType.MARKDOWN),
-                            static=True)
-
-    def close(self, keep=True):
-        return self.stream.close(keep=keep)
-
-
 # --- tables ------------------------------------------------------------------------------------------
 
 def params_markdown(axes: list[Axis], base: Params, method: str) -> str:
@@ -494,6 +388,12 @@ def rank_key(row: dict, objective: str):
 def best_row(rows: list[dict], objective: str) -> dict | None:
     scored = [r for r in rows if r["metrics"] and r["metrics"].get(objective) is not None]
     return min(scored, key=lambda r: rank_key(r, objective)) if scored else None
+
+
+def progress_note(rows: list[dict], objective: str) -> str:
+    """The progress bar's note: the best objective so far."""
+    best = best_row(rows, objective)
+    return f"best {objective} {_pct(best['metrics'][objective])}" if best else ""
 
 
 TABLE_METRICS = ("f1", "precision", "recall", "f1_with_top", "over_under_accuracy", "accuracy_per_window",
@@ -550,50 +450,10 @@ def _csv(v):
     return v
 
 
-# --- the command ---------------------------------------------------------------------------------------
+# --- a sweep ------------------------------------------------------------------------------------------
 
-def parser() -> Parser:
-    aliases = "; ".join(f"{a} = {' + '.join(k)}" for a, k in ALIASES.items())
-    p = Parser(prog="tangle-viz sweep", description="Evaluate a grid of parameter settings on a data set.",
-               epilog=f"Grid key aliases: {aliases}. Any parameter name works too (see 'tangle-viz params').")
-    p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                   help="values to try: KEY=1,2,3 or KEY=LO:HI:STEP (or KEY=LO:HI with --optimize); repeat")
-    p.add_argument("--optimize", type=_at_least(1), default=None, metavar="N",
-                   help="run N trials of Optuna's sampler instead of the full grid (extra: tangle-viz[optuna])")
-    p.add_argument("--objective", choices=OBJECTIVES, default="f1",
-                   help="what 'best' means (default: %(default)s, detection F1 per crossing)")
-    p.add_argument("--seed", type=_at_least(0), default=0, help="Optuna sampler seed (default %(default)s)")
-    p.add_argument("--jobs", type=_at_least(1), default=None, metavar="N",
-                   help="trials at a time: worker processes, or tasks on the cluster (default 1 / all workers)")
-    p.add_argument("--cluster", metavar="ADDR", help="run trials on a dask.distributed scheduler, tcp://HOST:PORT")
-    p.add_argument("--out", default="recordings/sweep", metavar="DIR",
-                   help="folder for sweep.csv, sweep.json, sweep.rrd, best.toml (default: %(default)s)")
-    p.add_argument("--connect", metavar="URL", help="also stream the plots live to a running viewer")
-    p.add_argument("--limit", type=_at_least(1), default=None, metavar="N", help="only the first N images")
-    p.add_argument("--match-radius", type=float, default=None, metavar="PX",
-                   help="matching radius in px at 640x480 (default: the evaluation's)")
-    p.add_argument("--method", default=None, help="detection method (default: the default method)")
-    p.add_argument("--color", action="append", default=[], metavar="C", help="wire colour, for every trial")
-    p.add_argument("--config", metavar="FILE.toml", help="parameters the grid starts from")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    return p
-
-
-def _at_least(lo: int):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise UsageError(f"not an integer: {text!r}") from None
-        if v < lo:
-            raise UsageError(f"must be at least {lo}: {v}")
-        return v
-    return parse
-
-
-def _load_samples(dataset: str, limit):
+def load_samples(dataset: str, limit):
+    """The data set's samples (the first `limit`); InputError when it cannot be read or is empty."""
     from tangle_viz.evaluation.datasets import load_dataset
 
     try:
@@ -606,6 +466,15 @@ def _load_samples(dataset: str, limit):
     if not samples:
         raise InputError(f"{dataset}: no images")
     return samples
+
+
+def make_runner(cluster: str | None, jobs: int | None, samples):
+    """Where the trials run: on the dask cluster at `cluster`, in `jobs` processes, or here."""
+    if cluster is not None:
+        return DaskRunner(cluster, jobs, samples)
+    if (jobs or 1) > 1:
+        return ProcessRunner(jobs)
+    return InlineRunner()
 
 
 def run_trials(proposer, runner, make_params, samples, method: str, radius: float, objective: str, on_row):
@@ -643,19 +512,12 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
     return sorted(rows, key=lambda r: r["trial"]), None
 
 
-def _make_runner(args, samples):
-    if args.cluster is not None:
-        return DaskRunner(args.cluster, args.jobs, samples)
-    if (args.jobs or 1) > 1:
-        return ProcessRunner(args.jobs)
-    return InlineRunner()
-
-
-def _report(args, samples, method, radius, axes, base, proposer, rows, best, complete, wall_s) -> dict:
+def sweep_report(dataset, samples, method, radius, axes, base, proposer, rows, best, complete, wall_s,
+                 optimize: bool, objective: str) -> dict:
     """The sweep.json document."""
     return {
-        "dataset": str(args.dataset), "images": len(samples), "method": method,
-        "mode": "optuna" if args.optimize is not None else "grid", "objective": args.objective,
+        "dataset": str(dataset), "images": len(samples), "method": method,
+        "mode": "optuna" if optimize else "grid", "objective": objective,
         "complete": complete, "trials_planned": proposer.total, "wall_s": round(wall_s, 2),
         "match_radius_at_640x480": radius, "aliases": {k: list(v) for k, v in ALIASES.items()},
         "grid": [{"key": a.key, "knobs": list(a.knobs), "values": list(a.values) if a.values else None,
@@ -665,76 +527,3 @@ def _report(args, samples, method, radius, axes, base, proposer, rows, best, com
                                            "metrics": best["metrics"], "params": best["params"]},
         "trials": rows,
     }
-
-
-def sweep_main(argv) -> int:
-    from tangle_viz.evaluation import metrics as M
-
-    args = parser().parse_args(argv)
-    base = build_params(args.config, args.set, args.color)
-    method = method_name(args.method)
-    radius = M.DEFAULT_RADIUS if args.match_radius is None else args.match_radius
-    if not (radius >= 0 and math.isfinite(radius)):
-        raise UsageError(f"--match-radius must be 0 or more, got {args.match_radius}")
-    axes = parse_grid(args.grid, base, optimize=args.optimize is not None)
-    if args.cluster is not None:
-        check_cluster(args.cluster)
-    if args.optimize is not None:
-        proposer = OptunaProposer(axes, args.optimize, args.seed)
-    else:
-        settings = grid_settings(axes)
-        if len(settings) > MAX_TRIALS:
-            raise UsageError(f"the grid has {len(settings)} combinations, more than {MAX_TRIALS}: use --optimize N")
-        proposer = GridProposer(settings)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    samples = _load_samples(args.dataset, args.limit)
-
-    # nothing is written before the data set loaded and the cluster answered
-    runner = _make_runner(args, samples)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        recording = SweepRecording(out / "sweep.rrd", args.connect, axes, proposer.total, base, method)
-    except BaseException:
-        runner.close(cancel=True)
-        raise
-    bar = Progress(proposer.total, not args.no_progress, width=24, label="sweep", unit="trials", every_step=True)
-
-    def on_row(row, rows):
-        recording.log_trial(row)
-        best = best_row(rows, args.objective)
-        bar.update(len(rows), f"best {args.objective} {_pct(best['metrics'][args.objective])}" if best else "")
-
-    t0 = time.perf_counter()
-    try:
-        try:
-            rows, interrupted = run_trials(proposer, runner, lambda s: apply_setting(base, axes, s),
-                                           samples, method, radius, args.objective, on_row)
-        finally:
-            bar.close()
-        best = best_row(rows, args.objective)
-        recording.log_table(markdown_table(rows, axes, args.objective, best))
-    except BaseException:
-        runner.close(cancel=True)
-        recording.close(keep=False)
-        raise
-    written = recording.close()
-    report = _report(args, samples, method, radius, axes, base, proposer, rows, best, interrupted is None,
-                     time.perf_counter() - t0)
-    write_text_atomic(out / "sweep.csv", csv_text(rows, axes))
-    write_json_atomic(out / "sweep.json", report)
-    print(terminal_table(rows, axes, best))
-    if best is not None:
-        write_text_atomic(out / "best.toml", to_toml(Params.from_dict(best["params"])))
-        print(f"\nbest by {args.objective}: trial {best['trial']}: {best['setting_text']}: {summary_text(best['metrics'])}")
-    else:
-        (out / "best.toml").unlink(missing_ok=True)  # a previous sweep's best is not this one's
-        print(f"\nno trial gave a {args.objective} (no crossings in the data set?); best.toml not written")
-    print(f"written: {out / 'sweep.csv'}, {out / 'sweep.json'}, {written or '(no file)'}"
-          + (f", {out / 'best.toml'}" if best else ""), file=sys.stderr)
-    if interrupted is not None:
-        print(f"tangle-viz sweep: stopped after {len(rows)} of {proposer.total} trials; "
-              "the files hold those", file=sys.stderr)
-        raise interrupted
-    return 1 if any(r["metrics"] is None for r in rows) else 0

@@ -1,7 +1,9 @@
-"""The default layout every recording opens with, built in one place."""
+"""The default layout every recording opens with, built in one place: the detector's (per
+method), `compare`'s, `eval --record`'s, `eval --review`'s and `sweep`'s."""
 
 from __future__ import annotations
 
+import rerun as rr
 import rerun.blueprint as rrb
 
 from detector.common.compass import DIRECTIONS
@@ -115,4 +117,85 @@ def compare_blueprint(name_a: str = "a", name_b: str = "b") -> rrb.Blueprint:
             row_shares=[3, 1],
         ),
         *side_panels(),
+    )
+
+
+def review_blueprint() -> rrb.Blueprint:
+    """`eval --review`: truth and result side by side over the input; the detector's own layout
+    in a second tab."""
+    side_by_side = rrb.Vertical(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name="ground truth", origin="/",
+                              contents=["/input/image", "/truth/**", "/review/**"]),
+            rrb.Spatial2DView(name="detector result", origin="/",
+                              contents=["/input/image", "/tangles/**", "/review/**"]),
+        ),
+        rrb.Horizontal(
+            rrb.TextDocumentView(name="what went wrong", origin="/review/summary"),
+            rrb.TextLogView(name="decisions", origin="/decisions"),
+        ),
+        row_shares=[3, 1],
+        name="truth vs result",
+    )
+    return rrb.Blueprint(rrb.Tabs(side_by_side, detector_blueprint().root_container),
+                         rrb.TimePanel(state="expanded", timeline="step"), collapse_panels=False)
+
+
+def metrics_blueprint() -> rrb.Blueprint:
+    """`tangle-viz eval --record`: the metrics per image on the `image` timeline above; the
+    totals, accuracy per confidence bin and the log of images below."""
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(name="rates per image", origin="/metrics/image/rates"),
+                rrb.TimeSeriesView(name="counts per image", origin="/metrics/image/counts"),
+                rrb.TimeSeriesView(name="time per image (ms)", origin="/metrics/image/time_ms"),
+            ),
+            rrb.Horizontal(
+                rrb.TextDocumentView(name="totals", origin="/metrics/totals"),
+                rrb.BarChartView(name="fraction right per confidence bin (equal counts)",
+                                 origin="/metrics/confidence/right"),
+                rrb.BarChartView(name="tangles per confidence bin (0.1 wide)", origin="/metrics/confidence/count"),
+                rrb.TextLogView(name="images", origin="/metrics/log"),
+            ),
+        ),
+        rrb.TimePanel(state="expanded", timeline="image"),
+        collapse_panels=False,
+    )
+
+
+def sweep_blueprint(axes, n_trials: int) -> rrb.Blueprint:
+    """Top: the metrics per trial (rates on a fixed 0..1 axis, so plots compare at a glance).
+    Bottom: the value of each swept key per trial, the table of trials best first, the log.
+    Every plot spans all planned trials with a trial's margin, so none sits on the edge.
+    `axes`: the swept keys (`tangle_viz.evaluation.sweep.Axis`)."""
+    trials = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seq=-1),
+                                                  end=rr.TimeRangeBoundary.absolute(seq=n_trials)))
+
+    unit = rrb.ScalarAxis(range=(0.0, 1.04), zoom_lock=False)  # a little headroom: 100 % stays visible
+    # legends where the points rarely are: detection rates of the paper's method sit low, the
+    # over/under and per-window accuracies high
+    low_legend, high_legend = rrb.PlotLegend(rrb.Corner2D.LeftBottom), rrb.PlotLegend(rrb.Corner2D.LeftTop)
+    settings = [rrb.TimeSeriesView(name=f"{a.key} per trial", origin=f"/sweep/setting/{a.key}", axis_x=trials,
+                                   plot_legend=rrb.PlotLegend(visible=False)) for a in axes]
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(name="detection: F1, precision, recall", origin="/sweep/detection",
+                                   axis_x=trials, axis_y=unit, plot_legend=high_legend),
+                rrb.TimeSeriesView(name="strand on top: over/under accuracy", origin="/sweep/over_under",
+                                   axis_x=trials, axis_y=unit, plot_legend=low_legend),
+                rrb.TimeSeriesView(name="time per image (ms)", origin="/sweep/time", axis_x=trials,
+                                   plot_legend=rrb.PlotLegend(visible=False)),
+            ),
+            rrb.Horizontal(
+                rrb.Vertical(*settings, name="swept values"),
+                rrb.Tabs(rrb.TextDocumentView(name="trials, best first", origin="/sweep/table"),
+                         rrb.TextDocumentView(name="parameters", origin="/sweep/params")),
+                rrb.TextLogView(name="trials", origin="/sweep/log"),
+                column_shares=[1, 2, 1],
+            ),
+            row_shares=[3, 2],
+        ),
+        *side_panels("trial"),
     )
