@@ -69,6 +69,7 @@ PALETTE = {  # RGB hex: common colours of each kind of strand
     "rope": ["#c8b48c", "#e6e1d2", "#b42828", "#283c8c", "#3c7840", "#dcb432", "#dc6e28", "#2d2d2d", "#8c5a8c"],
     "hose": ["#2d9637", "#e6c31e", "#eb6e19", "#235ab4", "#282828", "#c3281e", "#8c8c8c", "#50b4c8"],
 }
+BACKGROUND_SETS = ("classic", "photo")  # `synth --backgrounds`: procedural floors, or photographs and prints
 INDOOR_BACKGROUNDS = ("flat", "gradient", "wood", "cloth", "tiles")
 OUTDOOR_BACKGROUNDS = ("concrete", "asphalt", "grass", "wood", "tiles")
 
@@ -97,8 +98,11 @@ def plan_images(n: int, seed: int) -> list[tuple[tuple[int, int], bool]]:
     return [(LARGE if large[i] else SMALL, not plain[i]) for i in range(n)]
 
 
-def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
+def generate(out_dir, n: int = 100, seed: int = 0, progress=None, backgrounds: str = "classic") -> list[dict]:
     """Write `n` images with ground truth and a ``dataset.json`` index to `out_dir`.
+
+    `backgrounds`: "classic" (the procedural floors above) or "photo" (photographs, prints and
+    distractors: `tangle_viz.scenes.backgrounds`, needs scikit-image).
 
     Returns the index entries. Every file is written to a temporary name and renamed when
     complete, the index last, so an interrupted run never leaves a half-written file.
@@ -111,7 +115,7 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
         os.remove(index_path)  # an old index must not describe files being replaced
     entries = []
     for i, (size, crossing) in enumerate(plan_images(n, seed)):
-        image, label, truth = make_image(np.random.default_rng([seed, i]), size, crossing)
+        image, label, truth = make_image(np.random.default_rng([seed, i]), size, crossing, backgrounds=backgrounds)
         stem = f"img{i:04d}"
         q = truth["scene"]["jpeg_quality"]
         name = stem + (".jpg" if q is not None else ".png")
@@ -133,6 +137,8 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
         if progress:
             progress(i, entries[-1])
     index = {"generator": "tangle_viz.synth", "version": 1, "seed": seed, "n": n, "images": entries}
+    if backgrounds != "classic":  # the classic index stays byte for byte what it was
+        index["backgrounds"] = backgrounds
     _write_atomic(index_path, _json_bytes(index))
     return entries
 
@@ -150,12 +156,27 @@ def _write_atomic(path: str, data: bytes) -> None:
 
 # --- one image --------------------------------------------------------------------------------
 
-def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200):
-    """One synthetic photo: (BGR uint8 image, uint8 label image, truth dict without file names)."""
+def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200,
+               backgrounds: str = "classic"):
+    """One synthetic photo: (BGR uint8 image, uint8 label image, truth dict without file names).
+
+    `backgrounds` "photo": a photograph or a print with distractors on it instead of the
+    procedural floors (`tangle_viz.scenes.backgrounds`)."""
     w, h = size
     outdoor = bool(rng.random() < 0.45)
-    bg_kind = str(rng.choice(OUTDOOR_BACKGROUNDS if outdoor else INDOOR_BACKGROUNDS))
-    background = make_background(rng, bg_kind, size)
+    detail = None
+    if backgrounds == "photo":
+        from tangle_viz.scenes import backgrounds as photo_bg
+
+        bg_kind = photo_bg.pick_kind(rng)
+        background, detail = photo_bg.make(rng, bg_kind, size)
+        wire_rgbs = [tuple(int(c[j: j + 2], 16) for j in (1, 3, 5)) for c in PALETTE["wire"] + PALETTE["hose"]]
+        background, detail["distractors"] = photo_bg.distractors(rng, background, size, wire_rgbs)
+    elif backgrounds == "classic":
+        bg_kind = str(rng.choice(OUTDOOR_BACKGROUNDS if outdoor else INDOOR_BACKGROUNDS))
+        background = make_background(rng, bg_kind, size)
+    else:
+        raise ValueError(f"unknown backgrounds {backgrounds!r}: choose from {', '.join(BACKGROUND_SETS)}")
     bg_mean = background.reshape(-1, 3).mean(axis=0)[::-1]  # RGB
     shadow = _shadow_params(rng, outdoor, w)
 
@@ -182,7 +203,8 @@ def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max
     truth = {
         "width": w,
         "height": h,
-        "scene": {"light": "outdoor" if outdoor else "indoor", "background": bg_kind, **scene_info},
+        "scene": {"light": "outdoor" if outdoor else "indoor", "background": bg_kind, **scene_info,
+                  **({"background_detail": detail} if detail is not None else {})},
         "strands": [
             {
                 "id": k + 1,
@@ -712,12 +734,22 @@ def synth_main(argv=None) -> int:
     parser.add_argument("out", metavar="OUT", help="output folder (created if missing)")
     parser.add_argument("--n", type=int_at_least(1), default=100, help="number of images (default 100)")
     parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)")
+    parser.add_argument("--backgrounds", choices=BACKGROUND_SETS, default="classic",
+                        help="classic: procedural floors (wood, tiles, cloth, grass...; default); photo: crops of "
+                             "photographs, printed patterns (checkerboards, splatter, stripes, foliage), cast shadows "
+                             "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
+                             "(pip install 'tangle-viz[photos]')")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
+    if args.backgrounds == "photo":
+        from tangle_viz.scenes import backgrounds as photo_bg
+
+        if not photo_bg.available():
+            parser.error("--backgrounds photo needs scikit-image: pip install 'tangle-viz[photos]'")
     t0 = time.perf_counter()
     try:
-        entries = generate(args.out, args.n, args.seed)
+        entries = generate(args.out, args.n, args.seed, backgrounds=args.backgrounds)
     except OSError as e:
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
         return 1
