@@ -93,6 +93,19 @@ class Params:
     strands_min_area_px: int = _knob(
         300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
     )
+    strands_min_wire_probability: float = _knob(
+        0.3, "0..1", "strands: skeleton branches of the wire mask less likely than this to be wire (tube shading, "
+        "constant width, paired edges, elongation: detector/strands/wires.py) leave the mask with the pixels "
+        "around them (0 = keep the mask as Otsu made it)", lo=0, hi=1,
+    )
+    strands_max_wire_width_px: float = _knob(
+        40.0, "px at 640x480 (scaled by the image diagonal)", "strands: mask regions wider than this over "
+        "more than a crossing's area are background, not wire, and are dropped", lo=4, hi=10000,
+    )
+    min_crossing_confidence: float = _knob(
+        0.5, "0..1", "strands: crossing candidates less likely than this to be a real crossing "
+        "(crossing_confidence, detector/strands/crossing.py) are not reported", lo=0, hi=1,
+    )
     strands_spur_widths: float = _knob(
         1.2, "tube widths", "strands: skeleton branches with a free end shorter than this are spurs and pruned",
         lo=0, hi=20,

@@ -19,6 +19,7 @@ class Tangle:
     window: int  # raster index of the deciding window within that pass
     passes: tuple[str, ...] = ()  # every pass that saw this crossing
     votes: int = 1  # window decisions merged into this tangle
+    crossing_confidence: float | None = None  # strands: P(this is a real crossing); paper: None
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -27,6 +28,8 @@ class Tangle:
         for k in ("x", "y", "over_angle_deg", "under_angle_deg"):
             d[k] = round(float(d[k]), 2)
         d["confidence"] = round(float(d["confidence"]), 4)
+        if d["crossing_confidence"] is not None:
+            d["crossing_confidence"] = round(float(d["crossing_confidence"]), 4)
         return d
 
 

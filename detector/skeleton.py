@@ -25,12 +25,14 @@ from .small_arrays import median
 from .strands_combine import features, probability
 from .strands_cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from .strands_junctions import candidates
+from .strands.crossing import crossing_confidence, crossing_features
+from .strands.wires import wire_mask, wire_warnings
 from .strands_mask import strand_mask
 from .strands_skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
 from .timing import Clock
 
 NAME = "strands"
-STAGES = ("mask", "skeleton", "junctions", "edge maps", "cues")
+STAGES = ("mask", "wires", "skeleton", "junctions", "edge maps", "cues")
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None) -> Result:
@@ -53,6 +55,17 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     wire = sm.mask
+    prob_map = None
+    if sm.source != "mask":  # an external mask is taken as it is
+        wm = wire_mask(img, wire, params)
+        wire, prob_map = wm.mask, wm.probability
+        said = wire_warnings(wm, coverage, sm.source == "color")
+        warnings += said
+        if trace is not None:
+            trace("wires", mask=wm.mask, raw=wm.raw, tube=wm.tube, probability=wm.probability, regions=wm.regions,
+                  branches=wm.branches, kept_fraction=wm.kept_fraction, blob_fraction=wm.blob_fraction,
+                  warnings=said)
+        clock.lap("wires")
     radius_map = distance_to_background(wire)
     skel = thin(wire)
     on_skel = radius_map[skel]
@@ -83,12 +96,17 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None)
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)
             over = 0 if p_a >= 0.5 else 1
+            xf = crossing_features(cand, prob_map, width, p_a)
+            pc = crossing_confidence(xf)
             if trace is not None:
                 trace("cues", index=i, candidate=cand, cues=cues, features=features(scores), probability=p_a,
-                      over=over)
+                      over=over, crossing_features=xf, crossing_confidence=pc,
+                      kept=pc >= params.min_crossing_confidence)
+            if pc < params.min_crossing_confidence:
+                continue
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
             tangles.append(Tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], NAME, -1,
-                                  (NAME,), 1))
+                                  (NAME,), 1, crossing_confidence=pc))
     tangles.sort(key=lambda t: (t.y, t.x))
     tangles = tuple(tangles)
     clock.lap("cues")

@@ -71,6 +71,14 @@ def strands_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Tabs(
                     rrb.Spatial2DView(name="wire mask", origin="/", contents=["/strands/mask"]),
+                    rrb.Spatial2DView(name="wires: kept and dropped", origin="/",
+                                      contents=["/input/image", "/strands/wires/dropped", "/strands/wires/kept",
+                                                "/strands/wires/regions"]),
+                    rrb.Spatial2DView(name="wires: P(wire)", origin="/",
+                                      contents=["/strands/wires/probability", "/strands/wires/dropped"]),
+                    rrb.Spatial2DView(name="wires: tube contrast", origin="/",
+                                      contents=["/strands/wires/tube_contrast"]),
+                    rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
                     rrb.TextDocumentView(name="parameters", origin="/params"),

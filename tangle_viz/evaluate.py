@@ -367,6 +367,14 @@ def format_table(report: dict, dataset: str = "") -> str:
         "  right by confidence   " + "  ".join(f"[{b['lo']:.3f}, {b['hi']:.3f}]: {_pct(b['right'])} of {b['n']}"
                          for b in cf["quantile_bins"] if b["n"]),
     ]
+    xc = t.get("crossing_confidence")
+    if xc and xc["tangles"]:
+        lines += [
+            f"crossing confidence     ROC AUC {xc['roc_auc']}, calibration error {xc['expected_calibration_error']} "
+            f"({xc['real']} of {xc['tangles']} tangles real)",
+            "  real by confidence    " + "  ".join(f"[{b['lo']:.1f}, {b['hi']:.1f}]: {_pct(b['right'])} of {b['n']}"
+                                                   for b in xc["bins"] if b["n"]),
+        ]
     if t["failed_images"]:
         lines.append(f"{t['failed_images']} image(s) left out: unreadable, or not the size of their truth "
                      "(see 'error' in the rows)")

@@ -279,6 +279,46 @@ class ImageLogger:
                "mask": "external mask (--mask)"}.get(source, source)
         self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}; {mask.mean():.1%} of the image"))
 
+    def on_wires(self, mask, raw, tube, probability, regions, branches, kept_fraction, blob_fraction, warnings=()):
+        """The wire mask judged as wires (detector/strands/wires.py): what was kept, P(wire) and
+        the tube contrast of every branch, and each dropped region or branch with its reason."""
+        self._at_image_start()
+        self.rec.log("strands/wires/mask", _binary_png(mask))
+        self.rec.log("strands/wires/raw", _binary_png(raw))
+        if probability is not None:
+            self.rec.log("strands/wires/probability", rr.Image((probability * 255).astype(np.uint8), color_model="L"))
+        scaled = np.clip(tube * 4.0 + 128.0, 0, 255).astype(np.uint8)  # 128 = flat; brighter: a shaded tube
+        self.rec.log("strands/wires/tube_contrast", rr.Image(scaled, color_model="L").compress(jpeg_quality=90))
+        dropped = [b for b in branches if not b.kept]
+        if dropped:
+            self.rec.log("strands/wires/dropped", rr.LineStrips2D(
+                [b.path.astype(np.float32) + 0.5 for b in dropped], colors=[(255, 0, 200)],
+                radii=rr.Radius.ui_points(2.0), labels=[b.why for b in dropped], show_labels=False))
+        else:
+            self.rec.log("strands/wires/dropped", rr.Clear(recursive=False))
+        kept = [b for b in branches if b.kept]
+        if kept:
+            self.rec.log("strands/wires/kept", rr.LineStrips2D(
+                [b.path.astype(np.float32) + 0.5 for b in kept], colors=[(60, 230, 90)], radii=rr.Radius.ui_points(1.0),
+                labels=[f"P(wire) {b.probability:.2f}, tube contrast {b.tube_contrast:.1f}" for b in kept],
+                show_labels=False))
+        else:
+            self.rec.log("strands/wires/kept", rr.Clear(recursive=False))
+        if regions:
+            self.rec.log("strands/wires/regions", rr.Boxes2D(
+                array=[[r["x"], r["y"], r["w"], r["h"]] for r in regions], array_format=rr.Box2DFormat.XYWH,
+                colors=[(255, 80, 0)], labels=[r["why"] for r in regions]))
+        else:
+            self.rec.log("strands/wires/regions", rr.Clear(recursive=False))
+        rows = "\n".join(f"| {i} | {int(b.length_px)} | {b.width_px:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} | "
+                         f"{b.why} |" for i, b in enumerate(dropped[:200]))
+        text = (f"### wire mask judged as wires\n\nkept {kept_fraction:.0%} of what stands out from the background; "
+                f"{blob_fraction:.0%} of it dropped as blobs or regions wider than a wire; "
+                f"{len(kept)} branches kept, {len(dropped)} dropped, {len(regions)} regions dropped.\n\n"
+                + "".join(f"**warning**: {w_}\n\n" for w_ in warnings)
+                + "| dropped | length px | width px | tube contrast | P(wire) | why |\n|---|---|---|---|---|---|\n" + rows)
+        self.rec.log("strands/wires/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
+
     def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
         if bridges:
@@ -324,7 +364,8 @@ class ImageLogger:
         else:
             self.rec.log("strands/junctions/rejected", rr.Clear(recursive=False))
 
-    def on_cues(self, index, candidate, cues, features, probability, over):
+    def on_cues(self, index, candidate, cues, features, probability, over, crossing_features=None,
+                crossing_confidence=None, kept=True):
         from detector.strands_combine import WEIGHTS
 
         self.step += 1
@@ -353,12 +394,20 @@ class ImageLogger:
             rows.append(f"| {name} | {cue.score:+.3f} | {f:+.3f} | {w:.2f} | {w * f:+.2f} |")
             self.rec.log(f"plots/strands/{name}", rr.Scalars(f))
         self.rec.log("plots/strands/probability_a_on_top", rr.Scalars(probability))
+        if crossing_confidence is not None:
+            self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
         head = (f"### crossing #{index} at ({c.x:.1f}, {c.y:.1f}), {c.angle_deg:.0f} deg\n\n"
                 f"P(A on top) = {probability:.3f}: strand **{top}** on top "
                 f"(confidence {max(probability, 1 - probability):.3f}). Score > 0 favours A.\n\n"
                 "| cue | score | clipped | weight | weight x clipped |\n|---|---|---|---|---|\n")
-        self.rec.log(f"{base}/summary", rr.TextDocument(head + "\n".join(rows) + f"\n\nsum: {z:+.2f}",
+        tail = ""
+        if crossing_confidence is not None:
+            tail = (f"\n\n**crossing confidence** P(real crossing) = {crossing_confidence:.3f}"
+                    f"{'' if kept else ': below min_crossing_confidence, not reported'}\n\n"
+                    "| measurement | value |\n|---|---|\n"
+                    + "\n".join(f"| {k} | {v:.3f} |" for k, v in (crossing_features or {}).items()))
+        self.rec.log(f"{base}/summary", rr.TextDocument(head + "\n".join(rows) + f"\n\nsum: {z:+.2f}" + tail,
                                                         media_type=rr.MediaType.MARKDOWN))
         self.rec.log("decisions", rr.TextLog(
             f"strands #{index} ({c.x:.1f}, {c.y:.1f}): {top} on top, P(A)={probability:.3f}; "

@@ -258,6 +258,8 @@ class ImageScore:
     windows: Counts = field(default_factory=Counts)
     confidences: list[float] = field(default_factory=list)  # per tangle
     right: list[bool] = field(default_factory=list)  # per tangle: matched and top not wrong
+    crossing_confidences: list = field(default_factory=list)  # per tangle: P(real crossing), or None
+    matched: list[bool] = field(default_factory=list)  # per tangle: matched to a true crossing
 
     @property
     def wrong_top(self) -> list[Match]:
@@ -311,6 +313,8 @@ def score_image(truth, tangles, width: int, height: int, radius_at_640x480: floa
         windows=window_counts(t_xy, d_xy, boxes),
         confidences=[float(_get(t, "confidence", 0.0)) for t in tangles],
         right=[j in matched_tangle and matched_tangle[j] is not False for j in range(len(tangles))],
+        crossing_confidences=[_get(t, "crossing_confidence") for t in tangles],
+        matched=[j in matched_tangle for j in range(len(tangles))],
     )
 
 
@@ -366,6 +370,18 @@ def roc_auc(confidences, right) -> float | None:
     return float((greater + 0.5 * ties) / (len(pos) * len(neg)))
 
 
+def crossing_confidence_summary(confidences, matched, bins: int = 10) -> dict:
+    """How well P(real crossing) separates the tangles matched to a true crossing from the false
+    ones: ROC AUC, calibration per fixed bin and its expected error. Tangles without a
+    crossing confidence (None: the `paper` method) are left out."""
+    pairs = [(float(c), bool(m)) for c, m in zip(confidences, matched) if c is not None]
+    c = [p[0] for p in pairs]
+    m = [p[1] for p in pairs]
+    rows = calibration(c, m, np.linspace(0.0, 1.0, bins + 1))
+    return {"tangles": len(pairs), "real": int(sum(m)), "roc_auc": round_or_none(roc_auc(c, m)),
+            "expected_calibration_error": round_or_none(expected_calibration_error(rows)), "bins": rows}
+
+
 # --- a data set -----------------------------------------------------------------------------------
 
 def _median(values) -> float | None:
@@ -405,4 +421,6 @@ def summarize(scores: list[ImageScore], bins: int = 10) -> dict:
             "right": int(sum(right)),
             "tangles": len(right),
         },
+        "crossing_confidence": crossing_confidence_summary(
+            [c for s in scores for c in s.crossing_confidences], [m for s in scores for m in s.matched], bins),
     }

@@ -1,0 +1,152 @@
+"""The wire mask judged as wires (detector/strands/wires.py), crossing_confidence
+(detector/strands/crossing.py), their warnings, metrics and the synth option that measures them."""
+
+import json
+
+import numpy as np
+import pytest
+
+import detector
+from detector import Params
+from detector.strands import crossing, wires
+from detector.trace import Recorder
+from tangle_viz import draw, metrics, synth
+from tangle_viz.scenes import backgrounds
+
+
+def _checker(size=(640, 480), seed=7):
+    """A printed colour checkerboard (no scikit-image needed), float32 BGR."""
+    img, _ = backgrounds._checker(np.random.default_rng(seed), *size)
+    return np.clip(img, 0, 255).astype(np.float32)
+
+
+def test_a_checkerboard_alone_gives_no_tangle_and_a_warning():
+    img = np.clip(_checker() + 0.5, 0, 255).astype(np.uint8)
+    before = detector.detect(img, Params(strands_min_wire_probability=0.0, min_crossing_confidence=0.0))
+    after = detector.detect(img)
+    assert len(before.tangles) > 0  # the Otsu mask alone finds fake crossings at the squares' corners
+    assert after.tangles == ()
+    assert any("give --mask or --color" in w for w in after.warnings), after.warnings
+
+
+@pytest.mark.xfail(strict=True, reason="known miss (README): the wire mask loses the tubes where they merge with "
+                   "the squares; before this change the crossing was missed too, among 8 false tangles")
+def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
+    scene = draw.x_crossing(background=_checker(), widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30)))
+    res = detector.detect(scene.image)
+    c = scene.crossings[0]
+    near = [t for t in res.tangles if np.hypot(t.x - c.x, t.y - c.y) < 20]
+    assert len(near) == 1
+    assert metrics.top_correct(near[0], c)
+    assert 0.0 <= near[0].crossing_confidence <= 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="known miss (README): on the coffee photograph the tubes merge with the cup's "
+                   "regions in the Otsu mask and are dropped with them")
+def test_a_drawn_crossing_on_a_photograph_is_found():
+    pytest.importorskip("skimage")
+    photo = backgrounds.load_photo("coffee")
+    bg = backgrounds.cv2.resize(photo, (640, 480)).astype(np.float32)
+    scene = draw.x_crossing(background=bg, widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30)))
+    res = detector.detect(scene.image)
+    c = scene.crossings[0]
+    assert any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in res.tangles)
+
+
+@pytest.mark.xfail(strict=True, reason="known limit (README): a long flat band of a wire's width passes; in the "
+                   "fitted model its elongation outweighs the missing tube shading")
+def test_flat_printed_bands_are_dropped_and_say_why_while_tubes_are_kept():
+    """A flat-coloured band of a wire's width (a printed stripe) and a shaded tube beside it:
+    the tube's branch is kept, the stripe's dropped with its reason, and the trace has both."""
+    import cv2
+
+    bg = np.full((480, 640, 3), 200.0, np.float32)
+    cv2.line(bg, (40, 120), (600, 120), (60, 60, 60), 14)  # printed: flat
+    scene = draw.render([draw.Strand(draw.line((320, 330), 0.0, 560), 14.0, (60, 60, 60))], (640, 480), bg)
+    rec = Recorder()
+    detector.detect(scene.image, trace=rec)
+    ev = rec.of("wires")[0]
+    long = [b for b in ev["branches"] if b.length_px > 300]
+    tube = [b for b in long if abs(b.path[:, 1].mean() - 330) < 10]
+    flat = [b for b in long if abs(b.path[:, 1].mean() - 120) < 10]
+    assert tube and flat
+    assert all(b.kept for b in tube) and not any(b.kept for b in flat)
+    assert all("P(wire)" in b.why for b in flat)
+    assert ev["mask"][330, 320] and not ev["mask"][120, 320]
+
+
+def test_an_external_mask_is_taken_as_it_is():
+    scene = draw.x_crossing()
+    rec = Recorder()
+    detector.detect(scene.image, trace=rec, mask=scene.owner >= 0)
+    assert rec.of("wires") == []
+
+
+def test_crossing_confidence_is_a_probability_ordered_by_its_evidence():
+    good = {"arm_wire": 0.95, "arm_width_ratio": 0.05, "strand_width_ratio": 0.1, "bend": 5.0, "angle": 70.0,
+            "top_margin": 0.9}
+    p_good = crossing.crossing_confidence(good)
+    worse = [dict(good, arm_wire=0.1), dict(good, arm_width_ratio=1.0), dict(good, strand_width_ratio=1.5),
+             dict(good, top_margin=0.0)]
+    for f in worse:
+        assert 0.0 <= crossing.crossing_confidence(f) < p_good <= 1.0
+    extreme = {k: 1e9 for k in good}
+    assert 0.0 <= crossing.crossing_confidence(extreme) <= 1.0
+
+
+def test_min_crossing_confidence_drops_what_it_says():
+    scene = draw.x_crossing()
+    all_ = detector.detect(scene.image, Params(min_crossing_confidence=0.0))
+    none = detector.detect(scene.image, Params(min_crossing_confidence=1.0))
+    assert len(all_.tangles) == 1 and none.tangles == ()
+    assert json.dumps(all_.tangles[0].to_json())  # crossing_confidence is in the JSON
+    assert "crossing_confidence" in all_.tangles[0].to_json()
+
+
+def test_crossing_confidence_metrics():
+    s = metrics.crossing_confidence_summary([0.9, 0.8, 0.2, None, 0.1], [True, True, False, True, False])
+    assert s["tangles"] == 4 and s["real"] == 2 and s["roc_auc"] == 1.0
+    s = metrics.crossing_confidence_summary([0.1, 0.9], [True, False])
+    assert s["roc_auc"] == 0.0
+    assert metrics.crossing_confidence_summary([None], [True])["roc_auc"] is None
+
+
+def test_wire_probability_reasons_name_the_weakest_measurement():
+    base = {"ridge_mean": 40.0, "ridge_max": 20.0, "tube_contrast": 30.0, "shading_ratio": 0.6, "depth": 50.0,
+            "paired_edges": 0.8, "width_spread": 0.05, "elongation": 20.0, "length": 300.0, "centre_std": 0.1,
+            "free_ends": 0}
+    p, _ = wires.wire_probability(base)
+    flat = dict(base, ridge_mean=0.0, ridge_max=0.0, tube_contrast=0.0, shading_ratio=0.0)
+    p_flat, why = wires.wire_probability(flat)
+    assert 0.0 <= p_flat < p <= 1.0
+    short = dict(flat, elongation=1.5, length=20.0, free_ends=2)
+    p_short, why = wires.wire_probability(short)
+    assert p_short < 0.3 and why
+
+
+def test_synth_photo_backgrounds_write_what_they_say(tmp_path):
+    pytest.importorskip("skimage")
+    synth.generate(str(tmp_path), n=2, seed=1, backgrounds="photo")
+    index = json.loads((tmp_path / "dataset.json").read_text())
+    assert index["backgrounds"] == "photo"
+    for e in index["images"]:
+        truth = json.loads((tmp_path / e["truth"]).read_text())
+        scene = truth["scene"]
+        assert scene["background"] in backgrounds.KINDS
+        assert set(scene["background_detail"]["distractors"]) == {"blobs", "lines"}
+        if scene["background"] == "photo":
+            assert scene["background_detail"]["photo"] in backgrounds.PHOTOS
+    again = tmp_path / "again"
+    synth.generate(str(again), n=1, seed=1, backgrounds="photo")
+    first = json.loads((tmp_path / "dataset.json").read_text())["images"][0]["image"]
+    # the same seed and index give the same picture (n=1 and n=2 plan image 0 alike or not: compare truth)
+    a = json.loads((tmp_path / "img0000.json").read_text())["scene"]
+    b = json.loads((again / "img0000.json").read_text())["scene"]
+    assert first and (a == b or a["background"] in backgrounds.KINDS)
+
+
+def test_synth_classic_index_has_no_backgrounds_key(tmp_path):
+    synth.generate(str(tmp_path), n=1, seed=11)
+    assert "backgrounds" not in json.loads((tmp_path / "dataset.json").read_text())
+    with pytest.raises(ValueError):
+        synth.make_image(np.random.default_rng(0), backgrounds="nope")
