@@ -18,7 +18,7 @@ from tangle_viz import draw
 REPO = Path(__file__).resolve().parents[1]
 TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles"}
 TANGLE_KEYS = {"x", "y", "confidence", "over_angle_deg", "under_angle_deg", "pass"}
-TANGLE_EXTRA_KEYS = {"window", "passes", "votes"}  # documented in the README as well
+TANGLE_EXTRA_KEYS = {"window", "passes", "votes", "crossing_confidence"}  # documented in the README as well
 
 
 def tangle_viz(*args, cwd):
