@@ -14,7 +14,7 @@ computes on them:
   the over/under cues and not the segmentation.
 
 Every candidate the method finds within 8 px of a true crossing is one sample: the clipped
-cue scores (`strands_combine.features`) and whether strand A is on top. The model is odd (no
+cue scores (`strands.combine.features`) and whether strand A is on top. The model is odd (no
 intercept: swapping A and B flips every score), fitted by Newton's method on the L2-penalised
 log-likelihood. Prints the weights (to paste into `WEIGHTS`), the training accuracy, and
 accuracy and calibration on a held-out third of the scenes.

@@ -1,14 +1,14 @@
 """The `strands` method: crossings from the wires' skeleton, over/under from combined cues.
 
-1. wire mask (`strands_mask`): Otsu on the colour difference to the background (estimated by
+1. wire mask (`strands.mask`): Otsu on the colour difference to the background (estimated by
    a wide median), narrowed to the colours of `--color` when given, or an external mask;
-2. skeleton and its graph (`strands_skeleton`): thinning, junction clusters, branches, spurs
+2. skeleton and its graph (`strands.skeleton`): thinning, junction clusters, branches, spurs
    pruned, and the gaps a top tube's dark rim cuts into the tube below bridged;
-3. crossing candidates (`strands_junctions`): 4-way junctions and pairs of 3-way junctions
+3. crossing candidates (`strands.junctions`): 4-way junctions and pairs of 3-way junctions
    joined by a short bridge, their four arms paired into two strands by direction continuity;
-4. cues (`strands_cues`): colour, core shading, axis profile, T-junction edges, shadow and
+4. cues (`strands.cues`): colour, core shading, axis profile, T-junction edges, shadow and
    Parmar's nearest-patch rule, each a signed score;
-5. a logistic combination (`strands_combine`) gives P(A on top); the tangle reports the more
+5. a logistic combination (`strands.combine`) gives P(A on top); the tangle reports the more
    likely strand on top with that probability as its confidence.
 
 Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
@@ -23,15 +23,17 @@ from detector.common.convert import as_bgr8
 from detector.result import Result, Tangle
 from detector.common.small_arrays import median
 from detector.strands.combine import features, probability
+from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
+from detector.strands.wires import wire_mask, wire_warnings
 from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
 from detector.common.timing import Clock
 from detector.workspace import DEFAULT
 
 NAME = "strands"
-STAGES = ("mask", "skeleton", "junctions", "edge maps", "cues")
+STAGES = ("mask", "wires", "skeleton", "junctions", "edge maps", "cues")
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -56,6 +58,17 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     wire = sm.mask
+    prob_map = None
+    if sm.source != "mask":  # an external mask is taken as it is
+        wm = wire_mask(img, wire, params, ws=ws)
+        wire, prob_map = wm.mask, wm.probability
+        said = wire_warnings(wm, coverage, sm.source == "color")
+        warnings += said
+        if trace is not None:
+            trace("wires", mask=wm.mask, raw=wm.raw, tube=wm.tube, probability=wm.probability, regions=wm.regions,
+                  branches=wm.branches, kept_fraction=wm.kept_fraction, blob_fraction=wm.blob_fraction,
+                  warnings=said)
+        clock.lap("wires")
     radius_map = distance_to_background(wire)
     skel = thin(wire, ws)
     on_skel = radius_map[skel]
@@ -86,12 +99,17 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores)
             over = 0 if p_a >= 0.5 else 1
+            xf = crossing_features(cand, prob_map, width, p_a)
+            pc = crossing_confidence(xf)
             if trace is not None:
                 trace("cues", index=i, candidate=cand, cues=cues, features=features(scores), probability=p_a,
-                      over=over)
+                      over=over, crossing_features=xf, crossing_confidence=pc,
+                      kept=pc >= params.min_crossing_confidence)
+            if pc < params.min_crossing_confidence:
+                continue
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
             tangles.append(Tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], NAME, -1,
-                                  (NAME,), 1))
+                                  (NAME,), 1, crossing_confidence=pc))
     tangles.sort(key=lambda t: (t.y, t.x))
     tangles = tuple(tangles)
     clock.lap("cues")

@@ -8,7 +8,7 @@ import sys
 import time
 
 from tangle_viz.commands.args import int_at_least
-from tangle_viz.scenes.synth import generate
+from tangle_viz.scenes.synth import BACKGROUND_SETS, generate
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -27,12 +27,22 @@ def main(argv=None) -> int:
     parser.add_argument("out", metavar="OUT", help="output folder (created if missing)")
     parser.add_argument("--n", type=int_at_least(1), default=100, help="number of images (default 100)")
     parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)")
+    parser.add_argument("--backgrounds", choices=BACKGROUND_SETS, default="classic",
+                        help="classic: procedural floors (wood, tiles, cloth, grass...; default); photo: crops of "
+                             "photographs, printed patterns (checkerboards, splatter, stripes, foliage), cast shadows "
+                             "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
+                             "(pip install 'tangle-viz[photos]')")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
+    if args.backgrounds == "photo":
+        from tangle_viz.scenes import backgrounds as photo_bg
+
+        if not photo_bg.available():
+            parser.error("--backgrounds photo needs scikit-image: pip install 'tangle-viz[photos]'")
     t0 = time.perf_counter()
     try:
-        entries = generate(args.out, args.n, args.seed)
+        entries = generate(args.out, args.n, args.seed, backgrounds=args.backgrounds)
     except OSError as e:
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
         return 1

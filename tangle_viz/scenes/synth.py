@@ -65,6 +65,7 @@ PALETTE = {  # RGB hex: common colours of each kind of strand
     "rope": ["#c8b48c", "#e6e1d2", "#b42828", "#283c8c", "#3c7840", "#dcb432", "#dc6e28", "#2d2d2d", "#8c5a8c"],
     "hose": ["#2d9637", "#e6c31e", "#eb6e19", "#235ab4", "#282828", "#c3281e", "#8c8c8c", "#50b4c8"],
 }
+BACKGROUND_SETS = ("classic", "photo")  # `synth --backgrounds`: procedural floors, or photographs and prints
 INDOOR_BACKGROUNDS = ("flat", "gradient", "wood", "cloth", "tiles")
 OUTDOOR_BACKGROUNDS = ("concrete", "asphalt", "grass", "wood", "tiles")
 
@@ -93,8 +94,11 @@ def plan_images(n: int, seed: int) -> list[tuple[tuple[int, int], bool]]:
     return [(LARGE if large[i] else SMALL, not plain[i]) for i in range(n)]
 
 
-def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
+def generate(out_dir, n: int = 100, seed: int = 0, progress=None, backgrounds: str = "classic") -> list[dict]:
     """Write `n` images with ground truth and a ``dataset.json`` index to `out_dir`.
+
+    `backgrounds`: "classic" (the procedural floors above) or "photo" (photographs, prints and
+    distractors: `tangle_viz.scenes.backgrounds`, needs scikit-image).
 
     Returns the index entries. Every file is written to a temporary name and renamed when
     complete, the index last, so an interrupted run never leaves a half-written file.
@@ -107,7 +111,7 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
         os.remove(index_path)  # an old index must not describe files being replaced
     entries = []
     for i, (size, crossing) in enumerate(plan_images(n, seed)):
-        image, label, truth = make_image(np.random.default_rng([seed, i]), size, crossing)
+        image, label, truth = make_image(np.random.default_rng([seed, i]), size, crossing, backgrounds=backgrounds)
         stem = f"img{i:04d}"
         q = truth["scene"]["jpeg_quality"]
         name = stem + (".jpg" if q is not None else ".png")
@@ -129,6 +133,8 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None) -> list[dict]:
         if progress:
             progress(i, entries[-1])
     index = {"generator": "tangle_viz.synth", "version": 1, "seed": seed, "n": n, "images": entries}
+    if backgrounds != "classic":  # the classic index stays byte for byte what it was
+        index["backgrounds"] = backgrounds
     _write_atomic(index_path, _json_bytes(index))
     return entries
 
@@ -146,12 +152,27 @@ def _write_atomic(path: str, data: bytes) -> None:
 
 # --- one image --------------------------------------------------------------------------------
 
-def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200):
-    """One synthetic photo: (BGR uint8 image, uint8 label image, truth dict without file names)."""
+def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200,
+               backgrounds: str = "classic"):
+    """One synthetic photo: (BGR uint8 image, uint8 label image, truth dict without file names).
+
+    `backgrounds` "photo": a photograph or a print with distractors on it instead of the
+    procedural floors (`tangle_viz.scenes.backgrounds`)."""
     w, h = size
     outdoor = bool(rng.random() < 0.45)
-    bg_kind = str(rng.choice(OUTDOOR_BACKGROUNDS if outdoor else INDOOR_BACKGROUNDS))
-    background = make_background(rng, bg_kind, size)
+    detail = None
+    if backgrounds == "photo":
+        from tangle_viz.scenes import backgrounds as photo_bg
+
+        bg_kind = photo_bg.pick_kind(rng)
+        background, detail = photo_bg.make(rng, bg_kind, size)
+        wire_rgbs = [tuple(int(c[j: j + 2], 16) for j in (1, 3, 5)) for c in PALETTE["wire"] + PALETTE["hose"]]
+        background, detail["distractors"] = photo_bg.distractors(rng, background, size, wire_rgbs)
+    elif backgrounds == "classic":
+        bg_kind = str(rng.choice(OUTDOOR_BACKGROUNDS if outdoor else INDOOR_BACKGROUNDS))
+        background = make_background(rng, bg_kind, size)
+    else:
+        raise ValueError(f"unknown backgrounds {backgrounds!r}: choose from {', '.join(BACKGROUND_SETS)}")
     bg_mean = background.reshape(-1, 3).mean(axis=0)[::-1]  # RGB
     shadow = _shadow_params(rng, outdoor, w)
 
@@ -178,7 +199,8 @@ def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max
     truth = {
         "width": w,
         "height": h,
-        "scene": {"light": "outdoor" if outdoor else "indoor", "background": bg_kind, **scene_info},
+        "scene": {"light": "outdoor" if outdoor else "indoor", "background": bg_kind, **scene_info,
+                  **({"background_detail": detail} if detail is not None else {})},
         "strands": [
             {
                 "id": k + 1,
