@@ -17,8 +17,15 @@ METHODS = {paper.NAME: paper.detect, strands.NAME: strands.detect}
 DEFAULT_METHOD = strands.NAME  # beats `paper` on every data set we have (README: Results)
 
 
-def detect(image, params: Params | None = None, trace=None, *, method: str | None = None, mask=None,
-           workspace: Workspace | None = None) -> Result:
+def detect(
+    image,
+    params: Params | None = None,
+    trace=None,
+    *,
+    method: str | None = None,
+    mask=None,
+    workspace: Workspace | None = None,
+) -> Result:
     """Find the tangles in `image` (BGR uint8; grayscale, BGRA and 16-bit are converted).
 
     `mask` (HxW, non-zero = wire) replaces the colour filter. `workspace` chooses how to compute

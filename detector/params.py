@@ -26,16 +26,23 @@ class Params:
         (), "names or #rrggbb", "colours of the wires of interest; empty = whole image in grayscale"
     )
     color_mode: str = _knob(
-        "hue", "-", "colour test: 'hue' (hue and chroma in Lab, copes with shading) or 'rgb' (the paper's per-channel check)",
+        "hue",
+        "-",
+        "colour test: 'hue' (hue and chroma in Lab, copes with shading) or 'rgb' (the paper's per-channel check)",
         choices=("hue", "rgb"),
     )
     rgb_tolerance: float = _knob(60.0, "0..255 per channel", "'rgb' mode: max |channel - target|", lo=0, hi=255)
     hue_tolerance_deg: float = _knob(25.0, "deg", "'hue' mode: max hue difference in the Lab a-b plane", lo=0, hi=180)
     min_chroma: float = _knob(18.0, "Lab units", "'hue' mode: pixels below this chroma count as grey", lo=0, hi=128)
-    lightness_tolerance: float = _knob(60.0, "Lab L (0..255)", "'hue' mode, grey targets: max |L - target L|", lo=0, hi=255)
+    lightness_tolerance: float = _knob(
+        60.0, "Lab L (0..255)", "'hue' mode, grey targets: max |L - target L|", lo=0, hi=255
+    )
     color_close_px: int = _knob(
-        3, "px", "closing radius of the colour mask: fills highlights and dark rims the colour test misses (0 = off)",
-        lo=0, hi=50,
+        3,
+        "px",
+        "closing radius of the colour mask: fills highlights and dark rims the colour test misses (0 = off)",
+        lo=0,
+        hi=50,
     )
     # --- Section III, eq. 1: Gaussian blur -----------------------------------------------
     blur_sigma: float = _knob(1.5, "px", "standard deviation of the Gaussian of eq. 1 (0 = no blur)", lo=0, hi=20)
@@ -45,21 +52,30 @@ class Params:
     window_height: int = _knob(64, "px", "sliding window height h", lo=8, hi=4096)
     window_stride: int = _knob(32, "px", "step between window positions (< size = overlapping)", lo=1, hi=4096)
     max_window_wire_fraction: float = _knob(
-        0.9, "0..1", "with a wire filter (colours or a mask): windows it passes more of than this show no wire "
-        "against a background, only what the filter let through, and are skipped (1 = off)", lo=0, hi=1,
+        0.9,
+        "0..1",
+        "with a wire filter (colours or a mask): windows it passes more of than this show no wire "
+        "against a background, only what the filter let through, and are skipped (1 = off)",
+        lo=0,
+        hi=1,
     )
     # --- Section V.B: patches ---------------------------------------------------------------
     min_patch_pixels: int = _knob(12, "px", "edge patches smaller than this are noise and ignored", lo=1, hi=100000)
     max_border_fraction: float = _knob(
-        0.5, "0..1", "patches with more of their contour on the window's border are slivers cut off an edge outside it",
-        lo=0, hi=1,
+        0.5,
+        "0..1",
+        "patches with more of their contour on the window's border are slivers cut off an edge outside it",
+        lo=0,
+        hi=1,
     )
     max_patches_per_window: int = _knob(
         8, "count", "windows with more patches are clutter, not a crossing, and are skipped", lo=2, hi=1000
     )
     # --- Section VI: polynomial fit -----------------------------------------------------------
     max_degree: int = _knob(5, "-", "first degree m tried by the paper's loop (5 down to 1)", lo=1, hi=9)
-    fit_tolerance_px: float = _knob(1.0, "px", "a fit 'fits the data' when its RMS residual is at most this", lo=0.01, hi=50)
+    fit_tolerance_px: float = _knob(
+        1.0, "px", "a fit 'fits the data' when its RMS residual is at most this", lo=0.01, hi=50
+    )
     min_fit_points: int = _knob(6, "count", "patches with fewer mid-points are not fitted", lo=2, hi=10000)
     # --- Section VI: intersection and decision ----------------------------------------------
     intersection_margin: float = _knob(
@@ -79,55 +95,92 @@ class Params:
     max_megapixels: float = _knob(50.0, "Mpx", "larger images are refused", lo=0.0001, hi=10000)
     # --- method `strands` (detector/skeleton.py): skeleton crossings and over/under cues ---------
     strands_close_px: int = _knob(
-        2, "px", "strands: wire-mask closing radius; bridges dark rim lines a top tube draws across the one below",
-        lo=0, hi=50,
+        2,
+        "px",
+        "strands: wire-mask closing radius; bridges dark rim lines a top tube draws across the one below",
+        lo=0,
+        hi=50,
     )
     strands_min_width_px: int = _knob(
-        5, "px", "strands: wire-mask parts narrower than this (grout lines, grain, scratches) are opened away",
-        lo=0, hi=100,
+        5,
+        "px",
+        "strands: wire-mask parts narrower than this (grout lines, grain, scratches) are opened away",
+        lo=0,
+        hi=100,
     )
     strands_max_hole_px: int = _knob(
-        300, "px", "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled",
-        lo=0, hi=10**7,
+        300,
+        "px",
+        "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled",
+        lo=0,
+        hi=10**7,
     )
     strands_min_area_px: int = _knob(
         300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
     )
     strands_min_wire_probability: float = _knob(
-        0.3, "0..1", "strands: skeleton branches of the wire mask less likely than this to be wire (tube shading, "
+        0.3,
+        "0..1",
+        "strands: skeleton branches of the wire mask less likely than this to be wire (tube shading, "
         "constant width, paired edges, elongation: detector/strands/wires.py) leave the mask with the pixels "
-        "around them (0 = keep the mask as Otsu made it)", lo=0, hi=1,
+        "around them (0 = keep the mask as Otsu made it)",
+        lo=0,
+        hi=1,
     )
     strands_max_wire_width_px: float = _knob(
-        40.0, "px at 640x480 (scaled by the image diagonal)", "strands: mask regions wider than this over "
-        "more than a crossing's area are background, not wire, and are dropped", lo=4, hi=10000,
+        40.0,
+        "px at 640x480 (scaled by the image diagonal)",
+        "strands: mask regions wider than this over "
+        "more than a crossing's area are background, not wire, and are dropped",
+        lo=4,
+        hi=10000,
     )
     min_crossing_confidence: float = _knob(
-        0.5, "0..1", "strands: crossing candidates less likely than this to be a real crossing "
-        "(crossing_confidence, detector/strands/crossing.py) are not reported", lo=0, hi=1,
+        0.5,
+        "0..1",
+        "strands: crossing candidates less likely than this to be a real crossing "
+        "(crossing_confidence, detector/strands/crossing.py) are not reported",
+        lo=0,
+        hi=1,
     )
     strands_spur_widths: float = _knob(
-        1.2, "tube widths", "strands: skeleton branches with a free end shorter than this are spurs and pruned",
-        lo=0, hi=20,
+        1.2,
+        "tube widths",
+        "strands: skeleton branches with a free end shorter than this are spurs and pruned",
+        lo=0,
+        hi=20,
     )
     strands_gap_widths: float = _knob(
-        0.75, "tube widths", "strands: a free skeleton end facing wire across a smaller gap is joined to it "
-        "(the shadow line a top tube draws across the one below)", lo=0, hi=10,
+        0.75,
+        "tube widths",
+        "strands: a free skeleton end facing wire across a smaller gap is joined to it "
+        "(the shadow line a top tube draws across the one below)",
+        lo=0,
+        hi=10,
     )
     strands_bridge_widths: float = _knob(
         4.5, "tube widths", "strands: two 3-way junctions joined by a shorter branch are one crossing", lo=0, hi=20
     )
     strands_arm_from_widths: float = _knob(
-        0.8, "tube widths", "strands: arm samples for a strand's direction start this far from the junction",
-        lo=0, hi=20,
+        0.8,
+        "tube widths",
+        "strands: arm samples for a strand's direction start this far from the junction",
+        lo=0,
+        hi=20,
     )
     strands_arm_to_widths: float = _knob(
-        2.0, "tube widths", "strands: ... and end this far (short: a tight bend beyond does not turn the arm)",
-        lo=0.5, hi=40,
+        2.0,
+        "tube widths",
+        "strands: ... and end this far (short: a tight bend beyond does not turn the arm)",
+        lo=0.5,
+        hi=40,
     )
     strands_fit_to_widths: float = _knob(
-        3.0, "tube widths", "strands: centre-line samples for a strand's fitted axis run this far from the junction",
-        lo=0.5, hi=40,
+        3.0,
+        "tube widths",
+        "strands: centre-line samples for a strand's fitted axis run this far from the junction",
+        lo=0.5,
+        hi=40,
     )
     strands_max_bend_deg: float = _knob(
         80.0, "deg", "strands: a strand's two arms may turn at most this much through a crossing", lo=0, hi=180
@@ -136,8 +189,11 @@ class Params:
         12.0, "deg", "strands: strands meeting at a smaller angle are not reported as a crossing", lo=0, hi=90
     )
     strands_colour_noise: float = _knob(
-        15.0, "Lab units (L halved)", "strands: colour differences of this size count as noise for the colour cue",
-        lo=0.1, hi=100,
+        15.0,
+        "Lab units (L halved)",
+        "strands: colour differences of this size count as noise for the colour cue",
+        lo=0.1,
+        hi=100,
     )
 
     # ------------------------------------------------------------------------------------------
@@ -149,10 +205,10 @@ class Params:
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in self.knobs()}
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "Params":
+    def from_dict(cls, values: dict[str, Any]) -> Params:
         return cls().with_updates(**values)
 
-    def with_updates(self, **values: Any) -> "Params":
+    def with_updates(self, **values: Any) -> Params:
         fields = {f.name: f for f in self.knobs()}
         clean = {}
         for key, value in values.items():

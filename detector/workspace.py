@@ -35,8 +35,9 @@ def _load():
     except ImportError:
         return None, False
     here = os.path.dirname(__file__)
-    sources = [os.path.join(root, name) for root, _, names in os.walk(here) for name in names
-               if name.endswith((".c", ".h"))]
+    sources = [
+        os.path.join(root, name) for root, _, names in os.walk(here) for name in names if name.endswith((".c", ".h"))
+    ]
     built = os.path.getmtime(_native.__file__)
     if any(os.path.getmtime(s) > built for s in sources):
         return None, True  # a failed rebuild leaves the old module in place: not used

@@ -9,8 +9,8 @@ import signal
 import sys
 import threading
 
-from tangle_viz.evaluation import workers
 from tangle_viz.errors import InputError, Terminated, UsageError
+from tangle_viz.evaluation import workers
 from tangle_viz.memory import keep_freed_memory
 
 # name -> (module, function, one-line help). Modules are imported only when used.
@@ -19,12 +19,32 @@ COMMANDS = {
     "view": ("tangle_viz.commands.view", "main", "open or serve a saved recording in the Rerun viewer"),
     "demo": ("tangle_viz.commands.demo", "main", "run on the built-in example and write recordings/demo.rrd"),
     "params": ("tangle_viz.commands.params", "main", "print every parameter (or --write FILE.toml)"),
-    "synth": ("tangle_viz.commands.synth", "main", "generate a TANGLED-style synthetic data set with exact ground truth"),
-    "eval": ("tangle_viz.commands.eval", "main", "measure the detector on a labelled data set (table, JSON, recordings)"),
+    "synth": (
+        "tangle_viz.commands.synth",
+        "main",
+        "generate a TANGLED-style synthetic data set with exact ground truth",
+    ),
+    "eval": (
+        "tangle_viz.commands.eval",
+        "main",
+        "measure the detector on a labelled data set (table, JSON, recordings)",
+    ),
     "review": ("tangle_viz.commands.review", "main", "step through the failure cases 'eval --review DIR' wrote"),
-    "sweep": ("tangle_viz.commands.sweep", "main", "evaluate a grid of parameter settings on a data set, plot the trade-offs"),
-    "compare": ("tangle_viz.commands.compare", "main", "run two parameter files on one image, side by side in one recording"),
-    "bench": ("tangle_viz.commands.bench", "main", "time the detector per stage and per image on one core (--json, --batch)"),
+    "sweep": (
+        "tangle_viz.commands.sweep",
+        "main",
+        "evaluate a grid of parameter settings on a data set, plot the trade-offs",
+    ),
+    "compare": (
+        "tangle_viz.commands.compare",
+        "main",
+        "run two parameter files on one image, side by side in one recording",
+    ),
+    "bench": (
+        "tangle_viz.commands.bench",
+        "main",
+        "time the detector per stage and per image on one core (--json, --batch)",
+    ),
 }
 
 
@@ -94,6 +114,7 @@ def _signals_as_interrupts():
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -8,7 +8,6 @@ from pathlib import Path
 
 from detector import Params
 from detector.params import range_text
-
 from tangle_viz.errors import UsageError
 
 

@@ -101,8 +101,10 @@ def _jpeg_size(data: bytes) -> tuple[str, int, int] | None:
 
 
 def _pixel_limit_error(path, w: int, h: int, max_megapixels: float) -> InputError:
-    return InputError(f"{path}: image is {w}x{h} = {w * h / 1e6:.1f} Mpx, above the limit of "
-                      f"{max_megapixels:g} Mpx (raise it with --set max_megapixels=N)")
+    return InputError(
+        f"{path}: image is {w}x{h} = {w * h / 1e6:.1f} Mpx, above the limit of "
+        f"{max_megapixels:g} Mpx (raise it with --set max_megapixels=N)"
+    )
 
 
 @contextlib.contextmanager

@@ -35,11 +35,13 @@ def repo_env() -> dict:
 
 def rrd_verify(*paths, timeout: float = 120) -> subprocess.CompletedProcess:
     """`rerun rrd verify` on the recordings: returncode 0 when each one is whole and readable."""
-    return subprocess.run([str(RERUN), "rrd", "verify", *map(str, paths)], capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [str(RERUN), "rrd", "verify", *map(str, paths)], capture_output=True, text=True, timeout=timeout
+    )
 
 
 # --- drawn scenes, built once ------------------------------------------------------------------
+
 
 def frozen(scene: draw.Scene) -> draw.Scene:
     """`scene` with its arrays read-only: shared scenes cannot be changed by one test for the next."""
@@ -82,10 +84,21 @@ def write_labelled_set(folder: Path, scenes: list[draw.Scene]) -> None:
         cv2.imwrite(str(folder / name), scene.image)
         h, w = scene.image.shape[:2]
         truth = {
-            "image": name, "width": w, "height": h,
+            "image": name,
+            "width": w,
+            "height": h,
             "strands": [{"id": k + 1} for k in range(len(scene.strands))],
-            "crossings": [{"x": c.x, "y": c.y, "over": c.over + 1, "under": c.under + 1,
-                           "over_angle_deg": c.over_angle_deg, "under_angle_deg": c.under_angle_deg,
-                           "self": c.over == c.under} for c in scene.crossings],
+            "crossings": [
+                {
+                    "x": c.x,
+                    "y": c.y,
+                    "over": c.over + 1,
+                    "under": c.under + 1,
+                    "over_angle_deg": c.over_angle_deg,
+                    "under_angle_deg": c.under_angle_deg,
+                    "self": c.over == c.under,
+                }
+                for c in scene.crossings
+            ],
         }
         (folder / f"img{i:04d}.json").write_text(json.dumps(truth))

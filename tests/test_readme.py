@@ -145,6 +145,12 @@ def test_relative_links_resolve(doc):
 
 def test_docs_exist_and_readme_is_short():
     names = {p.name for p in (ROOT / "docs").glob("*.md")}
-    assert {"paper-method.md", "strands-method.md", "debugger.md", "evaluation.md", "tuning.md",
-            "performance.md"} <= names
+    assert {
+        "paper-method.md",
+        "strands-method.md",
+        "debugger.md",
+        "evaluation.md",
+        "tuning.md",
+        "performance.md",
+    } <= names
     assert len(README.read_text(encoding="utf-8").splitlines()) <= 200

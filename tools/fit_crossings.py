@@ -25,10 +25,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from fit_wires import auc, fit_logistic  # noqa: E402
+
 import detector  # noqa: E402
 from detector.strands import crossing  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
-from fit_wires import auc, fit_logistic  # noqa: E402
 from tangle_viz.evaluation import metrics  # noqa: E402
 
 
@@ -46,8 +47,9 @@ def collect(folders, limit):
             cues = rec.of("cues")
             h, w = img.shape[:2]
             pts = [(c["candidate"].x, c["candidate"].y) for c in cues]
-            matched = {m.tangle for m in metrics.match([(t["x"], t["y"]) for t in truth], pts,
-                                                       metrics.match_radius_px(w, h))}
+            matched = {
+                m.tangle for m in metrics.match([(t["x"], t["y"]) for t in truth], pts, metrics.match_radius_px(w, h))
+            }
             for j, c in enumerate(cues):
                 X.append(crossing.feature_vector(c["crossing_features"]))
                 y.append(1 if j in matched else 0)
@@ -69,11 +71,16 @@ def main(argv=None) -> int:
     b0, coef = fit_logistic(X[~test], y[~test], w[~test])
     p = 1 / (1 + np.exp(-(b0 + X[test] @ coef)))
     yt = y[test]
-    print(f"{len(y)} candidates ({int(y.sum())} real), {ids.max() + 1} images; held-out third: AUC {auc(p, yt, np.ones(len(yt))):.3f}")
+    print(
+        f"{len(y)} candidates ({int(y.sum())} real), {ids.max() + 1} images; "
+        f"held-out third: AUC {auc(p, yt, np.ones(len(yt))):.3f}"
+    )
     for t in (0.1, 0.2, 0.3, 0.5, 0.7):
         keep = p >= t
-        print(f"  P >= {t}: keeps {keep[yt == 1].mean():.1%} of the real, {keep[yt == 0].mean():.1%} of the false "
-              f"(precision {yt[keep].mean() if keep.any() else float('nan'):.1%})")
+        print(
+            f"  P >= {t}: keeps {keep[yt == 1].mean():.1%} of the real, {keep[yt == 0].mean():.1%} of the false "
+            f"(precision {yt[keep].mean() if keep.any() else float('nan'):.1%})"
+        )
     for i, (name, *_rest) in enumerate(crossing.CROSSING_MODEL):
         print(f"  {name:18s} alone: AUC {auc(X[:, i], y, np.ones(len(y))):.3f}")
     b0, coef = fit_logistic(X, y, w)

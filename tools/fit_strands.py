@@ -35,8 +35,16 @@ from detector.strands.cues import CUE_NAMES
 from detector.trace import Recorder
 from tangle_viz.scenes import draw, synth
 
-PASTELS = [(120, 110, 215), (130, 200, 200), (170, 215, 150), (200, 200, 230), (110, 150, 200),
-           (150, 120, 200), (90, 180, 230), (205, 170, 140)]  # BGR, mBEST-like tube colours
+PASTELS = [
+    (120, 110, 215),
+    (130, 200, 200),
+    (170, 215, 150),
+    (200, 200, 230),
+    (110, 150, 200),
+    (150, 120, 200),
+    (90, 180, 230),
+    (205, 170, 140),
+]  # BGR, mBEST-like tube colours
 
 
 def smooth_curve(rng, size, length_px: float) -> np.ndarray:
@@ -72,13 +80,21 @@ def plain_scene(rng, size=(640, 480)):
         col = base if one_colour else PASTELS[int(rng.integers(len(PASTELS)))]
         col = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in col)
         width = float(rng.uniform(8, 24))
-        strands.append(draw.Strand(smooth_curve(rng, size, rng.uniform(500, 1100)), width, col,
-                                   gloss=float(rng.uniform(0.3, 1.4))))
+        strands.append(
+            draw.Strand(smooth_curve(rng, size, rng.uniform(500, 1100)), width, col, gloss=float(rng.uniform(0.3, 1.4)))
+        )
     n_pieces = len(draw.pieces(strands))
     order = list(rng.permutation(n_pieces))
     bg = (rng.uniform(5, 30),) * 3 if rng.random() < 0.7 else tuple(rng.uniform(40, 90, 3))
-    scene = draw.render(strands, size, bg, order=order, shadow_strength=float(rng.uniform(0.1, 0.6)),
-                        shadow_offset=tuple(rng.uniform(-4, 4, 2)), shadow_sigma=float(rng.uniform(1.5, 4)))
+    scene = draw.render(
+        strands,
+        size,
+        bg,
+        order=order,
+        shadow_strength=float(rng.uniform(0.1, 0.6)),
+        shadow_offset=tuple(rng.uniform(-4, 4, 2)),
+        shadow_sigma=float(rng.uniform(1.5, 4)),
+    )
     img = scene.image.astype(np.float32)
     img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.2)))
     img += rng.normal(0, rng.uniform(1, 5), img.shape)
@@ -156,8 +172,10 @@ def report(name, x, y, w):
     for lo, hi in ((0.5, 0.8), (0.8, 0.95), (0.95, 0.99), (0.99, 1.01)):
         sel = (conf >= lo) & (conf < hi)
         if sel.any():
-            print(f"  confidence [{lo:.2f}, {min(hi, 1.0):.2f}): {sel.sum():4d} crossings, "
-                  f"mean confidence {conf[sel].mean():.3f}, right {right[sel].mean():.3f}")
+            print(
+                f"  confidence [{lo:.2f}, {min(hi, 1.0):.2f}): {sel.sum():4d} crossings, "
+                f"mean confidence {conf[sel].mean():.3f}, right {right[sel].mean():.3f}"
+            )
 
 
 def fit_per_cue(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -204,8 +222,10 @@ def main(argv=None) -> int:
         report("  held out", x[~train], y[~train], w)
     w_all = fit_per_cue(x, y)
     print("WEIGHTS = {" + ", ".join(f'"{k}": {v:.3f}' for k, v in zip(CUE_NAMES, w_all)) + "}")
-    print("per cue, sign agreement with the truth: " + ", ".join(
-        f"{k} {np.mean((np.sign(x[:, j]) > 0) == y):.3f}" for j, k in enumerate(CUE_NAMES)))
+    print(
+        "per cue, sign agreement with the truth: "
+        + ", ".join(f"{k} {np.mean((np.sign(x[:, j]) > 0) == y):.3f}" for j, k in enumerate(CUE_NAMES))
+    )
     print("clip ranges:", CLIP)
     return 0
 

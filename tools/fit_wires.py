@@ -86,7 +86,7 @@ def fit_logistic(X, y, w, l2=1e-3, iters=50):
 
 def auc(score, y, w):
     order = np.argsort(score, kind="stable")
-    s, y, w = score[order], y[order], w[order]
+    y, w = y[order], w[order]
     pos, neg = w * (y == 1), w * (y == 0)
     below = np.cumsum(neg) - neg
     return float((pos * (below + 0.5 * neg)).sum() / max(pos.sum() * neg.sum(), 1e-12))
@@ -106,10 +106,13 @@ def main(argv=None) -> int:
     p = 1 / (1 + np.exp(-(b0 + X[test] @ coef)))
     keep = p >= 0.5
     wt, yt = w[test], y[test]
-    print(f"{len(y)} branches ({int(y.sum())} wire), {ids.max() + 1} images; held-out third: "
-          f"AUC {auc(p, yt, wt):.3f} (length-weighted); at P >= 0.5 kept {wt[keep & (yt == 1)].sum() / wt[yt == 1].sum():.1%} "
-          f"of the wire px and {wt[keep & (yt == 0)].sum() / max(wt[yt == 0].sum(), 1):.1%} of the background px")
-    for name, (f, how, lo, hi, _) in zip([m[0] for m in wires.WIRE_MODEL], wires.WIRE_MODEL):
+    print(
+        f"{len(y)} branches ({int(y.sum())} wire), {ids.max() + 1} images; held-out third: "
+        f"AUC {auc(p, yt, wt):.3f} (length-weighted); "
+        f"at P >= 0.5 kept {wt[keep & (yt == 1)].sum() / wt[yt == 1].sum():.1%} "
+        f"of the wire px and {wt[keep & (yt == 0)].sum() / max(wt[yt == 0].sum(), 1):.1%} of the background px"
+    )
+    for name in [m[0] for m in wires.WIRE_MODEL]:
         single = auc(X[:, [m[0] for m in wires.WIRE_MODEL].index(name)], y, w)
         print(f"  {name:14s} alone: AUC {single:.3f}")
     b0, coef = fit_logistic(X, y, w)

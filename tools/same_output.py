@@ -47,9 +47,12 @@ def write(out: Path) -> None:
         snap["synth_files"] = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(synth.iterdir())}
         demo = Path(tmp) / "demo.png"
         _run(["demo", "--out", str(Path(tmp) / "demo.rrd"), "--image", str(demo)])
-        sets = {"synth": sorted(str(p) for p in synth.iterdir() if p.suffix in (".png", ".jpg")
-                                and not p.stem.endswith("_label")),
-                "demo": [str(demo)]}
+        sets = {
+            "synth": sorted(
+                str(p) for p in synth.iterdir() if p.suffix in (".png", ".jpg") and not p.stem.endswith("_label")
+            ),
+            "demo": [str(demo)],
+        }
         if MBEST.is_dir():
             sets["mbest"] = sorted(str(p) for p in MBEST.glob("S*/images/*") if p.is_file())
         for name, images in sets.items():

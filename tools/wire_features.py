@@ -42,9 +42,17 @@ def branch_rows(folder: str, limit: int, params):
             cls = 1 if on >= 0.8 else 0 if on <= 0.2 else None
             if cls is None:
                 continue
-            rows.append({"wire": cls, "length": v.length_px, "tube_contrast": v.tube_contrast,
-                         "width_px": v.width_px, "width_spread": v.width_spread,
-                         "elongation": v.length_px / max(v.width_px, 1.0), **v.features})
+            rows.append(
+                {
+                    "wire": cls,
+                    "length": v.length_px,
+                    "tube_contrast": v.tube_contrast,
+                    "width_px": v.width_px,
+                    "width_spread": v.width_spread,
+                    "elongation": v.length_px / max(v.width_px, 1.0),
+                    **v.features,
+                }
+            )
     return rows
 
 
@@ -68,8 +76,10 @@ def main(argv=None) -> int:
     rows = branch_rows(args.folder, args.limit, params)
     y = np.array([r["wire"] for r in rows])
     w = np.array([r["length"] for r in rows])
-    print(f"{len(rows)} branches: {int(y.sum())} wire ({w[y == 1].sum():.0f} px), "
-          f"{int((1 - y).sum())} background ({w[y == 0].sum():.0f} px)")
+    print(
+        f"{len(rows)} branches: {int(y.sum())} wire ({w[y == 1].sum():.0f} px), "
+        f"{int((1 - y).sum())} background ({w[y == 0].sum():.0f} px)"
+    )
     for k in rows[0]:
         if k in ("wire",):
             continue

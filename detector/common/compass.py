@@ -68,6 +68,7 @@ def edge_maps(gray: np.ndarray) -> dict[str, np.ndarray]:
 
 def edge_map(gray: np.ndarray, direction: str) -> np.ndarray:
     """One mask's edge map, computed directly (the reference for `edge_maps`)."""
-    r = cv2.filter2D(gray.astype(np.float32), cv2.CV_32F, MASKS[direction].astype(np.float32),
-                     borderType=cv2.BORDER_REPLICATE)
+    r = cv2.filter2D(
+        gray.astype(np.float32), cv2.CV_32F, MASKS[direction].astype(np.float32), borderType=cv2.BORDER_REPLICATE
+    )
     return np.clip(r * (255.0 / MAX_RESPONSE), 0, 255).astype(np.uint8)

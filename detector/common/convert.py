@@ -33,8 +33,9 @@ def as_bgr8(image, max_megapixels: float = 50.0) -> np.ndarray:
     if min(h, w) < MIN_SIDE_PX:
         raise ValueError(f"image is {w}x{h} px: too thin for a crossing (at least {MIN_SIDE_PX} px each way)")
     if h * w > max_megapixels * 1e6:
-        raise ValueError(f"image is {w}x{h} = {h * w / 1e6:.1f} Mpx, above the limit of {max_megapixels:g} Mpx "
-                         "(max_megapixels)")
+        raise ValueError(
+            f"image is {w}x{h} = {h * w / 1e6:.1f} Mpx, above the limit of {max_megapixels:g} Mpx (max_megapixels)"
+        )
     if a.dtype == np.uint8:
         pass
     elif a.dtype == np.uint16:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from detector.workspace import DEFAULT
 from detector.common.compass import DIRECTIONS, MASKS, edge_maps
+from detector.workspace import DEFAULT
 
 
 def otsu_threshold_from_histogram(hist: np.ndarray) -> int:

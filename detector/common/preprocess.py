@@ -30,8 +30,9 @@ def external_mask(mask, shape) -> np.ndarray:
     return m > 0
 
 
-def select(image: np.ndarray, params, mask: np.ndarray | None = None,
-           colored: np.ndarray | None = None, ws=DEFAULT) -> tuple[np.ndarray, np.ndarray]:
+def select(
+    image: np.ndarray, params, mask: np.ndarray | None = None, colored: np.ndarray | None = None, ws=DEFAULT
+) -> tuple[np.ndarray, np.ndarray]:
     """(mask, filtered): an external mask wins, then the colours; with neither, everything.
     `colored`, if given, is `color.color_mask`'s answer for these colours, made already."""
     if mask is not None:

@@ -57,9 +57,17 @@ class Decisions:
     distances: np.ndarray  # per entry (see decide_batch): d_j, inf for patches without a curve
 
     def decision(self, w: int, entry_rows: np.ndarray) -> Decision:
-        return Decision(float(self.x[w]), float(self.y[w]), int(self.over[w]), int(self.under[w]),
-                        tuple(float(v) for v in self.distances[entry_rows]), float(self.d_w[w]),
-                        float(self.confidence[w]), float(self.over_angle[w]), float(self.under_angle[w]))
+        return Decision(
+            float(self.x[w]),
+            float(self.y[w]),
+            int(self.over[w]),
+            int(self.under[w]),
+            tuple(float(v) for v in self.distances[entry_rows]),
+            float(self.d_w[w]),
+            float(self.confidence[w]),
+            float(self.over_angle[w]),
+            float(self.under_angle[w]),
+        )
 
 
 def _regions(boxes: np.ndarray, margin: float) -> np.ndarray:
@@ -89,16 +97,17 @@ def _horner_by_degree(coeffs: np.ndarray, degree: np.ndarray, x: np.ndarray) -> 
     first step c_m + x * 0 is then the padded scheme's, so every value keeps its bits."""
     present = np.unique(degree)
     if len(present) == 1:
-        return _horner(coeffs[:, :int(present[0]) + 1], x)
+        return _horner(coeffs[:, : int(present[0]) + 1], x)
     out = np.empty(x.shape)
     for m in present:
         at = np.flatnonzero(degree == m)
-        out[at] = _horner(coeffs[at, :int(m) + 1], x[at])
+        out[at] = _horner(coeffs[at, : int(m) + 1], x[at])
     return out
 
 
-def _on_curve(fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray, y: np.ndarray,
-              tol: float) -> np.ndarray:
+def _on_curve(
+    fb: FitBatch, patch: np.ndarray, region: np.ndarray, x: np.ndarray, y: np.ndarray, tol: float
+) -> np.ndarray:
     """intersect.distance_to_curve(curve of patch[k], (x[k], y[k]), region[k]) <= tol, for every k.
 
     A sample's distance to the point is at least their distance along the curve's axis, so
@@ -171,17 +180,29 @@ def _group_first(group: np.ndarray, *keys) -> np.ndarray:
     return order[first]
 
 
-def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_patch: np.ndarray,
-                 params, image_size, ws=DEFAULT) -> Decisions:
+def decide_batch(
+    fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_patch: np.ndarray, params, image_size, ws=DEFAULT
+) -> Decisions:
     """decide.decide for windows `boxes` (n, 4); entries (ent_window, ent_patch) list each
     window's patches in the window's order (rows grouped by window, ascending)."""
     nw = len(boxes)
     ne = len(ent_window)
     W, H = image_size
-    out = Decisions(np.zeros(nw, bool), np.zeros(nw), np.zeros(nw), np.zeros(nw, np.int64),
-                    np.zeros(nw, np.int64), np.hypot(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]).astype(float),
-                    np.zeros(nw), np.zeros(nw), np.zeros(nw), np.full(ne, np.inf))
-    if ne == 0 or (ws.lib is not None and _decide_native(ws.lib, fb, boxes, ent_window, ent_patch, params, image_size, out)):
+    out = Decisions(
+        np.zeros(nw, bool),
+        np.zeros(nw),
+        np.zeros(nw),
+        np.zeros(nw, np.int64),
+        np.zeros(nw, np.int64),
+        np.hypot(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]).astype(float),
+        np.zeros(nw),
+        np.zeros(nw),
+        np.zeros(nw),
+        np.full(ne, np.inf),
+    )
+    if ne == 0 or (
+        ws.lib is not None and _decide_native(ws.lib, fb, boxes, ent_window, ent_patch, params, image_size, out)
+    ):
         return out
     rank = np.arange(ne) - np.searchsorted(ent_window, ent_window)  # position within the window
     region = _regions(boxes, params.intersection_margin)
@@ -209,8 +230,11 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
         direction = np.zeros(len(s_patch))
         at = np.flatnonzero(straight)
         direction[at] = _angles(fb, s_patch[at], fb.origin[s_patch[at], 0], fb.origin[s_patch[at], 1])
-        parallel = straight[pa] & straight[pb] & (
-            _crossing_angle(direction[pa], direction[pb]) < params.min_crossing_angle_deg)
+        parallel = (
+            straight[pa]
+            & straight[pb]
+            & (_crossing_angle(direction[pa], direction[pb]) < params.min_crossing_angle_deg)
+        )
         pa, pb = pa[~parallel], pb[~parallel]
         if not len(pa):
             return out
@@ -245,8 +269,16 @@ def decide_batch(fb: FitBatch, boxes: np.ndarray, ent_window: np.ndarray, ent_pa
     ef = e[fitted_e]
     dist[ef] = np.hypot(fb.mean[ent_patch[ef], 0] - px[ent_window[ef]], fb.mean[ent_patch[ef], 1] - py[ent_window[ef]])
     out.distances = dist
-    through = ef[_on_curve(fb, ent_patch[ef], region[ent_window[ef]], px[ent_window[ef]], py[ent_window[ef]],
-                           params.on_curve_tolerance_px)]
+    through = ef[
+        _on_curve(
+            fb,
+            ent_patch[ef],
+            region[ent_window[ef]],
+            px[ent_window[ef]],
+            py[ent_window[ef]],
+            params.on_curve_tolerance_px,
+        )
+    ]
     if not len(through):
         return out
     tw = ent_window[through]
@@ -286,12 +318,37 @@ def _decide_native(lib, fb: FitBatch, boxes, ent_window, ent_patch, params, imag
     f8 = lambda a: c(a, np.float64)  # noqa: E731
     valid = np.zeros(len(boxes), np.uint8)
     done = lib.decide_windows(
-        f8(fb.origin), f8(fb.axis), f8(fb.normal), f8(fb.coeffs), fb.coeffs.shape[1], c(fb.degree, np.int64),
-        f8(fb.scale), f8(fb.mean), c(fb.fitted, np.uint8), len(fb.fitted), c(boxes, np.int64), f8(out.d_w), len(boxes),
-        c(ent_window, np.int64), c(ent_patch, np.int64), len(ent_window), float(params.intersection_margin),
-        float(params.min_crossing_angle_deg), float(params.on_curve_tolerance_px), float(image_size[0]),
-        float(image_size[1]), valid, out.x, out.y, out.over, out.under, out.confidence, out.over_angle,
-        out.under_angle, out.distances)
+        f8(fb.origin),
+        f8(fb.axis),
+        f8(fb.normal),
+        f8(fb.coeffs),
+        fb.coeffs.shape[1],
+        c(fb.degree, np.int64),
+        f8(fb.scale),
+        f8(fb.mean),
+        c(fb.fitted, np.uint8),
+        len(fb.fitted),
+        c(boxes, np.int64),
+        f8(out.d_w),
+        len(boxes),
+        c(ent_window, np.int64),
+        c(ent_patch, np.int64),
+        len(ent_window),
+        float(params.intersection_margin),
+        float(params.min_crossing_angle_deg),
+        float(params.on_curve_tolerance_px),
+        float(image_size[0]),
+        float(image_size[1]),
+        valid,
+        out.x,
+        out.y,
+        out.over,
+        out.under,
+        out.confidence,
+        out.over_angle,
+        out.under_angle,
+        out.distances,
+    )
     if done:
         out.valid = valid.view(bool)
     return bool(done)
@@ -309,11 +366,15 @@ def _pair_hits(fb, s_patch, u_s, xs, ys, pa, pb, region):
     fr = _Frames(fb, s_patch, u_s, xs, ys)
     margin = 1e-6 * (1.0 + np.maximum(np.abs(fr.x_lo), np.abs(fr.y_lo)) + np.maximum(np.abs(fr.x_hi), np.abs(fr.y_hi)))
     gap = margin[pa] + margin[pb]
-    near = np.flatnonzero((fr.x_lo[pa] <= fr.x_hi[pb] + gap) & (fr.x_lo[pb] <= fr.x_hi[pa] + gap)
-                          & (fr.y_lo[pa] <= fr.y_hi[pb] + gap) & (fr.y_lo[pb] <= fr.y_hi[pa] + gap))
+    near = np.flatnonzero(
+        (fr.x_lo[pa] <= fr.x_hi[pb] + gap)
+        & (fr.x_lo[pb] <= fr.x_hi[pa] + gap)
+        & (fr.y_lo[pa] <= fr.y_hi[pb] + gap)
+        & (fr.y_lo[pb] <= fr.y_hi[pa] + gap)
+    )
     parts = []
     for a in range(0, len(near), _PAIR_CHUNK):
-        k = near[a:a + _PAIR_CHUNK]
+        k = near[a : a + _PAIR_CHUNK]
         cp, x, y, order = _pair_hits_chunk(fr, u_s, xs, ys, pa[k], pb[k], region[k])
         parts.append((k[cp], x, y, k[cp] * (_SAMPLES - 1) ** 2 + order))
     if not parts:
@@ -363,8 +424,9 @@ def _pair_hits_chunk(fr: _Frames, u_s, xs, ys, pa, pb, region):
     u_first, u_last = u_s[pa, 0], u_s[pa, -1]
     v_lo, v_hi = fr.v_lo[pa], fr.v_hi[pa]
     # B's coordinates in A's frame are at most its bounding box's distance from A's origin
-    reach = (np.maximum(np.abs(fr.x_lo[pb] - ox), np.abs(fr.x_hi[pb] - ox))
-             + np.maximum(np.abs(fr.y_lo[pb] - oy), np.abs(fr.y_hi[pb] - oy)))
+    reach = np.maximum(np.abs(fr.x_lo[pb] - ox), np.abs(fr.x_hi[pb] - ox)) + np.maximum(
+        np.abs(fr.y_lo[pb] - oy), np.abs(fr.y_hi[pb] - oy)
+    )
     eps = 1e-6 * (1.0 + np.maximum(fr.size[pa], reach))
     # blocks of B: their boxes' stretch along and across A's axis
     rx, ry = fr.bx_mid[pb] - ox[:, None], fr.by_mid[pb] - oy[:, None]  # (P, blocks)
@@ -374,8 +436,12 @@ def _pair_hits_chunk(fr: _Frames, u_s, xs, ys, pa, pb, region):
     t_half = hx * np.abs(ax)[:, None] + hy * np.abs(ay)[:, None] + e2
     n_mid = rx * nx[:, None] + ry * ny[:, None]
     n_half = hx * np.abs(nx)[:, None] + hy * np.abs(ny)[:, None] + e2
-    keep = ((n_mid + n_half >= v_lo[:, None]) & (n_mid - n_half <= v_hi[:, None])
-            & (t_mid + t_half >= u_first[:, None]) & (t_mid - t_half <= u_last[:, None]))
+    keep = (
+        (n_mid + n_half >= v_lo[:, None])
+        & (n_mid - n_half <= v_hi[:, None])
+        & (t_mid + t_half >= u_first[:, None])
+        & (t_mid - t_half <= u_last[:, None])
+    )
     kp, kb = np.nonzero(keep)
     if not len(kp):
         return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)
@@ -391,8 +457,13 @@ def _pair_hits_chunk(fr: _Frames, u_s, xs, ys, pa, pb, region):
     t_hi = np.maximum(tB[:, :-1], tB[:, 1:]) + ek
     n_lo = np.minimum(nB[:, :-1], nB[:, 1:]) - ek
     n_hi = np.maximum(nB[:, :-1], nB[:, 1:]) + ek
-    seg_keep = ((n_hi >= v_lo[kp, None]) & (n_lo <= v_hi[kp, None])
-                & (t_hi >= u_first[kp, None]) & (t_lo <= u_last[kp, None]) & (j_all[:, :-1] < j_all[:, 1:]))
+    seg_keep = (
+        (n_hi >= v_lo[kp, None])
+        & (n_lo <= v_hi[kp, None])
+        & (t_hi >= u_first[kp, None])
+        & (t_lo <= u_last[kp, None])
+        & (j_all[:, :-1] < j_all[:, 1:])
+    )
     kk, jj = np.nonzero(seg_keep)
     if not len(kk):
         return (np.zeros(0, np.int64),) + (np.zeros(0),) * 2 + (np.zeros(0, np.int64),)

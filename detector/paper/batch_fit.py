@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector.workspace import DEFAULT
 from detector.paper.fit import Curve, Patch, fit_curve
+from detector.workspace import DEFAULT
 
 # A principal axis is trusted when the scatter's two eigenvalues differ by at least this share
 # of their sum; below it, rounding could turn the axis, and the exact fit is used instead.
@@ -63,14 +63,23 @@ class FitBatch:
         if not self.fitted[i]:
             return None
         m = int(self.degree[i])
-        return Curve(self.origin[i].copy(), self.axis[i].copy(), self.normal[i].copy(), self.coeffs[i, :m + 1].copy(),
-                     float(self.scale[i]), m, float(self.u_min[i]), float(self.u_max[i]), float(self.rms[i]))
+        return Curve(
+            self.origin[i].copy(),
+            self.axis[i].copy(),
+            self.normal[i].copy(),
+            self.coeffs[i, : m + 1].copy(),
+            float(self.scale[i]),
+            m,
+            float(self.u_min[i]),
+            float(self.u_max[i]),
+            float(self.rms[i]),
+        )
 
     def midpoints(self, i: int) -> np.ndarray:
         """Patch i's mid-points, (mid_count[i], 2): made again when asked for, which only a
         trace does (keeping those of thousands of patches costs more than remaking a few)."""
         points, starts, lengths = self.contours
-        return midpoints(points, starts[i:i + 1], lengths[i:i + 1])[2]
+        return midpoints(points, starts[i : i + 1], lengths[i : i + 1])[2]
 
     def patch(self, i: int, pixels: int, contour: np.ndarray) -> Patch:
         return Patch(int(pixels), contour, self.midpoints(i), self.mean[i].copy(), self.curve(i))
@@ -118,9 +127,21 @@ def fit_batch(points: np.ndarray, starts: np.ndarray, lengths: np.ndarray, param
     D = params.max_degree
     count = (lengths - 1) // 2 + 1
     fitted = count >= max(params.min_fit_points, 2)
-    out = FitBatch((points, starts, lengths), count, np.zeros((n, 2)), fitted, np.zeros((n, 2)), np.zeros((n, 2)),
-                   np.zeros((n, 2)), np.zeros((n, D + 1)), np.zeros(n, np.int64), np.ones(n), np.zeros(n), np.zeros(n),
-                   np.zeros(n))
+    out = FitBatch(
+        (points, starts, lengths),
+        count,
+        np.zeros((n, 2)),
+        fitted,
+        np.zeros((n, 2)),
+        np.zeros((n, 2)),
+        np.zeros((n, 2)),
+        np.zeros((n, D + 1)),
+        np.zeros(n, np.int64),
+        np.ones(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+    )
     # chunk by chunk: the temporaries of a chunk stay in cache, those of all patches would not
     exact = []
     for a in range(0, n, _CHUNK):
@@ -140,7 +161,7 @@ def _fit_exactly(out: FitBatch, i: int, params) -> None:
     c = fit_curve(out.midpoints(i), params.max_degree, params.fit_tolerance_px, params.min_fit_points)
     out.origin[i], out.axis[i], out.normal[i] = c.origin, c.axis, c.normal
     out.coeffs[i] = 0.0
-    out.coeffs[i, :c.degree + 1] = c.coeffs
+    out.coeffs[i, : c.degree + 1] = c.coeffs
     out.degree[i], out.scale[i], out.u_min[i], out.u_max[i], out.rms[i] = c.degree, c.scale, c.u_min, c.u_max, c.rms
 
 
@@ -155,16 +176,36 @@ def _fit_chunk(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_sta
     degree, scale, u_min, u_max, rms = np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     status = np.empty(n, np.uint8)
     origin = np.ascontiguousarray(out.mean[idx])
-    if not lib.fit_patches(np.ascontiguousarray(mids[:, 0]), np.ascontiguousarray(mids[:, 1]),
-                                  np.ascontiguousarray(mid_start, np.int64), np.ascontiguousarray(out.mid_count[idx]),
-                                  n, origin, D, float(params.fit_tolerance_px), axis, normal, coeffs, degree, scale,
-                                  u_min, u_max, rms, status):
+    if not lib.fit_patches(
+        np.ascontiguousarray(mids[:, 0]),
+        np.ascontiguousarray(mids[:, 1]),
+        np.ascontiguousarray(mid_start, np.int64),
+        np.ascontiguousarray(out.mid_count[idx]),
+        n,
+        origin,
+        D,
+        float(params.fit_tolerance_px),
+        axis,
+        normal,
+        coeffs,
+        degree,
+        scale,
+        u_min,
+        u_max,
+        rms,
+        status,
+    ):
         return _fit_many(out, idx, params, mids, mid_start)
     done = status != 1
     at = idx[done]
     out.origin[at], out.axis[at], out.normal[at], out.coeffs[at] = origin[done], axis[done], normal[done], coeffs[done]
     out.degree[at], out.scale[at], out.u_min[at], out.u_max[at], out.rms[at] = (
-        degree[done], scale[done], u_min[done], u_max[done], rms[done])
+        degree[done],
+        scale[done],
+        u_min[done],
+        u_max[done],
+        rms[done],
+    )
     exact = np.flatnonzero(status == 2)
     redo = np.flatnonzero(~done)
     if len(redo):
@@ -271,7 +312,7 @@ def _fit_many(out: FitBatch, idx: np.ndarray, params, mids: np.ndarray, mid_star
     chosen = np.zeros((n, D + 1))
     for m in np.unique(degree):
         at = np.flatnonzero(degree == m)
-        chosen[at, :m + 1] = _solve(L[at], y[at], int(m))
+        chosen[at, : m + 1] = _solve(L[at], y[at], int(m))
     rows_n = np.arange(n)
     out.origin[idx] = origin
     out.axis[idx] = np.stack([ax, ay], axis=1)

@@ -111,8 +111,11 @@ def fit_curve(points: np.ndarray, max_degree: int = 5, tolerance_px: float = 1.0
 
     def fits_data(m):
         coeffs, rms = fits[m]
-        return (rms <= tolerance_px and not _wiggles(coeffs, s.min(), s.max())
-                and not (m > 1 and fits[m - 1][1] <= tolerance_px))
+        return (
+            rms <= tolerance_px
+            and not _wiggles(coeffs, s.min(), s.max())
+            and not (m > 1 and fits[m - 1][1] <= tolerance_px)
+        )
 
     m = max(fits)  # step 4a
     while m > 1 and not fits_data(m):  # steps 4b-4c

@@ -134,7 +134,18 @@ def merge(votes: list[Vote], radius: float, min_passes: int = 1, order=()) -> tu
         w = np.array([max(v.confidence, 1e-6) for v in members])
         x, y = (xy[g] * w[:, None]).sum(0) / w.sum()
         b = _winner(members)
-        out.append(Tangle(float(x), float(y), b.confidence, b.over_angle_deg, b.under_angle_deg, b.pass_name,
-                          b.window, passes, len(members)))
+        out.append(
+            Tangle(
+                float(x),
+                float(y),
+                b.confidence,
+                b.over_angle_deg,
+                b.under_angle_deg,
+                b.pass_name,
+                b.window,
+                passes,
+                len(members),
+            )
+        )
     out.sort(key=lambda t: (t.y, t.x))
     return tuple(out)

@@ -34,18 +34,18 @@ from dataclasses import fields
 import cv2
 import numpy as np
 
-from detector.paper.batch_decide import Decisions, decide_batch
-from detector.paper.batch_fit import fit_batch
 from detector.common.compass import DIRECTIONS, MASKS, edge_maps
 from detector.common.convert import as_bgr8
-from detector.paper.merge import Vote, merge
 from detector.common.otsu import edge_histograms, otsu_binaries, thresholded_edge_maps
-from detector.paper.patches import component_bound, count_inside, find_patches, pass_components
 from detector.common.preprocess import prepare
-from detector.result import Result
 from detector.common.timing import Clock
-from detector.workspace import DEFAULT
+from detector.paper.batch_decide import Decisions, decide_batch
+from detector.paper.batch_fit import fit_batch
+from detector.paper.merge import Vote, merge
+from detector.paper.patches import component_bound, count_inside, find_patches, pass_components
 from detector.paper.window import starts, window_boxes
+from detector.result import Result
+from detector.workspace import DEFAULT
 
 NAME = "paper"
 
@@ -126,15 +126,30 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     clock.lap("otsu")
     stages = _windows(binaries, boxes, filled, params, (w, h), trace is not None, clock, ws)
     voting = np.flatnonzero(stages.valid & (stages.confidence >= params.min_confidence))
-    columns = (stages.x, stages.y, stages.confidence, stages.over_angle, stages.under_angle, stages.cand_pass,
-               stages.cand_window)
-    votes = [Vote(x, y, conf, over, under, DIRECTIONS[pi], wi)  # tolist: Python numbers, all at once
-             for x, y, conf, over, under, pi, wi in zip(*(col[voting].tolist() for col in columns))]
+    columns = (
+        stages.x,
+        stages.y,
+        stages.confidence,
+        stages.over_angle,
+        stages.under_angle,
+        stages.cand_pass,
+        stages.cand_window,
+    )
+    votes = [
+        Vote(x, y, conf, over, under, DIRECTIONS[pi], wi)  # tolist: Python numbers, all at once
+        for x, y, conf, over, under, pi, wi in zip(*(col[voting].tolist() for col in columns))
+    ]
     tangles = merge(votes, params.merge_radius_px, params.min_passes, DIRECTIONS)
     clock.lap("merge")
     if trace is not None:
-        _report(trace, stages, maps, binaries, thresholds,
-                window_boxes(w, h, params.window_width, params.window_height, params.window_stride))
+        _report(
+            trace,
+            stages,
+            maps,
+            binaries,
+            thresholds,
+            window_boxes(w, h, params.window_width, params.window_height, params.window_stride),
+        )
         trace("tangles", tangles=tangles)
         clock.lap("trace")
     return Result(w, h, NAME, tangles, warnings)
@@ -159,12 +174,23 @@ def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock,
         maybe = component_bound(clean, boxes, [c.holes for c in comps], ws) >= 2
         whole = count_inside(boxes, [c.big for c in comps], margin=1)
         cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window) & ~filled)
-    return decide_windows(clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock,
-                          undecided=filled[cand_window], ws=ws)
+    return decide_windows(
+        clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock, undecided=filled[cand_window], ws=ws
+    )
 
 
-def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, want_all: bool = False,
-                   clock=None, undecided=None, ws=DEFAULT) -> WindowStages:
+def decide_windows(
+    binaries,
+    boxes,
+    cand_pass,
+    cand_window,
+    params,
+    image_size,
+    want_all: bool = False,
+    clock=None,
+    undecided=None,
+    ws=DEFAULT,
+) -> WindowStages:
     """Sections V-VI for the candidate windows: the patches of binaries[cand_pass[c]] in
     boxes[cand_window[c]], their fits and the window's decision, as `window_patches` and
     `decide.decide` give them one window at a time. With `want_all`, every kept patch is
@@ -193,8 +219,9 @@ def decide_windows(binaries, boxes, cand_pass, cand_window, params, image_size, 
     # decisions of the windows with two to max_patches_per_window patches, two of them fitted
     dec_rows = kept[to_decide[k_cand]]
     dec_cands, ent_window = np.unique(found.cand[dec_rows], return_inverse=True)
-    dec = _decide_in_chunks(fb, boxes[st.cand_window[dec_cands]], ent_window.astype(np.int64),
-                            fit_of_row[dec_rows], params, image_size, ws)
+    dec = _decide_in_chunks(
+        fb, boxes[st.cand_window[dec_cands]], ent_window.astype(np.int64), fit_of_row[dec_rows], params, image_size, ws
+    )
     clock.lap("fit+decide")
     st.valid = np.zeros(nc, bool)
     st.valid[dec_cands] = dec.valid
@@ -247,8 +274,14 @@ def _report(trace, st: WindowStages, maps, binaries, thresholds, box_list) -> No
     dec_of = {int(c): k for k, c in enumerate(st.dec_cands)}
     for pi, direction in enumerate(DIRECTIONS):
         trace("pass_begin", pass_index=pi, direction=direction, mask=MASKS[direction])
-        trace("edges", pass_index=pi, direction=direction, edge_map=maps[direction], threshold=float(thresholds[pi]),
-              binary=binaries[pi].view(bool))
+        trace(
+            "edges",
+            pass_index=pi,
+            direction=direction,
+            edge_map=maps[direction],
+            threshold=float(thresholds[pi]),
+            binary=binaries[pi].view(bool),
+        )
         for wi, box in enumerate(box_list):
             c = int(cand_index[pi, wi])
             rows = rows_of.get(c, []) if c >= 0 else []

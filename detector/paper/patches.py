@@ -19,12 +19,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detector.workspace import DEFAULT
 from detector.common.contour import enclosed_pixels, find_contours
 from detector.paper.fit import Patch, make_patch
+from detector.workspace import DEFAULT
 
 # crops traced per call: bounds the memory a cluttered image needs (its borders, as arrays)
 _CHUNK_WINDOWS = 256
+
 
 # 2x2 pixel quads (a b / c d) coded a + 2b + 4c + 8d; _QUAD_EULER holds 2 + n1 - n3 - 2 nd for
 # each code (one set pixel, three set, a diagonal pair), the quad's share of 4x the Euler number
@@ -47,8 +48,8 @@ def components(binary_crop: np.ndarray, min_pixels: int):
     crop = np.ascontiguousarray(binary_crop).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
     seen, first = np.unique(labels.ravel(), return_index=True)
-    order = [int(l) for l, _ in sorted(zip(seen.tolist(), first.tolist()), key=lambda lf: lf[1]) if l]
-    keep = [(l, int(stats[l, 4]), tuple(int(v) for v in stats[l, :4])) for l in order if stats[l, 4] >= min_pixels]
+    order = [int(c) for c, _ in sorted(zip(seen.tolist(), first.tolist()), key=lambda cf: cf[1]) if c]
+    keep = [(c, int(stats[c, 4]), tuple(int(v) for v in stats[c, :4])) for c in order if stats[c, 4] >= min_pixels]
     return labels, keep
 
 
@@ -59,7 +60,7 @@ def window_patches(binary: np.ndarray, box, params) -> list[Patch]:
     labels, comps = components(crop, params.min_patch_pixels)
     out = []
     for label, area, (bx, by, bw, bh) in comps:
-        comp = labels[by:by + bh, bx:bx + bw] == label
+        comp = labels[by : by + bh, bx : bx + bw] == label
         contour = find_contours(comp) + (x0 + bx, y0 + by)
         if border_fraction(contour, box) > params.max_border_fraction:
             continue
@@ -93,11 +94,12 @@ class FoundPatches:
     whole: np.ndarray  # True: off the window's border, so a whole component of the pass's image
 
     def contour(self, k: int) -> np.ndarray:
-        return self.points[self.start[k]:self.start[k] + self.length[k]]
+        return self.points[self.start[k] : self.start[k] + self.length[k]]
 
 
-def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray, cand_window: np.ndarray,
-                 params, areas: bool = True) -> FoundPatches:
+def find_patches(
+    binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray, cand_window: np.ndarray, params, areas: bool = True
+) -> FoundPatches:
     """The components of at least `min_patch_pixels` pixels of every candidate window
     (binaries[cand_pass[c]] cropped to boxes[cand_window[c]]), traced and border-tested.
 
@@ -111,8 +113,9 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
     contours = [c for t in traced for c in t[0]]
     if not contours:
         z = np.zeros(0, np.int64)
-        return FoundPatches(z, z if areas else None, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool),
-                            np.zeros(0, bool))
+        return FoundPatches(
+            z, z if areas else None, z, z, np.zeros((0, 2), np.int32), np.zeros(0, bool), np.zeros(0, bool)
+        )
     # the borders of all chunks in one array, made image coordinates chunk by chunk; rows
     # point into it (the borders that are no patch stay, unused: moving the others costs more)
     points = np.concatenate(contours).reshape(-1, 2)
@@ -123,10 +126,12 @@ def find_patches(binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray,
         c = slice(k, k + len(chunk_contours))
         k += len(chunk_contours)
         if len(chunk_contours):
-            parts.append(_chunk_patches(points, head[c], length[c], parent, boxes, cand_window[a:b], tile_size,
-                                        params, a, areas))
-    cand, area, start, lengths, kept, whole = (np.concatenate([p[i] for p in parts]) if areas or i != 1 else None
-                                               for i in range(6))
+            parts.append(
+                _chunk_patches(points, head[c], length[c], parent, boxes, cand_window[a:b], tile_size, params, a, areas)
+            )
+    cand, area, start, lengths, kept, whole = (
+        np.concatenate([p[i] for p in parts]) if areas or i != 1 else None for i in range(6)
+    )
     return FoundPatches(cand, area, start, lengths, points, kept, whole)
 
 
@@ -145,7 +150,7 @@ def _trace_chunk(binaries, boxes, cand_pass, cand_window):
         tiles[:, :bh] = view[cand_pass, boxes[cand_window, 1], boxes[cand_window, 0]]
     else:
         for t, (pi, (x0, y0, x1, y1)) in enumerate(zip(cand_pass.tolist(), boxes[cand_window].tolist())):
-            tiles[t, :y1 - y0, :x1 - x0] = binaries[pi, y0:y1, x0:x1]
+            tiles[t, : y1 - y0, : x1 - x0] = binaries[pi, y0:y1, x0:x1]
     contours, hierarchy = cv2.findContours(tiles.reshape(n * th, bw), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     # outer borders have no parent; a hole's parent is its component's outer border
     parent = hierarchy[0][:, 3] if contours else np.zeros(0, np.int32)
@@ -157,7 +162,7 @@ def _chunk_patches(points, head, length, parent, boxes, cand_window, tile_size, 
     turned into image coordinates in place): (cand, area, start, length, kept, whole)."""
     bw, bh, th, sizes = tile_size
     base = int(head[0])
-    pts = points[base:int(head[-1] + length[-1])]
+    pts = points[base : int(head[-1] + length[-1])]
     local = head - base
     if areas:
         area = _pixels(pts, local, length, parent)
@@ -177,8 +182,14 @@ def _chunk_patches(points, head, length, parent, boxes, cand_window, tile_size, 
     corner = boxes[cand_window[tile], :2].astype(np.int32)
     x += np.repeat(corner[:, 0], length)
     y += np.repeat(corner[:, 1], length)
-    return ((tile[outer] + first_cand).astype(np.int64), area[outer] if areas else None, head[outer], length[outer],
-            frac <= params.max_border_fraction, frac == 0)
+    return (
+        (tile[outer] + first_cand).astype(np.int64),
+        area[outer] if areas else None,
+        head[outer],
+        length[outer],
+        frac <= params.max_border_fraction,
+        frac == 0,
+    )
 
 
 def _pixels(pts, head, length, parent) -> np.ndarray:

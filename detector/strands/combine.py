@@ -23,8 +23,14 @@ from detector.strands.cues import CUE_NAMES
 # the range each cue's score is clipped to before weighting
 CLIP = {"colour": 1.5, "core_shading": 4.0, "axis_profile": 1.0, "edges": 3.0, "shadow": 1.0, "parmar": 1.0}
 
-WEIGHTS = {"colour": 1.019, "core_shading": 0.785, "axis_profile": 3.556, "edges": 0.904, "shadow": 3.930,
-           "parmar": 1.374}
+WEIGHTS = {
+    "colour": 1.019,
+    "core_shading": 0.785,
+    "axis_profile": 3.556,
+    "edges": 0.904,
+    "shadow": 3.930,
+    "parmar": 1.374,
+}
 
 
 def features(scores: dict[str, float]) -> dict[str, float]:

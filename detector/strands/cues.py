@@ -32,11 +32,11 @@ import cv2
 import numpy as np
 
 from detector.common.compass import DIRECTIONS
-from detector.paper.intersect import crossing_angle
 from detector.common.otsu import thresholded_edge_maps
-from detector.paper import decide_windows
 from detector.common.preprocess import prepare
 from detector.common.small_arrays import linspace, median
+from detector.paper import decide_windows
+from detector.paper.intersect import crossing_angle
 from detector.strands.junctions import Candidate
 from detector.workspace import DEFAULT
 
@@ -92,8 +92,9 @@ class Images:
         """Make the tiles of `group` within `reach` px of `centre` (x, y) now."""
         x, y = float(centre[0]), float(centre[1])
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(reach):
-            self._ensure(group, math.floor(x - reach), math.floor(y - reach), math.ceil(x + reach) + 1,
-                         math.ceil(y + reach) + 1)
+            self._ensure(
+                group, math.floor(x - reach), math.floor(y - reach), math.ceil(x + reach) + 1, math.ceil(y + reach) + 1
+            )
 
     def _ensure(self, group: str, x0: int, y0: int, x1: int, y1: int) -> None:
         """Compute the tiles of [x0, x1) x [y0, y1) not yet computed (their bounding box)."""
@@ -194,7 +195,7 @@ def _region(f: Frame, reach: float):
     """Pixel centres around the crossing as (P, 2) points with their coordinates in both frames."""
     x0, y0 = int(math.floor(f.c[0] - reach)), int(math.floor(f.c[1] - reach))
     n = int(math.ceil(2 * reach)) + 1
-    yy, xx = np.mgrid[y0:y0 + n, x0:x0 + n]
+    yy, xx = np.mgrid[y0 : y0 + n, x0 : x0 + n]
     p = np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float32)
     q = p - f.c
     return p, [q @ f.t[k] for k in (0, 1)], [q @ f.n[k] for k in (0, 1)]
@@ -220,13 +221,21 @@ def colour_cue(im: Images, f: Frame, noise: float) -> CueResult:
     if len(core) < 3 or min(len(a) for a in arms) < 3:
         return CueResult(0.0, {"why": "too few samples"})
     lab = im.sample("lab", np.concatenate([core] + arms))  # one call: each sample is its own pixel's
-    c = median(lab[:len(core)], axis=0)
-    ca, cb = median(lab[len(core):len(core) + len(arms[0])], axis=0), median(lab[len(core) + len(arms[0]):], axis=0)
+    c = median(lab[: len(core)], axis=0)
+    ca, cb = median(lab[len(core) : len(core) + len(arms[0])], axis=0), median(lab[len(core) + len(arms[0]) :], axis=0)
     delta = ca - cb
     mid = 0.5 * (ca + cb)
     score = float(2.0 * (c - mid) @ delta / (delta @ delta + noise * noise))
-    return CueResult(score, {"core": c.tolist(), "a": ca.tolist(), "b": cb.tolist(),
-                             "difference": float(np.linalg.norm(delta)), "points": core})
+    return CueResult(
+        score,
+        {
+            "core": c.tolist(),
+            "a": ca.tolist(),
+            "b": cb.tolist(),
+            "difference": float(np.linalg.norm(delta)),
+            "points": core,
+        },
+    )
 
 
 def _arm_patch(f: Frame, k: int) -> np.ndarray:
@@ -290,7 +299,7 @@ def edges_cue(im: Images, f: Frame) -> CueResult:
         # inner and outer samples in one call each for gx and gy
         pts = f.axis_points(k, np.concatenate([inner_s, outer_s]))[None, None] + shift[:, :, None, None] * f.n[k]
         g_all = np.abs(im.sample("gx", pts) * f.n[k][0] + im.sample("gy", pts) * f.n[k][1])
-        for g in (g_all[:, :, :len(inner_s)], g_all[:, :, len(inner_s):]):
+        for g in (g_all[:, :, : len(inner_s)], g_all[:, :, len(inner_s) :]):
             best = np.zeros(g.shape[2], np.float32)
             for per_side in g:
                 best = best + np.max(per_side, axis=0)
@@ -306,12 +315,13 @@ def shadow_cue(im: Images, f: Frame) -> CueResult:
     for k in (0, 1):
         edge = f.r[1 - k] / f.sin + 1.0
         near = np.concatenate([linspace(edge, edge + f.r[k], 5), -linspace(edge, edge + f.r[k], 5)])
-        far = np.concatenate([linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5),
-                              -linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)])
+        far = np.concatenate(
+            [linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5), -linspace(edge + 3 * f.r[k], edge + 5 * f.r[k], 5)]
+        )
         v = im.sample("gray", f.axis_points(k, np.concatenate([near, far])))
-        vn, vf = v[:len(near)], v[len(near):]
+        vn, vf = v[: len(near)], v[len(near) :]
         # one side may be in shadow, the other not: take the darker side
-        sides = [1.0 - float(vn[i:i + 5].mean()) / max(float(vf[i:i + 5].mean()), 10.0) for i in (0, 5)]
+        sides = [1.0 - float(vn[i : i + 5].mean()) / max(float(vf[i : i + 5].mean()), 10.0) for i in (0, 5)]
         dark.append(max(sides))
         detail["ab"[k]] = {"darkening": max(sides)}
     return CueResult(dark[1] - dark[0], detail)
@@ -328,8 +338,12 @@ def parmar_binaries(bgr: np.ndarray, params, mask=None, boxes=None, colored=None
 def parmar_box(f: Frame, params, w: int, h: int) -> tuple[int, int, int, int]:
     """A window centred on the crossing: the paper's window size, or wider for wide tubes."""
     half = max(params.window_width, params.window_height, 4.0 * max(f.r) * 2.0) / 2.0
-    return (max(0, int(f.c[0] - half)), max(0, int(f.c[1] - half)),
-            min(w, int(f.c[0] + half)), min(h, int(f.c[1] + half)))
+    return (
+        max(0, int(f.c[0] - half)),
+        max(0, int(f.c[1] - half)),
+        min(w, int(f.c[0] + half)),
+        min(h, int(f.c[1] + half)),
+    )
 
 
 def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
@@ -342,8 +356,15 @@ def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
     w, h = im.size
     boxes = [parmar_box(f, params, w, h) for f in frames]
     passes = len(DIRECTIONS)
-    st = decide_windows(im.parmar_binaries, np.array(boxes, np.int64), np.tile(np.arange(passes), len(frames)),
-                        np.repeat(np.arange(len(frames)), passes), params, (w, h), ws=im.ws)
+    st = decide_windows(
+        im.parmar_binaries,
+        np.array(boxes, np.int64),
+        np.tile(np.arange(passes), len(frames)),
+        np.repeat(np.arange(len(frames)), passes),
+        params,
+        (w, h),
+        ws=im.ws,
+    )
     out = []
     for i, f in enumerate(frames):
         angles = [f.cand.strands[k].angle_deg(f.cand.u[k]) for k in (0, 1)]
@@ -375,11 +396,14 @@ def all_cues(im: Images, cands: list[Candidate], params, frames=None) -> list[di
         im.prepare_around(f.c, "lab", r / f.sin + r / max(f.sin, 0.3) + 3.0 * r + 3.0)
         im.prepare_around(f.c, "lum", r / f.sin + 5.0 * r + 3.0)
     parmar = parmar_cues(im, frames, params)
-    return [{
-        "colour": colour_cue(im, f, params.strands_colour_noise),
-        "core_shading": core_shading_cue(im, f),
-        "axis_profile": axis_profile_cue(im, f),
-        "edges": edges_cue(im, f),
-        "shadow": shadow_cue(im, f),
-        "parmar": p,
-    } for f, p in zip(frames, parmar)]
+    return [
+        {
+            "colour": colour_cue(im, f, params.strands_colour_noise),
+            "core_shading": core_shading_cue(im, f),
+            "axis_profile": axis_profile_cue(im, f),
+            "edges": edges_cue(im, f),
+            "shadow": shadow_cue(im, f),
+            "parmar": p,
+        }
+        for f, p in zip(frames, parmar)
+    ]

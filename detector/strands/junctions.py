@@ -104,7 +104,7 @@ def arm_samples(path: np.ndarray, centre, d0: float, d1: float, min_points: int 
     if len(sel) >= min_points:
         return path[sel]
     k = min(len(path), max(min_points, 2))
-    return path[max(0, stop - k):max(stop, k)]
+    return path[max(0, stop - k) : max(stop, k)]
 
 
 def _direction(points: np.ndarray, centre) -> np.ndarray:
@@ -147,8 +147,10 @@ def pair_arms(arms: list[Arm]) -> tuple[tuple[int, int], tuple[int, int], tuple[
     best = None
     dirs = [arm.direction.tolist() for arm in arms]
     for (a, b), (c, d) in (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2))):
-        bends = tuple(math.degrees(math.acos(min(1.0, max(-1.0, -(dirs[i][0] * dirs[j][0] + dirs[i][1] * dirs[j][1])))))
-                      for i, j in ((a, b), (c, d)))
+        bends = tuple(
+            math.degrees(math.acos(min(1.0, max(-1.0, -(dirs[i][0] * dirs[j][0] + dirs[i][1] * dirs[j][1])))))
+            for i, j in ((a, b), (c, d))
+        )
         cost = sum(1.0 - math.cos(math.radians(x)) for x in bends)
         if best is None or cost < best[0]:
             best = (cost, (a, b), (c, d), bends)
@@ -213,8 +215,9 @@ def meet(sa: StrandAxis, sb: StrandAxis, limit: float) -> tuple[float, float] | 
 
     def gap(ua: float, ub: float) -> tuple[float, float]:  # sa.point(ua) - sb.point(ub)
         va, vb = a0 + a1 * ua + a2 * ua * ua, b0 + b1 * ub + b2 * ub * ub
-        return (oxa + ua * axa + va * nxa) - (oxb + ub * axb + vb * nxb), \
-            (oya + ua * aya + va * nya) - (oyb + ub * ayb + vb * nyb)
+        return (oxa + ua * axa + va * nxa) - (oxb + ub * axb + vb * nxb), (oya + ua * aya + va * nya) - (
+            oyb + ub * ayb + vb * nyb
+        )
 
     ua = ub = 0.0
     for _ in range(12):
@@ -253,9 +256,13 @@ def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candi
     used = set()
     # two 3-way junctions joined by a short bridge: one crossing, shortest bridges first
     bridges = sorted(
-        (b.length, bi) for bi, b in enumerate(graph.branches)
-        if b.start >= 0 and b.end >= 0 and b.start != b.end
-        and len(ends_at[b.start]) == 3 and len(ends_at[b.end]) == 3
+        (b.length, bi)
+        for bi, b in enumerate(graph.branches)
+        if b.start >= 0
+        and b.end >= 0
+        and b.start != b.end
+        and len(ends_at[b.start]) == 3
+        and len(ends_at[b.end]) == 3
         and b.length <= params.strands_bridge_widths * width
     )
     for length, bi in bridges:

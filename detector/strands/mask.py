@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detector.workspace import DEFAULT
 from detector.common.color import color_mask, lab_table
-from detector.common.otsu import otsu_threshold
 from detector.common.contour import enclosed_pixels
+from detector.common.otsu import otsu_threshold
 from detector.common.preprocess import external_mask
+from detector.workspace import DEFAULT
 
 
 @dataclass(frozen=True)
@@ -94,8 +94,13 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         # the colour test, is filled in by the clean-up
         colored = color_mask(image, params.colors, params, lab, ws)
         raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
-    cleaned = clean(raw, params.strands_close_px, params.strands_min_width_px, params.strands_min_area_px,
-                    params.strands_max_hole_px)
+    cleaned = clean(
+        raw,
+        params.strands_close_px,
+        params.strands_min_width_px,
+        params.strands_min_area_px,
+        params.strands_max_hole_px,
+    )
     return StrandMask(cleaned, score, t, source, coverage, colored)
 
 

@@ -20,16 +20,16 @@ from __future__ import annotations
 import numpy as np
 
 from detector.common.convert import as_bgr8
-from detector.result import Result, Tangle
 from detector.common.small_arrays import median
+from detector.common.timing import Clock
+from detector.result import Result, Tangle
 from detector.strands.combine import features, probability
 from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
-from detector.strands.wires import wire_mask, wire_warnings
 from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
-from detector.common.timing import Clock
+from detector.strands.wires import wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
 NAME = "strands"
@@ -65,9 +65,18 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         said = wire_warnings(wm, coverage, sm.source == "color")
         warnings += said
         if trace is not None:
-            trace("wires", mask=wm.mask, raw=wm.raw, tube=wm.tube, probability=wm.probability, regions=wm.regions,
-                  branches=wm.branches, kept_fraction=wm.kept_fraction, blob_fraction=wm.blob_fraction,
-                  warnings=said)
+            trace(
+                "wires",
+                mask=wm.mask,
+                raw=wm.raw,
+                tube=wm.tube,
+                probability=wm.probability,
+                regions=wm.regions,
+                branches=wm.branches,
+                kept_fraction=wm.kept_fraction,
+                blob_fraction=wm.blob_fraction,
+                warnings=said,
+            )
         clock.lap("wires")
     radius_map = distance_to_background(wire)
     skel = thin(wire, ws)
@@ -79,15 +88,25 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         radius_map = distance_to_background(wire)
         skel, graph = prune_spurs(thin(wire, ws), params.strands_spur_widths * width, ws=ws)
     if trace is not None:
-        trace("skeleton", skeleton=skel, junctions=graph.junction_pixels, endpoints=graph.endpoints(),
-              width=width, bridges=bridges)
+        trace(
+            "skeleton",
+            skeleton=skel,
+            junctions=graph.junction_pixels,
+            endpoints=graph.endpoints(),
+            width=width,
+            bridges=bridges,
+        )
     clock.lap("skeleton")
     cands, rejected = candidates(graph, radius_map, params)
     clock.lap("junctions")
     if trace is not None:
-        trace("junctions", clusters=graph.cluster_centres,
-              degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
-              candidates=cands, rejected=rejected)
+        trace(
+            "junctions",
+            clusters=graph.cluster_centres,
+            degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
+            candidates=cands,
+            rejected=rejected,
+        )
     tangles = []
     if cands:
         frames = [frame(c) for c in cands]
@@ -102,14 +121,35 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             xf = crossing_features(cand, prob_map, width, p_a)
             pc = crossing_confidence(xf)
             if trace is not None:
-                trace("cues", index=i, candidate=cand, cues=cues, features=features(scores), probability=p_a,
-                      over=over, crossing_features=xf, crossing_confidence=pc,
-                      kept=pc >= params.min_crossing_confidence)
+                trace(
+                    "cues",
+                    index=i,
+                    candidate=cand,
+                    cues=cues,
+                    features=features(scores),
+                    probability=p_a,
+                    over=over,
+                    crossing_features=xf,
+                    crossing_confidence=pc,
+                    kept=pc >= params.min_crossing_confidence,
+                )
             if pc < params.min_crossing_confidence:
                 continue
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
-            tangles.append(Tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], NAME, -1,
-                                  (NAME,), 1, crossing_confidence=pc))
+            tangles.append(
+                Tangle(
+                    cand.x,
+                    cand.y,
+                    max(p_a, 1.0 - p_a),
+                    angles[over],
+                    angles[1 - over],
+                    NAME,
+                    -1,
+                    (NAME,),
+                    1,
+                    crossing_confidence=pc,
+                )
+            )
     tangles.sort(key=lambda t: (t.y, t.x))
     tangles = tuple(tangles)
     clock.lap("cues")

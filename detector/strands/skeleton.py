@@ -80,7 +80,7 @@ def neighbour_code(img: np.ndarray) -> np.ndarray:
     h, w = img.shape
     code = np.zeros((h, w), np.uint8)
     for k, (dy, dx) in enumerate(RING):
-        code |= b[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] << k
+        code |= b[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] << k
     return code
 
 
@@ -89,8 +89,9 @@ def zhang_suen(mask: np.ndarray, max_iterations: int = 1000, ws=DEFAULT) -> np.n
     where it was built (`detector.workspace`)."""
     if ws.lib is None:
         return zhang_suen_numpy(mask, max_iterations)
-    return _thin_bounding_box(mask, lambda img: ws.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES,
-                                                                  _ZS2_BYTES, max_iterations))
+    return _thin_bounding_box(
+        mask, lambda img: ws.lib.zhang_suen(img, img.shape[0], img.shape[1], _ZS1_BYTES, _ZS2_BYTES, max_iterations)
+    )
 
 
 def zhang_suen_numpy(mask: np.ndarray, max_iterations: int = 1000) -> np.ndarray:
@@ -112,9 +113,9 @@ def _thin_bounding_box(mask: np.ndarray, thin_in_place) -> np.ndarray:
     x0, y0, bw, bh = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8))
     if bw == 0:
         return out
-    img = framed(mask[y0:y0 + bh, x0:x0 + bw])
+    img = framed(mask[y0 : y0 + bh, x0 : x0 + bw])
     thin_in_place(img)
-    out[y0:y0 + bh, x0:x0 + bw] = img[1:-1, 1:-1].view(bool)
+    out[y0 : y0 + bh, x0 : x0 + bw] = img[1:-1, 1:-1].view(bool)
     return out
 
 
@@ -247,6 +248,7 @@ def thin(mask: np.ndarray, ws=DEFAULT) -> np.ndarray:
 
 # --- graph ---------------------------------------------------------------------------------------
 
+
 @dataclass(slots=True)  # thousands are made on a cluttered image
 class Branch:
     """A skeleton path between two ends; an end is a junction cluster id or -1 (a free end)."""
@@ -309,8 +311,9 @@ def build_graph(skel: np.ndarray) -> Graph:
     # fork): that branch simply ends there (a cluttered image has thousands of branches: in
     # numpy, not branch by branch)
     degree = np.bincount(np.concatenate([starts[starts >= 0], ends[ends >= 0]]), minlength=max(n_cl - 1, 0))
-    starts, ends = (np.where((v >= 0) & (degree[np.maximum(v, 0)] == 1), -1, v) if len(degree) else v
-                    for v in (starts, ends))
+    starts, ends = (
+        np.where((v >= 0) & (degree[np.maximum(v, 0)] == 1), -1, v) if len(degree) else v for v in (starts, ends)
+    )
     branches = [Branch(path, a, b) for path, a, b in zip(paths, starts.tolist(), ends.tolist())]
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
@@ -417,7 +420,9 @@ def _branch_paths(flat: np.ndarray, on: np.ndarray, stride: int, offsets) -> tup
     ordered, cum = pts[idx], np.cumsum(n)
     tips = np.stack([ordered[cum - n], ordered[cum - 1]], axis=1).reshape(-1, 2)
     ends = cum.tolist()
-    return [ordered[a:b] for a, b in zip([0] + ends[:-1], ends)], tips  # np.split's views, without its per-piece overhead
+    return [
+        ordered[a:b] for a, b in zip([0] + ends[:-1], ends)
+    ], tips  # np.split's views, without its per-piece overhead
 
 
 def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_px: float):
@@ -449,15 +454,16 @@ def bridge_gaps(mask: np.ndarray, graph: Graph, radius_map: np.ndarray, max_gap_
             stop = len(ts) if inside.all() else int(np.argmin(inside))
             on = mask[ys[:stop], xs[:stop]]
             off = np.flatnonzero(~on)
-            after = np.flatnonzero(on[off[0]:]) if len(off) else off
+            after = np.flatnonzero(on[off[0] :]) if len(off) else off
             if not len(after):
                 continue
             hit = ts[off[0] + after[0]]
             if out is mask:
                 out = mask.copy()
             x1, y1 = x0 + (hit + r) * d[0], y0 + (hit + r) * d[1]
-            cv2.line(out.view(np.uint8), (int(x0), int(y0)), (int(round(x1)), int(round(y1))), 1,
-                     max(1, int(round(1.6 * r))))
+            cv2.line(
+                out.view(np.uint8), (int(x0), int(y0)), (int(round(x1)), int(round(y1))), 1, max(1, int(round(1.6 * r)))
+            )
             bridges.append((float(x0), float(y0), float(x1), float(y1)))
     return out, bridges
 

@@ -88,11 +88,19 @@ WIRE_MODEL = (
     ("centre_std", "lin", 0.0, 2.0, -0.3306),
     ("free_ends", "lin", 0.0, 2.0, -0.6984),
 )
-REASONS = {"ridge_mean": "flat: no tube shading across it", "ridge_max": "flat: no tube shading across it",
-           "tube_contrast": "flat: no tube shading", "shading_ratio": "flat: no tube shading",
-           "depth": "hardly stands out from its surroundings", "paired_edges": "no pair of edges along it",
-           "width_spread": "its width varies", "elongation": "short for its width", "length": "short",
-           "centre_std": "its axis is blotchy", "free_ends": "loose ends"}
+REASONS = {
+    "ridge_mean": "flat: no tube shading across it",
+    "ridge_max": "flat: no tube shading across it",
+    "tube_contrast": "flat: no tube shading",
+    "shading_ratio": "flat: no tube shading",
+    "depth": "hardly stands out from its surroundings",
+    "paired_edges": "no pair of edges along it",
+    "width_spread": "its width varies",
+    "elongation": "short for its width",
+    "length": "short",
+    "centre_std": "its axis is blotchy",
+    "free_ends": "loose ends",
+}
 
 
 def feature_vector(feats: dict, model=WIRE_MODEL) -> np.ndarray:
@@ -149,8 +157,16 @@ def _drop_wide_regions(mask: np.ndarray, max_radius: float, min_core_area: float
     regions = []
     for k in big:
         x, y, w, h, a = (int(v) for v in stats[k])
-        regions.append({"x": x, "y": y, "w": w, "h": h, "area": a,
-                        "why": f"wider than a wire: inscribed discs over {2 * max_radius:.0f} px across"})
+        regions.append(
+            {
+                "x": x,
+                "y": y,
+                "w": w,
+                "h": h,
+                "area": a,
+                "why": f"wider than a wire: inscribed discs over {2 * max_radius:.0f} px across",
+            }
+        )
     return out, regions, None
 
 
@@ -174,8 +190,9 @@ def wire_mask(image: np.ndarray, raw: np.ndarray, params, gray: np.ndarray | Non
     verdicts, pts, owner, blob_px = _judge(graph, dist, g, params, scale)
     tube = empty
     if not graph.branches:
-        return WireMask(mask, raw, tube, regions, verdicts, int(np.count_nonzero(mask)) / raw_count,
-                        region_px / raw_count)
+        return WireMask(
+            mask, raw, tube, regions, verdicts, int(np.count_nonzero(mask)) / raw_count, region_px / raw_count
+        )
     # every mask pixel goes with its nearest skeleton pixel: a kept branch's, a dropped one's,
     # or a junction's (kept while any branch at it is kept)
     kept_b = np.array([v.kept for v in verdicts], bool)
@@ -196,8 +213,7 @@ def wire_mask(image: np.ndarray, raw: np.ndarray, params, gray: np.ndarray | Non
     contrast_l[1:][on_branch] = tc_b[sb[on_branch]]
     prob_l = np.ones(len(sx) + 1, np.float32)  # junction pixels: 1 (judged by their branches)
     prob_l[1:][on_branch] = p_b[sb[on_branch]]
-    _, nearest = cv2.distanceTransformWithLabels((~skel).view(np.uint8), cv2.DIST_L2, 3,
-                                                 labelType=cv2.DIST_LABEL_PIXEL)
+    _, nearest = cv2.distanceTransformWithLabels((~skel).view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
     out = mask & ~drop_l[nearest]
     tube = np.where(mask, contrast_l[nearest], 0.0).astype(np.float32)
     prob = np.where(mask, prob_l[nearest], 0.0).astype(np.float32)
@@ -265,7 +281,7 @@ def _judge(graph, dist, gray, params, scale):
     blob_px = 0
     for bi, b in enumerate(branches):
         s, n = int(start[bi]), int(lengths[bi])
-        rr = r[s: s + n]
+        rr = r[s : s + n]
         # the ends of a branch run into junctions or round tube ends: judge its middle
         trim = min(n // 4, int(np.ceil(np.median(rr)))) if n > 8 else 0
         sl = slice(s + trim, s + n - trim) if trim else slice(s, s + n)
@@ -276,11 +292,19 @@ def _judge(graph, dist, gray, params, scale):
         q1, q3 = np.percentile(rm, [25, 75]) if len(rm) >= 4 else (rmed, rmed)
         width = 2.0 * rmed
         free = (b.start < 0) + (b.end < 0)
-        feats = {"ridge_mean": float(np.median(ridge_mean[sl])), "ridge_max": float(np.median(ridge_max[sl])),
-                 "tube_contrast": tc, "shading_ratio": tc / max(dep, 4.0), "depth": dep,
-                 "paired_edges": float(np.median(paired[sl])) / max(dep, 4.0),
-                 "width_spread": float((q3 - q1) / max(rmed, 1.0)), "elongation": n / max(width, 1.0),
-                 "length": n / scale, "centre_std": float(np.std(centre[sl])) / max(dep, 4.0), "free_ends": free}
+        feats = {
+            "ridge_mean": float(np.median(ridge_mean[sl])),
+            "ridge_max": float(np.median(ridge_max[sl])),
+            "tube_contrast": tc,
+            "shading_ratio": tc / max(dep, 4.0),
+            "depth": dep,
+            "paired_edges": float(np.median(paired[sl])) / max(dep, 4.0),
+            "width_spread": float((q3 - q1) / max(rmed, 1.0)),
+            "elongation": n / max(width, 1.0),
+            "length": n / scale,
+            "centre_std": float(np.std(centre[sl])) / max(dep, 4.0),
+            "free_ends": free,
+        }
         p, why = wire_probability(feats)
         blob = free == 2 and feats["elongation"] < 2.0
         if p >= min_p:
@@ -290,9 +314,19 @@ def _judge(graph, dist, gray, params, scale):
             blob_px += int(np.pi * rmed * rmed + n * width)
         else:
             why = f"{why}; P(wire) {p:.2f}"
-        verdicts.append(BranchVerdict(b.path, not why, why, round(tc, 2), round(width, 2),
-                                      round(feats["width_spread"], 3), float(n),
-                                      {k: round(float(v), 4) for k, v in feats.items()}, round(p, 4)))
+        verdicts.append(
+            BranchVerdict(
+                b.path,
+                not why,
+                why,
+                round(tc, 2),
+                round(width, 2),
+                round(feats["width_spread"], 3),
+                float(n),
+                {k: round(float(v), 4) for k, v in feats.items()},
+                round(p, 4),
+            )
+        )
     verdicts = _keep_bridges(branches, verdicts, params)
     return verdicts, pts, owner, blob_px
 
@@ -333,6 +367,8 @@ def wire_warnings(wm: WireMask, raw_coverage: float, colour_given: bool = False)
     elif wm.kept_fraction < MIN_KEPT_FRACTION:
         out.append(f"only {wm.kept_fraction:.0%} of what stands out from the background looks like wire: {hint}")
     if MAX_RAW_COVERAGE < raw_coverage <= 0.5:  # above 0.5 the mask-coverage warning says it already
-        out.append(f"what stands out from the background covers {raw_coverage:.0%} of the image, far more than "
-                   f"wires would: {hint}")
+        out.append(
+            f"what stands out from the background covers {raw_coverage:.0%} of the image, far more than "
+            f"wires would: {hint}"
+        )
     return out

@@ -14,6 +14,7 @@ class Parser(argparse.ArgumentParser):
 
 def int_at_least(lo: int):
     """An argparse `type` for whole numbers of at least `lo` (counts, seeds, job numbers)."""
+
     def parse(text):
         try:
             v = int(text)
@@ -22,6 +23,7 @@ def int_at_least(lo: int):
         if v < lo:
             raise argparse.ArgumentTypeError(f"must be at least {lo}: {v}")
         return v
+
     return parse
 
 
@@ -37,8 +39,13 @@ def method_name(name: str | None) -> str:
 
 def add_params_options(p: argparse.ArgumentParser) -> None:
     """The options every command that runs the detector shares."""
-    p.add_argument("--color", action="append", default=[], metavar="C",
-                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
+    p.add_argument(
+        "--color",
+        action="append",
+        default=[],
+        metavar="C",
+        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
+    )
     p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire) instead of colours")
     p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")

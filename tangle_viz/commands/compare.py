@@ -18,21 +18,40 @@ from tangle_viz.report import dumps
 
 
 def parser() -> Parser:
-    p = Parser(prog="tangle-viz compare",
-               description="Run two parameter settings on one image and record them side by side.")
+    p = Parser(
+        prog="tangle-viz compare", description="Run two parameter settings on one image and record them side by side."
+    )
     p.add_argument("image", metavar="IMAGE")
-    p.add_argument("--config", action="append", default=[], metavar="FILE.toml",
-                   help="parameters of run a, then of run b (give it twice)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one parameter in both runs")
+    p.add_argument(
+        "--config",
+        action="append",
+        default=[],
+        metavar="FILE.toml",
+        help="parameters of run a, then of run b (give it twice)",
+    )
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter in both runs"
+    )
     p.add_argument("--color", action="append", default=[], metavar="C", help="wire colour, for both runs")
     p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire), for both runs")
-    p.add_argument("--method", action="append", default=[], metavar="NAME",
-                   help="detection method for both runs, or give it twice: one for a, one for b")
-    p.add_argument("--match-radius", type=float, default=None, metavar="PX",
-                   help="tangles closer than this are the same crossing (default: the larger merge_radius_px)")
+    p.add_argument(
+        "--method",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="detection method for both runs, or give it twice: one for a, one for b",
+    )
+    p.add_argument(
+        "--match-radius",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="tangles closer than this are the same crossing (default: the larger merge_radius_px)",
+    )
     p.add_argument("--save", metavar="FILE.rrd", help="recording to write (default: recordings/compare-<image>.rrd)")
-    p.add_argument("--connect", metavar="URL", help="also stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    p.add_argument(
+        "--connect", metavar="URL", help="also stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"
+    )
     p.add_argument("--json", default="-", metavar="PATH|-", help="where the JSON summary goes (default: stdout)")
     return p
 
@@ -61,29 +80,39 @@ def main(argv) -> int:
         except InputError as e:
             raise UsageError(f"--mask {e}") from None
     image = read_image(args.image)
-    save = Path(args.save) if args.save else (None if args.connect else
-                                             Path("recordings") / f"compare-{Path(args.image).stem}.rrd")
+    save = (
+        Path(args.save)
+        if args.save
+        else (None if args.connect else Path("recordings") / f"compare-{Path(args.image).stem}.rrd")
+    )
     if save is not None and save.suffix.lower() != ".rrd":
         raise UsageError(f"--save {save}: the file name must end in .rrd")
 
     from tangle_viz.viz.compare_view import CompareRecording  # rerun is imported only once the arguments are good
 
     with CompareRecording(save, args.connect, [Path(c).name for c in args.config]) as view:
-        results, elapsed = run_pair(image, str(args.image), params, methods, mask,
-                                    lambda run, p, method: view.trace(run, str(args.image), p, method))
+        results, elapsed = run_pair(
+            image,
+            str(args.image),
+            params,
+            methods,
+            mask,
+            lambda run, p, method: view.trace(run, str(args.image), p, method),
+        )
         matched, only_a, only_b = match_tangles(results[0].tangles, results[1].tangles, radius)
         for run, result, idx in zip(RUNS, results, (only_a, only_b)):
             view.log_only(run, result, idx)
-        view.log_summary(summary_markdown(args.image, args.config, methods, params, results, matched,
-                                          (only_a, only_b)))
-    summary = summary_json(args.image, args.config, methods, params, results, elapsed, radius, matched,
-                           only_a, only_b)
+        view.log_summary(summary_markdown(args.image, args.config, methods, params, results, matched, (only_a, only_b)))
+    summary = summary_json(args.image, args.config, methods, params, results, elapsed, radius, matched, only_a, only_b)
     if args.json == "-":
         print(dumps(summary))
     else:
         write_text_atomic(args.json, dumps(summary) + "\n")
     if view.written:
         print(f"recording written: {view.written}", file=sys.stderr)
-    print(f"a: {len(results[0].tangles)} tangles, b: {len(results[1].tangles)}; both {len(matched)}, "
-          f"only a {len(only_a)}, only b {len(only_b)}", file=sys.stderr)
+    print(
+        f"a: {len(results[0].tangles)} tangles, b: {len(results[1].tangles)}; both {len(matched)}, "
+        f"only a {len(only_a)}, only b {len(only_b)}",
+        file=sys.stderr,
+    )
     return 0

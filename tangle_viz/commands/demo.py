@@ -12,12 +12,11 @@ from pathlib import Path
 
 import cv2
 
-
 from tangle_viz.commands.args import Parser, add_params_options
 from tangle_viz.config import build_params
+from tangle_viz.report import dumps, result_record
 from tangle_viz.scenes.draw import demo_scene
 from tangle_viz.viz.stream import write_recording
-from tangle_viz.report import dumps, result_record
 
 
 def main(argv) -> int:
@@ -36,8 +35,10 @@ def main(argv) -> int:
     print(dumps(result_record(args.image, result, params, elapsed)))
     print(f"drawn ground truth: {len(scene.crossings)} crossings", file=sys.stderr)
     for c in scene.crossings:
-        print(f"  ({c.x:.1f}, {c.y:.1f}) strand {c.over} over {c.under}, over angle {c.over_angle_deg:.1f} deg",
-              file=sys.stderr)
+        print(
+            f"  ({c.x:.1f}, {c.y:.1f}) strand {c.over} over {c.under}, over angle {c.over_angle_deg:.1f} deg",
+            file=sys.stderr,
+        )
     print(f"detected: {len(result.tangles)} tangles; recording written: {args.out}", file=sys.stderr)
     print(f"open it with:  .venv/bin/tangle-viz view {args.out}   (web viewer on 127.0.0.1)", file=sys.stderr)
     return 0

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import detector
 from tangle_viz import memory
-
 from tangle_viz.commands.args import Parser, add_params_options, method_name
 from tangle_viz.config import build_params
 from tangle_viz.errors import InputError, UsageError
@@ -30,9 +29,14 @@ def parser() -> Parser:
     out.add_argument("--record", action="store_true", help="write recordings/<image name>.rrd for each image")
     out.add_argument("--serve", action="store_true", help="serve live in the bundled web viewer and print the URL")
     out.add_argument("--spawn", action="store_true", help="open the native viewer (needs a display)")
-    out.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-    out.add_argument("--bind", default=DEFAULT_BIND,
-                     help="address --serve binds (default: %(default)s; anything else is reachable from the network)")
+    out.add_argument(
+        "--connect", metavar="URL", help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"
+    )
+    out.add_argument(
+        "--bind",
+        default=DEFAULT_BIND,
+        help="address --serve binds (default: %(default)s; anything else is reachable from the network)",
+    )
     return p
 
 
@@ -68,7 +72,9 @@ def main(argv) -> int:
                     rec = sinks.begin(index, path)
                     trace = rec.trace if rec else None
                     t0 = time.perf_counter()
-                    result = detector.detect(image, params, trace, method=method, mask=mask, workspace=memory.workspace())
+                    result = detector.detect(
+                        image, params, trace, method=method, mask=mask, workspace=memory.workspace()
+                    )
                     elapsed = (time.perf_counter() - t0) * 1000
                     record = result_record(path, result, params, elapsed)
                     notes += _size_warnings(result, params)
@@ -107,8 +113,11 @@ def _check_bind(args) -> None:
     from tangle_viz.viz.webview import is_loopback
 
     if not is_loopback(args.bind):
-        print(f"tangle-viz detect: warning: --bind {args.bind}: the live viewer will be reachable from "
-              "other machines, not only this one", file=sys.stderr)
+        print(
+            f"tangle-viz detect: warning: --bind {args.bind}: the live viewer will be reachable from "
+            "other machines, not only this one",
+            file=sys.stderr,
+        )
 
 
 def _check_output(path: str, option: str) -> None:
@@ -128,8 +137,10 @@ def _check_output(path: str, option: str) -> None:
 
 def _size_warnings(result, params) -> list[str]:
     if result.width < params.window_width or result.height < params.window_height:
-        return [f"{result.width}x{result.height} px is smaller than one {params.window_width}x"
-                f"{params.window_height} window: searched as one window clipped to the image"]
+        return [
+            f"{result.width}x{result.height} px is smaller than one {params.window_width}x"
+            f"{params.window_height} window: searched as one window clipped to the image"
+        ]
     return []
 
 

@@ -33,28 +33,55 @@ def _radius(text):
 
 def parser() -> Parser:
     p = Parser(prog="tangle-viz eval", description="Measure the detector on a labelled data set.")
-    p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set "
-                                                      "such as ../shared/data/mbest/S1")
-    p.add_argument("--method", default=None,
-                   help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})")
-    p.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
-                   help="processes, each with one OpenCV thread: N uses N cores (default 1); with --cluster, "
-                        "tasks at a time (default: all at once)")
-    p.add_argument("--cluster", metavar="ADDR",
-                   help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
-                        "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths")
+    p.add_argument(
+        "dataset",
+        metavar="DATASET",
+        help="a 'tangle-viz synth' folder or an instance-label set such as ../shared/data/mbest/S1",
+    )
+    p.add_argument(
+        "--method",
+        default=None,
+        help=f"detection method: {', '.join(detector.METHODS)} (default: {detector.DEFAULT_METHOD})",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int_at_least(1),
+        default=None,
+        metavar="N",
+        help="processes, each with one OpenCV thread: N uses N cores (default 1); with --cluster, "
+        "tasks at a time (default: all at once)",
+    )
+    p.add_argument(
+        "--cluster",
+        metavar="ADDR",
+        help="run each image as a task on a dask.distributed scheduler, tcp://HOST:PORT "
+        "(extra: tangle-viz[dask]); its workers need the data set and --review DIR at the same paths",
+    )
     p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
-    p.add_argument("--match-radius", type=_radius, default=M.DEFAULT_RADIUS, metavar="PX",
-                   help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)")
+    p.add_argument(
+        "--match-radius",
+        type=_radius,
+        default=M.DEFAULT_RADIUS,
+        metavar="PX",
+        help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)",
+    )
     p.add_argument("--review", metavar="DIR", help="write a recording per failure case and an index to DIR")
     p.add_argument("--json", metavar="OUT", help="write the whole report (totals and per-image rows) as JSON")
     p.add_argument("--record", metavar="OUT.rrd", help="write the metrics as a Rerun recording")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--color", action="append", default=[], metavar="C",
-                   help="colour of a wire of interest (#rrggbb or a name); repeat for several")
-    p.add_argument("--colors-from-truth", action="store_true",
-                   help="select each image's wires by the colours its ground truth gives (synthetic sets): "
-                        "the paper's setting, where the wires of interest are known by colour")
+    p.add_argument(
+        "--color",
+        action="append",
+        default=[],
+        metavar="C",
+        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
+    )
+    p.add_argument(
+        "--colors-from-truth",
+        action="store_true",
+        help="select each image's wires by the colours its ground truth gives (synthetic sets): "
+        "the paper's setting, where the wires of interest are known by colour",
+    )
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     return p
@@ -104,9 +131,17 @@ def main(argv) -> int:
     if not samples:
         raise InputError(f"{args.dataset}: no images")
     with _connected(args.cluster) as cluster:
-        report = evaluate(samples, params, method, jobs=args.jobs, progress=not args.no_progress,
-                          review_dir=args.review, radius=args.match_radius,
-                          colors_from_truth=args.colors_from_truth, cluster=cluster)
+        report = evaluate(
+            samples,
+            params,
+            method,
+            jobs=args.jobs,
+            progress=not args.no_progress,
+            review_dir=args.review,
+            radius=args.match_radius,
+            colors_from_truth=args.colors_from_truth,
+            cluster=cluster,
+        )
     report["dataset"] = str(args.dataset)
     print(format_table(report, str(args.dataset)))
     for row in report["rows"]:

@@ -1,9 +1,9 @@
 """`tangle-viz params`: every knob with its default, unit, allowed range and meaning.
 
-    tangle-viz params                                   # the table
-    tangle-viz params --json                            # the same, for scripts
-    tangle-viz params --write start.toml                # a starting file to edit
-    tangle-viz params --config a.toml --set blur_sigma=2 --write b.toml   # derive one file from another
+tangle-viz params                                   # the table
+tangle-viz params --json                            # the same, for scripts
+tangle-viz params --write start.toml                # a starting file to edit
+tangle-viz params --config a.toml --set blur_sigma=2 --write b.toml   # derive one file from another
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from pathlib import Path
 
 from detector import Params
 from detector.params import range_text
-
 from tangle_viz.commands.args import Parser
 from tangle_viz.config import build_params, to_toml
 from tangle_viz.errors import UsageError
@@ -37,11 +36,19 @@ def knob_rows(params: Params) -> list[dict]:
     for f in Params.knobs():
         m = f.metadata
         default, value = Params().to_dict()[f.name], params.to_dict()[f.name]
-        rows.append({
-            "name": f.name, "value": value, "default": default, "unit": m["unit"], "range": range_text(f),
-            "min": m["lo"], "max": m["hi"], "choices": list(m["choices"]) if m["choices"] else None,
-            "meaning": m["meaning"],
-        })
+        rows.append(
+            {
+                "name": f.name,
+                "value": value,
+                "default": default,
+                "unit": m["unit"],
+                "range": range_text(f),
+                "min": m["lo"],
+                "max": m["hi"],
+                "choices": list(m["choices"]) if m["choices"] else None,
+                "meaning": m["meaning"],
+            }
+        )
     return rows
 
 

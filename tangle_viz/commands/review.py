@@ -11,9 +11,11 @@ from tangle_viz.evaluation.review import read_index
 
 
 def main(argv) -> int:
-    p = Parser(prog="tangle-viz review",
-               description="List the failure cases 'tangle-viz eval --review DIR' wrote and step through them "
-                           "in the viewer, worst first.")
+    p = Parser(
+        prog="tangle-viz review",
+        description="List the failure cases 'tangle-viz eval --review DIR' wrote and step through them "
+        "in the viewer, worst first.",
+    )
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--list", action="store_true", help="only print the list and how to open each recording")
     p.add_argument("--start", type=int, default=1, metavar="RANK", help="first rank to show (default: 1, the worst)")
@@ -22,11 +24,15 @@ def main(argv) -> int:
     data = read_index(args.dir)
     failures = [e for e in data["failures"] if e.get("rank", 0) >= args.start]
     root = Path(args.dir)
-    print(f"{len(data['failures'])} failure case(s) in {root} "
-          f"(data set {data.get('dataset', '?')}, method {data.get('method', '?')})")
+    print(
+        f"{len(data['failures'])} failure case(s) in {root} "
+        f"(data set {data.get('dataset', '?')}, method {data.get('method', '?')})"
+    )
     for e in failures:
-        print(f"{e['rank']:4d}. {e['errors']} error(s): {e['missed']} missed, {e['false']} false, "
-              f"{e['wrong_top']} wrong top  {e['image']}  ->  {root / e['recording']}")
+        print(
+            f"{e['rank']:4d}. {e['errors']} error(s): {e['missed']} missed, {e['false']} false, "
+            f"{e['wrong_top']} wrong top  {e['image']}  ->  {root / e['recording']}"
+        )
     if not failures:
         return 0
     interactive = sys.stdin.isatty() and sys.stdout.isatty()

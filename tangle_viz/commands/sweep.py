@@ -22,25 +22,56 @@ from tangle_viz.imageio import write_json_atomic, write_text_atomic
 
 def parser() -> Parser:
     aliases = "; ".join(f"{a} = {' + '.join(k)}" for a, k in S.ALIASES.items())
-    p = Parser(prog="tangle-viz sweep", description="Evaluate a grid of parameter settings on a data set.",
-               epilog=f"Grid key aliases: {aliases}. Any parameter name works too (see 'tangle-viz params').")
+    p = Parser(
+        prog="tangle-viz sweep",
+        description="Evaluate a grid of parameter settings on a data set.",
+        epilog=f"Grid key aliases: {aliases}. Any parameter name works too (see 'tangle-viz params').",
+    )
     p.add_argument("dataset", metavar="DATASET", help="a 'tangle-viz synth' folder or an instance-label set")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                   help="values to try: KEY=1,2,3 or KEY=LO:HI:STEP (or KEY=LO:HI with --optimize); repeat")
-    p.add_argument("--optimize", type=_at_least(1), default=None, metavar="N",
-                   help="run N trials of Optuna's sampler instead of the full grid (extra: tangle-viz[optuna])")
-    p.add_argument("--objective", choices=S.OBJECTIVES, default="f1",
-                   help="what 'best' means (default: %(default)s, detection F1 per crossing)")
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="values to try: KEY=1,2,3 or KEY=LO:HI:STEP (or KEY=LO:HI with --optimize); repeat",
+    )
+    p.add_argument(
+        "--optimize",
+        type=_at_least(1),
+        default=None,
+        metavar="N",
+        help="run N trials of Optuna's sampler instead of the full grid (extra: tangle-viz[optuna])",
+    )
+    p.add_argument(
+        "--objective",
+        choices=S.OBJECTIVES,
+        default="f1",
+        help="what 'best' means (default: %(default)s, detection F1 per crossing)",
+    )
     p.add_argument("--seed", type=_at_least(0), default=0, help="Optuna sampler seed (default %(default)s)")
-    p.add_argument("--jobs", type=_at_least(1), default=None, metavar="N",
-                   help="trials at a time: worker processes, or tasks on the cluster (default 1 / all workers)")
+    p.add_argument(
+        "--jobs",
+        type=_at_least(1),
+        default=None,
+        metavar="N",
+        help="trials at a time: worker processes, or tasks on the cluster (default 1 / all workers)",
+    )
     p.add_argument("--cluster", metavar="ADDR", help="run trials on a dask.distributed scheduler, tcp://HOST:PORT")
-    p.add_argument("--out", default="recordings/sweep", metavar="DIR",
-                   help="folder for sweep.csv, sweep.json, sweep.rrd, best.toml (default: %(default)s)")
+    p.add_argument(
+        "--out",
+        default="recordings/sweep",
+        metavar="DIR",
+        help="folder for sweep.csv, sweep.json, sweep.rrd, best.toml (default: %(default)s)",
+    )
     p.add_argument("--connect", metavar="URL", help="also stream the plots live to a running viewer")
     p.add_argument("--limit", type=_at_least(1), default=None, metavar="N", help="only the first N images")
-    p.add_argument("--match-radius", type=float, default=None, metavar="PX",
-                   help="matching radius in px at 640x480 (default: the evaluation's)")
+    p.add_argument(
+        "--match-radius",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="matching radius in px at 640x480 (default: the evaluation's)",
+    )
     p.add_argument("--method", default=None, help="detection method (default: the default method)")
     p.add_argument("--color", action="append", default=[], metavar="C", help="wire colour, for every trial")
     p.add_argument("--config", metavar="FILE.toml", help="parameters the grid starts from")
@@ -58,6 +89,7 @@ def _at_least(lo: int):
         if v < lo:
             raise UsageError(f"must be at least {lo}: {v}")
         return v
+
     return parse
 
 
@@ -103,8 +135,16 @@ def main(argv) -> int:
     with recording:  # kept when the trials ran (or Ctrl-C stopped them), dropped on an error
         try:
             try:
-                rows, interrupted = S.run_trials(proposer, runner, lambda s: S.apply_setting(base, axes, s),
-                                                 samples, method, radius, args.objective, on_row)
+                rows, interrupted = S.run_trials(
+                    proposer,
+                    runner,
+                    lambda s: S.apply_setting(base, axes, s),
+                    samples,
+                    method,
+                    radius,
+                    args.objective,
+                    on_row,
+                )
             finally:
                 bar.close()
             best = S.best_row(rows, args.objective)
@@ -112,22 +152,42 @@ def main(argv) -> int:
         except BaseException:
             runner.close(cancel=True)
             raise
-    report = S.sweep_report(args.dataset, samples, method, radius, axes, base, proposer, rows, best,
-                            interrupted is None, time.perf_counter() - t0, args.optimize is not None, args.objective)
+    report = S.sweep_report(
+        args.dataset,
+        samples,
+        method,
+        radius,
+        axes,
+        base,
+        proposer,
+        rows,
+        best,
+        interrupted is None,
+        time.perf_counter() - t0,
+        args.optimize is not None,
+        args.objective,
+    )
     write_text_atomic(out / "sweep.csv", S.csv_text(rows, axes))
     write_json_atomic(out / "sweep.json", report)
     print(S.terminal_table(rows, axes, best))
     if best is not None:
         write_text_atomic(out / "best.toml", to_toml(Params.from_dict(best["params"])))
-        print(f"\nbest by {args.objective}: trial {best['trial']}: {best['setting_text']}: "
-              f"{S.summary_text(best['metrics'])}")
+        print(
+            f"\nbest by {args.objective}: trial {best['trial']}: {best['setting_text']}: "
+            f"{S.summary_text(best['metrics'])}"
+        )
     else:
         (out / "best.toml").unlink(missing_ok=True)  # a previous sweep's best is not this one's
         print(f"\nno trial gave a {args.objective} (no crossings in the data set?); best.toml not written")
-    print(f"written: {out / 'sweep.csv'}, {out / 'sweep.json'}, {recording.written or '(no file)'}"
-          + (f", {out / 'best.toml'}" if best else ""), file=sys.stderr)
+    print(
+        f"written: {out / 'sweep.csv'}, {out / 'sweep.json'}, {recording.written or '(no file)'}"
+        + (f", {out / 'best.toml'}" if best else ""),
+        file=sys.stderr,
+    )
     if interrupted is not None:
-        print(f"tangle-viz sweep: stopped after {len(rows)} of {proposer.total} trials; "
-              "the files hold those", file=sys.stderr)
+        print(
+            f"tangle-viz sweep: stopped after {len(rows)} of {proposer.total} trials; the files hold those",
+            file=sys.stderr,
+        )
         raise interrupted
     return 1 if any(r["metrics"] is None for r in rows) else 0

@@ -26,12 +26,18 @@ def main(argv=None) -> int:
     )
     parser.add_argument("out", metavar="OUT", help="output folder (created if missing)")
     parser.add_argument("--n", type=int_at_least(1), default=100, help="number of images (default 100)")
-    parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)")
-    parser.add_argument("--backgrounds", choices=BACKGROUND_SETS, default="classic",
-                        help="classic: procedural floors (wood, tiles, cloth, grass...; default); photo: crops of "
-                             "photographs, printed patterns (checkerboards, splatter, stripes, foliage), cast shadows "
-                             "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
-                             "(pip install 'tangle-viz[photos]')")
+    parser.add_argument(
+        "--seed", type=int_at_least(0), default=0, help="random seed; same seed, same files (default 0)"
+    )
+    parser.add_argument(
+        "--backgrounds",
+        choices=BACKGROUND_SETS,
+        default="classic",
+        help="classic: procedural floors (wood, tiles, cloth, grass...; default); photo: crops of "
+        "photographs, printed patterns (checkerboards, splatter, stripes, foliage), cast shadows "
+        "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
+        "(pip install 'tangle-viz[photos]')",
+    )
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
@@ -47,8 +53,7 @@ def main(argv=None) -> int:
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
         return 1
     n_cross = sum(e["crossings"] for e in entries)
-    print(f"wrote {len(entries)} images with {n_cross} crossings to {args.out} "
-          f"in {time.perf_counter() - t0:.1f} s")
+    print(f"wrote {len(entries)} images with {n_cross} crossings to {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

@@ -46,13 +46,12 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import detector  # noqa: E402
-from detector.workspace import COMPILED  # noqa: E402
 from detector.common.blur import gaussian_blur  # noqa: E402
 from detector.common.compass import MASKS, MAX_RESPONSE  # noqa: E402
 from detector.common.preprocess import select  # noqa: E402
-
-from tangle_viz.scenes import draw
+from detector.workspace import COMPILED  # noqa: E402
 from tangle_viz import memory  # noqa: E402
+from tangle_viz.scenes import draw  # noqa: E402
 
 SIZES = ((640, 480), (1280, 720))
 PAPER_STAGES = ("colour", "blur", "compass", "otsu", "windows+patches", "fit+decide", "merge")
@@ -63,10 +62,13 @@ def stages_of(method: str) -> tuple[str, ...]:
     if method == detector.paper.method.NAME:
         return PAPER_STAGES
     return tuple(getattr(inspect.getmodule(detector.METHODS[method]), "STAGES", ()))
+
+
 CLIFF_COLORS = ("orange",)
 
 
 # --- the images ------------------------------------------------------------------------------------
+
 
 def clutter_scene(size=(640, 480), seed: int = 0) -> np.ndarray:
     """Two orange wires crossing on a wood-grain floor of nearly their colour: the colour
@@ -79,12 +81,15 @@ def clutter_scene(size=(640, 480), seed: int = 0) -> np.ndarray:
     lum = (lum - lum.mean()) / max(float(lum.std()), 1e-3)
     floor = np.array([105, 140, 235], np.float32) * (1 + 0.35 * lum[..., None])  # BGR, a salmon-orange
     w, h = size
-    strands = [draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14 * w / 640, (30, 130, 240)),
-               draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12 * w / 640, (40, 120, 230))]
+    strands = [
+        draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14 * w / 640, (30, 130, 240)),
+        draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12 * w / 640, (40, 120, 230)),
+    ]
     return draw.render(strands, size, np.clip(floor, 0, 255)).image
 
 
 # --- the machine -------------------------------------------------------------------------------------
+
 
 def machine() -> dict:
     model = "unknown"
@@ -110,6 +115,7 @@ def machine() -> dict:
 
 
 # --- timing ------------------------------------------------------------------------------------------
+
 
 def _median_ms(values) -> float:
     return round(statistics.median(values) * 1000.0, 3)
@@ -179,10 +185,16 @@ def bench_methods(cases, repeat: int, also=None) -> list[dict]:
             results[k] = result
     rows = []
     for k, (method, image, params) in enumerate(cases):
-        row = {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
-               "ms_per_image": _median_ms(totals[k]), "ms_min": round(min(totals[k]) * 1000, 3),
-               "cpu_ms_per_image": _median_ms(cpu[k]),
-               "tangles": len(results[k].tangles), "warnings": list(results[k].warnings)}
+        row = {
+            "method": method,
+            "size": f"{image.shape[1]}x{image.shape[0]}",
+            "runs": repeat,
+            "ms_per_image": _median_ms(totals[k]),
+            "ms_min": round(min(totals[k]) * 1000, 3),
+            "cpu_ms_per_image": _median_ms(cpu[k]),
+            "tangles": len(results[k].tangles),
+            "warnings": list(results[k].warnings),
+        }
         if stages[k] and method == detector.paper.method.NAME:
             row["stages_ms"] = _paper_stage_medians(image, params, laps[k], repeat)
         elif stages[k]:
@@ -197,8 +209,9 @@ def _paper_stage_medians(image, params, laps, repeat) -> dict:
     out = {}
     colour = time_runs(lambda: select(image, params), repeat)
     filtered = select(image, params)[1]
-    blur = time_runs(lambda: gaussian_blur(cv2.cvtColor(filtered, cv2.COLOR_BGR2GRAY), params.blur_sigma,
-                                           params.blur_ksize), repeat)
+    blur = time_runs(
+        lambda: gaussian_blur(cv2.cvtColor(filtered, cv2.COLOR_BGR2GRAY), params.blur_sigma, params.blur_ksize), repeat
+    )
     out["colour"], out["blur"] = _median_ms(colour), _median_ms(blur)
     out["preprocess (colour+blur, in the run)"] = _median_ms([t.get("preprocess", 0.0) for t in laps])
     for name in PAPER_STAGES[2:]:
@@ -213,8 +226,13 @@ def bench_recording(method: str, image, params, repeat: int) -> dict:
         path = Path(tmp) / "bench.rrd"
         runs = time_runs(lambda: write_recording(path, image, params, method), repeat)
         size = path.stat().st_size
-    return {"method": method, "size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat,
-            "s_per_image": round(statistics.median(runs), 3), "mb": round(size / 1e6, 3)}
+    return {
+        "method": method,
+        "size": f"{image.shape[1]}x{image.shape[0]}",
+        "runs": repeat,
+        "s_per_image": round(statistics.median(runs), 3),
+        "mb": round(size / 1e6, 3),
+    }
 
 
 VARIANTS = {  # how else the detector can run: environment of a fresh process
@@ -227,17 +245,24 @@ def bench_variants(repeat: int) -> dict:
     """Each method on the 640x480 demo scene in a fresh process per variant: as a program of
     its own calls `detector.detect` (malloc left as it is: `tangle_viz.memory`), and where the
     C code was not built. Median ms per image, by variant and method."""
-    code = ("import json, sys\nimport cv2\nfrom tangle_viz import memory\nfrom tangle_viz.evaluation import bench\nfrom tangle_viz.scenes import draw\nimport detector\n"
-            "cv2.setNumThreads(1)\n"
-            "if sys.argv[2] == '1': memory.keep_freed_memory()\n"
-            "img = draw.demo_scene().image\n"
-            "rows = bench.bench_methods([(m, img, detector.Params()) for m in detector.METHODS], int(sys.argv[1]))\n"
-            "print(json.dumps({r['method']: r['ms_per_image'] for r in rows}))\n")
+    code = (
+        "import json, sys\nimport cv2\nfrom tangle_viz import memory\n"
+        "from tangle_viz.evaluation import bench\nfrom tangle_viz.scenes import draw\nimport detector\n"
+        "cv2.setNumThreads(1)\n"
+        "if sys.argv[2] == '1': memory.keep_freed_memory()\n"
+        "img = draw.demo_scene().image\n"
+        "rows = bench.bench_methods([(m, img, detector.Params()) for m in detector.METHODS], int(sys.argv[1]))\n"
+        "print(json.dumps({r['method']: r['ms_per_image'] for r in rows}))\n"
+    )
     out = {}
     for name, env in VARIANTS.items():
         keep = "0" if env.get("TANGLE_VIZ_KEEP_FREED_MEMORY") == "0" else "1"
-        done = subprocess.run([sys.executable, "-c", code, str(repeat), keep], capture_output=True, text=True,
-                              env={**os.environ, **env, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+        done = subprocess.run(
+            [sys.executable, "-c", code, str(repeat), keep],
+            capture_output=True,
+            text=True,
+            env={**os.environ, **env, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},
+        )
         if done.returncode != 0:
             raise RuntimeError(f"bench variant {name!r} failed: {done.stderr.strip()[-500:]}")
         out[name] = json.loads(done.stdout.strip().splitlines()[-1])
@@ -248,13 +273,21 @@ def same_tangles(a, b, tol: float = 1e-6) -> bool:
     """The same tangles up to rounding, as tests/detector/paper/test_fast_matches_reference.py compares them:
     positions and angles within `tol` (px, degrees), the same passes and votes, confidences
     within 1e-9."""
+
     def angle(u, v):
         d = abs(u - v) % 180.0
         return min(d, 180.0 - d)
+
     return len(a) == len(b) and all(
-        abs(p.x - q.x) <= tol and abs(p.y - q.y) <= tol and angle(p.over_angle_deg, q.over_angle_deg) <= tol
-        and angle(p.under_angle_deg, q.under_angle_deg) <= tol and p.passes == q.passes and p.votes == q.votes
-        and abs(p.confidence - q.confidence) <= 1e-9 for p, q in zip(a, b))
+        abs(p.x - q.x) <= tol
+        and abs(p.y - q.y) <= tol
+        and angle(p.over_angle_deg, q.over_angle_deg) <= tol
+        and angle(p.under_angle_deg, q.under_angle_deg) <= tol
+        and p.passes == q.passes
+        and p.votes == q.votes
+        and abs(p.confidence - q.confidence) <= 1e-9
+        for p, q in zip(a, b)
+    )
 
 
 def _oracle():
@@ -277,12 +310,18 @@ def bench_reference(image, params, repeat: int, fast_ms: float) -> dict | None:
     runs = time_runs(lambda: reference.detect(image, params), repeat, warmup=0)
     ms = _median_ms(runs)
     slow, fast = reference.detect(image, params).tangles, detector.paper.method.detect(image, params).tangles
-    return {"size": f"{image.shape[1]}x{image.shape[0]}", "runs": repeat, "ms_per_image": ms,
-            "times_slower_than_paper": round(ms / fast_ms, 1) if fast_ms else None,
-            "same_tangles": same_tangles(slow, fast), "same_tangles_bitwise": slow == fast}
+    return {
+        "size": f"{image.shape[1]}x{image.shape[0]}",
+        "runs": repeat,
+        "ms_per_image": ms,
+        "times_slower_than_paper": round(ms / fast_ms, 1) if fast_ms else None,
+        "same_tangles": same_tangles(slow, fast),
+        "same_tangles_bitwise": slow == fast,
+    }
 
 
 # --- batch ---------------------------------------------------------------------------------------------
+
 
 def _high_water_kb(pid) -> int | None:
     """A process's peak resident memory since it started its program (Linux: VmHWM), or None.
@@ -338,8 +377,12 @@ def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: i
     errors = workdir / f"stderr_{n}_{jobs}.txt"
     t0 = time.perf_counter()
     with open(errors, "w") as err:  # a file, not a pipe: nobody reads a pipe while this polls
-        child = subprocess.Popen([sys.executable, "-c", code, *argv, str(usage)], stdout=subprocess.DEVNULL,
-                                 stderr=err, env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+        child = subprocess.Popen(
+            [sys.executable, "-c", code, *argv, str(usage)],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},
+        )
         workers, at_checkpoint = {}, None
         while checkpoint is not None and child.poll() is None:
             for pid in _children_of(child.pid):
@@ -347,8 +390,11 @@ def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: i
                 if kb is not None:
                     workers[pid] = max(workers.get(pid, 0), kb)
             if at_checkpoint is None and (done := _images_done(errors)) >= checkpoint:
-                at_checkpoint = {"images_done": done, "peak_rss_kb": _high_water_kb(child.pid),
-                                 "peak_worker_rss_kb": max(workers.values()) if workers else None}
+                at_checkpoint = {
+                    "images_done": done,
+                    "peak_rss_kb": _high_water_kb(child.pid),
+                    "peak_worker_rss_kb": max(workers.values()) if workers else None,
+                }
             time.sleep(0.05)
         child.wait()
     wall = time.perf_counter() - t0
@@ -357,14 +403,23 @@ def _eval_in_child(dataset: str, n: int, jobs: int, workdir: Path, checkpoint: i
     ru = json.loads(usage.read_text())
     report = json.loads(out.read_text())
     mb = lambda kb: None if kb is None else round(kb / 1024, 1)  # noqa: E731
-    row = {"images": n, "jobs": jobs, "wall_s": round(wall, 2), "eval_wall_s": report["totals"]["wall_s"],
-           "cpu_s": round(ru["cpu_s"], 2), "cores_busy": round(ru["cpu_s"] / wall, 2),
-           "load_average_after": round(os.getloadavg()[0], 2),
-           "peak_rss_mb": mb(ru["self_kb"]), "peak_worker_rss_mb": mb(max(workers.values()) if workers else None)}
+    row = {
+        "images": n,
+        "jobs": jobs,
+        "wall_s": round(wall, 2),
+        "eval_wall_s": report["totals"]["wall_s"],
+        "cpu_s": round(ru["cpu_s"], 2),
+        "cores_busy": round(ru["cpu_s"] / wall, 2),
+        "load_average_after": round(os.getloadavg()[0], 2),
+        "peak_rss_mb": mb(ru["self_kb"]),
+        "peak_worker_rss_mb": mb(max(workers.values()) if workers else None),
+    }
     if at_checkpoint is not None:
-        row["at_checkpoint"] = {"images_done": at_checkpoint["images_done"],
-                                "peak_rss_mb": mb(at_checkpoint["peak_rss_kb"]),
-                                "peak_worker_rss_mb": mb(at_checkpoint["peak_worker_rss_kb"])}
+        row["at_checkpoint"] = {
+            "images_done": at_checkpoint["images_done"],
+            "peak_rss_mb": mb(at_checkpoint["peak_rss_kb"]),
+            "peak_worker_rss_mb": mb(at_checkpoint["peak_worker_rss_kb"]),
+        }
     return row
 
 
@@ -380,9 +435,11 @@ def _images_done(progress_file: Path) -> int:
 def free_cores(n: int, seconds: float = 2.0) -> float:
     """How many cores n busy processes get right now (sum of their CPU shares): on a shared
     machine, the most a speed-up with n workers can show."""
-    code = ("import time\nt = time.perf_counter(); c = time.process_time()\n"
-            f"while time.perf_counter() - t < {seconds}: pass\n"
-            "print((time.process_time() - c) / (time.perf_counter() - t))\n")
+    code = (
+        "import time\nt = time.perf_counter(); c = time.process_time()\n"
+        f"while time.perf_counter() - t < {seconds}: pass\n"
+        "print((time.process_time() - c) / (time.perf_counter() - t))\n"
+    )
     procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(n)]
     return round(sum(float(p.communicate()[0]) for p in procs), 2)
 
@@ -409,8 +466,9 @@ def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: in
         else:
             made = None
         cores_before = free_cores(jobs)
-        pairs = [(_eval_in_child(dataset, small, 1, work), _eval_in_child(dataset, small, jobs, work))
-                 for _ in range(rounds)]
+        pairs = [
+            (_eval_in_child(dataset, small, 1, work), _eval_in_child(dataset, small, jobs, work)) for _ in range(rounds)
+        ]
         cores_after = free_cores(jobs)
         big = _eval_in_child(dataset, large, jobs, work, checkpoint=small) if large > small else None
 
@@ -418,24 +476,38 @@ def bench_batch(dataset: str | None, small: int, large: int, jobs: int, seed: in
         return sorted(runs, key=lambda r: r["eval_wall_s"])[len(runs) // 2]
 
     one, many = median_run([a for a, _ in pairs]), median_run([b for _, b in pairs])
-    out = {"dataset": "generated" if made is not None else dataset, "generated_s": made,
-           "speed": {"jobs_1": one, f"jobs_{jobs}": many, "rounds": rounds,
-                     "eval_wall_s_each": {"jobs_1": [a["eval_wall_s"] for a, _ in pairs],
-                                          f"jobs_{jobs}": [b["eval_wall_s"] for _, b in pairs]},
-                     "cores_free_for_the_workers": [cores_before, cores_after],
-                     "speedup_eval_wall": round(one["eval_wall_s"] / many["eval_wall_s"], 2),
-                     "speedup_process_wall": round(one["wall_s"] / many["wall_s"], 2)}}
+    out = {
+        "dataset": "generated" if made is not None else dataset,
+        "generated_s": made,
+        "speed": {
+            "jobs_1": one,
+            f"jobs_{jobs}": many,
+            "rounds": rounds,
+            "eval_wall_s_each": {
+                "jobs_1": [a["eval_wall_s"] for a, _ in pairs],
+                f"jobs_{jobs}": [b["eval_wall_s"] for _, b in pairs],
+            },
+            "cores_free_for_the_workers": [cores_before, cores_after],
+            "speedup_eval_wall": round(one["eval_wall_s"] / many["eval_wall_s"], 2),
+            "speedup_process_wall": round(one["wall_s"] / many["wall_s"], 2),
+        },
+    }
     if big:
         early = big.get("at_checkpoint") or {}
-        out["memory"] = {"small": many, "large": big,
-                         "peak_rss_ratio": _ratio(big["peak_rss_mb"], many["peak_rss_mb"]),
-                         # the same run after `small` images and at its end: growth, not other images
-                         "in_run": early, "in_run_rss_ratio": _ratio(big["peak_rss_mb"], early.get("peak_rss_mb")),
-                         "in_run_worker_rss_ratio": _ratio(big["peak_worker_rss_mb"], early.get("peak_worker_rss_mb"))}
+        out["memory"] = {
+            "small": many,
+            "large": big,
+            "peak_rss_ratio": _ratio(big["peak_rss_mb"], many["peak_rss_mb"]),
+            # the same run after `small` images and at its end: growth, not other images
+            "in_run": early,
+            "in_run_rss_ratio": _ratio(big["peak_rss_mb"], early.get("peak_rss_mb")),
+            "in_run_worker_rss_ratio": _ratio(big["peak_worker_rss_mb"], early.get("peak_worker_rss_mb")),
+        }
     return out
 
 
 # --- the whole benchmark -----------------------------------------------------------------------------------
+
 
 def bench_photos(method: str, repeat: int, per_size: int) -> dict:
     """`method` on synthetic photos (tangle_viz.scenes.synth, seed 0, each with its strands' colours
@@ -451,16 +523,23 @@ def bench_photos(method: str, repeat: int, per_size: int) -> dict:
             row = bench_method(method, image, params, repeat)
             times.append(row["ms_per_image"])
             cpu.append(row["cpu_ms_per_image"])
-        out[f"{size[0]}x{size[1]}"] = {"images": per_size, "ms_per_image": statistics.median(times),
-                                       "cpu_ms_per_image": statistics.median(cpu), "ms_each": times}
+        out[f"{size[0]}x{size[1]}"] = {
+            "images": per_size,
+            "ms_per_image": statistics.median(times),
+            "cpu_ms_per_image": statistics.median(cpu),
+            "ms_each": times,
+        }
     return out
 
 
-def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None, log=print,
-        photos: int = 3) -> dict:
+def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None, log=print, photos: int = 3) -> dict:
     cv2.setNumThreads(1)
-    report = {"machine": machine(), "repeat": repeat, "methods": [], "note":
-              "wall time, median of repeated runs, one OpenCV thread; the machine is shared, see load_average"}
+    report = {
+        "machine": machine(),
+        "repeat": repeat,
+        "methods": [],
+        "note": "wall time, median of repeated runs, one OpenCV thread; the machine is shared, see load_average",
+    }
     params = detector.Params()
     images = {size: draw.demo_scene(size).image for size in SIZES}
     cases = [(method, images[size], params) for method in detector.METHODS for size in SIZES]
@@ -471,8 +550,10 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
     for row in rows:
         row["times_yardstick"] = round(row["ms_per_image"] / scale, 2)
         report["methods"].append(row)
-        log(f"  {row['method']:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image"
-            f" ({row['times_yardstick']}x the yardstick)")
+        log(
+            f"  {row['method']:>8} {row['size']:>9}: {row['ms_per_image']:8.1f} ms per image"
+            f" ({row['times_yardstick']}x the yardstick)"
+        )
     typical = {(r["method"], r["size"]): r["ms_per_image"] for r in report["methods"]}
     for method in detector.METHODS:
         small, large = typical[(method, "640x480")], typical[(method, "1280x720")]
@@ -484,13 +565,18 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
     report["reference"] = bench_reference(images[SIZES[0]], params, ref_repeat, fast)
     if report["reference"]:
         log(f"  reference 640x480: {report['reference']['ms_per_image']:.0f} ms per image")
-    report["recordings"] = [bench_recording(method, images[SIZES[0]], params, rec_repeat) for method in detector.METHODS]
+    report["recordings"] = [
+        bench_recording(method, images[SIZES[0]], params, rec_repeat) for method in detector.METHODS
+    ]
     for rec in report["recordings"]:
         log(f"  {rec['method']} recording 640x480: {rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB")
     report["photos"] = {method: bench_photos(method, max(3, repeat // 3), photos) for method in detector.METHODS}
     for method, sizes in report["photos"].items():
         for size, row in sizes.items():
-            log(f"  {method} synthetic photos {size}: {row['ms_per_image']:.0f} ms per image (median of {row['images']})")
+            log(
+                f"  {method} synthetic photos {size}: {row['ms_per_image']:.0f} ms per image"
+                f" (median of {row['images']})"
+            )
     cliff_params = detector.Params(colors=CLIFF_COLORS)
     report["cliff"] = []
     cpu_typical = {(r["method"], r["size"]): r["cpu_ms_per_image"] for r in report["methods"]}
@@ -504,7 +590,9 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
             if photo:
                 row["times_typical_photo"] = round(row["ms_per_image"] / photo["ms_per_image"], 1)
             report["cliff"].append(row)
-            log(f"  {method} cliff {row['size']}: {row['ms_per_image']:.0f} ms = {row['times_typical']}x the demo scene")
+            log(
+                f"  {method} cliff {row['size']}: {row['ms_per_image']:.0f} ms = {row['times_typical']}x the demo scene"
+            )
     if batch is not None:
         log("  batch: drawing images and running tangle-viz eval (this takes a while) ...")
         report["batch"] = bench_batch(**batch)
@@ -515,9 +603,12 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
 def markdown(report: dict) -> str:
     """The README table."""
     m = report["machine"]
-    lines = [f"Machine: {m['cpu']}, {m['cores']} cores (shared; load average {m['load_average'][0]} at the start, "
-             f"{m.get('load_average_after', ['?'])[0]} at the end), Python {m['python']}, numpy {m['numpy']}, "
-             f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs, interleaved.", ""]
+    lines = [
+        f"Machine: {m['cpu']}, {m['cores']} cores (shared; load average {m['load_average'][0]} at the start, "
+        f"{m.get('load_average_after', ['?'])[0]} at the end), Python {m['python']}, numpy {m['numpy']}, "
+        f"OpenCV {m['opencv']} with one thread. Wall time, median of {report['repeat']} runs, interleaved.",
+        "",
+    ]
     for method in dict.fromkeys(r["method"] for r in report["methods"]):
         stages = stages_of(method)
         head = ["method", "image"] + list(stages) + ["per image", "CPU per image"]
@@ -525,43 +616,65 @@ def markdown(report: dict) -> str:
         for r in (r for r in report["methods"] if r["method"] == method):
             st = r.get("stages_ms", {})
             cells = [r["method"], r["size"]] + [f"{st[s]:.1f}" if s in st else "–" for s in stages]
-            lines.append("| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |")
+            lines.append(
+                "| " + " | ".join(cells + [f"**{r['ms_per_image']:.1f}**", f"{r['cpu_ms_per_image']:.1f}"]) + " |"
+            )
         lines.append("")
-    lines.append("Demo scene (`tangle_viz.scenes.draw.demo_scene`, three tubes, no colour filter). \"CPU\" is the"
-                 " process's own CPU time: on a shared machine the wall time also holds the waits for a core."
-                 f" C kernels: {'yes' if m.get('c_kernels') else 'no'}; freed memory kept"
-                 f" (`tangle_viz.memory`, as the command line runs): {'yes' if m.get('keep_freed_memory') else 'no'}.")
+    lines.append(
+        'Demo scene (`tangle_viz.scenes.draw.demo_scene`, three tubes, no colour filter). "CPU" is the'
+        " process's own CPU time: on a shared machine the wall time also holds the waits for a core."
+        f" C kernels: {'yes' if m.get('c_kernels') else 'no'}; freed memory kept"
+        f" (`tangle_viz.memory`, as the command line runs): {'yes' if m.get('keep_freed_memory') else 'no'}."
+    )
     for name, times in report.get("variants_640x480", {}).items():
-        lines.append(f"- {name}, 640x480, in a process of its own: "
-                     + ", ".join(f"`{k}` {v:.1f} ms" for k, v in times.items()) + ".")
+        lines.append(
+            f"- {name}, 640x480, in a process of its own: "
+            + ", ".join(f"`{k}` {v:.1f} ms" for k, v in times.items())
+            + "."
+        )
     if "yardstick_ms" in report:
         y, target = report["yardstick_ms"], 20.0 / YARDSTICK_TARGETS_MS
         per = [f"`{r['method']}` {r['times_yardstick']}x" for r in report["methods"] if r["size"] == "640x480"]
-        lines.append(f"- yardstick (issue 6's scale: the eight compass correlations and eight Otsu thresholds, plain"
-                     f" OpenCV, 640x480): {y:.1f} ms here, about {YARDSTICK_TARGETS_MS:.0f} ms where the targets were"
-                     f" set; per image {', '.join(per)} it (20 ms there is {target:.1f}x).")
+        lines.append(
+            f"- yardstick (issue 6's scale: the eight compass correlations and eight Otsu thresholds, plain"
+            f" OpenCV, 640x480): {y:.1f} ms here, about {YARDSTICK_TARGETS_MS:.0f} ms where the targets were"
+            f" set; per image {', '.join(per)} it (20 ms there is {target:.1f}x)."
+        )
     lines.append("")
-    lines.append("Times in ms. " + "; ".join(f"{k}: 1280x720 takes {v}x the 640x480 time"
-                                               for k, v in report["size_ratio_1280x720_to_640x480"].items()) + ".")
+    lines.append(
+        "Times in ms. "
+        + "; ".join(
+            f"{k}: 1280x720 takes {v}x the 640x480 time" for k, v in report["size_ratio_1280x720_to_640x480"].items()
+        )
+        + "."
+    )
     ref = report["reference"]
     if ref:
-        lines.append(f"The straightforward implementation (`paper_oracle`, window by window) takes "
-                 f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one"
-                 f" ({'the same' if ref.get('same_tangles') else '**not** the same'} tangles, within 1e-6 px and"
-                 f" degrees{'; bit for bit' if ref.get('same_tangles_bitwise') else ''}).")
+        lines.append(
+            f"The straightforward implementation (`paper_oracle`, window by window) takes "
+            f"{ref['ms_per_image']:.0f} ms on the 640x480 image: {ref['times_slower_than_paper']}x the fast one"
+            f" ({'the same' if ref.get('same_tangles') else '**not** the same'} tangles, within 1e-6 px and"
+            f" degrees{'; bit for bit' if ref.get('same_tangles_bitwise') else ''})."
+        )
     for rec in report["recordings"]:
-        lines.append(f"Recording every intermediate result of the 640x480 image, `{rec['method']}`: "
-                     f"{rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB.")
+        lines.append(
+            f"Recording every intermediate result of the 640x480 image, `{rec['method']}`: "
+            f"{rec['s_per_image']:.2f} s, {rec['mb']:.2f} MB."
+        )
     for method, sizes in report.get("photos", {}).items():
         for size, ph in sizes.items():
-            lines.append(f"`{method}` on synthetic photos ({ph['images']} at {size}, their strands' colours as the "
-                         f"filter): median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms).")
+            lines.append(
+                f"`{method}` on synthetic photos ({ph['images']} at {size}, their strands' colours as the "
+                f"filter): median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms)."
+            )
     for c in report["cliff"]:
-        lines.append(f"`{c['method']}`, cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "
-                     f"{c['ms_per_image']:.0f} ms (CPU {c['cpu_ms_per_image']:.0f} ms): {c['times_typical']}x the demo "
-                     f"scene's time (CPU: {c['times_typical_cpu']}x), {c.get('times_typical_photo', '?')}x the synthetic "
-                     f"photos'; warning: "
-                     f"\"{'; '.join(c['warnings']) or 'none'}\".")
+        lines.append(
+            f"`{c['method']}`, cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "
+            f"{c['ms_per_image']:.0f} ms (CPU {c['cpu_ms_per_image']:.0f} ms): {c['times_typical']}x the demo "
+            f"scene's time (CPU: {c['times_typical_cpu']}x), {c.get('times_typical_photo', '?')}x the synthetic "
+            f"photos'; warning: "
+            f'"{"; ".join(c["warnings"]) or "none"}".'
+        )
     if report.get("batch"):
         lines += batch_lines(report["batch"])
     return "\n".join(lines) + "\n"
@@ -573,22 +686,34 @@ def batch_lines(b: dict) -> list[str]:
     sp = b["speed"]
     jobs = [k for k in sp if k.startswith("jobs_") and k != "jobs_1"][0]
     each = sp.get("eval_wall_s_each", {})
-    rounds = (f" (medians of {sp['rounds']} runs each, in turn: {', '.join(map(str, each.get('jobs_1', [])))} s "
-              f"and {', '.join(map(str, each.get(jobs, [])))} s)") if sp.get("rounds", 1) > 1 else ""
-    lines.append(f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
-                 f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}{rounds}: {sp['speedup_eval_wall']}x "
-                 f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
-                 f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after).")
+    rounds = (
+        (
+            f" (medians of {sp['rounds']} runs each, in turn: {', '.join(map(str, each.get('jobs_1', [])))} s "
+            f"and {', '.join(map(str, each.get(jobs, [])))} s)"
+        )
+        if sp.get("rounds", 1) > 1
+        else ""
+    )
+    lines.append(
+        f"`tangle-viz eval` on {sp['jobs_1']['images']} synthetic images: {sp['jobs_1']['eval_wall_s']} s "
+        f"with one worker, {sp[jobs]['eval_wall_s']} s with {sp[jobs]['jobs']}{rounds}: {sp['speedup_eval_wall']}x "
+        f"(cores kept busy: {sp['jobs_1']['cores_busy']} and {sp[jobs]['cores_busy']}; {sp[jobs]['jobs']} "
+        f"busy processes got {' and '.join(map(str, sp['cores_free_for_the_workers']))} cores before and after)."
+    )
     if "memory" in b:
         mem = b["memory"]
         small, large = mem["small"], mem["large"]
-        lines.append(f"Peak resident memory (each process's own, VmHWM) of the main process, runs of "
-                     f"{small['images']} and {large['images']} images: {small['peak_rss_mb']} vs "
-                     f"{large['peak_rss_mb']} MB.")
+        lines.append(
+            f"Peak resident memory (each process's own, VmHWM) of the main process, runs of "
+            f"{small['images']} and {large['images']} images: {small['peak_rss_mb']} vs "
+            f"{large['peak_rss_mb']} MB."
+        )
         early = mem.get("in_run") or {}
         if early:
-            lines.append(f"Within the {large['images']}-image run, after {early['images_done']} images vs at the "
-                         f"end: {early['peak_rss_mb']} vs {large['peak_rss_mb']} MB (main process, "
-                         f"{mem['in_run_rss_ratio']}x), {early['peak_worker_rss_mb']} vs "
-                         f"{large['peak_worker_rss_mb']} MB (largest worker, {mem['in_run_worker_rss_ratio']}x).")
+            lines.append(
+                f"Within the {large['images']}-image run, after {early['images_done']} images vs at the "
+                f"end: {early['peak_rss_mb']} vs {large['peak_rss_mb']} MB (main process, "
+                f"{mem['in_run_rss_ratio']}x), {early['peak_worker_rss_mb']} vs "
+                f"{large['peak_worker_rss_mb']} MB (largest worker, {mem['in_run_worker_rss_ratio']}x)."
+            )
     return lines

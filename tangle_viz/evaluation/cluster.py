@@ -114,8 +114,10 @@ class Cluster:
                         result = future.result()
                     except cf.CancelledError as e:  # the scheduler went away, or someone cancelled it
                         why = getattr(e, "reason", None) or "cancelled"
-                        raise InputError(f"--cluster {self.address}: a task was cancelled ({why}); "
-                                         "the scheduler stopped or lost this client?") from None
+                        raise InputError(
+                            f"--cluster {self.address}: a task was cancelled ({why}); "
+                            "the scheduler stopped or lost this client?"
+                        ) from None
                     yield item, result, None
                 top_up()
         finally:

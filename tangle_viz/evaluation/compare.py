@@ -16,7 +16,6 @@ from pathlib import Path
 
 import detector
 from tangle_viz import memory
-
 from tangle_viz.errors import InputError
 from tangle_viz.evaluation.metrics import match
 
@@ -42,12 +41,16 @@ def _param_diff(pa, pb) -> list[tuple[str, object, object]]:
 def summary_markdown(image, configs, methods, params, results, matched, only) -> str:
     """The `compare` document: what differs between the runs and what each found alone."""
     lines = [f"# {Path(image).name}: a vs b", ""]
-    lines += ["| | a | b |", "|---|---|---|",
-              f"| config | `{configs[0]}` | `{configs[1]}` |",
-              f"| method | `{methods[0]}` | `{methods[1]}` |",
-              f"| tangles | {len(results[0].tangles)} | {len(results[1].tangles)} |",
-              f"| found by both | {len(matched)} | {len(matched)} |",
-              f"| found only here | {len(only[0])} | {len(only[1])} |", ""]
+    lines += [
+        "| | a | b |",
+        "|---|---|---|",
+        f"| config | `{configs[0]}` | `{configs[1]}` |",
+        f"| method | `{methods[0]}` | `{methods[1]}` |",
+        f"| tangles | {len(results[0].tangles)} | {len(results[1].tangles)} |",
+        f"| found by both | {len(matched)} | {len(matched)} |",
+        f"| found only here | {len(only[0])} | {len(only[1])} |",
+        "",
+    ]
     diff = _param_diff(*params)
     if diff:
         lines += ["## parameters that differ", "", "| parameter | a | b |", "|---|---|---|"]
@@ -59,8 +62,10 @@ def summary_markdown(image, configs, methods, params, results, matched, only) ->
             lines += ["", f"## only in {run}", ""]
             for i in idx:
                 t = result.tangles[i]
-                lines.append(f"- tangle {i + 1} at ({t.x:.1f}, {t.y:.1f}), confidence {t.confidence:.2f}, "
-                             f"passes {','.join(t.passes) or t.pass_name}")
+                lines.append(
+                    f"- tangle {i + 1} at ({t.x:.1f}, {t.y:.1f}), confidence {t.confidence:.2f}, "
+                    f"passes {','.join(t.passes) or t.pass_name}"
+                )
     return "\n".join(lines) + "\n"
 
 
@@ -81,19 +86,25 @@ def run_pair(image, name: str, params, methods, mask=None, trace_for=None) -> tu
 
 
 def _run_json(config, method, params, result, elapsed_ms) -> dict:
-    return {"config": str(config), "method": method, "params": params.to_dict(),
-            "elapsed_ms": round(elapsed_ms, 2), "tangles": [t.to_json() for t in result.tangles]}
+    return {
+        "config": str(config),
+        "method": method,
+        "params": params.to_dict(),
+        "elapsed_ms": round(elapsed_ms, 2),
+        "tangles": [t.to_json() for t in result.tangles],
+    }
 
 
 def summary_json(image, configs, methods, params, results, elapsed, radius, matched, only_a, only_b) -> dict:
     """The JSON object `tangle-viz compare` prints: both runs, and which tangles they share."""
     return {
-        "image": str(image), "width": results[0].width, "height": results[0].height,
+        "image": str(image),
+        "width": results[0].width,
+        "height": results[0].height,
         "a": _run_json(configs[0], methods[0], params[0], results[0], elapsed[0]),
         "b": _run_json(configs[1], methods[1], params[1], results[1], elapsed[1]),
         "match_radius_px": radius,
         "matched": [{"a": i, "b": j, "distance_px": round(d, 2)} for i, j, d in matched],
-        "only_a": only_a, "only_b": only_b,
+        "only_a": only_a,
+        "only_b": only_b,
     }
-
-

@@ -54,9 +54,14 @@ class TruthCrossing:
     def to_json(self) -> dict:
         r = lambda v: None if v is None else round(float(v), 2)  # noqa: E731
         return {
-            "x": r(self.x), "y": r(self.y), "over": self.over, "under": self.under,
-            "over_angle_deg": r(self.over_angle_deg), "under_angle_deg": r(self.under_angle_deg),
-            "self": self.self_crossing, "strands": list(self.strands),
+            "x": r(self.x),
+            "y": r(self.y),
+            "over": self.over,
+            "under": self.under,
+            "over_angle_deg": r(self.over_angle_deg),
+            "under_angle_deg": r(self.under_angle_deg),
+            "self": self.self_crossing,
+            "strands": list(self.strands),
         }
 
 
@@ -78,6 +83,7 @@ class Sample:
 
 
 # --- loading ----------------------------------------------------------------------------------
+
 
 def load_dataset(path, limit: int | None = None) -> list[Sample]:
     """All samples of the data set at `path` (see the module docstring for the layouts).
@@ -130,17 +136,30 @@ def _synth_sample(folder: str, t: dict) -> Sample:
     crossings = []
     for c in t["crossings"]:
         is_self = bool(c.get("self", c["over"] == c["under"]))
-        crossings.append(TruthCrossing(
-            float(c["x"]), float(c["y"]), c["over"], c["under"], c["over_angle_deg"], c["under_angle_deg"], is_self,
-            (c["over"],) if is_self else (c["over"], c["under"]),
-            (c["over_angle_deg"], c["under_angle_deg"]),
-        ))
+        crossings.append(
+            TruthCrossing(
+                float(c["x"]),
+                float(c["y"]),
+                c["over"],
+                c["under"],
+                c["over_angle_deg"],
+                c["under_angle_deg"],
+                is_self,
+                (c["over"],) if is_self else (c["over"], c["under"]),
+                (c["over_angle_deg"], c["under_angle_deg"]),
+            )
+        )
     # a strand's description without its centre line: the points take about 100 KB an image as
     # Python floats, and an evaluation of thousands of images would hold them all
     strands = [{k: v for k, v in s.items() if k != "points"} for s in t.get("strands", [])]
     label = os.path.join(folder, t["label"]) if t.get("label") else None
     truth = Truth(
-        int(t["width"]), int(t["height"]), tuple(crossings), tuple(s["id"] for s in strands), "synth", label,
+        int(t["width"]),
+        int(t["height"]),
+        tuple(crossings),
+        tuple(s["id"] for s in strands),
+        "synth",
+        label,
         {"scene": t.get("scene", {}), "strands": strands},
     )
     return Sample(os.path.join(folder, t["image"]), truth)
@@ -318,6 +337,7 @@ def _skeleton_graph(skel: np.ndarray) -> _Graph:
 
 # --- crossings from instance labels ------------------------------------------------------------
 
+
 def crossings_from_labels(labels: np.ndarray, min_area: int = 30) -> list[TruthCrossing]:
     """Crossings derived from an instance-label image (see the module docstring).
 
@@ -428,7 +448,7 @@ def _prune(st: _StrandInfo):
                     degree[n] = degree.get(n, 0) + 1
         changed = False
         for b in kept:
-            for k, (p, n) in enumerate(b.ends):
+            for k, (_, n) in enumerate(b.ends):
                 if n is not None and degree[n] == 1:
                     cy, cx = st.graph.node_pixels[n].mean(axis=0)
                     b.ends[k] = ((int(round(cy)), int(round(cx))), None)
@@ -590,8 +610,23 @@ def _walk(pixels: np.ndarray, start, max_steps: int) -> np.ndarray:
     while len(path) < max_steps:
         y, x = path[-1]
         # 4-neighbours first, so that a corner is not cut
-        nxt = next((q for q in ((y - 1, x), (y + 1, x), (y, x - 1), (y, x + 1),
-                                (y - 1, x - 1), (y - 1, x + 1), (y + 1, x - 1), (y + 1, x + 1)) if q in todo), None)
+        nxt = next(
+            (
+                q
+                for q in (
+                    (y - 1, x),
+                    (y + 1, x),
+                    (y, x - 1),
+                    (y, x + 1),
+                    (y - 1, x - 1),
+                    (y - 1, x + 1),
+                    (y + 1, x - 1),
+                    (y + 1, x + 1),
+                )
+                if q in todo
+            ),
+            None,
+        )
         if nxt is None:
             break
         path.append(nxt)
@@ -685,10 +720,19 @@ def _crossings_on_gap(sid, p, q, labels, info) -> list[TruthCrossing]:
             over_angle = _skeleton_angle(info[lab].skeleton, mx, my, 1.5 * info[lab].width)
             if over_angle is None:
                 over_angle = (under_angle + 90.0) % 180.0
-            out.append(TruthCrossing(
-                float(mx), float(my), int(lab), int(sid), over_angle, under_angle, False,
-                (int(lab), int(sid)), (over_angle, under_angle),
-            ))
+            out.append(
+                TruthCrossing(
+                    float(mx),
+                    float(my),
+                    int(lab),
+                    int(sid),
+                    over_angle,
+                    under_angle,
+                    False,
+                    (int(lab), int(sid)),
+                    (over_angle, under_angle),
+                )
+            )
         k = j + 1
     return out
 
@@ -715,7 +759,8 @@ def _dedupe(crossings, radius: float = 6.0):
     out: list[TruthCrossing] = []
     for c in crossings:
         if any(
-            o.self_crossing == c.self_crossing and set(o.strands) == set(c.strands)
+            o.self_crossing == c.self_crossing
+            and set(o.strands) == set(c.strands)
             and math.hypot(o.x - c.x, o.y - c.y) < radius
             for o in out
         ):

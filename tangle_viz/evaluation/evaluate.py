@@ -27,10 +27,9 @@ import cv2
 
 import detector
 from tangle_viz import memory
-
+from tangle_viz.errors import InputError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
-from tangle_viz.errors import InputError
 from tangle_viz.imageio import read_image
 
 
@@ -45,6 +44,7 @@ def crossings_of(truth) -> list:
 
 
 # --- one image (runs in a worker process or on a cluster's worker) ------------------------------
+
 
 @dataclass(frozen=True)
 class _Job:
@@ -78,8 +78,10 @@ def _run_one(job: _Job):
     size = (_get(job.truth, "width"), _get(job.truth, "height"))
     if None not in size and size != (result.width, result.height):
         # the truth's coordinates would not mean the same pixels: scoring would be nonsense
-        row["error"] = (f"{job.image_path}: the image is {result.width}x{result.height} but its truth is "
-                        f"{size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)")
+        row["error"] = (
+            f"{job.image_path}: the image is {result.width}x{result.height} but its truth is "
+            f"{size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)"
+        )
         return row, None
     truth = crossings_of(job.truth)
     from detector.paper.window import window_boxes
@@ -92,8 +94,9 @@ def _run_one(job: _Job):
         from tangle_viz.viz.review_view import write_failure_picture, write_review_recording
 
         name = _review_name(job.index, job.image_path)
-        same = write_review_recording(Path(job.review_dir) / name, image, job.image_path, job.params,
-                                      job.method, truth, score, result.tangles)
+        same = write_review_recording(
+            Path(job.review_dir) / name, image, job.image_path, job.params, job.method, truth, score, result.tangles
+        )
         row["review"] = name
         row["picture"] = name[:-4] + ".jpg"  # truth beside result, for the index
         write_failure_picture(Path(job.review_dir) / row["picture"], image, truth, result.tangles, score)
@@ -106,21 +109,34 @@ def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
     c = score.crossing
     errs = score.position_errors
     return {
-        "width": result.width, "height": result.height,
-        "n_truth": score.n_truth, "n_tangles": score.n_tangles,
-        "tp": c.tp, "fp": c.fp, "fn": c.fn, "tn": c.tn,
+        "width": result.width,
+        "height": result.height,
+        "n_truth": score.n_truth,
+        "n_tangles": score.n_tangles,
+        "tp": c.tp,
+        "fp": c.fp,
+        "fn": c.fn,
+        "tn": c.tn,
         "top_known": sum(ok is not None for ok in score.tops),
         "top_correct": sum(ok is True for ok in score.tops),
         "wrong_top": len(score.wrong_top),
-        "precision": M.round_or_none(c.precision), "recall": M.round_or_none(c.recall), "f1": M.round_or_none(c.f1),
+        "precision": M.round_or_none(c.precision),
+        "recall": M.round_or_none(c.recall),
+        "f1": M.round_or_none(c.f1),
         "position_error_px": M.round_or_none(statistics.median(errs), 3) if errs else None,
         "windows": {k: getattr(score.windows, k) for k in ("tp", "tn", "fp", "fn")},
         "time_ms": round(elapsed_ms, 2),
         "errors": score.errors,
         "match_radius_px": round(score.radius_px, 2),
-        "matches": [{"truth": m.truth, "tangle": m.tangle, "distance_px": round(m.distance, 2),
-                     "top": {True: "right", False: "wrong", None: "unknown"}[ok]}
-                    for m, ok in zip(score.matches, score.tops)],
+        "matches": [
+            {
+                "truth": m.truth,
+                "tangle": m.tangle,
+                "distance_px": round(m.distance, 2),
+                "top": {True: "right", False: "wrong", None: "unknown"}[ok],
+            }
+            for m, ok in zip(score.matches, score.tops)
+        ],
         "missed": score.missed,
         "false": score.false,
         "tangles": [t.to_json() for t in result.tangles],
@@ -131,12 +147,21 @@ def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
 
 # --- progress -----------------------------------------------------------------------------------
 
+
 class Progress:
     """A one-line progress bar on stderr; when stderr is not a terminal, a line per 10 % (or,
     with `every_step`, a line per step: sweep trials are few and slow)."""
 
-    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 28, label: str = "eval",
-                 unit: str = "", every_step: bool = False):
+    def __init__(
+        self,
+        total: int,
+        enabled: bool = True,
+        stream=None,
+        width: int = 28,
+        label: str = "eval",
+        unit: str = "",
+        every_step: bool = False,
+    ):
         self.total, self.enabled, self.width = total, enabled, width
         self.label, self.unit, self.every_step = label, f" {unit}" if unit else "", every_step
         self.stream = stream or sys.stderr
@@ -150,8 +175,10 @@ class Progress:
         elapsed = time.monotonic() - self.t0
         eta = elapsed / done * (self.total - done) if done else 0.0
         fill = int(self.width * done / self.total)
-        text = (f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
-                f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}")
+        text = (
+            f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
+            f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}"
+        )
         if self.tty:
             self.stream.write("\r" + text[:118].ljust(118))
             self.stream.flush()
@@ -170,15 +197,25 @@ class Progress:
 
 # --- a data set ---------------------------------------------------------------------------------
 
+
 def truth_colors(truth) -> list[str]:
     """The colours of an image's strands where its ground truth knows them (synthetic sets)."""
     extra = _get(truth, "extra", None) or {}
     return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
 
 
-def evaluate(samples, params, method=None, jobs: int | None = 1, progress: bool = True, review_dir=None,
-             radius: float = M.DEFAULT_RADIUS, bins: int = 10, colors_from_truth: bool = False,
-             cluster=None) -> dict:
+def evaluate(
+    samples,
+    params,
+    method=None,
+    jobs: int | None = 1,
+    progress: bool = True,
+    review_dir=None,
+    radius: float = M.DEFAULT_RADIUS,
+    bins: int = 10,
+    colors_from_truth: bool = False,
+    cluster=None,
+) -> dict:
     """Run and score every sample (objects with `image_path` and `truth`); see the module doc.
 
     With `cluster` (a connected `tangle_viz.evaluation.cluster.Cluster`) every image is a task on it, at
@@ -206,8 +243,19 @@ def evaluate(samples, params, method=None, jobs: int | None = 1, progress: bool 
 
     root = os.getcwd() if cluster is not None else ""
     review_to = None if review_dir is None else os.path.abspath(review_dir)
-    work = [_Job(i, str(_get(s, "image_path")), _get(s, "truth"), params_for(_get(s, "truth")), method,
-                 float(radius), review_to, root) for i, s in enumerate(samples)]
+    work = [
+        _Job(
+            i,
+            str(_get(s, "image_path")),
+            _get(s, "truth"),
+            params_for(_get(s, "truth")),
+            method,
+            float(radius),
+            review_to,
+            root,
+        )
+        for i, s in enumerate(samples)
+    ]
     bar = Progress(len(work), progress)
     results = [None] * len(work)
     t0 = time.perf_counter()
@@ -245,8 +293,10 @@ def evaluate(samples, params, method=None, jobs: int | None = 1, progress: bool 
         from tangle_viz.evaluation.review import write_index
 
         meta = {"method": method, "images": len(rows), "match_radius_at_640x480": float(radius)}
-        report["review"] = {"dir": str(review_dir),
-                            "failures": len(write_index(review_dir, rows, {**meta, **_dataset_meta(samples)}))}
+        report["review"] = {
+            "dir": str(review_dir),
+            "failures": len(write_index(review_dir, rows, {**meta, **_dataset_meta(samples)})),
+        }
     return report
 
 
@@ -314,13 +364,20 @@ def _map_on(cluster, work, limit):
     without tangle-viz, or one that died) is that image's error row, not the end of the run."""
     for job, result, error in cluster.map_unordered(_run_one, work, limit):
         if error is not None:
-            result = {"index": job.index, "image": job.image_path,
-                      "error": f"{job.image_path}: failed on the cluster ({type(error).__name__}: "
-                               f"{' '.join(str(error).split())})"}, None
+            result = (
+                {
+                    "index": job.index,
+                    "image": job.image_path,
+                    "error": f"{job.image_path}: failed on the cluster ({type(error).__name__}: "
+                    f"{' '.join(str(error).split())})",
+                },
+                None,
+            )
         yield result
 
 
 # --- the terminal table -------------------------------------------------------------------------
+
 
 def _ms(v) -> str:
     return "-" if v is None else f"{v:.0f} ms"
@@ -346,11 +403,17 @@ def format_table(report: dict, dataset: str = "") -> str:
         f"{'eq. 6 accuracy':<22}{'TP':>7}{'TN':>8}{'FP':>7}{'FN':>7}{'accuracy':>10}"
         f"{'precision':>11}{'recall':>8}{'F1':>8}",
     ]
-    for key, name in (("per_window", "per window"), ("per_crossing", "per crossing"),
-                      ("per_crossing_with_top", "per crossing + top"), ("per_image", "per image")):
+    for key, name in (
+        ("per_window", "per window"),
+        ("per_crossing", "per crossing"),
+        ("per_crossing_with_top", "per crossing + top"),
+        ("per_image", "per image"),
+    ):
         c = t[key]
-        lines.append(f"{name:<22}{c['tp']:>7}{c['tn']:>8}{c['fp']:>7}{c['fn']:>7}{_pct(c['accuracy']):>10}"
-                     f"{_pct(c['precision']):>11}{_pct(c['recall']):>8}{_pct(c['f1']):>8}")
+        lines.append(
+            f"{name:<22}{c['tp']:>7}{c['tn']:>8}{c['fp']:>7}{c['fn']:>7}{_pct(c['accuracy']):>10}"
+            f"{_pct(c['precision']):>11}{_pct(c['recall']):>8}{_pct(c['f1']):>8}"
+        )
     ou, pe, tm, cf = t["over_under"], t["position_error_px"], t["time_ms_per_image"], t["confidence"]
     med = "-" if pe["median"] is None else f"{pe['median']:.1f} px"
     mean = "-" if pe["mean"] is None else f"{pe['mean']:.1f} px"
@@ -363,44 +426,65 @@ def format_table(report: dict, dataset: str = "") -> str:
         f"(wall {t['wall_s']} s {_ran_on(report)})",
         f"confidence              ROC AUC {cf['roc_auc']}, calibration error {cf['expected_calibration_error']} "
         f"({cf['right']} of {cf['tangles']} tangles right)",
-        "  right by confidence   " + "  ".join(f"[{b['lo']:.3f}, {b['hi']:.3f}]: {_pct(b['right'])} of {b['n']}"
-                         for b in cf["quantile_bins"] if b["n"]),
+        "  right by confidence   "
+        + "  ".join(
+            f"[{b['lo']:.3f}, {b['hi']:.3f}]: {_pct(b['right'])} of {b['n']}" for b in cf["quantile_bins"] if b["n"]
+        ),
     ]
     xc = t.get("crossing_confidence")
     if xc and xc["tangles"]:
         lines += [
             f"crossing confidence     ROC AUC {xc['roc_auc']}, calibration error {xc['expected_calibration_error']} "
             f"({xc['real']} of {xc['tangles']} tangles real)",
-            "  real by confidence    " + "  ".join(f"[{b['lo']:.1f}, {b['hi']:.1f}]: {_pct(b['right'])} of {b['n']}"
-                                                   for b in xc["bins"] if b["n"]),
+            "  real by confidence    "
+            + "  ".join(
+                f"[{b['lo']:.1f}, {b['hi']:.1f}]: {_pct(b['right'])} of {b['n']}" for b in xc["bins"] if b["n"]
+            ),
         ]
     if t["failed_images"]:
-        lines.append(f"{t['failed_images']} image(s) left out: unreadable, or not the size of their truth "
-                     "(see 'error' in the rows)")
+        lines.append(
+            f"{t['failed_images']} image(s) left out: unreadable, or not the size of their truth "
+            "(see 'error' in the rows)"
+        )
     if "review" in report:
-        lines.append(f"failure cases: {report['review']['failures']} recordings, index in "
-                     f"{Path(report['review']['dir']) / 'index.md'}")
+        lines.append(
+            f"failure cases: {report['review']['failures']} recordings, index in "
+            f"{Path(report['review']['dir']) / 'index.md'}"
+        )
     return "\n".join(lines)
 
 
 # --- the totals as markdown (the text of the metrics recording) -------------------------------
 
+
 def totals_markdown(report: dict, dataset: str = "") -> str:
     t = report["totals"]
-    lines = [f"# {dataset or 'evaluation'}", "", f"method `{report['method']}`, matching radius "
-             f"{report['match_radius_at_640x480']:g} px at 640x480", "",
-             "| definition | TP | TN | FP | FN | accuracy (eq. 6) | precision | recall | F1 |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"# {dataset or 'evaluation'}",
+        "",
+        f"method `{report['method']}`, matching radius {report['match_radius_at_640x480']:g} px at 640x480",
+        "",
+        "| definition | TP | TN | FP | FN | accuracy (eq. 6) | precision | recall | F1 |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for key in ("per_window", "per_crossing", "per_crossing_with_top", "per_image"):
         c = t[key]
-        lines.append(f"| {key.replace('_', ' ')} | {c['tp']} | {c['tn']} | {c['fp']} | {c['fn']} | "
-                     f"{_pct(c['accuracy'])} | {_pct(c['precision'])} | {_pct(c['recall'])} | {_pct(c['f1'])} |")
+        lines.append(
+            f"| {key.replace('_', ' ')} | {c['tp']} | {c['tn']} | {c['fp']} | {c['fn']} | "
+            f"{_pct(c['accuracy'])} | {_pct(c['precision'])} | {_pct(c['recall'])} | {_pct(c['f1'])} |"
+        )
     ou, cf = t["over_under"], t["confidence"]
-    lines += ["", f"over/under accuracy: {_pct(ou['accuracy'])} of {ou['matched_with_known_top']}",
-              f"median position error: {t['position_error_px']['median']} px",
-              f"time per image: mean {t['time_ms_per_image']['mean']} ms", "",
-              f"confidence ROC AUC {cf['roc_auc']} (0.5 = says nothing), calibration error "
-              f"{cf['expected_calibration_error']}", "",
-              "| confidence bin | tangles | fraction right |", "|---|---:|---:|"]
+    lines += [
+        "",
+        f"over/under accuracy: {_pct(ou['accuracy'])} of {ou['matched_with_known_top']}",
+        f"median position error: {t['position_error_px']['median']} px",
+        f"time per image: mean {t['time_ms_per_image']['mean']} ms",
+        "",
+        f"confidence ROC AUC {cf['roc_auc']} (0.5 = says nothing), calibration error "
+        f"{cf['expected_calibration_error']}",
+        "",
+        "| confidence bin | tangles | fraction right |",
+        "|---|---:|---:|",
+    ]
     lines += [f"| {b['lo']:.2f} - {b['hi']:.2f} | {b['n']} | {_pct(b['right'])} |" for b in cf["bins"]]
     return "\n".join(lines) + "\n"

@@ -54,6 +54,7 @@ DEFAULT_RADIUS = 20.0  # px at 640x480
 
 # --- reading truth and tangles -------------------------------------------------------------------
 
+
 def _get(obj, name, default=None):
     """Attribute or dict key: truth crossings may be dataclasses or parsed JSON."""
     if isinstance(obj, dict):
@@ -67,11 +68,15 @@ def _xy(points) -> np.ndarray:
 
 def top_known(crossing) -> bool:
     """Whether the truth says which strand is on top (mBEST self-crossings do not)."""
-    return _get(crossing, "over") is not None and _get(crossing, "over_angle_deg") is not None \
+    return (
+        _get(crossing, "over") is not None
+        and _get(crossing, "over_angle_deg") is not None
         and _get(crossing, "under_angle_deg") is not None
+    )
 
 
 # --- matching -------------------------------------------------------------------------------------
+
 
 def match_radius_px(width: int, height: int, radius_at_640x480: float = DEFAULT_RADIUS) -> float:
     """The matching radius for a `width` x `height` image: scaled by its diagonal."""
@@ -148,6 +153,7 @@ def match(truth_xy, tangle_xy, radius: float) -> list[Match]:
 
 # --- over / under --------------------------------------------------------------------------------
 
+
 def angle_diff_deg(a: float, b: float) -> float:
     """Difference of two line directions, modulo 180 degrees: in [0, 90]."""
     d = abs(float(a) - float(b)) % 180.0
@@ -172,6 +178,7 @@ def top_correct(tangle, crossing) -> bool | None:
 
 # --- counts ---------------------------------------------------------------------------------------
 
+
 def _ratio(a: float, b: float) -> float | None:
     return a / b if b else None
 
@@ -185,7 +192,7 @@ class Counts:
     fp: int = 0
     fn: int = 0
 
-    def __add__(self, other: "Counts") -> "Counts":
+    def __add__(self, other: Counts) -> Counts:
         return Counts(self.tp + other.tp, self.tn + other.tn, self.fp + other.fp, self.fn + other.fn)
 
     @property
@@ -212,11 +219,16 @@ class Counts:
     def to_json(self) -> dict:
         n = self.total
         return {
-            "tp": self.tp, "tn": self.tn, "fp": self.fp, "fn": self.fn,
+            "tp": self.tp,
+            "tn": self.tn,
+            "fp": self.fp,
+            "fn": self.fn,
             # as the paper's Table 2: each count as a fraction of all samples
             "fractions": {k: (round(getattr(self, k) / n, 4) if n else None) for k in ("tp", "tn", "fp", "fn")},
-            "accuracy": round_or_none(self.accuracy), "precision": round_or_none(self.precision),
-            "recall": round_or_none(self.recall), "f1": round_or_none(self.f1),
+            "accuracy": round_or_none(self.accuracy),
+            "precision": round_or_none(self.precision),
+            "recall": round_or_none(self.recall),
+            "f1": round_or_none(self.f1),
         }
 
 
@@ -233,16 +245,22 @@ def window_counts(truth_xy, tangle_xy, boxes) -> Counts:
         p = np.asarray(points, float).reshape(-1, 2)
         if not len(p) or not len(b):
             return np.zeros(len(b), bool)
-        inside = ((p[None, :, 0] >= b[:, None, 0]) & (p[None, :, 0] < b[:, None, 2])
-                  & (p[None, :, 1] >= b[:, None, 1]) & (p[None, :, 1] < b[:, None, 3]))
+        inside = (
+            (p[None, :, 0] >= b[:, None, 0])
+            & (p[None, :, 0] < b[:, None, 2])
+            & (p[None, :, 1] >= b[:, None, 1])
+            & (p[None, :, 1] < b[:, None, 3])
+        )
         return inside.any(axis=1)
 
     true, said = holds(truth_xy), holds(tangle_xy)
-    return Counts(int((true & said).sum()), int((~true & ~said).sum()), int((~true & said).sum()),
-                  int((true & ~said).sum()))
+    return Counts(
+        int((true & said).sum()), int((~true & ~said).sum()), int((~true & said).sum()), int((true & ~said).sum())
+    )
 
 
 # --- one image ------------------------------------------------------------------------------------
+
 
 @dataclass
 class ImageScore:
@@ -279,8 +297,9 @@ class ImageScore:
     @property
     def image(self) -> Counts:
         truth, said = self.n_truth > 0, self.n_tangles > 0
-        return Counts(int(truth and said), int(not truth and not said), int(said and not truth),
-                      int(truth and not said))
+        return Counts(
+            int(truth and said), int(not truth and not said), int(said and not truth), int(truth and not said)
+        )
 
     @property
     def errors(self) -> int:
@@ -292,8 +311,9 @@ class ImageScore:
         return [m.distance for m in self.matches]
 
 
-def score_image(truth, tangles, width: int, height: int, radius_at_640x480: float = DEFAULT_RADIUS,
-                boxes=()) -> ImageScore:
+def score_image(
+    truth, tangles, width: int, height: int, radius_at_640x480: float = DEFAULT_RADIUS, boxes=()
+) -> ImageScore:
     """Score the `tangles` found in one image against its true crossings `truth`.
 
     `boxes` are the detector's window positions, for the per-window counts.
@@ -306,7 +326,10 @@ def score_image(truth, tangles, width: int, height: int, radius_at_640x480: floa
     matched_truth = {m.truth for m in matches}
     matched_tangle = {m.tangle: ok for m, ok in zip(matches, tops)}
     return ImageScore(
-        n_truth=len(truth), n_tangles=len(tangles), radius_px=radius, matches=matches,
+        n_truth=len(truth),
+        n_tangles=len(tangles),
+        radius_px=radius,
+        matches=matches,
         missed=[i for i in range(len(truth)) if i not in matched_truth],
         false=[j for j in range(len(tangles)) if j not in matched_tangle],
         tops=tops,
@@ -320,6 +343,7 @@ def score_image(truth, tangles, width: int, height: int, radius_at_640x480: floa
 
 # --- confidence -----------------------------------------------------------------------------------
 
+
 def calibration(confidences, right, edges) -> list[dict]:
     """Fraction of right tangles per confidence bin [lo, hi) (the last bin includes hi)."""
     c = np.asarray(confidences, float)
@@ -331,11 +355,15 @@ def calibration(confidences, right, edges) -> list[dict]:
         last = k == len(edges) - 2
         inside = (c >= lo) & ((c <= hi) if last else (c < hi))
         n = int(inside.sum())
-        rows.append({
-            "lo": round(float(lo), 4), "hi": round(float(hi), 4), "n": n,
-            "mean_confidence": round_or_none(c[inside].mean()) if n else None,
-            "right": round_or_none(r[inside].mean()) if n else None,
-        })
+        rows.append(
+            {
+                "lo": round(float(lo), 4),
+                "hi": round(float(hi), 4),
+                "n": n,
+                "mean_confidence": round_or_none(c[inside].mean()) if n else None,
+                "right": round_or_none(r[inside].mean()) if n else None,
+            }
+        )
     return rows
 
 
@@ -378,11 +406,17 @@ def crossing_confidence_summary(confidences, matched, bins: int = 10) -> dict:
     c = [p[0] for p in pairs]
     m = [p[1] for p in pairs]
     rows = calibration(c, m, np.linspace(0.0, 1.0, bins + 1))
-    return {"tangles": len(pairs), "real": int(sum(m)), "roc_auc": round_or_none(roc_auc(c, m)),
-            "expected_calibration_error": round_or_none(expected_calibration_error(rows)), "bins": rows}
+    return {
+        "tangles": len(pairs),
+        "real": int(sum(m)),
+        "roc_auc": round_or_none(roc_auc(c, m)),
+        "expected_calibration_error": round_or_none(expected_calibration_error(rows)),
+        "bins": rows,
+    }
 
 
 # --- a data set -----------------------------------------------------------------------------------
+
 
 def _median(values) -> float | None:
     return round_or_none(np.median(values), 3) if len(values) else None
@@ -410,9 +444,11 @@ def summarize(scores: list[ImageScore], bins: int = 10) -> dict:
             "correct": int(sum(tops)),
             "accuracy": round_or_none(_ratio(sum(tops), len(tops))),
         },
-        "position_error_px": {"median": _median(errors),
-                              "mean": round_or_none(np.mean(errors), 3) if errors else None,
-                              "matched": len(errors)},
+        "position_error_px": {
+            "median": _median(errors),
+            "mean": round_or_none(np.mean(errors), 3) if errors else None,
+            "matched": len(errors),
+        },
         "confidence": {
             "bins": fixed,
             "quantile_bins": by_quantile,
@@ -422,5 +458,6 @@ def summarize(scores: list[ImageScore], bins: int = 10) -> dict:
             "tangles": len(right),
         },
         "crossing_confidence": crossing_confidence_summary(
-            [c for s in scores for c in s.crossing_confidences], [m for s in scores for m in s.matched], bins),
+            [c for s in scores for c in s.crossing_confidences], [m for s in scores for m in s.matched], bins
+        ),
     }

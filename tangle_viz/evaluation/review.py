@@ -25,27 +25,36 @@ def _get(obj, name, default=None):
 
 # --- what went wrong -------------------------------------------------------------------------
 
+
 def summary_markdown(truth, tangles, score) -> str:
-    lines = [f"**{score.errors} error(s)**: {len(score.missed)} missed, {len(score.false)} false, "
-             f"{len(score.wrong_top)} wrong strand on top; {score.n_truth} true crossings, "
-             f"{score.n_tangles} tangles, matching radius {score.radius_px:.1f} px", ""]
+    lines = [
+        f"**{score.errors} error(s)**: {len(score.missed)} missed, {len(score.false)} false, "
+        f"{len(score.wrong_top)} wrong strand on top; {score.n_truth} true crossings, "
+        f"{score.n_tangles} tangles, matching radius {score.radius_px:.1f} px",
+        "",
+    ]
     for i in score.missed:
         t = truth[i]
         lines.append(f"- missed truth {i + 1} at ({_get(t, 'x'):.0f}, {_get(t, 'y'):.0f})")
     for j in score.false:
         t = tangles[j]
-        lines.append(f"- false tangle {j + 1} at ({t.x:.0f}, {t.y:.0f}), confidence {t.confidence:.2f}, "
-                     f"pass {t.pass_name}, {len(t.passes)} passes")
+        lines.append(
+            f"- false tangle {j + 1} at ({t.x:.0f}, {t.y:.0f}), confidence {t.confidence:.2f}, "
+            f"pass {t.pass_name}, {len(t.passes)} passes"
+        )
     for m in score.wrong_top:
         t, d = truth[m.truth], tangles[m.tangle]
-        lines.append(f"- wrong top at ({_get(t, 'x'):.0f}, {_get(t, 'y'):.0f}): true over "
-                     f"{_get(t, 'over_angle_deg'):.0f} deg / under {_get(t, 'under_angle_deg'):.0f} deg, "
-                     f"detector over {d.over_angle_deg:.0f} deg / under {d.under_angle_deg:.0f} deg "
-                     f"(confidence {d.confidence:.2f})")
+        lines.append(
+            f"- wrong top at ({_get(t, 'x'):.0f}, {_get(t, 'y'):.0f}): true over "
+            f"{_get(t, 'over_angle_deg'):.0f} deg / under {_get(t, 'under_angle_deg'):.0f} deg, "
+            f"detector over {d.over_angle_deg:.0f} deg / under {d.under_angle_deg:.0f} deg "
+            f"(confidence {d.confidence:.2f})"
+        )
     return "\n".join(lines) + "\n"
 
 
 # --- the index ----------------------------------------------------------------------------------
+
 
 def badness_key(row: dict):
     """Worst first: most errors, then lowest F1, then the image name."""
@@ -61,16 +70,28 @@ def write_index(review_dir, rows: list[dict], meta: dict) -> list[dict]:
     """
     d = Path(review_dir)
     failures = sorted((r for r in rows if r.get("review")), key=badness_key)
-    entries = [{
-        "rank": k + 1, "recording": r["review"], "image": r["image"], "errors": r["errors"],
-        "missed": r["fn"], "false": r["fp"], "wrong_top": r["wrong_top"], "true_crossings": r["n_truth"],
-        "tangles": r["n_tangles"], "f1": r["f1"], "picture": r.get("picture"),
-    } for k, r in enumerate(failures)]
+    entries = [
+        {
+            "rank": k + 1,
+            "recording": r["review"],
+            "image": r["image"],
+            "errors": r["errors"],
+            "missed": r["fn"],
+            "false": r["fp"],
+            "wrong_top": r["wrong_top"],
+            "true_crossings": r["n_truth"],
+            "tangles": r["n_tangles"],
+            "f1": r["f1"],
+            "picture": r.get("picture"),
+        }
+        for k, r in enumerate(failures)
+    ]
     old = d / INDEX_JSON
     if old.is_file():
         try:
-            stale = {e.get(k) for e in json.loads(old.read_text()).get("failures", [])
-                     for k in ("recording", "picture")}
+            stale = {
+                e.get(k) for e in json.loads(old.read_text()).get("failures", []) for k in ("recording", "picture")
+            }
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             stale = set()
         for name in stale - {e.get(k) for e in entries for k in ("recording", "picture")}:
@@ -100,15 +121,22 @@ def index_markdown(entries, meta) -> str:
     ]
     for e in entries:
         f1 = "-" if e["f1"] is None else f"{e['f1']:.2f}"
-        lines.append(f"| {e['rank']} | {e['errors']} | {e['missed']} | {e['false']} | {e['wrong_top']} | "
-                     f"{e['true_crossings']} | {e['tangles']} | {f1} | `{e['image']}` | [{e['recording']}]"
-                     f"({e['recording']}) |")
+        lines.append(
+            f"| {e['rank']} | {e['errors']} | {e['missed']} | {e['false']} | {e['wrong_top']} | "
+            f"{e['true_crossings']} | {e['tangles']} | {f1} | `{e['image']}` | [{e['recording']}]"
+            f"({e['recording']}) |"
+        )
     pictures = [e for e in entries if e.get("picture")]
     if pictures:
         lines += ["", "## Pictures (truth left, detector right)", ""]
         for e in pictures:
-            lines += [f"### {e['rank']}. `{Path(e['image']).name}`: {e['missed']} missed, {e['false']} false, "
-                      f"{e['wrong_top']} wrong top", "", f"![{e['image']}]({e['picture']})", ""]
+            lines += [
+                f"### {e['rank']}. `{Path(e['image']).name}`: {e['missed']} missed, {e['false']} false, "
+                f"{e['wrong_top']} wrong top",
+                "",
+                f"![{e['image']}]({e['picture']})",
+                "",
+            ]
     return "\n".join(lines) + "\n"
 
 

@@ -28,10 +28,9 @@ import multiprocessing as mp
 from dataclasses import dataclass
 
 from detector import Params
-
-from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.config import parse_value
 from tangle_viz.errors import InputError, UsageError
+from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.memory import keep_freed_memory
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
@@ -65,6 +64,7 @@ MAX_TRIALS = 10000
 
 
 # --- the grid ------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Axis:
@@ -195,6 +195,7 @@ def _fmt(v) -> str:
 
 # --- one trial (may run in a worker process or on a dask worker) ----------------------------------
 
+
 def metrics_of(totals: dict) -> dict:
     """The sweep's metrics from evaluate()'s totals."""
     out = {}
@@ -217,6 +218,7 @@ def run_trial(samples, params: Params, method: str, radius: float) -> dict:
 
 
 # --- where trials run ------------------------------------------------------------------------------
+
 
 class InlineRunner:
     """Runs each trial right away in this process (--jobs 1): no start-up cost."""
@@ -289,6 +291,7 @@ class DaskRunner:
 
 # --- what to try next -------------------------------------------------------------------------------
 
+
 class GridProposer:
     def __init__(self, settings: list[dict]):
         self.settings = list(settings)
@@ -351,6 +354,7 @@ class OptunaProposer:
 
 # --- tables ------------------------------------------------------------------------------------------
 
+
 def params_markdown(axes: list[Axis], base: Params, method: str) -> str:
     """What every trial shares (the parameters the grid starts from) and what it varies."""
     swept = {k for a in axes for k in a.knobs}
@@ -364,8 +368,10 @@ def params_markdown(axes: list[Axis], base: Params, method: str) -> str:
 
 
 def summary_text(m: dict) -> str:
-    return (f"F1 {_pct(m['f1'])}, P {_pct(m['precision'])}, R {_pct(m['recall'])}, "
-            f"over/under {_pct(m['over_under_accuracy'])}, {_ms(m['time_ms_per_image'])}/image")
+    return (
+        f"F1 {_pct(m['f1'])}, P {_pct(m['precision'])}, R {_pct(m['recall'])}, "
+        f"over/under {_pct(m['over_under_accuracy'])}, {_ms(m['time_ms_per_image'])}/image"
+    )
 
 
 def _pct(v) -> str:
@@ -379,10 +385,16 @@ def _ms(v) -> str:
 def rank_key(row: dict, objective: str):
     """Best first: the objective, then over/under accuracy, then less time per image."""
     m = row["metrics"] or {}
+
     def num(v, missing=-math.inf):
         return missing if v is None else float(v)
-    return (-num(m.get(objective)), -num(m.get("over_under_accuracy")), num(m.get("time_ms_per_image"), math.inf),
-            row["trial"])
+
+    return (
+        -num(m.get(objective)),
+        -num(m.get("over_under_accuracy")),
+        num(m.get("time_ms_per_image"), math.inf),
+        row["trial"],
+    )
 
 
 def best_row(rows: list[dict], objective: str) -> dict | None:
@@ -396,8 +408,15 @@ def progress_note(rows: list[dict], objective: str) -> str:
     return f"best {objective} {_pct(best['metrics'][objective])}" if best else ""
 
 
-TABLE_METRICS = ("f1", "precision", "recall", "f1_with_top", "over_under_accuracy", "accuracy_per_window",
-                 "time_ms_per_image")
+TABLE_METRICS = (
+    "f1",
+    "precision",
+    "recall",
+    "f1_with_top",
+    "over_under_accuracy",
+    "accuracy_per_window",
+    "time_ms_per_image",
+)
 
 
 def terminal_table(rows: list[dict], axes: list[Axis], best: dict | None) -> str:
@@ -406,8 +425,10 @@ def terminal_table(rows: list[dict], axes: list[Axis], best: dict | None) -> str
     for r in rows:
         m = r["metrics"] or {}
         cells = [f"{r['trial']}{' *' if best is r else ''}"] + [_fmt(r["setting"][a.key]) for a in axes]
-        cells += [(_ms(m.get(k)) if k == "time_ms_per_image" else _pct(m.get(k))) if r["metrics"] else "error"
-                  for k in TABLE_METRICS]
+        cells += [
+            (_ms(m.get(k)) if k == "time_ms_per_image" else _pct(m.get(k))) if r["metrics"] else "error"
+            for k in TABLE_METRICS
+        ]
         body.append(cells)
     widths = [max(len(row[i]) for row in [head] + body) for i in range(len(head))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in [head] + body]
@@ -437,8 +458,12 @@ def csv_text(rows: list[dict], axes: list[Axis]) -> str:
     w.writerow(["trial"] + knobs + metric_names + ["error"])
     for r in rows:
         m = r["metrics"] or {}
-        w.writerow([r["trial"]] + [_csv(r["params"][k]) for k in knobs]
-                   + [_csv(m.get(k)) for k in metric_names] + [r.get("error", "")])
+        w.writerow(
+            [r["trial"]]
+            + [_csv(r["params"][k]) for k in knobs]
+            + [_csv(m.get(k)) for k in metric_names]
+            + [r.get("error", "")]
+        )
     return buf.getvalue()
 
 
@@ -451,6 +476,7 @@ def _csv(v):
 
 
 # --- a sweep ------------------------------------------------------------------------------------------
+
 
 def load_samples(dataset: str, limit):
     """The data set's samples (the first `limit`); InputError when it cannot be read or is empty."""
@@ -496,8 +522,12 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
                 break
             for fut in runner.wait_first(list(pending)):
                 number, setting, params = pending.pop(fut)
-                row = {"trial": number, "setting": setting, "setting_text": setting_text(setting),
-                       "params": params.to_dict()}
+                row = {
+                    "trial": number,
+                    "setting": setting,
+                    "setting_text": setting_text(setting),
+                    "params": params.to_dict(),
+                }
                 try:
                     row["metrics"] = fut.result()
                 except Exception as e:  # one trial failing must not lose the others
@@ -512,18 +542,34 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
     return sorted(rows, key=lambda r: r["trial"]), None
 
 
-def sweep_report(dataset, samples, method, radius, axes, base, proposer, rows, best, complete, wall_s,
-                 optimize: bool, objective: str) -> dict:
+def sweep_report(
+    dataset, samples, method, radius, axes, base, proposer, rows, best, complete, wall_s, optimize: bool, objective: str
+) -> dict:
     """The sweep.json document."""
     return {
-        "dataset": str(dataset), "images": len(samples), "method": method,
-        "mode": "optuna" if optimize else "grid", "objective": objective,
-        "complete": complete, "trials_planned": proposer.total, "wall_s": round(wall_s, 2),
-        "match_radius_at_640x480": radius, "aliases": {k: list(v) for k, v in ALIASES.items()},
-        "grid": [{"key": a.key, "knobs": list(a.knobs), "values": list(a.values) if a.values else None,
-                  "low": a.low, "high": a.high} for a in axes],
+        "dataset": str(dataset),
+        "images": len(samples),
+        "method": method,
+        "mode": "optuna" if optimize else "grid",
+        "objective": objective,
+        "complete": complete,
+        "trials_planned": proposer.total,
+        "wall_s": round(wall_s, 2),
+        "match_radius_at_640x480": radius,
+        "aliases": {k: list(v) for k, v in ALIASES.items()},
+        "grid": [
+            {
+                "key": a.key,
+                "knobs": list(a.knobs),
+                "values": list(a.values) if a.values else None,
+                "low": a.low,
+                "high": a.high,
+            }
+            for a in axes
+        ],
         "base_params": base.to_dict(),
-        "best": None if best is None else {"trial": best["trial"], "setting": best["setting"],
-                                           "metrics": best["metrics"], "params": best["params"]},
+        "best": None
+        if best is None
+        else {"trial": best["trial"], "setting": best["setting"], "metrics": best["metrics"], "params": best["params"]},
         "trials": rows,
     }

@@ -37,12 +37,34 @@ KIND_WEIGHTS = (0.4, 0.15, 0.15, 0.15, 0.15)
 # checked with scikit-image 0.26 (eagle, kidney, lily, skin and others need a download). Left out
 # although they load: retina (its blood vessels cross like thin wires) and stereo_motorcycle (it
 # shows real cables and spoked wheels): the truth would not list their crossings.
-PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "hubble_deep_field", "immunohistochemistry", "cat",
-          "brick", "grass", "gravel")
+PHOTOS = (
+    "astronaut",
+    "coffee",
+    "chelsea",
+    "rocket",
+    "hubble_deep_field",
+    "immunohistochemistry",
+    "cat",
+    "brick",
+    "grass",
+    "gravel",
+)
 GREY = ("brick", "grass", "gravel")
 
-PRINT_COLOURS = ["#d23c32", "#e6b428", "#2d64be", "#32a050", "#f0f0e6", "#1e1e1e", "#8c3c96", "#e67828",
-                 "#64c8dc", "#b4b4b4", "#f0a0b4", "#6e4628"]
+PRINT_COLOURS = [
+    "#d23c32",
+    "#e6b428",
+    "#2d64be",
+    "#32a050",
+    "#f0f0e6",
+    "#1e1e1e",
+    "#8c3c96",
+    "#e67828",
+    "#64c8dc",
+    "#b4b4b4",
+    "#f0a0b4",
+    "#6e4628",
+]
 LEAF_GREENS = ["#2d5a1e", "#467832", "#5a8c3c", "#3c6428", "#6e8c46", "#82a050", "#283c14", "#96b45a"]
 
 
@@ -55,7 +77,7 @@ def available() -> bool:
     return True
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_photo(name: str) -> np.ndarray:
     """One bundled photograph as BGR uint8 (grey ones as three equal channels)."""
     import skimage.data
@@ -73,7 +95,7 @@ def load_photo(name: str) -> np.ndarray:
 
 
 def _rgb(hexcode: str) -> np.ndarray:
-    return np.array([int(hexcode[j: j + 2], 16) for j in (5, 3, 1)], np.float32)  # BGR
+    return np.array([int(hexcode[j : j + 2], 16) for j in (5, 3, 1)], np.float32)  # BGR
 
 
 def _noise(rng, w, h, cell) -> np.ndarray:
@@ -101,8 +123,9 @@ def pick_kind(rng) -> str:
 def make(rng, kind: str, size) -> tuple[np.ndarray, dict]:
     """A background of `kind` (one of KINDS): float32 BGR about 0..255, and what it is."""
     w, h = size
-    maker = {"photo": _photo, "checker": _checker, "splatter": _splatter, "stripes": _stripes,
-             "foliage": _foliage}[kind]
+    maker = {"photo": _photo, "checker": _checker, "splatter": _splatter, "stripes": _stripes, "foliage": _foliage}[
+        kind
+    ]
     img, info = maker(rng, w, h)
     img, shadow = _cast_shadow(rng, img, w, h)
     info["cast_shadow"] = shadow
@@ -118,7 +141,7 @@ def _photo(rng, w, h):
     frac = rng.uniform(0.35, 1.0)
     cw, ch = max(8, int(w * fit * frac)), max(8, int(h * fit * frac))
     x0, y0 = int(rng.integers(0, sw - cw + 1)), int(rng.integers(0, sh - ch + 1))
-    crop = src[y0: y0 + ch, x0: x0 + cw].astype(np.float32)
+    crop = src[y0 : y0 + ch, x0 : x0 + cw].astype(np.float32)
     if rng.random() < 0.5:
         crop = crop[:, ::-1]
     img = cv2.resize(np.ascontiguousarray(crop), (w, h), interpolation=cv2.INTER_LINEAR if frac < 1 else cv2.INTER_AREA)
@@ -137,7 +160,7 @@ def _checker(rng, w, h):
     n = max(2, d // int(cell) + 2)
     table = rng.integers(len(cols), size=(n, n))
     if len(cols) == 2 or rng.random() < 0.5:  # a regular two-tone or alternating board
-        table = (np.add.outer(np.arange(n), np.arange(n)) % len(cols))
+        table = np.add.outer(np.arange(n), np.arange(n)) % len(cols)
     idx = table[(yy / cell).astype(int), (xx / cell).astype(int)]
     big = np.stack(cols)[idx]
     rot = cv2.getRotationMatrix2D((d / 2, d / 2), float(rng.uniform(0, 90)), 1.0)
@@ -209,8 +232,9 @@ def _foliage(rng, w, h):
         if x1 <= x0 or y1 <= y0:
             continue
         leaf = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.ellipse(leaf, ((float(cx - x0), float(cy - y0)), (float(length), float(width)), float(ang)), 1, -1,
-                    cv2.LINE_AA)
+        cv2.ellipse(
+            leaf, ((float(cx - x0), float(cy - y0)), (float(length), float(width)), float(ang)), 1, -1, cv2.LINE_AA
+        )
         _paint(img, (x0, y0, x1, y1), leaf.astype(np.float32), c)
     img = cv2.GaussianBlur(img, (0, 0), 0.7)
     return img, {"leaves": n}
@@ -242,6 +266,7 @@ def _cast_shadow(rng, img, w, h):
 
 
 # --- distractors: on the floor, under the wires, not wires ------------------------------------
+
 
 def distractors(rng, img: np.ndarray, size, wire_rgbs=()) -> tuple[np.ndarray, dict]:
     """Paint blobs and printed thin lines on the floor `img` (float32 BGR, in place and returned).
@@ -275,8 +300,11 @@ def distractors(rng, img: np.ndarray, size, wire_rgbs=()) -> tuple[np.ndarray, d
         win[:] = win * (1 - m) + shade * m
     for _ in range(n_lines):
         thick = int(rng.integers(1, 4))
-        c = (_rgb(str(rng.choice(["#141414", "#1e1e1e", "#3c3c3c"]))) if rng.random() < 0.6
-             else _rgb(str(rng.choice(PRINT_COLOURS))))
+        c = (
+            _rgb(str(rng.choice(["#141414", "#1e1e1e", "#3c3c3c"])))
+            if rng.random() < 0.6
+            else _rgb(str(rng.choice(PRINT_COLOURS)))
+        )
         p0 = rng.uniform(0, 1, 2) * [w, h]
         ang = rng.uniform(0, math.pi)
         length = rng.uniform(0.3, 1.2) * math.hypot(w, h)

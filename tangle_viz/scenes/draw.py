@@ -125,8 +125,10 @@ def render(
         if box is None:
             continue  # entirely outside the image: paints nothing, casts no visible shadow
         x0, y0, x1, y1 = (
-            max(0, box[0] - margin), max(0, box[1] - margin),
-            min(w, box[2] + margin), min(h, box[3] + margin),
+            max(0, box[0] - margin),
+            max(0, box[1] - margin),
+            min(w, box[2] + margin),
+            min(h, box[3] + margin),
         )
         win = np.s_[y0:y1, x0:x1]
         alpha, z, along, across = _tube_profile(pts, r, (x0, y0, x1, y1), box, bool(s.texture))
@@ -266,7 +268,8 @@ def _crossings(pieces, rank) -> list[Crossing]:
         si, sj = pieces[i][0], pieces[j][0]
         top_i = rank[i] > rank[j]
         c = Crossing(
-            x, y,
+            x,
+            y,
             over=si if top_i else sj,
             under=sj if top_i else si,
             over_angle_deg=ai if top_i else aj,
@@ -314,6 +317,7 @@ def _polyline_hits(P, Q):
 
 
 # --- ready-made scenes for the demo and the tests ---------------------------------------------
+
 
 def x_crossing(
     size=(640, 480),

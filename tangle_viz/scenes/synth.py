@@ -82,6 +82,7 @@ class Planned:
 
 # --- data set ---------------------------------------------------------------------------------
 
+
 def plan_images(n: int, seed: int) -> list[tuple[tuple[int, int], bool]]:
     """(size, has_crossings) for every image: exact shares, positions shuffled by the seed."""
     n_large = int(round(LARGE_SHARE * n))
@@ -126,10 +127,16 @@ def generate(out_dir, n: int = 100, seed: int = 0, progress=None, backgrounds: s
         _write_atomic(os.path.join(out_dir, name), data.tobytes())
         _write_atomic(os.path.join(out_dir, truth["label"]), label_data.tobytes())
         _write_atomic(os.path.join(out_dir, stem + ".json"), _json_bytes(truth))
-        entries.append({
-            "image": name, "truth": stem + ".json", "label": truth["label"],
-            "width": size[0], "height": size[1], "crossings": len(truth["crossings"]),
-        })
+        entries.append(
+            {
+                "image": name,
+                "truth": stem + ".json",
+                "label": truth["label"],
+                "width": size[0],
+                "height": size[1],
+                "crossings": len(truth["crossings"]),
+            }
+        )
         if progress:
             progress(i, entries[-1])
     index = {"generator": "tangle_viz.synth", "version": 1, "seed": seed, "n": n, "images": entries}
@@ -152,8 +159,10 @@ def _write_atomic(path: str, data: bytes) -> None:
 
 # --- one image --------------------------------------------------------------------------------
 
-def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200,
-               backgrounds: str = "classic"):
+
+def make_image(
+    rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200, backgrounds: str = "classic"
+):
     """One synthetic photo: (BGR uint8 image, uint8 label image, truth dict without file names).
 
     `backgrounds` "photo": a photograph or a print with distractors on it instead of the
@@ -166,7 +175,7 @@ def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max
 
         bg_kind = photo_bg.pick_kind(rng)
         background, detail = photo_bg.make(rng, bg_kind, size)
-        wire_rgbs = [tuple(int(c[j: j + 2], 16) for j in (1, 3, 5)) for c in PALETTE["wire"] + PALETTE["hose"]]
+        wire_rgbs = [tuple(int(c[j : j + 2], 16) for j in (1, 3, 5)) for c in PALETTE["wire"] + PALETTE["hose"]]
         background, detail["distractors"] = photo_bg.distractors(rng, background, size, wire_rgbs)
     elif backgrounds == "classic":
         bg_kind = str(rng.choice(OUTDOOR_BACKGROUNDS if outdoor else INDOOR_BACKGROUNDS))
@@ -199,12 +208,16 @@ def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max
     truth = {
         "width": w,
         "height": h,
-        "scene": {"light": "outdoor" if outdoor else "indoor", "background": bg_kind, **scene_info,
-                  **({"background_detail": detail} if detail is not None else {})},
+        "scene": {
+            "light": "outdoor" if outdoor else "indoor",
+            "background": bg_kind,
+            **scene_info,
+            **({"background_detail": detail} if detail is not None else {}),
+        },
         "strands": [
             {
                 "id": k + 1,
-                "color": "#%02x%02x%02x" % p.rgb,
+                "color": "#{:02x}{:02x}{:02x}".format(*p.rgb),
                 "kind": p.kind,
                 "thickness": round(p.width, 2),
                 "points": [[round(float(x), 1), round(float(y), 1)] for x, y in draw.resample(p.points, 4.0)],
@@ -213,9 +226,12 @@ def make_image(rng: np.random.Generator, size=SMALL, crossings: bool = True, max
         ],
         "crossings": [
             {
-                "x": round(c.x, 2), "y": round(c.y, 2),
-                "over": c.over + 1, "under": c.under + 1,
-                "over_angle_deg": round(c.over_angle_deg, 2), "under_angle_deg": round(c.under_angle_deg, 2),
+                "x": round(c.x, 2),
+                "y": round(c.y, 2),
+                "over": c.over + 1,
+                "under": c.under + 1,
+                "over_angle_deg": round(c.over_angle_deg, 2),
+                "under_angle_deg": round(c.under_angle_deg, 2),
                 "self": c.over == c.under,
             }
             for c in kept
@@ -239,13 +255,22 @@ def _shadow_params(rng, outdoor: bool, w: int) -> dict:
 def _to_draw_strand(rng, p: Planned) -> draw.Strand:
     bgr = tuple(int(v) for v in p.rgb[::-1])
     if p.kind == "rope":
-        return draw.Strand(p.points, p.width, bgr, p.kind, texture="plied", gloss=float(rng.uniform(0, 0.12)),
-                           plies=int(rng.choice([3, 3, 4])), ply_pitch=float(rng.uniform(2.0, 3.2) * p.width))
+        return draw.Strand(
+            p.points,
+            p.width,
+            bgr,
+            p.kind,
+            texture="plied",
+            gloss=float(rng.uniform(0, 0.12)),
+            plies=int(rng.choice([3, 3, 4])),
+            ply_pitch=float(rng.uniform(2.0, 3.2) * p.width),
+        )
     gloss = rng.uniform(0.7, 1.2) if p.kind == "wire" else rng.uniform(1.0, 1.6)
     return draw.Strand(p.points, p.width, bgr, p.kind, gloss=float(gloss))
 
 
 # --- strands ----------------------------------------------------------------------------------
+
 
 def _plan_strands(rng, size, crossings: bool, bg_rgb, tries_per_strand: int = 25) -> list[Planned]:
     """Strands added one at a time; a strand is redrawn until the scene stays a clean test
@@ -361,7 +386,8 @@ def _contacts_only_at_crossings(planned, pcs, hits, size, newest_only: bool = Tr
                 # within touch / sin(theta) of it
                 reach = 1.3 * touch / sin + 2.0
                 near |= (np.hypot(pa[ii, 0] - x, pa[ii, 1] - y) <= reach) & (
-                    np.hypot(pb[jj, 0] - x, pb[jj, 1] - y) <= reach)
+                    np.hypot(pb[jj, 0] - x, pb[jj, 1] - y) <= reach
+                )
             if not near.all():
                 return False
     return True
@@ -390,8 +416,12 @@ def _random_curve(rng, size, width: float, loop: bool) -> np.ndarray:
     if rng.random() < 0.5:  # enters from outside the frame
         side = rng.integers(4)
         t = rng.uniform(0.1, 0.9)
-        start = [np.array([t * w, -20.0]), np.array([w + 20.0, t * h]),
-                 np.array([t * w, h + 20.0]), np.array([-20.0, t * h])][side]
+        start = [
+            np.array([t * w, -20.0]),
+            np.array([w + 20.0, t * h]),
+            np.array([t * w, h + 20.0]),
+            np.array([-20.0, t * h]),
+        ][side]
     else:
         start = np.array([rng.uniform(0.1, 0.9) * w, rng.uniform(0.1, 0.9) * h])
     heading = math.atan2(*(centre - start)[::-1]) + rng.normal(0, 0.6)
@@ -463,6 +493,7 @@ def _catmull_rom(ctrl, step: float = 2.0) -> np.ndarray:
 
 
 # --- over/under ---------------------------------------------------------------------------------
+
 
 def _plan_order(rng, planned, size, shadow) -> list[int] | None:
     """A painting order of render's pieces with a random strand on top at every crossing.
@@ -545,6 +576,7 @@ def _visible_crossings(found, planned, size):
 
 # --- light and camera -------------------------------------------------------------------------
 
+
 def _photograph(rng, image, outdoor: bool, size):
     """Lighting (brightness, colour cast, gradient), defocus, sensor noise, JPEG choice."""
     w, h = size
@@ -576,12 +608,19 @@ def _photograph(rng, image, outdoor: bool, size):
 
 # --- backgrounds ------------------------------------------------------------------------------
 
+
 def make_background(rng, kind: str, size) -> np.ndarray:
     """A procedural background, float32 BGR, values about 0..255."""
     w, h = size
     maker = {
-        "flat": _bg_flat, "gradient": _bg_gradient, "wood": _bg_wood, "cloth": _bg_cloth,
-        "tiles": _bg_tiles, "concrete": _bg_concrete, "asphalt": _bg_asphalt, "grass": _bg_grass,
+        "flat": _bg_flat,
+        "gradient": _bg_gradient,
+        "wood": _bg_wood,
+        "cloth": _bg_cloth,
+        "tiles": _bg_tiles,
+        "concrete": _bg_concrete,
+        "asphalt": _bg_asphalt,
+        "grass": _bg_grass,
     }[kind]
     return np.clip(maker(rng, w, h), 0, 255).astype(np.float32)
 
@@ -682,7 +721,7 @@ def _bg_concrete(rng, w, h):
     f = _fractal(rng, w, h)
     pits = (rng.random((h, w)) < 0.004).astype(np.float32)
     pits = cv2.GaussianBlur(pits, (0, 0), 0.8) * 3
-    return ((0.7 + 0.55 * f - 0.35 * pits)[..., None] * base)
+    return (0.7 + 0.55 * f - 0.35 * pits)[..., None] * base
 
 
 def _bg_asphalt(rng, w, h):
@@ -690,7 +729,7 @@ def _bg_asphalt(rng, w, h):
     grit = rng.random((h, w)).astype(np.float32)
     grit = cv2.GaussianBlur(grit, (0, 0), 0.7)
     f = _fractal(rng, w, h, (200, 50), (0.6, 0.4))
-    return ((0.6 + 0.5 * f + 0.7 * (grit - 0.5))[..., None] * base)
+    return (0.6 + 0.5 * f + 0.7 * (grit - 0.5))[..., None] * base
 
 
 def _bg_grass(rng, w, h):

@@ -12,8 +12,11 @@ from detector.common.compass import DIRECTIONS
 def side_panels(timeline: str = "step") -> tuple:
     """Time panel, blueprint and selection panels collapsed: the views get the room, and the
     time bar still scrubs `timeline`."""
-    return (rrb.TimePanel(state="collapsed", timeline=timeline), rrb.BlueprintPanel(state="collapsed"),
-            rrb.SelectionPanel(state="collapsed"))
+    return (
+        rrb.TimePanel(state="collapsed", timeline=timeline),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
 
 
 def overlay_view(prefix: str = "", name: str = "current window over the input", extra=()) -> rrb.Spatial2DView:
@@ -29,12 +32,26 @@ def detector_blueprint() -> rrb.Blueprint:
     """Left: the window scanning the input, with contours, curves and crosshair; the final
     tangles. Right: the eight edge maps and binary images at a glance. Bottom: the decision
     log and the confidence of every decision, one colour per pass."""
-    edges = rrb.Grid(*[rrb.Spatial2DView(name=f"{d} edges", origin=f"/passes/{d}",
-                                         contents=[f"/passes/{d}/edges", f"/passes/{d}/window/**"])
-                       for d in DIRECTIONS], grid_columns=4, name="edge maps")
-    binaries = rrb.Grid(*[rrb.Spatial2DView(name=f"{d} binary", origin=f"/passes/{d}",
-                                            contents=[f"/passes/{d}/binary", f"/passes/{d}/window/**"])
-                          for d in DIRECTIONS], grid_columns=4, name="Otsu binary")
+    edges = rrb.Grid(
+        *[
+            rrb.Spatial2DView(
+                name=f"{d} edges", origin=f"/passes/{d}", contents=[f"/passes/{d}/edges", f"/passes/{d}/window/**"]
+            )
+            for d in DIRECTIONS
+        ],
+        grid_columns=4,
+        name="edge maps",
+    )
+    binaries = rrb.Grid(
+        *[
+            rrb.Spatial2DView(
+                name=f"{d} binary", origin=f"/passes/{d}", contents=[f"/passes/{d}/binary", f"/passes/{d}/window/**"]
+            )
+            for d in DIRECTIONS
+        ],
+        grid_columns=4,
+        name="Otsu binary",
+    )
     inputs = rrb.Tabs(
         rrb.Spatial2DView(name="filtered colour", origin="/input", contents=["/input/filtered"]),
         rrb.Spatial2DView(name="wire mask", origin="/input", contents=["/input/image", "/input/mask"]),
@@ -64,22 +81,35 @@ def detector_blueprint() -> rrb.Blueprint:
 def strands_blueprint() -> rrb.Blueprint:
     """The `strands` method: the skeleton, its junctions and the crossing candidates over the
     input with the final tangles; the wire mask; the cues each crossing was decided by."""
-    overlay = rrb.Spatial2DView(name="skeleton, crossings and tangles over the input", origin="/",
-                                contents=["/input/image", "/strands/skeleton/**", "/strands/junctions/**",
-                                          "/tangles/**", "/truth/**"])
+    overlay = rrb.Spatial2DView(
+        name="skeleton, crossings and tangles over the input",
+        origin="/",
+        contents=["/input/image", "/strands/skeleton/**", "/strands/junctions/**", "/tangles/**", "/truth/**"],
+    )
     return rrb.Blueprint(
         rrb.Horizontal(
             overlay,
             rrb.Vertical(
                 rrb.Tabs(
                     rrb.Spatial2DView(name="wire mask", origin="/", contents=["/strands/mask"]),
-                    rrb.Spatial2DView(name="wires: kept and dropped", origin="/",
-                                      contents=["/input/image", "/strands/wires/dropped", "/strands/wires/kept",
-                                                "/strands/wires/regions"]),
-                    rrb.Spatial2DView(name="wires: P(wire)", origin="/",
-                                      contents=["/strands/wires/probability", "/strands/wires/dropped"]),
-                    rrb.Spatial2DView(name="wires: tube contrast", origin="/",
-                                      contents=["/strands/wires/tube_contrast"]),
+                    rrb.Spatial2DView(
+                        name="wires: kept and dropped",
+                        origin="/",
+                        contents=[
+                            "/input/image",
+                            "/strands/wires/dropped",
+                            "/strands/wires/kept",
+                            "/strands/wires/regions",
+                        ],
+                    ),
+                    rrb.Spatial2DView(
+                        name="wires: P(wire)",
+                        origin="/",
+                        contents=["/strands/wires/probability", "/strands/wires/dropped"],
+                    ),
+                    rrb.Spatial2DView(
+                        name="wires: tube contrast", origin="/", contents=["/strands/wires/tube_contrast"]
+                    ),
                     rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
@@ -133,10 +163,10 @@ def review_blueprint() -> rrb.Blueprint:
     in a second tab."""
     side_by_side = rrb.Vertical(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="ground truth", origin="/",
-                              contents=["/input/image", "/truth/**", "/review/**"]),
-            rrb.Spatial2DView(name="detector result", origin="/",
-                              contents=["/input/image", "/tangles/**", "/review/**"]),
+            rrb.Spatial2DView(name="ground truth", origin="/", contents=["/input/image", "/truth/**", "/review/**"]),
+            rrb.Spatial2DView(
+                name="detector result", origin="/", contents=["/input/image", "/tangles/**", "/review/**"]
+            ),
         ),
         rrb.Horizontal(
             rrb.TextDocumentView(name="what went wrong", origin="/review/summary"),
@@ -145,8 +175,11 @@ def review_blueprint() -> rrb.Blueprint:
         row_shares=[3, 1],
         name="truth vs result",
     )
-    return rrb.Blueprint(rrb.Tabs(side_by_side, detector_blueprint().root_container),
-                         rrb.TimePanel(state="expanded", timeline="step"), collapse_panels=False)
+    return rrb.Blueprint(
+        rrb.Tabs(side_by_side, detector_blueprint().root_container),
+        rrb.TimePanel(state="expanded", timeline="step"),
+        collapse_panels=False,
+    )
 
 
 def metrics_blueprint() -> rrb.Blueprint:
@@ -161,8 +194,9 @@ def metrics_blueprint() -> rrb.Blueprint:
             ),
             rrb.Horizontal(
                 rrb.TextDocumentView(name="totals", origin="/metrics/totals"),
-                rrb.BarChartView(name="fraction right per confidence bin (equal counts)",
-                                 origin="/metrics/confidence/right"),
+                rrb.BarChartView(
+                    name="fraction right per confidence bin (equal counts)", origin="/metrics/confidence/right"
+                ),
                 rrb.BarChartView(name="tangles per confidence bin (0.1 wide)", origin="/metrics/confidence/count"),
                 rrb.TextLogView(name="images", origin="/metrics/log"),
             ),
@@ -177,29 +211,55 @@ def sweep_blueprint(axes, n_trials: int) -> rrb.Blueprint:
     Bottom: the value of each swept key per trial, the table of trials best first, the log.
     Every plot spans all planned trials with a trial's margin, so none sits on the edge.
     `axes`: the swept keys (`tangle_viz.evaluation.sweep.Axis`)."""
-    trials = rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seq=-1),
-                                                  end=rr.TimeRangeBoundary.absolute(seq=n_trials)))
+    trials = rrb.TimeAxis(
+        view_range=rr.TimeRange(
+            start=rr.TimeRangeBoundary.absolute(seq=-1), end=rr.TimeRangeBoundary.absolute(seq=n_trials)
+        )
+    )
 
     unit = rrb.ScalarAxis(range=(0.0, 1.04), zoom_lock=False)  # a little headroom: 100 % stays visible
     # legends where the points rarely are: detection rates of the paper's method sit low, the
     # over/under and per-window accuracies high
     low_legend, high_legend = rrb.PlotLegend(rrb.Corner2D.LeftBottom), rrb.PlotLegend(rrb.Corner2D.LeftTop)
-    settings = [rrb.TimeSeriesView(name=f"{a.key} per trial", origin=f"/sweep/setting/{a.key}", axis_x=trials,
-                                   plot_legend=rrb.PlotLegend(visible=False)) for a in axes]
+    settings = [
+        rrb.TimeSeriesView(
+            name=f"{a.key} per trial",
+            origin=f"/sweep/setting/{a.key}",
+            axis_x=trials,
+            plot_legend=rrb.PlotLegend(visible=False),
+        )
+        for a in axes
+    ]
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.TimeSeriesView(name="detection: F1, precision, recall", origin="/sweep/detection",
-                                   axis_x=trials, axis_y=unit, plot_legend=high_legend),
-                rrb.TimeSeriesView(name="strand on top: over/under accuracy", origin="/sweep/over_under",
-                                   axis_x=trials, axis_y=unit, plot_legend=low_legend),
-                rrb.TimeSeriesView(name="time per image (ms)", origin="/sweep/time", axis_x=trials,
-                                   plot_legend=rrb.PlotLegend(visible=False)),
+                rrb.TimeSeriesView(
+                    name="detection: F1, precision, recall",
+                    origin="/sweep/detection",
+                    axis_x=trials,
+                    axis_y=unit,
+                    plot_legend=high_legend,
+                ),
+                rrb.TimeSeriesView(
+                    name="strand on top: over/under accuracy",
+                    origin="/sweep/over_under",
+                    axis_x=trials,
+                    axis_y=unit,
+                    plot_legend=low_legend,
+                ),
+                rrb.TimeSeriesView(
+                    name="time per image (ms)",
+                    origin="/sweep/time",
+                    axis_x=trials,
+                    plot_legend=rrb.PlotLegend(visible=False),
+                ),
             ),
             rrb.Horizontal(
                 rrb.Vertical(*settings, name="swept values"),
-                rrb.Tabs(rrb.TextDocumentView(name="trials, best first", origin="/sweep/table"),
-                         rrb.TextDocumentView(name="parameters", origin="/sweep/params")),
+                rrb.Tabs(
+                    rrb.TextDocumentView(name="trials, best first", origin="/sweep/table"),
+                    rrb.TextDocumentView(name="parameters", origin="/sweep/params"),
+                ),
                 rrb.TextLogView(name="trials", origin="/sweep/log"),
                 column_shares=[1, 2, 1],
             ),

@@ -56,10 +56,15 @@ class CompareRecording:
             rec.log(f"{run}/only", rr.Clear(recursive=True))
             return
         ts = [result.tangles[i] for i in indices]
-        rec.log(f"{run}/only/rings", rr.LineStrips2D(
-            [_ring(t.x + 0.5, t.y + 0.5, RING_RADIUS_PX) for t in ts], colors=[ONLY_COLORS[run]],
-            radii=rr.Radius.ui_points(3.0),
-            labels=[f"only {run}: tangle {i + 1} ({t.confidence:.2f})" for i, t in zip(indices, ts)]))
+        rec.log(
+            f"{run}/only/rings",
+            rr.LineStrips2D(
+                [_ring(t.x + 0.5, t.y + 0.5, RING_RADIUS_PX) for t in ts],
+                colors=[ONLY_COLORS[run]],
+                radii=rr.Radius.ui_points(3.0),
+                labels=[f"only {run}: tangle {i + 1} ({t.confidence:.2f})" for i, t in zip(indices, ts)],
+            ),
+        )
 
     def log_summary(self, markdown: str) -> None:
         self.stream.rec.log("compare", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)

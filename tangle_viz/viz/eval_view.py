@@ -28,8 +28,12 @@ def write_metrics_recording(path, report: dict, dataset: str = "") -> None:
                 rec.log("metrics/log", rr.TextLog(row["error"], level="ERROR"))
                 continue
             ou = row["top_correct"] / row["top_known"] if row["top_known"] else None
-            for name, v in (("precision", row["precision"]), ("recall", row["recall"]), ("f1", row["f1"]),
-                            ("over_under", ou)):
+            for name, v in (
+                ("precision", row["precision"]),
+                ("recall", row["recall"]),
+                ("f1", row["f1"]),
+                ("over_under", ou),
+            ):
                 if v is not None:
                     rec.log(f"metrics/image/rates/{name}", rr.Scalars(v))
             for name in ("tp", "fp", "fn", "wrong_top"):
@@ -38,12 +42,20 @@ def write_metrics_recording(path, report: dict, dataset: str = "") -> None:
             if row["position_error_px"] is not None:
                 rec.log("metrics/image/position_error_px", rr.Scalars(row["position_error_px"]))
             level = "WARN" if row["errors"] else "INFO"
-            rec.log("metrics/log", rr.TextLog(
-                f"{row['image']}: {row['tp']} hit, {row['fn']} missed, {row['fp']} false, "
-                f"{row['wrong_top']} wrong top, {row['time_ms']:.0f} ms", level=level))
+            rec.log(
+                "metrics/log",
+                rr.TextLog(
+                    f"{row['image']}: {row['tp']} hit, {row['fn']} missed, {row['fp']} false, "
+                    f"{row['wrong_top']} wrong top, {row['time_ms']:.0f} ms",
+                    level=level,
+                ),
+            )
         rec.reset_time()
-        rec.log("metrics/totals", rr.TextDocument(totals_markdown(report, dataset),
-                                                  media_type=rr.MediaType.MARKDOWN), static=True)
+        rec.log(
+            "metrics/totals",
+            rr.TextDocument(totals_markdown(report, dataset), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
         conf = report["totals"]["confidence"]
 
         def bars(rows, key):

@@ -16,7 +16,6 @@ import numpy as np
 import rerun as rr
 
 from detector.common.compass import DIRECTIONS
-
 from tangle_viz.viz import style
 
 
@@ -65,10 +64,16 @@ def log_static_styling(rec: rr.RecordingStream, prefix: str = "") -> None:
     rec = _under(rec, prefix)
     rec.log("/", rr.AnnotationContext(style.ANNOTATIONS), static=True)
     for d in DIRECTIONS:
-        rec.log(f"plots/confidence/{d}", rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d],
-                                                         markers="circle", marker_sizes=[3.0]), static=True)
-        rec.log(f"plots/threshold/{d}", rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d],
-                                                        markers="diamond", marker_sizes=[5.0]), static=True)
+        rec.log(
+            f"plots/confidence/{d}",
+            rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d], markers="circle", marker_sizes=[3.0]),
+            static=True,
+        )
+        rec.log(
+            f"plots/threshold/{d}",
+            rr.SeriesPoints(colors=[style.PASS_COLORS[d]], names=[d], markers="diamond", marker_sizes=[5.0]),
+            static=True,
+        )
 
 
 class TraceLogger:
@@ -78,8 +83,7 @@ class TraceLogger:
 
     With `prefix` ("a"), every entity goes under it (`a/input/image`, `a/tangles/...`)."""
 
-    def __init__(self, rec: rr.RecordingStream, image_index: int, first_step: int, name: str = "",
-                 prefix: str = ""):
+    def __init__(self, rec: rr.RecordingStream, image_index: int, first_step: int, name: str = "", prefix: str = ""):
         self.rec = _under(rec, prefix)
         self.image_index = image_index
         self.first_step = first_step
@@ -124,18 +128,34 @@ class TraceLogger:
             self.rec.log(base, rr.Clear(recursive=True))
             return
         cross = [seg for t in tangles for seg in crosshair(t.x + 0.5, t.y + 0.5, 14.0)]
-        self.rec.log(f"{base}/crosshair", rr.LineStrips2D(cross, colors=[style.CROSSHAIR],
-                                                          radii=rr.Radius.ui_points(1.5)))
-        self.rec.log(f"{base}/over", rr.LineStrips2D(
-            [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, 30) for t in tangles],
-            colors=[color], radii=rr.Radius.ui_points(5.0),
-            labels=[f"tangle {i + 1}: {t.confidence:.2f} ({t.pass_name})" for i, t in enumerate(tangles)]))
-        self.rec.log(f"{base}/under", rr.LineStrips2D(
-            [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, 30) for t in tangles],
-            colors=[under_color], radii=rr.Radius.ui_points(1.5)))
+        self.rec.log(
+            f"{base}/crosshair", rr.LineStrips2D(cross, colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(1.5))
+        )
+        self.rec.log(
+            f"{base}/over",
+            rr.LineStrips2D(
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, 30) for t in tangles],
+                colors=[color],
+                radii=rr.Radius.ui_points(5.0),
+                labels=[f"tangle {i + 1}: {t.confidence:.2f} ({t.pass_name})" for i, t in enumerate(tangles)],
+            ),
+        )
+        self.rec.log(
+            f"{base}/under",
+            rr.LineStrips2D(
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, 30) for t in tangles],
+                colors=[under_color],
+                radii=rr.Radius.ui_points(1.5),
+            ),
+        )
 
     def log_params(self, params, method):
         self._at_image_start()
         rows = "\n".join(f"| `{k}` | `{v}` |" for k, v in params.to_dict().items())
-        self.rec.log("params", rr.TextDocument(f"# {self.name}\n\nmethod: `{method}`\n\n| parameter | value |\n|---|---|\n{rows}",
-                                               media_type=rr.MediaType.MARKDOWN))
+        self.rec.log(
+            "params",
+            rr.TextDocument(
+                f"# {self.name}\n\nmethod: `{method}`\n\n| parameter | value |\n|---|---|\n{rows}",
+                media_type=rr.MediaType.MARKDOWN,
+            ),
+        )

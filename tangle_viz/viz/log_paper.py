@@ -84,10 +84,12 @@ class PaperLogger(TraceLogger):
 
     def _times(self, pass_index, steps, windows):
         n = len(steps)
-        return [rr.TimeColumn("image", sequence=np.full(n, self.image_index)),
-                rr.TimeColumn("step", sequence=np.asarray(steps, np.int64)),
-                rr.TimeColumn("pass", sequence=np.full(n, pass_index)),
-                rr.TimeColumn("window", sequence=np.asarray(windows, np.int64))]
+        return [
+            rr.TimeColumn("image", sequence=np.full(n, self.image_index)),
+            rr.TimeColumn("step", sequence=np.asarray(steps, np.int64)),
+            rr.TimeColumn("pass", sequence=np.full(n, pass_index)),
+            rr.TimeColumn("window", sequence=np.asarray(windows, np.int64)),
+        ]
 
     def _flush(self) -> None:
         rows, self._pass = self._pass, None
@@ -102,10 +104,16 @@ class PaperLogger(TraceLogger):
         for part in _WINDOW_PARTS:
             self.rec.send_columns(f"{base}/{part}", indexes=times, columns=rr.Clear.columns(is_recursive=[True] * n))
         b = np.asarray(boxes, np.float64)
-        self.rec.send_columns(f"{base}/box", indexes=times, columns=rr.Boxes2D.columns(
-            centers=(b[:, :2] + b[:, 2:]) / 2, half_sizes=(b[:, 2:] - b[:, :2]) / 2,
-            colors=[style.PASS_COLORS[d]] * n,
-            labels=[f"{d} #{w}: {k} patches" for w, k in zip(wins, counts)]))
+        self.rec.send_columns(
+            f"{base}/box",
+            indexes=times,
+            columns=rr.Boxes2D.columns(
+                centers=(b[:, :2] + b[:, 2:]) / 2,
+                half_sizes=(b[:, 2:] - b[:, :2]) / 2,
+                colors=[style.PASS_COLORS[d]] * n,
+                labels=[f"{d} #{w}: {k} patches" for w, k in zip(wins, counts)],
+            ),
+        )
         if rows.patches:
             self._send_patches(pi, f"{base}/patches", rows.patches)
         for step, window_index, decision in rows.crossings:
@@ -142,35 +150,67 @@ class PaperLogger(TraceLogger):
                 curve_rows.append(r)
                 curves_per_row.append(n_curves)
         one_each = [1] * n_rows
-        self.rec.send_columns(f"{base}/contours", indexes=times, columns=[
-            *rr.LineStrips2D.columns(strips=contours, class_ids=ids).partition(per_row),
-            *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(1.0)] * n_rows).partition(one_each)])
-        self.rec.send_columns(f"{base}/midpoints", indexes=times, columns=[
-            *rr.Points2D.columns(positions=np.vstack(mids), class_ids=np.concatenate(mid_ids)).partition(mids_per_row),
-            *rr.Points2D.columns(radii=[rr.Radius.ui_points(2.0)] * n_rows).partition(one_each)])
-        self.rec.send_columns(f"{base}/means", indexes=times, columns=[
-            *rr.Points2D.columns(positions=np.array(means), class_ids=ids, labels=mean_labels).partition(per_row),
-            *rr.Points2D.columns(radii=[rr.Radius.ui_points(5.0)] * n_rows).partition(one_each)])
+        self.rec.send_columns(
+            f"{base}/contours",
+            indexes=times,
+            columns=[
+                *rr.LineStrips2D.columns(strips=contours, class_ids=ids).partition(per_row),
+                *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(1.0)] * n_rows).partition(one_each),
+            ],
+        )
+        self.rec.send_columns(
+            f"{base}/midpoints",
+            indexes=times,
+            columns=[
+                *rr.Points2D.columns(positions=np.vstack(mids), class_ids=np.concatenate(mid_ids)).partition(
+                    mids_per_row
+                ),
+                *rr.Points2D.columns(radii=[rr.Radius.ui_points(2.0)] * n_rows).partition(one_each),
+            ],
+        )
+        self.rec.send_columns(
+            f"{base}/means",
+            indexes=times,
+            columns=[
+                *rr.Points2D.columns(positions=np.array(means), class_ids=ids, labels=mean_labels).partition(per_row),
+                *rr.Points2D.columns(radii=[rr.Radius.ui_points(5.0)] * n_rows).partition(one_each),
+            ],
+        )
         if curve_rows:
             times = self._times(pass_index, [steps[r] for r in curve_rows], [wins[r] for r in curve_rows])
-            self.rec.send_columns(f"{base}/curves", indexes=times, columns=[
-                *rr.LineStrips2D.columns(strips=curves, class_ids=curve_ids, labels=curve_labels).partition(curves_per_row),
-                *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(2.0)] * len(curve_rows)).partition(
-                    [1] * len(curve_rows))])
+            self.rec.send_columns(
+                f"{base}/curves",
+                indexes=times,
+                columns=[
+                    *rr.LineStrips2D.columns(strips=curves, class_ids=curve_ids, labels=curve_labels).partition(
+                        curves_per_row
+                    ),
+                    *rr.LineStrips2D.columns(radii=[rr.Radius.ui_points(2.0)] * len(curve_rows)).partition(
+                        [1] * len(curve_rows)
+                    ),
+                ],
+            )
 
     def _log_crossing(self, pass_index, window_index, decision):
         self._at(pass_index, window_index)
         direction = DIRECTIONS[pass_index]
         base = f"passes/{direction}/window/crossing"
         d = decision
-        self.rec.log(f"{base}/crosshair", rr.LineStrips2D(crosshair(d.x + 0.5, d.y + 0.5, 10.0),
-                                                           colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(1.5),
-                                                           labels=[f"({d.x:.1f}, {d.y:.1f})", ""]))
+        self.rec.log(
+            f"{base}/crosshair",
+            rr.LineStrips2D(
+                crosshair(d.x + 0.5, d.y + 0.5, 10.0),
+                colors=[style.CROSSHAIR],
+                radii=rr.Radius.ui_points(1.5),
+                labels=[f"({d.x:.1f}, {d.y:.1f})", ""],
+            ),
+        )
         dist = ", ".join(f"d{i + 1}={v:.1f}" for i, v in enumerate(d.distances))
-        text = (f"{direction} window {window_index}: tangle at ({d.x:.1f}, {d.y:.1f}); patch {d.over + 1} on top "
-                f"(d_j {d.distances[d.over]:.1f} px of d_w {d.d_w:.1f}), under patch {d.under + 1}; "
-                f"confidence {d.confidence:.3f}; {dist}")
+        text = (
+            f"{direction} window {window_index}: tangle at ({d.x:.1f}, {d.y:.1f}); patch {d.over + 1} on top "
+            f"(d_j {d.distances[d.over]:.1f} px of d_w {d.d_w:.1f}), under patch {d.under + 1}; "
+            f"confidence {d.confidence:.3f}; {dist}"
+        )
         self.rec.log(f"{base}/decision", rr.TextDocument(text))
         self.rec.log("decisions", rr.TextLog(text, level="INFO"))
         self.rec.log(f"plots/confidence/{direction}", rr.Scalars(d.confidence))
-

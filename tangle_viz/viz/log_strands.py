@@ -25,8 +25,9 @@ class StrandsLogger(TraceLogger):
         if score is not None:
             self.rec.log("strands/score", rr.Image(score, color_model="L").compress(jpeg_quality=90))
         otsu = f"Otsu threshold {threshold:.0f} on the colour difference to the background (strands/score)"
-        how = {"otsu": otsu, "color": otsu + ", narrowed to the --color colours",
-               "mask": "external mask (--mask)"}.get(source, source)
+        how = {"otsu": otsu, "color": otsu + ", narrowed to the --color colours", "mask": "external mask (--mask)"}.get(
+            source, source
+        )
         self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}; {mask.mean():.1%} of the image"))
 
     def on_wires(self, mask, raw, tube, probability, regions, branches, kept_fraction, blob_fraction, warnings=()):
@@ -41,81 +42,147 @@ class StrandsLogger(TraceLogger):
         self.rec.log("strands/wires/tube_contrast", rr.Image(scaled, color_model="L").compress(jpeg_quality=90))
         dropped = [b for b in branches if not b.kept]
         if dropped:
-            self.rec.log("strands/wires/dropped", rr.LineStrips2D(
-                [b.path.astype(np.float32) + 0.5 for b in dropped], colors=[(255, 0, 200)],
-                radii=rr.Radius.ui_points(2.0), labels=[b.why for b in dropped], show_labels=False))
+            self.rec.log(
+                "strands/wires/dropped",
+                rr.LineStrips2D(
+                    [b.path.astype(np.float32) + 0.5 for b in dropped],
+                    colors=[(255, 0, 200)],
+                    radii=rr.Radius.ui_points(2.0),
+                    labels=[b.why for b in dropped],
+                    show_labels=False,
+                ),
+            )
         else:
             self.rec.log("strands/wires/dropped", rr.Clear(recursive=False))
         kept = [b for b in branches if b.kept]
         if kept:
-            self.rec.log("strands/wires/kept", rr.LineStrips2D(
-                [b.path.astype(np.float32) + 0.5 for b in kept], colors=[(60, 230, 90)], radii=rr.Radius.ui_points(1.0),
-                labels=[f"P(wire) {b.probability:.2f}, tube contrast {b.tube_contrast:.1f}" for b in kept],
-                show_labels=False))
+            self.rec.log(
+                "strands/wires/kept",
+                rr.LineStrips2D(
+                    [b.path.astype(np.float32) + 0.5 for b in kept],
+                    colors=[(60, 230, 90)],
+                    radii=rr.Radius.ui_points(1.0),
+                    labels=[f"P(wire) {b.probability:.2f}, tube contrast {b.tube_contrast:.1f}" for b in kept],
+                    show_labels=False,
+                ),
+            )
         else:
             self.rec.log("strands/wires/kept", rr.Clear(recursive=False))
         if regions:
-            self.rec.log("strands/wires/regions", rr.Boxes2D(
-                array=[[r["x"], r["y"], r["w"], r["h"]] for r in regions], array_format=rr.Box2DFormat.XYWH,
-                colors=[(255, 80, 0)], labels=[r["why"] for r in regions]))
+            self.rec.log(
+                "strands/wires/regions",
+                rr.Boxes2D(
+                    array=[[r["x"], r["y"], r["w"], r["h"]] for r in regions],
+                    array_format=rr.Box2DFormat.XYWH,
+                    colors=[(255, 80, 0)],
+                    labels=[r["why"] for r in regions],
+                ),
+            )
         else:
             self.rec.log("strands/wires/regions", rr.Clear(recursive=False))
-        rows = "\n".join(f"| {i} | {int(b.length_px)} | {b.width_px:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} | "
-                         f"{b.why} |" for i, b in enumerate(dropped[:200]))
-        text = (f"### wire mask judged as wires\n\nkept {kept_fraction:.0%} of what stands out from the background; "
-                f"{blob_fraction:.0%} of it dropped as blobs or regions wider than a wire; "
-                f"{len(kept)} branches kept, {len(dropped)} dropped, {len(regions)} regions dropped.\n\n"
-                + "".join(f"**warning**: {w_}\n\n" for w_ in warnings)
-                + "| dropped | length px | width px | tube contrast | P(wire) | why |\n|---|---|---|---|---|---|\n" + rows)
+        rows = "\n".join(
+            f"| {i} | {int(b.length_px)} | {b.width_px:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} | {b.why} |"
+            for i, b in enumerate(dropped[:200])
+        )
+        text = (
+            f"### wire mask judged as wires\n\nkept {kept_fraction:.0%} of what stands out from the background; "
+            f"{blob_fraction:.0%} of it dropped as blobs or regions wider than a wire; "
+            f"{len(kept)} branches kept, {len(dropped)} dropped, {len(regions)} regions dropped.\n\n"
+            + "".join(f"**warning**: {w_}\n\n" for w_ in warnings)
+            + "| dropped | length px | width px | tube contrast | P(wire) | why |\n|---|---|---|---|---|---|\n"
+            + rows
+        )
         self.rec.log("strands/wires/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
     def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
         if bridges:
-            self.rec.log("strands/skeleton/bridges", rr.LineStrips2D(
-                [[[x0 + 0.5, y0 + 0.5], [x1 + 0.5, y1 + 0.5]] for x0, y0, x1, y1 in bridges],
-                colors=[(255, 0, 255)], radii=rr.Radius.ui_points(2.0), labels=["gap bridged"] * len(bridges)))
+            self.rec.log(
+                "strands/skeleton/bridges",
+                rr.LineStrips2D(
+                    [[[x0 + 0.5, y0 + 0.5], [x1 + 0.5, y1 + 0.5]] for x0, y0, x1, y1 in bridges],
+                    colors=[(255, 0, 255)],
+                    radii=rr.Radius.ui_points(2.0),
+                    labels=["gap bridged"] * len(bridges),
+                ),
+            )
         else:
             self.rec.log("strands/skeleton/bridges", rr.Clear(recursive=False))
         self.rec.log("strands/skeleton", binary_png(skeleton))
-        self.rec.log("strands/skeleton/junction_pixels", rr.Points2D(np.asarray(junctions, np.float32) + 0.5,
-                                                                     colors=[(255, 60, 60)],
-                                                                     radii=rr.Radius.ui_points(1.5)))
-        self.rec.log("strands/skeleton/ends", rr.Points2D(np.asarray(endpoints, np.float32) + 0.5,
-                                                          colors=[(120, 255, 120)], radii=rr.Radius.ui_points(3.0)))
+        self.rec.log(
+            "strands/skeleton/junction_pixels",
+            rr.Points2D(
+                np.asarray(junctions, np.float32) + 0.5, colors=[(255, 60, 60)], radii=rr.Radius.ui_points(1.5)
+            ),
+        )
+        self.rec.log(
+            "strands/skeleton/ends",
+            rr.Points2D(
+                np.asarray(endpoints, np.float32) + 0.5, colors=[(120, 255, 120)], radii=rr.Radius.ui_points(3.0)
+            ),
+        )
         self.rec.log("strands/skeleton/width", rr.TextDocument(f"median tube width {width:.1f} px"))
 
     def on_junctions(self, clusters, degrees, candidates, rejected):
         self._at_image_start()
-        self.rec.log("strands/junctions/clusters", rr.Points2D(
-            np.asarray(clusters, np.float32).reshape(-1, 2) + 0.5, colors=[(255, 60, 60)],
-            radii=rr.Radius.ui_points(4.0), labels=[f"{d} branches" for d in degrees],
-            show_labels=False))  # one per junction would cover the picture; hover or select to read
+        self.rec.log(
+            "strands/junctions/clusters",
+            rr.Points2D(
+                np.asarray(clusters, np.float32).reshape(-1, 2) + 0.5,
+                colors=[(255, 60, 60)],
+                radii=rr.Radius.ui_points(4.0),
+                labels=[f"{d} branches" for d in degrees],
+                show_labels=False,
+            ),
+        )  # one per junction would cover the picture; hover or select to read
         if candidates:
-            self.rec.log("strands/junctions/candidates", rr.Points2D(
-                [[c.x + 0.5, c.y + 0.5] for c in candidates], colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(5.0),
-                labels=[f"#{i}: {c.angle_deg:.0f} deg" for i, c in enumerate(candidates)],
-                show_labels=False))  # the tangle's label sits on the same spot; hover or select to read
+            self.rec.log(
+                "strands/junctions/candidates",
+                rr.Points2D(
+                    [[c.x + 0.5, c.y + 0.5] for c in candidates],
+                    colors=[style.CROSSHAIR],
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=[f"#{i}: {c.angle_deg:.0f} deg" for i, c in enumerate(candidates)],
+                    show_labels=False,
+                ),
+            )  # the tangle's label sits on the same spot; hover or select to read
             strips, colors = [], []
             for c in candidates:
                 for k, s in enumerate(c.strands):
                     for ai in s.arms:
                         strips.append(c.arms[ai].points.astype(np.float32) + 0.5)
                         colors.append(self._STRAND_COLORS[k])
-            self.rec.log("strands/junctions/arms", rr.LineStrips2D(strips, colors=colors,
-                                                                    radii=rr.Radius.ui_points(2.0)))
+            self.rec.log(
+                "strands/junctions/arms", rr.LineStrips2D(strips, colors=colors, radii=rr.Radius.ui_points(2.0))
+            )
         else:
             self.rec.log("strands/junctions/candidates", rr.Clear(recursive=False))
             self.rec.log("strands/junctions/arms", rr.Clear(recursive=False))
         if rejected:
-            self.rec.log("strands/junctions/rejected", rr.Points2D(
-                [[r["x"] + 0.5, r["y"] + 0.5] for r in rejected], colors=[(200, 0, 255)],
-                radii=rr.Radius.ui_points(5.0), labels=[r["why"] for r in rejected]))
+            self.rec.log(
+                "strands/junctions/rejected",
+                rr.Points2D(
+                    [[r["x"] + 0.5, r["y"] + 0.5] for r in rejected],
+                    colors=[(200, 0, 255)],
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=[r["why"] for r in rejected],
+                ),
+            )
         else:
             self.rec.log("strands/junctions/rejected", rr.Clear(recursive=False))
 
-    def on_cues(self, index, candidate, cues, features, probability, over, crossing_features=None,
-                crossing_confidence=None, kept=True):
+    def on_cues(
+        self,
+        index,
+        candidate,
+        cues,
+        features,
+        probability,
+        over,
+        crossing_features=None,
+        crossing_confidence=None,
+        kept=True,
+    ):
         from detector.strands.combine import WEIGHTS
 
         self.step += 1
@@ -129,13 +196,25 @@ class StrandsLogger(TraceLogger):
             reach = 2.5 * (c.strands[1 - k].radius + s.radius) + 10.0
             axes.append(s.point(np.linspace(c.u[k] - reach, c.u[k] + reach, 40)).astype(np.float32) + 0.5)
         names = [f"A{' (on top)' if over == 0 else ''}", f"B{' (on top)' if over == 1 else ''}"]
-        self.rec.log(f"{base}/axes", rr.LineStrips2D(axes, colors=list(self._STRAND_COLORS), labels=names,
-                                                     radii=[rr.Radius.ui_points(3.0 if over == k else 1.0)
-                                                            for k in (0, 1)]))
+        self.rec.log(
+            f"{base}/axes",
+            rr.LineStrips2D(
+                axes,
+                colors=list(self._STRAND_COLORS),
+                labels=names,
+                radii=[rr.Radius.ui_points(3.0 if over == k else 1.0) for k in (0, 1)],
+            ),
+        )
         core = cues.get("core_shading")
         if core is not None and "points" in core.detail:
-            self.rec.log(f"{base}/core", rr.Points2D(np.asarray(core.detail["points"], np.float32) + 0.5,
-                                                     colors=[(255, 255, 255, 90)], radii=rr.Radius.ui_points(1.0)))
+            self.rec.log(
+                f"{base}/core",
+                rr.Points2D(
+                    np.asarray(core.detail["points"], np.float32) + 0.5,
+                    colors=[(255, 255, 255, 90)],
+                    radii=rr.Radius.ui_points(1.0),
+                ),
+            )
         rows, z = [], 0.0
         for name, cue in cues.items():
             f = features.get(name, 0.0)
@@ -147,19 +226,29 @@ class StrandsLogger(TraceLogger):
         if crossing_confidence is not None:
             self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
-        head = (f"### crossing #{index} at ({c.x:.1f}, {c.y:.1f}), {c.angle_deg:.0f} deg\n\n"
-                f"P(A on top) = {probability:.3f}: strand **{top}** on top "
-                f"(confidence {max(probability, 1 - probability):.3f}). Score > 0 favours A.\n\n"
-                "| cue | score | clipped | weight | weight x clipped |\n|---|---|---|---|---|\n")
+        head = (
+            f"### crossing #{index} at ({c.x:.1f}, {c.y:.1f}), {c.angle_deg:.0f} deg\n\n"
+            f"P(A on top) = {probability:.3f}: strand **{top}** on top "
+            f"(confidence {max(probability, 1 - probability):.3f}). Score > 0 favours A.\n\n"
+            "| cue | score | clipped | weight | weight x clipped |\n|---|---|---|---|---|\n"
+        )
         tail = ""
         if crossing_confidence is not None:
-            tail = (f"\n\n**crossing confidence** P(real crossing) = {crossing_confidence:.3f}"
-                    f"{'' if kept else ': below min_crossing_confidence, not reported'}\n\n"
-                    "| measurement | value |\n|---|---|\n"
-                    + "\n".join(f"| {k} | {v:.3f} |" for k, v in (crossing_features or {}).items()))
-        self.rec.log(f"{base}/summary", rr.TextDocument(head + "\n".join(rows) + f"\n\nsum: {z:+.2f}" + tail,
-                                                        media_type=rr.MediaType.MARKDOWN))
-        self.rec.log("decisions", rr.TextLog(
-            f"strands #{index} ({c.x:.1f}, {c.y:.1f}): {top} on top, P(A)={probability:.3f}; "
-            + ", ".join(f"{k} {v:+.2f}" for k, v in features.items()), level="INFO"))
-
+            tail = (
+                f"\n\n**crossing confidence** P(real crossing) = {crossing_confidence:.3f}"
+                f"{'' if kept else ': below min_crossing_confidence, not reported'}\n\n"
+                "| measurement | value |\n|---|---|\n"
+                + "\n".join(f"| {k} | {v:.3f} |" for k, v in (crossing_features or {}).items())
+            )
+        self.rec.log(
+            f"{base}/summary",
+            rr.TextDocument(head + "\n".join(rows) + f"\n\nsum: {z:+.2f}" + tail, media_type=rr.MediaType.MARKDOWN),
+        )
+        self.rec.log(
+            "decisions",
+            rr.TextLog(
+                f"strands #{index} ({c.x:.1f}, {c.y:.1f}): {top} on top, P(A)={probability:.3f}; "
+                + ", ".join(f"{k} {v:+.2f}" for k, v in features.items()),
+                level="INFO",
+            ),
+        )

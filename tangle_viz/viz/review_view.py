@@ -77,39 +77,78 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
                 labels.append(f"truth {i + 1}: strand {_get(t, 'over')} over itself")
             else:
                 labels.append(f"truth {i + 1}: strand {_get(t, 'over')} over {_get(t, 'under')}")
-        rec.log("truth/crossings", rr.Points2D([[_get(t, "x") + c, _get(t, "y") + c] for t in truth],
-                                               colors=[style.TRUTH], radii=rr.Radius.ui_points(4.0), labels=labels))
-        rec.log("truth/match_radius", rr.LineStrips2D(
-            [_circle(_get(t, "x") + c, _get(t, "y") + c, score.radius_px) for t in truth],
-            colors=[style.TRUTH], radii=rr.Radius.ui_points(0.75)))
+        rec.log(
+            "truth/crossings",
+            rr.Points2D(
+                [[_get(t, "x") + c, _get(t, "y") + c] for t in truth],
+                colors=[style.TRUTH],
+                radii=rr.Radius.ui_points(4.0),
+                labels=labels,
+            ),
+        )
+        rec.log(
+            "truth/match_radius",
+            rr.LineStrips2D(
+                [_circle(_get(t, "x") + c, _get(t, "y") + c, score.radius_px) for t in truth],
+                colors=[style.TRUTH],
+                radii=rr.Radius.ui_points(0.75),
+            ),
+        )
         known = [t for t in truth if _get(t, "over") is not None and _get(t, "over_angle_deg") is not None]
         unknown = [t for t in truth if t not in known]
         if known:
-            rec.log("truth/over", rr.LineStrips2D(
-                [_segment(_get(t, "x") + c, _get(t, "y") + c, _get(t, "over_angle_deg"), half) for t in known],
-                colors=[style.TRUTH], radii=rr.Radius.ui_points(5.0)))
-            rec.log("truth/under", rr.LineStrips2D(
-                [_segment(_get(t, "x") + c, _get(t, "y") + c, _get(t, "under_angle_deg"), half) for t in known],
-                colors=[style.TRUTH], radii=rr.Radius.ui_points(1.5)))
+            rec.log(
+                "truth/over",
+                rr.LineStrips2D(
+                    [_segment(_get(t, "x") + c, _get(t, "y") + c, _get(t, "over_angle_deg"), half) for t in known],
+                    colors=[style.TRUTH],
+                    radii=rr.Radius.ui_points(5.0),
+                ),
+            )
+            rec.log(
+                "truth/under",
+                rr.LineStrips2D(
+                    [_segment(_get(t, "x") + c, _get(t, "y") + c, _get(t, "under_angle_deg"), half) for t in known],
+                    colors=[style.TRUTH],
+                    radii=rr.Radius.ui_points(1.5),
+                ),
+            )
         # both directions where the labels give them but not which is on top (mBEST self-crossings)
         branches = [(t, a) for t in unknown for a in _branch_angles(t)]
         if branches:
-            rec.log("truth/unknown_top", rr.LineStrips2D(
-                [_segment(_get(t, "x") + c, _get(t, "y") + c, a, half) for t, a in branches],
-                colors=[style.TRUTH], radii=rr.Radius.ui_points(1.5)))
+            rec.log(
+                "truth/unknown_top",
+                rr.LineStrips2D(
+                    [_segment(_get(t, "x") + c, _get(t, "y") + c, a, half) for t, a in branches],
+                    colors=[style.TRUTH],
+                    radii=rr.Radius.ui_points(1.5),
+                ),
+            )
     ring = score.radius_px * 1.2
 
     def rings(path, points, color, text):
         if points:
-            rec.log(path, rr.LineStrips2D([_circle(x + c, y + c, ring) for x, y in points], colors=[color],
-                                          radii=rr.Radius.ui_points(2.5), labels=[text] * len(points)))
+            rec.log(
+                path,
+                rr.LineStrips2D(
+                    [_circle(x + c, y + c, ring) for x, y in points],
+                    colors=[color],
+                    radii=rr.Radius.ui_points(2.5),
+                    labels=[text] * len(points),
+                ),
+            )
 
     rings("review/missed", [(_get(truth[i], "x"), _get(truth[i], "y")) for i in score.missed], MISSED, "missed")
     rings("review/false", [(tangles[j].x, tangles[j].y) for j in score.false], FALSE, "false tangle")
-    rings("review/wrong_top", [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y")) for m in score.wrong_top],
-          WRONG_TOP, "wrong strand on top")
-    rec.log("review/summary", rr.TextDocument(summary_markdown(truth, tangles, score),
-                                              media_type=rr.MediaType.MARKDOWN))
+    rings(
+        "review/wrong_top",
+        [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y")) for m in score.wrong_top],
+        WRONG_TOP,
+        "wrong strand on top",
+    )
+    rec.log(
+        "review/summary", rr.TextDocument(summary_markdown(truth, tangles, score), media_type=rr.MediaType.MARKDOWN)
+    )
 
 
 def _bgr(rgb):
@@ -141,18 +180,36 @@ def failure_picture(image, truth, tangles, score, max_width: int = 1400) -> np.n
     for d in tangles:
         seg(right, d.x, d.y, d.under_angle_deg, _bgr(style.UNDER), thin)
         seg(right, d.x, d.y, d.over_angle_deg, _bgr(style.OVER), thick)
-        cv2.putText(right, f"{d.confidence:.2f}", (round(d.x + 8 * k), round(d.y - 8 * k)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.45 * k, _bgr(style.CROSSHAIR), max(1, round(k)), cv2.LINE_AA)
+        cv2.putText(
+            right,
+            f"{d.confidence:.2f}",
+            (round(d.x + 8 * k), round(d.y - 8 * k)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45 * k,
+            _bgr(style.CROSSHAIR),
+            max(1, round(k)),
+            cv2.LINE_AA,
+        )
     ring = round(score.radius_px * 1.2)
-    marks = ([(_get(truth[i], "x"), _get(truth[i], "y"), MISSED) for i in score.missed]
-             + [(tangles[j].x, tangles[j].y, FALSE) for j in score.false]
-             + [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y"), WRONG_TOP) for m in score.wrong_top])
+    marks = (
+        [(_get(truth[i], "x"), _get(truth[i], "y"), MISSED) for i in score.missed]
+        + [(tangles[j].x, tangles[j].y, FALSE) for j in score.false]
+        + [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y"), WRONG_TOP) for m in score.wrong_top]
+    )
     for img in (left, right):
         for x, y, color in marks:
             cv2.circle(img, (round(x), round(y)), ring, _bgr(color), thick, cv2.LINE_AA)
     for img, text in ((left, "ground truth"), (right, "detector")):
-        cv2.putText(img, text, (round(10 * k), round(28 * k)), cv2.FONT_HERSHEY_SIMPLEX, 0.8 * k,
-                    (255, 255, 255), max(1, round(2 * k)), cv2.LINE_AA)
+        cv2.putText(
+            img,
+            text,
+            (round(10 * k), round(28 * k)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.8 * k,
+            (255, 255, 255),
+            max(1, round(2 * k)),
+            cv2.LINE_AA,
+        )
     pair = np.hstack([left, np.full((h, max(2, round(4 * k)), 3), 255, np.uint8), right])
     if pair.shape[1] > max_width:
         f = max_width / pair.shape[1]
@@ -178,7 +235,14 @@ def write_review_recording(path, image, name: str, params, method, truth, score,
     with Stream(Path(path), blueprint=review_blueprint()) as stream:
         rec = ImageRecording(stream, name, params, method, own_stream=False)
         traced = detector.detect(image, params, rec.trace, method=method, workspace=memory.workspace())
-        log_truth(stream.rec, truth, tangles, score, rec.trace.image_index, rec.trace.first_step,
-                  scale=math.hypot(*image.shape[:2][::-1]) / 800.0)
+        log_truth(
+            stream.rec,
+            truth,
+            tangles,
+            score,
+            rec.trace.image_index,
+            rec.trace.first_step,
+            scale=math.hypot(*image.shape[:2][::-1]) / 800.0,
+        )
         stream.advance(rec.trace)
     return tuple(traced.tangles) == tuple(tangles)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import rerun as rr
 
-from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.imageio import current_umask
+from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.viz.log import TraceLogger, log_static_styling
 from tangle_viz.viz.log_paper import PaperLogger
 from tangle_viz.viz.log_strands import StrandsLogger
@@ -121,8 +121,9 @@ class Sinks:
     """The outputs chosen on the command line (`--save`, `--record`, `--serve`, `--spawn`,
     `--connect`). `begin` gives an ImageRecording for each image, or None when nothing records."""
 
-    def __init__(self, params, method, save=None, record=False, serve=False, spawn=False, connect=None,
-                 bind="127.0.0.1"):
+    def __init__(
+        self, params, method, save=None, record=False, serve=False, spawn=False, connect=None, bind="127.0.0.1"
+    ):
         self.params, self.method, self.record = params, method, record
         self.viewer = None
         url = connect
@@ -142,8 +143,9 @@ class Sinks:
     def begin(self, index: int, path: str) -> ImageRecording | None:
         if self.record:
             out = RECORDINGS / (Path(path).stem + ".rrd")
-            return ImageRecording(Stream(out, blueprint=blueprint_for(self.method)), str(path), self.params,
-                                  self.method, own_stream=True)
+            return ImageRecording(
+                Stream(out, blueprint=blueprint_for(self.method)), str(path), self.params, self.method, own_stream=True
+            )
         if self.shared:
             return ImageRecording(self.shared, str(path), self.params, self.method, own_stream=False)
         return None
@@ -171,14 +173,21 @@ class Sinks:
 
 
 def sinks_from_args(args, params, method) -> Sinks:
-    return Sinks(params, method, save=args.save, record=args.record, serve=args.serve, spawn=args.spawn,
-                 connect=args.connect, bind=args.bind)
+    return Sinks(
+        params,
+        method,
+        save=args.save,
+        record=args.record,
+        serve=args.serve,
+        spawn=args.spawn,
+        connect=args.connect,
+        bind=args.bind,
+    )
 
 
 def write_recording(path, image, params, method=None, mask=None):
     """Run the detector on one image and save everything it computes to `path`; returns the Result."""
     import detector
-
     from tangle_viz import memory
 
     with Stream(Path(path), blueprint=blueprint_for(method)) as stream:

@@ -14,15 +14,34 @@ TRUTH = (0, 180, 255)  # ground truth in review recordings
 # one hue per compass pass, 45 degrees apart like the masks
 PASS_COLORS = {
     d: tuple(int(c) for c in rgb)
-    for d, rgb in zip(DIRECTIONS, [
-        (230, 25, 75), (245, 130, 48), (255, 225, 25), (60, 180, 75),
-        (70, 240, 240), (0, 130, 200), (145, 30, 180), (240, 50, 230),
-    ])
+    for d, rgb in zip(
+        DIRECTIONS,
+        [
+            (230, 25, 75),
+            (245, 130, 48),
+            (255, 225, 25),
+            (60, 180, 75),
+            (70, 240, 240),
+            (0, 130, 200),
+            (145, 30, 180),
+            (240, 50, 230),
+        ],
+    )
 }
 
 # patches in a window: ids 1.. get distinct colours; id 0 is the background
-_PATCH_COLORS = [(255, 99, 71), (30, 144, 255), (50, 205, 50), (255, 215, 0), (238, 130, 238),
-                 (0, 206, 209), (255, 140, 0), (173, 255, 47), (220, 20, 60), (135, 206, 250)]
+_PATCH_COLORS = [
+    (255, 99, 71),
+    (30, 144, 255),
+    (50, 205, 50),
+    (255, 215, 0),
+    (238, 130, 238),
+    (0, 206, 209),
+    (255, 140, 0),
+    (173, 255, 47),
+    (220, 20, 60),
+    (135, 206, 250),
+]
 
 ANNOTATIONS = [rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))] + [
     rr.AnnotationInfo(id=i + 1, label=f"patch {i + 1}", color=c) for i, c in enumerate(_PATCH_COLORS)

@@ -28,27 +28,38 @@ class SweepRecording:
     """One point per trial on the `trial` timeline; the table of trials at the end. A context
     manager, as `Stream`: the file is kept when the block ends, dropped when it raises."""
 
-    def __init__(self, path: Path | None, connect: str | None, axes: list[Axis], n_trials: int, base: Params,
-                 method: str):
+    def __init__(
+        self, path: Path | None, connect: str | None, axes: list[Axis], n_trials: int, base: Params, method: str
+    ):
         self.stream = Stream(path, connect, blueprint=sweep_blueprint(axes, n_trials), styling=False)
         rec = self.stream.rec
         for entity, (_, name, color) in PLOTS.items():
             rec.log(f"sweep/{entity}", rr.SeriesLines(names=[name], colors=[color], widths=[1.5]), static=True)
-            rec.log(f"sweep/{entity}", rr.SeriesPoints(names=[name], colors=[color], markers="circle",
-                                                       marker_sizes=[4.0]), static=True)
+            rec.log(
+                f"sweep/{entity}",
+                rr.SeriesPoints(names=[name], colors=[color], markers="circle", marker_sizes=[4.0]),
+                static=True,
+            )
         for a in axes:
-            rec.log(f"sweep/setting/{a.key}", rr.SeriesPoints(names=[a.key], markers="diamond",
-                                                             marker_sizes=[4.0]), static=True)
-        rec.log("sweep/params", rr.TextDocument(params_markdown(axes, base, method),
-                                                media_type=rr.MediaType.MARKDOWN), static=True)
+            rec.log(
+                f"sweep/setting/{a.key}",
+                rr.SeriesPoints(names=[a.key], markers="diamond", marker_sizes=[4.0]),
+                static=True,
+            )
+        rec.log(
+            "sweep/params",
+            rr.TextDocument(params_markdown(axes, base, method), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
 
     def log_trial(self, row: dict) -> None:
         rec = self.stream.rec
         rec.set_time("trial", sequence=row["trial"])
         m = row["metrics"]
         if m is None:
-            rec.log("sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {row['error']}",
-                                            level="ERROR"))
+            rec.log(
+                "sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {row['error']}", level="ERROR")
+            )
             return
         for entity, (metric, _, _) in PLOTS.items():
             if m.get(metric) is not None:
@@ -56,12 +67,12 @@ class SweepRecording:
         for key, value in row["setting"].items():
             if isinstance(value, (int, float)):
                 rec.log(f"sweep/setting/{key}", rr.Scalars(float(value)))
-        rec.log("sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {summary_text(m)}",
-                                        level="INFO"))
+        rec.log(
+            "sweep/log", rr.TextLog(f"trial {row['trial']}: {row['setting_text']}: {summary_text(m)}", level="INFO")
+        )
 
     def log_table(self, markdown: str) -> None:
-        self.stream.rec.log("sweep/table", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN),
-                            static=True)
+        self.stream.rec.log("sweep/table", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
     def __enter__(self) -> SweepRecording:
         return self

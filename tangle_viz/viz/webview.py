@@ -26,9 +26,9 @@ import time
 import urllib.error
 import urllib.request
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 from urllib.parse import parse_qs, quote, urlsplit
 
 import cv2
@@ -107,13 +107,17 @@ def _private_rerun_config(root: Path) -> dict[str, str]:
     config_dir, data_dir = root / "config", root / "data"
     config_file = config_dir / "rerun" / "analytics.json"
     config_file.parent.mkdir(parents=True)
-    config_file.write_text(json.dumps({
-        "analytics_enabled": False,
-        "analytics_id": uuid.uuid4().hex,
-        "metadata": {},
-        "config_file_path": str(config_file),
-        "data_dir_path": str(data_dir / "rerun" / "analytics"),
-    }))
+    config_file.write_text(
+        json.dumps(
+            {
+                "analytics_enabled": False,
+                "analytics_id": uuid.uuid4().hex,
+                "metadata": {},
+                "config_file_path": str(config_file),
+                "data_dir_path": str(data_dir / "rerun" / "analytics"),
+            }
+        )
+    )
     return {"XDG_CONFIG_HOME": str(config_dir), "XDG_DATA_HOME": str(data_dir)}
 
 
@@ -249,8 +253,7 @@ def serve_recording(
     if rrd is not None and not rrd.is_file():
         raise FileNotFoundError(f"no such recording: {rrd}")
     if not is_loopback(bind):
-        print(f"warning: the web viewer binds {bind}, so the recording is reachable from the network",
-              file=sys.stderr)
+        print(f"warning: the web viewer binds {bind}, so the recording is reachable from the network", file=sys.stderr)
     if port is None or web_port is None:
         picked = free_ports(bind, 2)
         port = picked[0] if port is None else port
@@ -264,8 +267,9 @@ def serve_recording(
     source = ["--web-viewer", str(rrd)] if rrd is not None else ["--serve-web"]
     cmd = [str(rerun_executable()), *source, "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port)]
     with open(workdir / "rerun.log", "wb") as log:
-        process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                   env=env, start_new_session=True)
+        process = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
     viewer = ServedViewer(
         url=viewer_url(host, web_port, port),
         grpc_url=f"rerun+http://{host}:{port}/proxy",
@@ -320,6 +324,7 @@ def _tcp_open(host: str, port: int) -> bool:
 
 # --- screenshots --------------------------------------------------------------------------------
 
+
 def looks_drawn(image: np.ndarray, min_std: float = 8.0) -> bool:
     """True once the page shows more than a blank canvas (the viewer paints nothing at first)."""
     return float(image.std()) >= min_std
@@ -373,8 +378,9 @@ def screenshot(
             route.continue_()
         elif target.path.endswith("examples_manifest.json"):
             # an empty example list instead of a failed fetch, which shows an error toast
-            route.fulfill(status=200, content_type="application/json", body="[]",
-                          headers={"Access-Control-Allow-Origin": "*"})
+            route.fulfill(
+                status=200, content_type="application/json", body="[]", headers={"Access-Control-Allow-Origin": "*"}
+            )
         else:
             route.abort()
 
@@ -430,6 +436,7 @@ def screenshot_recording(rrd_path, png_path, *, bind: str = "127.0.0.1", **scree
 
 # --- command line -------------------------------------------------------------------------------
 
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -456,14 +463,20 @@ class _Parser(argparse.ArgumentParser):
 
 
 def main(argv=None) -> int:
-    parser = _Parser(prog="python -m tangle_viz.viz.webview",
-                     description="Screenshot a Rerun recording in the web viewer (headless Chromium).")
+    parser = _Parser(
+        prog="python -m tangle_viz.viz.webview",
+        description="Screenshot a Rerun recording in the web viewer (headless Chromium).",
+    )
     parser.add_argument("recording", help="a .rrd file")
     parser.add_argument("out", nargs="?", help="PNG to write")
     parser.add_argument("--serve", action="store_true", help="only serve: print the viewer URL, wait for Ctrl-C")
     parser.add_argument("--wait", type=_positive, default=60.0, help="seconds to wait for the viewer (default 60)")
-    parser.add_argument("--settle", type=_positive, default=3.0,
-                        help="seconds the picture must stay unchanged before it is taken (default 3)")
+    parser.add_argument(
+        "--settle",
+        type=_positive,
+        default=3.0,
+        help="seconds the picture must stay unchanged before it is taken (default 3)",
+    )
     parser.add_argument("--size", type=_size, default=(1600, 1000), help="page size WIDTHxHEIGHT (default 1600x1000)")
     parser.add_argument("--bind", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     args = parser.parse_args(argv)
@@ -495,11 +508,12 @@ def main(argv=None) -> int:
                 return 1
         tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial.png")
         try:
-            ok = screenshot_recording(rrd, tmp, bind=args.bind, wait_s=args.wait, size=args.size,
-                                      settle_s=args.settle)
+            ok = screenshot_recording(rrd, tmp, bind=args.bind, wait_s=args.wait, size=args.size, settle_s=args.settle)
             if not ok:
-                print(f"{parser.prog}: error: the viewer showed no settled picture within {args.wait:g} s",
-                      file=sys.stderr)
+                print(
+                    f"{parser.prog}: error: the viewer showed no settled picture within {args.wait:g} s",
+                    file=sys.stderr,
+                )
                 return 1
             os.replace(tmp, out)
         finally:

@@ -37,8 +37,10 @@ def test_native_is_built_where_a_compiler_is():
 @pytest.fixture
 def numpy_only(monkeypatch):
     """Run the block with the numpy code paths."""
+
     def off():
         monkeypatch.setattr(workspace.DEFAULT, "lib", None)
+
     return off
 
 
@@ -82,10 +84,13 @@ def test_thresholded_edge_maps_match_numpy(numpy_only):
     runs = []
     for g in grays:
         h, w = g.shape
-        boxes = [(int(rng.integers(0, w)), int(rng.integers(0, h)), int(rng.integers(0, w + 4)),
-                  int(rng.integers(0, h + 4))) for _ in range(3)]
-        runs.append((g, boxes, otsu.edge_histograms(g), otsu.thresholded_edge_maps(g),
-                     otsu.thresholded_edge_maps(g, boxes)))
+        boxes = [
+            (int(rng.integers(0, w)), int(rng.integers(0, h)), int(rng.integers(0, w + 4)), int(rng.integers(0, h + 4)))
+            for _ in range(3)
+        ]
+        runs.append(
+            (g, boxes, otsu.edge_histograms(g), otsu.thresholded_edge_maps(g), otsu.thresholded_edge_maps(g, boxes))
+        )
     numpy_only()
     for g, boxes, hists, whole, in_boxes in runs:
         assert np.array_equal(hists, otsu.edge_histograms(g))
@@ -143,8 +148,10 @@ def test_lab_tables_hold_what_converting_every_pixel_gives():
 @needs_native
 def test_foreground_distance_matches_numpy():
     rng = np.random.default_rng(2)
-    pairs = [(rng.integers(0, 256, (31, 45, 3), dtype=np.uint8), rng.integers(0, 256, (31, 45, 3), dtype=np.uint8))
-             for _ in range(20)]
+    pairs = [
+        (rng.integers(0, 256, (31, 45, 3), dtype=np.uint8), rng.integers(0, 256, (31, 45, 3), dtype=np.uint8))
+        for _ in range(20)
+    ]
     pairs += [(img, strands_mask.background(img)) for img in _scenes()]
     for a, b in pairs:
         (ia, la), (ib, lb) = color.lab_table(a), color.lab_table(b)
@@ -161,8 +168,10 @@ def test_colour_filter_on_distinct_colours_is_the_whole_images(numpy_only):
     from detector.common.color import color_mask
 
     rng = np.random.default_rng(9)
-    images = list(_scenes()) + [rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),  # more colours than a table
-                                (rng.integers(0, 8, (50, 70, 3)) * 32).astype(np.uint8)]
+    images = list(_scenes()) + [
+        rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),  # more colours than a table
+        (rng.integers(0, 8, (50, 70, 3)) * 32).astype(np.uint8),
+    ]
     specs = [("red",), ("orange", "gray"), ("#1e78c8", "white", "black"), ("yellow", "green", "brown")]
     params = [detector.Params(hue_tolerance_deg=t, min_chroma=c) for t, c in ((25.0, 18.0), (40.0, 8.0))]
     cases = [(img, c, p) for img in images for c in specs for p in params]
@@ -197,22 +206,24 @@ def test_bad_buffers_raise_value_errors():
     with pytest.raises(ValueError):
         workspace.COMPILED.remove_staircases(img, 5, 6, bytes(255))
     with pytest.raises(ValueError):
-        workspace.COMPILED.compass_binaries(img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32),
-                                            np.zeros((8, 5, 6), np.uint8), 0, 0, 7, 5)
+        workspace.COMPILED.compass_binaries(
+            img, 5, 6, otsu._MASKS_C, np.ones(8, np.int32), np.zeros((8, 5, 6), np.uint8), 0, 0, 7, 5
+        )
     table, out = np.zeros((2, 3), np.uint8), np.zeros(4, np.float32)
     with pytest.raises(ValueError):  # an index beyond its table
-        workspace.COMPILED.foreground_distance_indexed(np.array([0, 1, 2, 0], np.uint16), table, 2,
-                                                       np.zeros(4, np.uint16), table, 2, 4, out)
+        workspace.COMPILED.foreground_distance_indexed(
+            np.array([0, 1, 2, 0], np.uint16), table, 2, np.zeros(4, np.uint16), table, 2, 4, out
+        )
     with pytest.raises(ValueError):
-        workspace.COMPILED.colour_index(np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16),
-                                        np.zeros((4, 3), np.uint8), 4)
+        workspace.COMPILED.colour_index(
+            np.zeros((2, 2, 3), np.uint8), 4, np.zeros(3, np.uint16), np.zeros((4, 3), np.uint8), 4
+        )
     sat = np.zeros((1, 2, 6), np.int32)
     for rows in ([3, 1], [0, 5]):  # not increasing; beyond the image
         with pytest.raises(ValueError):
             workspace.COMPILED.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array(rows, np.int64), 2, sat)
     with pytest.raises(ValueError):  # out too small
         workspace.COMPILED.quad_sum_rows(img, 1, 5, 6, bytes(256), np.array([0, 1, 2], np.int64), 3, sat)
-
 
 
 @needs_native
@@ -248,12 +259,37 @@ class _Spy:
 
 
 @needs_native
-@pytest.mark.parametrize("method, colors, kernels", [
-    ("strands", (), {"zhang_suen", "remove_staircases", "colour_index", "foreground_distance_indexed",
-                     "compass_histograms", "compass_binaries", "fit_patches", "decide_windows"}),
-    ("paper", ("red", "blue"), {"colour_index", "compass_histograms", "compass_binaries", "quad_sum_rows",
-                                "fit_patches", "decide_windows"}),
-])
+@pytest.mark.parametrize(
+    "method, colors, kernels",
+    [
+        (
+            "strands",
+            (),
+            {
+                "zhang_suen",
+                "remove_staircases",
+                "colour_index",
+                "foreground_distance_indexed",
+                "compass_histograms",
+                "compass_binaries",
+                "fit_patches",
+                "decide_windows",
+            },
+        ),
+        (
+            "paper",
+            ("red", "blue"),
+            {
+                "colour_index",
+                "compass_histograms",
+                "compass_binaries",
+                "quad_sum_rows",
+                "fit_patches",
+                "decide_windows",
+            },
+        ),
+    ],
+)
 def test_every_kernel_is_called_through_the_callers_workspace(method, colors, kernels, monkeypatch):
     """The workspace a caller passes reaches every stage: each kernel the method uses is called
     through it, and none through the default workspace (which would ignore `native=False`)."""

@@ -73,9 +73,20 @@ def test_choices_are_enforced():
         Params.from_dict({"color_mode": "lab"})
 
 
-@pytest.mark.parametrize("key,bad", [("window_width", "wide"), ("window_width", 3.5), ("window_width", True),
-                                     ("blur_sigma", float("nan")), ("blur_sigma", None), ("color_mode", 3),
-                                     ("colors", "red, nosuch"), ("colors", [1, 2]), ("blur_ksize", 4)])
+@pytest.mark.parametrize(
+    "key,bad",
+    [
+        ("window_width", "wide"),
+        ("window_width", 3.5),
+        ("window_width", True),
+        ("blur_sigma", float("nan")),
+        ("blur_sigma", None),
+        ("color_mode", 3),
+        ("colors", "red, nosuch"),
+        ("colors", [1, 2]),
+        ("blur_ksize", 4),
+    ],
+)
 def test_wrong_types_and_values_are_rejected_naming_the_key(key, bad):
     with pytest.raises(ValueError, match=key):
         Params.from_dict({key: bad})

@@ -21,8 +21,22 @@ from tangle_viz.scenes import draw
 
 QUICK = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-ANY_DTYPE = st.sampled_from([np.uint8, np.uint16, np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint32,
-                             np.float16, np.float32, np.float64, np.complex64])
+ANY_DTYPE = st.sampled_from(
+    [
+        np.uint8,
+        np.uint16,
+        np.bool_,
+        np.int8,
+        np.int16,
+        np.int32,
+        np.int64,
+        np.uint32,
+        np.float16,
+        np.float32,
+        np.float64,
+        np.complex64,
+    ]
+)
 ANY_SHAPE = hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=12)
 # half the examples look like images (HxW or HxWxC of an accepted dtype), so detection really runs
 IMAGE_DTYPE = st.sampled_from([np.uint8, np.uint16, np.bool_])
@@ -75,8 +89,18 @@ def test_accepted_kinds_are_named_in_the_docs():
         detector.detect(np.zeros((16, 16), np.float32))
 
 
-PREFIXES = st.sampled_from([b"", b"\x89PNG\r\n\x1a\n", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", b"\xff\xd8",
-                            b"\xff\xd8\xff\xc0\x00\x11\x08", b"BM", b"RIFF\x00\x00\x00\x00WEBP", b"II*\x00"])
+PREFIXES = st.sampled_from(
+    [
+        b"",
+        b"\x89PNG\r\n\x1a\n",
+        b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR",
+        b"\xff\xd8",
+        b"\xff\xd8\xff\xc0\x00\x11\x08",
+        b"BM",
+        b"RIFF\x00\x00\x00\x00WEBP",
+        b"II*\x00",
+    ]
+)
 
 
 @QUICK
@@ -108,8 +132,7 @@ def _angle(a: float) -> float:
 TRANSFORMS = {
     "rot90": (lambda im: cv2.rotate(im, cv2.ROTATE_90_CLOCKWISE), lambda x, y: (LAST - y, x), lambda a: a + 90),
     "rot180": (lambda im: cv2.rotate(im, cv2.ROTATE_180), lambda x, y: (LAST - x, LAST - y), lambda a: a),
-    "rot270": (lambda im: cv2.rotate(im, cv2.ROTATE_90_COUNTERCLOCKWISE), lambda x, y: (y, LAST - x),
-               lambda a: a - 90),
+    "rot270": (lambda im: cv2.rotate(im, cv2.ROTATE_90_COUNTERCLOCKWISE), lambda x, y: (y, LAST - x), lambda a: a - 90),
     "mirror_lr": (lambda im: cv2.flip(im, 1), lambda x, y: (LAST - x, y), lambda a: -a),
     "mirror_ud": (lambda im: cv2.flip(im, 0), lambda x, y: (x, LAST - y), lambda a: -a),
     "transpose": (lambda im: cv2.transpose(im), lambda x, y: (y, x), lambda a: 90 - a),
@@ -140,16 +163,15 @@ def _nearest(result, x, y):
 @given(
     under_angle=st.floats(0, 180, exclude_max=True),
     crossing_angle=st.floats(60, 120),
-    cx=st.floats(96, 160), cy=st.floats(96, 160),
+    cx=st.floats(96, 160),
+    cy=st.floats(96, 160),
     transform=st.sampled_from(sorted(TRANSFORMS)),
 )
-def test_turning_or_mirroring_moves_the_tangle_and_keeps_the_top_strand(under_angle, crossing_angle, cx, cy,
-                                                                       transform):
+def test_turning_or_mirroring_moves_the_tangle_and_keeps_the_top_strand(under_angle, crossing_angle, cx, cy, transform):
     """Draw strand a, then strand b on top of it; detect on the drawing and on its transform.
     In both, the tangle sits at the crossing (moved by the transform) and b is the one on top."""
     a, b = under_angle, _angle(under_angle + crossing_angle)
-    scene = draw.x_crossing(size=(SIZE, SIZE), center=(cx, cy), angles=(a, b), length=200,
-                            widths=(14.0, 14.0))
+    scene = draw.x_crossing(size=(SIZE, SIZE), center=(cx, cy), angles=(a, b), length=200, widths=(14.0, 14.0))
     (truth,) = scene.crossings
     image_of, point_of, direction_of = TRANSFORMS[transform]
 

@@ -48,8 +48,11 @@ def test_only_viz_imports_rerun():
 
 def test_only_the_command_line_imports_the_commands():
     allowed = [PACKAGE / "commands", PACKAGE / "cli.py"]
-    found = [_rel(p) for p in _modules()
-             if not any(p == a or p.is_relative_to(a) for a in allowed) and _imports(p, "tangle_viz.commands")]
+    found = [
+        _rel(p)
+        for p in _modules()
+        if not any(p == a or p.is_relative_to(a) for a in allowed) and _imports(p, "tangle_viz.commands")
+    ]
     assert found == [], f"library modules importing tangle_viz.commands: {found}"
 
 

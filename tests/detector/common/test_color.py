@@ -15,6 +15,7 @@ BLUE_BGR = (200, 120, 30)
 
 # --- parse_color -------------------------------------------------------------------------
 
+
 def test_names_give_their_rgb():
     assert parse_color("red") == NAMED_COLORS["red"]
     assert parse_color("brown") == (185, 122, 87)  # the paper's example
@@ -22,8 +23,10 @@ def test_names_give_their_rgb():
     assert parse_color("gray") == parse_color("grey")
 
 
-@pytest.mark.parametrize("spec,rgb", [("#ff8000", (255, 128, 0)), ("#FF8000", (255, 128, 0)),
-                                      ("0a0b0c", (10, 11, 12)), ("#000000", (0, 0, 0))])
+@pytest.mark.parametrize(
+    "spec,rgb",
+    [("#ff8000", (255, 128, 0)), ("#FF8000", (255, 128, 0)), ("0a0b0c", (10, 11, 12)), ("#000000", (0, 0, 0))],
+)
 def test_hex(spec, rgb):
     assert parse_color(spec) == rgb
 
@@ -47,6 +50,7 @@ def test_params_reject_a_bad_colour():
 
 
 # --- masks on drawn tubes --------------------------------------------------------------------
+
 
 def _tube(color=RED_BGR, width=20):
     """One horizontal shaded tube: dark rim, bright highlight along the axis."""
@@ -125,12 +129,13 @@ def _swatches():
     return np.concatenate([np.full((10, 10, 3), c, np.uint8) for c in colours], axis=1)
 
 
-@pytest.mark.parametrize("target,expected", [("white", [1, 0, 0, 0, 0]), ("gray", [0, 1, 0, 0, 0]),
-                                             ("black", [0, 0, 1, 0, 1])])
+@pytest.mark.parametrize(
+    "target,expected", [("white", [1, 0, 0, 0, 0]), ("gray", [0, 1, 0, 0, 0]), ("black", [0, 0, 1, 0, 1])]
+)
 def test_grey_targets_match_by_lightness_not_hue(target, expected):
     m = color_mask(_swatches(), (target,), Params(color_mode="hue", lightness_tolerance=60))
-    got = [int(m[:, 10 * i:10 * i + 10].all()) for i in range(5)]
-    none = [int(not m[:, 10 * i:10 * i + 10].any()) for i in range(5)]
+    got = [int(m[:, 10 * i : 10 * i + 10].all()) for i in range(5)]
+    none = [int(not m[:, 10 * i : 10 * i + 10].any()) for i in range(5)]
     assert got == expected
     assert [1 - g for g in got] == none  # every swatch is matched wholly or not at all
 
@@ -148,6 +153,7 @@ def test_hue_tolerance_controls_neighbouring_hues():
 
 
 # --- applying the mask -----------------------------------------------------------------------
+
 
 def test_apply_mask_blacks_out_the_rest_and_leaves_the_input_alone():
     rng = np.random.default_rng(0)

@@ -57,8 +57,9 @@ def test_two_boxes_split_in_the_gap():
 @pytest.mark.parametrize("seed", range(6))
 def test_maximises_between_class_variance_and_minimises_within(seed):
     rng = np.random.default_rng(seed)
-    levels = np.clip(np.concatenate([rng.normal(rng.uniform(10, 90), 12, 700),
-                                     rng.normal(rng.uniform(120, 230), 20, 300)]), 0, 255).astype(np.uint8)
+    levels = np.clip(
+        np.concatenate([rng.normal(rng.uniform(10, 90), 12, 700), rng.normal(rng.uniform(120, 230), 20, 300)]), 0, 255
+    ).astype(np.uint8)
     levels = levels.astype(float)
     t = otsu_threshold(levels.astype(np.uint8))
     between = [_between_by_the_papers_steps(levels, s) for s in range(1, 256)]

@@ -11,8 +11,11 @@ from detector.common.small_arrays import linspace, median
 
 
 def _same(a, b) -> bool:
-    return type(a) is type(b) and np.asarray(a).dtype == np.asarray(b).dtype and \
-        np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    return (
+        type(a) is type(b)
+        and np.asarray(a).dtype == np.asarray(b).dtype
+        and np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    )
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])

@@ -51,8 +51,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
         for wi, box in enumerate(boxes):
             patches = patches_in_window(binary, box, params)
             if trace is not None:
-                trace("window", pass_index=pi, direction=direction, window_index=wi, box=box,
-                      n_patches=len(patches))
+                trace("window", pass_index=pi, direction=direction, window_index=wi, box=box, n_patches=len(patches))
                 if patches:
                     trace("patches", pass_index=pi, window_index=wi, patches=patches)
             if not 2 <= len(patches) <= params.max_patches_per_window or filled[wi]:
@@ -63,8 +62,7 @@ def detect(image, params, trace=None, mask=None) -> Result:
             if trace is not None:
                 trace("crossing", pass_index=pi, window_index=wi, decision=dec)
             if dec.confidence >= params.min_confidence:
-                votes.append(Vote(dec.x, dec.y, dec.confidence, dec.over_angle_deg, dec.under_angle_deg,
-                                  direction, wi))
+                votes.append(Vote(dec.x, dec.y, dec.confidence, dec.over_angle_deg, dec.under_angle_deg, direction, wi))
     tangles = merge(votes, params.merge_radius_px, params.min_passes, DIRECTIONS)
     if trace is not None:
         trace("tangles", tangles=tangles)

@@ -75,9 +75,11 @@ def assert_matches(tangle, truth, what=""):
     d = math.hypot(tangle.x - truth.x, tangle.y - truth.y)
     over_err = angle_error(tangle.over_angle_deg, truth.over_angle_deg)
     swapped_err = angle_error(tangle.over_angle_deg, truth.under_angle_deg)
-    info = (f"{what}: tangle at ({tangle.x:.1f}, {tangle.y:.1f}) over {tangle.over_angle_deg:.1f} "
-            f"under {tangle.under_angle_deg:.1f}; truth ({truth.x:.1f}, {truth.y:.1f}) over "
-            f"{truth.over_angle_deg:.1f} under {truth.under_angle_deg:.1f}")
+    info = (
+        f"{what}: tangle at ({tangle.x:.1f}, {tangle.y:.1f}) over {tangle.over_angle_deg:.1f} "
+        f"under {tangle.under_angle_deg:.1f}; truth ({truth.x:.1f}, {truth.y:.1f}) over "
+        f"{truth.over_angle_deg:.1f} under {truth.under_angle_deg:.1f}"
+    )
     assert d <= POSITION_TOLERANCE_PX, f"{d:.1f} px off. {info}"
     assert over_err <= ANGLE_TOLERANCE_DEG, f"over angle {over_err:.1f} deg off. {info}"
     assert over_err < swapped_err, f"the strand below was taken for the one on top. {info}"
@@ -85,6 +87,7 @@ def assert_matches(tangle, truth, what=""):
 
 
 # --- crossings and non-crossings ----------------------------------------------------------------
+
 
 @pytest.mark.parametrize("kind", ["x", "x_swapped"])
 def test_one_x_crossing_gives_one_tangle_with_the_right_strand_on_top(kind):
@@ -121,8 +124,9 @@ def test_x_rotated_by_90_degrees_gives_the_rotated_answer():
     assert (result.width, result.height) == (sc.image.shape[0], sc.image.shape[1])
     assert len(result.tangles) == 1, result.tangles
     x, y = rot90_point(truth.x, truth.y, width)
-    truth_r = draw.Crossing(x, y, truth.over, truth.under, rot90_angle(truth.over_angle_deg),
-                            rot90_angle(truth.under_angle_deg))
+    truth_r = draw.Crossing(
+        x, y, truth.over, truth.under, rot90_angle(truth.over_angle_deg), rot90_angle(truth.under_angle_deg)
+    )
     got = result.tangles[0]
     assert_matches(got, truth_r, "rotated")
     assert angle_error(got.under_angle_deg, truth_r.under_angle_deg) <= ANGLE_TOLERANCE_DEG
@@ -132,13 +136,16 @@ def test_x_rotated_by_90_degrees_gives_the_rotated_answer():
     # mid-point pairs and the votes differ by a few px.
 
 
-@pytest.mark.parametrize("kind", [
-    # Known limit of the paper's method, kept visible: axis-aligned strands are each seen by
-    # only the four diagonal passes, whose intersections sit on one side of the crossing, so
-    # the position comes out 5.2 px off (the strand on top is right). README: "Known limits".
-    pytest.param("vertical_over_horizontal", marks=pytest.mark.xfail(strict=True, reason="position 5.2 px off")),
-    "horizontal_over_vertical",
-])
+@pytest.mark.parametrize(
+    "kind",
+    [
+        # Known limit of the paper's method, kept visible: axis-aligned strands are each seen by
+        # only the four diagonal passes, whose intersections sit on one side of the crossing, so
+        # the position comes out 5.2 px off (the strand on top is right). README: "Known limits".
+        pytest.param("vertical_over_horizontal", marks=pytest.mark.xfail(strict=True, reason="position 5.2 px off")),
+        "horizontal_over_vertical",
+    ],
+)
 def test_vertical_strand_crossing_a_horizontal_one(kind):
     sc = scene(kind)
     (truth,) = sc.crossings
@@ -180,6 +187,7 @@ def test_windows_the_colour_filter_passes_whole_are_not_decided():
 
 # --- input formats ---------------------------------------------------------------------------------
 
+
 def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
     img = scene("x").image
     reference = detected("x").tangles
@@ -187,8 +195,7 @@ def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     alpha = np.random.default_rng(0).integers(0, 256, img.shape[:2], dtype=np.uint8)  # ignored
     # with no colour the detector works on the grey image, so the grey version loses nothing
-    for name, version in {"gray": gray, "BGRA": np.dstack([img, alpha]),
-                          "uint16": img.astype(np.uint16) * 257}.items():
+    for name, version in {"gray": gray, "BGRA": np.dstack([img, alpha]), "uint16": img.astype(np.uint16) * 257}.items():
         assert detect(version).tangles == reference, name
     # the other layouts convert to exactly the same input (cheaper to check than to run)
     np.testing.assert_array_equal(as_bgr8(gray[:, :, None]), as_bgr8(gray))
@@ -199,18 +206,21 @@ def test_grayscale_bgra_and_uint16_versions_give_the_same_tangles():
     assert as_bgr8(img[:, ::-1]).flags.c_contiguous
 
 
-@pytest.mark.parametrize("bad,why", [
-    ([[0, 1], [2, 3]], "numpy array"),
-    (np.zeros(100, np.uint8), "shape"),
-    (np.zeros((40, 40, 2), np.uint8), "shape"),
-    (np.zeros((40, 40, 5), np.uint8), "shape"),
-    (np.zeros((4, 40, 40, 3), np.uint8), "shape"),
-    (np.zeros((0, 40, 3), np.uint8), "empty"),
-    (np.zeros((2, 40, 3), np.uint8), "thin"),
-    (np.zeros((40, 40, 3), np.float32), "dtype"),
-    (np.zeros((40, 40, 3), np.int32), "dtype"),
-    (np.zeros((40, 40), np.int64), "dtype"),
-])
+@pytest.mark.parametrize(
+    "bad,why",
+    [
+        ([[0, 1], [2, 3]], "numpy array"),
+        (np.zeros(100, np.uint8), "shape"),
+        (np.zeros((40, 40, 2), np.uint8), "shape"),
+        (np.zeros((40, 40, 5), np.uint8), "shape"),
+        (np.zeros((4, 40, 40, 3), np.uint8), "shape"),
+        (np.zeros((0, 40, 3), np.uint8), "empty"),
+        (np.zeros((2, 40, 3), np.uint8), "thin"),
+        (np.zeros((40, 40, 3), np.float32), "dtype"),
+        (np.zeros((40, 40, 3), np.int32), "dtype"),
+        (np.zeros((40, 40), np.int64), "dtype"),
+    ],
+)
 def test_bad_arrays_raise_value_error(bad, why):
     with pytest.raises(ValueError, match=why):
         detect(bad)
@@ -245,6 +255,7 @@ def test_flat_and_tiny_images_give_no_tangles():
 
 # --- no rerun, and the trace --------------------------------------------------------------------------
 
+
 def test_detector_never_imports_rerun(tmp_path):
     np.save(tmp_path / "x.npy", scene("x").image)
     code = (
@@ -258,8 +269,14 @@ def test_detector_never_imports_rerun(tmp_path):
         "assert not bad, bad\n"
         "print('ok')\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120,
-                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
 
@@ -294,4 +311,3 @@ def test_trace_sees_every_event_and_changes_nothing():
     t = with_trace.tangles[0]
     decisions = [(c["pass_index"], c["window_index"]) for c in rec.of("crossing")]
     assert (detector.paper.method.DIRECTIONS.index(t.pass_name), t.window) in decisions
-

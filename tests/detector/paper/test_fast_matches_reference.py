@@ -45,10 +45,12 @@ def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_
     lum = (lum - lum.mean()) / max(float(lum.std()), 1e-3)
     floor = np.array([105, 140, 235], np.float32) * (1 + 0.35 * lum[..., None])
     w, h = size
-    dark = floor[:, int(floor_share * w):]
+    dark = floor[:, int(floor_share * w) :]
     dark[:] = 0.3 * dark.mean(axis=2, keepdims=True)
-    strands = [draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14, (30, 130, 240)),
-               draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12, (40, 120, 230))]
+    strands = [
+        draw.Strand(draw.line((w / 2, h / 2), 30, 0.9 * w), 14, (30, 130, 240)),
+        draw.Strand(draw.line((w / 2, h / 2), 120, 0.9 * h), 12, (40, 120, 230)),
+    ]
     return draw.render(strands, size, np.clip(floor, 0, 255)).image
 
 
@@ -91,8 +93,12 @@ def angle_diff(a: float, b: float) -> float:
 
 
 def assert_same_tangles(fast, slow):
-    assert (fast.width, fast.height, fast.method, fast.warnings) == (slow.width, slow.height, slow.method,
-                                                                     slow.warnings)
+    assert (fast.width, fast.height, fast.method, fast.warnings) == (
+        slow.width,
+        slow.height,
+        slow.method,
+        slow.warnings,
+    )
     assert len(fast.tangles) == len(slow.tangles), (fast.tangles, slow.tangles)
     for k, (a, b) in enumerate(zip(fast.tangles, slow.tangles)):
         where = f"tangle {k}: fast {a} / reference {b}"
@@ -131,8 +137,9 @@ def test_trace_reports_the_reference_windows_patches_and_decisions(name):
     assert_same_tangles(fast, slow)
     assert [e for e, _ in fast_rec.events] == [e for e, _ in slow_rec.events]
     for kind in ("window", "pass_begin"):
-        assert [{k: v for k, v in d.items() if k != "mask"} for d in fast_rec.of(kind)] == \
-               [{k: v for k, v in d.items() if k != "mask"} for d in slow_rec.of(kind)]
+        assert [{k: v for k, v in d.items() if k != "mask"} for d in fast_rec.of(kind)] == [
+            {k: v for k, v in d.items() if k != "mask"} for d in slow_rec.of(kind)
+        ]
     for fe, se in zip(fast_rec.of("edges"), slow_rec.of("edges")):
         np.testing.assert_array_equal(fe["edge_map"], se["edge_map"])
         np.testing.assert_array_equal(fe["binary"], se["binary"])
@@ -156,13 +163,18 @@ def test_trace_reports_the_reference_windows_patches_and_decisions(name):
     assert len(fast_dec) == len(slow_dec) > 0
     for fd, sd in zip(fast_dec, slow_dec):
         a, b = fd["decision"], sd["decision"]
-        assert (fd["pass_index"], fd["window_index"], a.over, a.under) == (sd["pass_index"], sd["window_index"],
-                                                                           b.over, b.under)
+        assert (fd["pass_index"], fd["window_index"], a.over, a.under) == (
+            sd["pass_index"],
+            sd["window_index"],
+            b.over,
+            b.under,
+        )
         assert abs(a.x - b.x) <= TOL_PX and abs(a.y - b.y) <= TOL_PX
         np.testing.assert_allclose(a.distances, b.distances, atol=1e-6)
 
 
 # --- the shortcuts, one by one -------------------------------------------------------------------
+
 
 def _binaries(image, params):
     from detector.common.preprocess import prepare
@@ -216,8 +228,9 @@ def test_large_borders_are_those_with_enough_pixels():
         pts = np.concatenate(contours).reshape(-1, 2)
         area = _pixels(pts, head, length, parent)
         for min_pixels in (1, 4, 12, 40):
-            np.testing.assert_array_equal(_large(pts, head, length, parent, min_pixels),
-                                          (parent < 0) & (area >= min_pixels))
+            np.testing.assert_array_equal(
+                _large(pts, head, length, parent, min_pixels), (parent < 0) & (area >= min_pixels)
+            )
 
 
 def _random_fits(rng, n):
@@ -230,7 +243,7 @@ def _random_fits(rng, n):
         bend = rng.normal(0, [2, 1, 3, 2])
         offset = rng.normal(0, 1) * (t[:, None] * 0 + b)
         line = 100 + rng.normal(0, 15, 2) + (rng.uniform(5, 40) * t)[:, None] * a
-        line = line + ((bend[0] * t ** 2 + bend[1] * t ** 3 + bend[2] * t ** 4 * (k % 2))[:, None] * b) + offset
+        line = line + ((bend[0] * t**2 + bend[1] * t**3 + bend[2] * t**4 * (k % 2))[:, None] * b) + offset
         contours.append(np.round(np.concatenate([line, line[::-1][1:]]) + rng.normal(0, 0.4, (2 * len(t) - 1, 2))))
     length = np.array([len(c) for c in contours])
     return fit_batch(np.concatenate(contours).astype(np.int32), np.cumsum(length) - length, length, Params())

@@ -127,8 +127,19 @@ def _straight_curve(axis):
     return Curve(np.zeros(2), axis, normal, np.array([0.0, 0.0]), 10.0, 1, -10.0, 10.0, 0.0)
 
 
-@pytest.mark.parametrize("axis,expected", [((1, 0), 0.0), ((0, 1), 90.0), ((1, 1), 45.0), ((-1, 1), 135.0),
-                                           ((-1, 0), 0.0), ((0, -1), 90.0), ((-1, -1), 45.0), ((1, -1), 135.0)])
+@pytest.mark.parametrize(
+    "axis,expected",
+    [
+        ((1, 0), 0.0),
+        ((0, 1), 90.0),
+        ((1, 1), 45.0),
+        ((-1, 1), 135.0),
+        ((-1, 0), 0.0),
+        ((0, -1), 90.0),
+        ((-1, -1), 45.0),
+        ((1, -1), 135.0),
+    ],
+)
 def test_angle_convention_0_is_plus_x_90_is_plus_y_in_0_180(axis, expected):
     a = _straight_curve(axis).angle_deg(3.0)
     assert 0.0 <= a < 180.0
@@ -138,8 +149,9 @@ def test_angle_convention_0_is_plus_x_90_is_plus_y_in_0_180(axis, expected):
 @pytest.mark.parametrize("slope", [-1e-17, -1e-300, 1e-17])
 def test_angle_of_a_nearly_horizontal_curve_stays_below_180(slope):
     # -1e-17 % 180.0 is 180.0 in floating point
-    c = Curve(np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, slope]), 10.0, 1,
-              -10.0, 10.0, 0.0)
+    c = Curve(
+        np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, slope]), 10.0, 1, -10.0, 10.0, 0.0
+    )
     a = c.angle_deg(0.0)
     assert 0.0 <= a < 180.0
     assert a == pytest.approx(0.0, abs=1e-9)
@@ -147,8 +159,9 @@ def test_angle_of_a_nearly_horizontal_curve_stays_below_180(slope):
 
 def test_angle_follows_the_slope_of_a_bent_curve():
     # v = s^2 on u in [-10, 10] (scale 10): slope dv/du = 2u / 100; at u = 5 it is 0.1
-    c = Curve(np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, 0.0, 1.0]), 10.0, 2,
-              -10.0, 10.0, 0.0)
+    c = Curve(
+        np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, 0.0, 1.0]), 10.0, 2, -10.0, 10.0, 0.0
+    )
     assert c.angle_deg(5.0) == pytest.approx(np.degrees(np.arctan(0.1)))
     assert c.angle_deg(-5.0) == pytest.approx(180 - np.degrees(np.arctan(0.1)))
     assert c.angle_deg(0.0) == pytest.approx(0.0, abs=1e-12)

@@ -26,11 +26,17 @@ def _curve(p, q):
 def _patch(p, q, n=20):
     """A patch whose mid-points run straight from p to q."""
     mids = _segment(p, q, n)
-    return Patch(pixels=3 * n, contour=np.zeros((0, 2), np.int32), midpoints=mids, mean=mids.mean(axis=0),
-                 curve=fit_curve(mids, 5, 1.0, 6))
+    return Patch(
+        pixels=3 * n,
+        contour=np.zeros((0, 2), np.int32),
+        midpoints=mids,
+        mean=mids.mean(axis=0),
+        curve=fit_curve(mids, 5, 1.0, 6),
+    )
 
 
 # --- intersect ---------------------------------------------------------------------------------
+
 
 def test_two_straight_curves_meet_at_the_right_point():
     a = _curve((0, 10), (30, 40))  # y = x + 10
@@ -89,6 +95,7 @@ def test_distance_to_curve():
 
 
 # --- decide ------------------------------------------------------------------------------------
+
 
 def _params(**kw):
     return Params().with_updates(**kw)

@@ -20,8 +20,9 @@ def _around(cx, cy, passes, spread=6.0, seed=0):
     for k, d in enumerate(passes):
         for j in range(3):
             dx, dy = rng.uniform(-spread, spread, 2)
-            votes.append(_vote(cx + dx, cy + dy, float(rng.uniform(0.5, 0.95)), d, 10 * k + j,
-                               over=30.0 + k, under=120.0 - k))
+            votes.append(
+                _vote(cx + dx, cy + dy, float(rng.uniform(0.5, 0.95)), d, 10 * k + j, over=30.0 + k, under=120.0 - k)
+            )
     return votes
 
 
@@ -78,8 +79,13 @@ def test_deterministic_and_independent_of_vote_order():
     assert len(again) == len(first) == 2
     for a, b in zip(first, again):
         assert (a.x, a.y) == pytest.approx((b.x, b.y), abs=1e-9)
-        assert (a.confidence, a.pass_name, a.window, a.passes, a.votes) == \
-               (b.confidence, b.pass_name, b.window, b.passes, b.votes)
+        assert (a.confidence, a.pass_name, a.window, a.passes, a.votes) == (
+            b.confidence,
+            b.pass_name,
+            b.window,
+            b.passes,
+            b.votes,
+        )
 
 
 def test_ties_go_to_the_earliest_decision():

@@ -40,8 +40,16 @@ def _clouds(seed: int = 5) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(300):
-        out.append(_strip(rng, int(rng.integers(3, 90)), int(rng.integers(0, 6)), rng.uniform(0, 4),
-                          rng.choice([0.0, 0.3, 2.0]), rng.uniform(0, np.pi)))
+        out.append(
+            _strip(
+                rng,
+                int(rng.integers(3, 90)),
+                int(rng.integers(0, 6)),
+                rng.uniform(0, 4),
+                rng.choice([0.0, 0.3, 2.0]),
+                rng.uniform(0, np.pi),
+            )
+        )
     for n in (64, 65, 70, 130, 400, 4500, 9000):  # beyond the pairwise sum's blocks of 128
         out.append(_strip(rng, n, 3, 2.0, 0.5, rng.uniform(0, np.pi)))
     # mid-points on three spots (a contour that runs back over itself pairs each point with
@@ -81,8 +89,20 @@ def _fit(contours, params, lib):
 
 def _same_fits(a, b) -> None:
     assert a.exact == b.exact
-    for name in ("mid_count", "mean", "fitted", "origin", "axis", "normal", "coeffs", "degree", "scale", "u_min",
-                 "u_max", "rms"):
+    for name in (
+        "mid_count",
+        "mean",
+        "fitted",
+        "origin",
+        "axis",
+        "normal",
+        "coeffs",
+        "degree",
+        "scale",
+        "u_min",
+        "u_max",
+        "rms",
+    ):
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype and np.array_equal(x, y), name
 
@@ -148,18 +168,43 @@ def test_scene_patches_fit_as_numpy_fits_them():
 def test_bad_fit_buffers_raise_value_errors():
     f = np.zeros(4)
     with pytest.raises(ValueError):  # a patch reaching past the mid-points
-        workspace.COMPILED.fit_patches(f, f, np.array([2], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
-                               np.zeros(2), np.zeros(2), np.zeros(6), np.zeros(1, np.int64), *(np.zeros(1),) * 4,
-                               np.zeros(1, np.uint8))
+        workspace.COMPILED.fit_patches(
+            f,
+            f,
+            np.array([2], np.int64),
+            np.array([4], np.int64),
+            1,
+            np.zeros(2),
+            5,
+            1.0,
+            np.zeros(2),
+            np.zeros(2),
+            np.zeros(6),
+            np.zeros(1, np.int64),
+            *(np.zeros(1),) * 4,
+            np.zeros(1, np.uint8),
+        )
     with pytest.raises(ValueError):  # coeffs of the wrong size
-        workspace.COMPILED.fit_patches(f, f, np.array([0], np.int64), np.array([4], np.int64), 1, np.zeros(2), 5, 1.0,
-                               np.zeros(2), np.zeros(2), np.zeros(5), np.zeros(1, np.int64), *(np.zeros(1),) * 4,
-                               np.zeros(1, np.uint8))
+        workspace.COMPILED.fit_patches(
+            f,
+            f,
+            np.array([0], np.int64),
+            np.array([4], np.int64),
+            1,
+            np.zeros(2),
+            5,
+            1.0,
+            np.zeros(2),
+            np.zeros(2),
+            np.zeros(5),
+            np.zeros(1, np.int64),
+            *(np.zeros(1),) * 4,
+            np.zeros(1, np.uint8),
+        )
 
 
 def _decide_both(b, boxes, cp, cw, params, size):
-    return [decide_windows(b, boxes, cp, cw, params, size, ws=_with_lib(lib)).dec
-            for lib in (workspace.COMPILED, None)]
+    return [decide_windows(b, boxes, cp, cw, params, size, ws=_with_lib(lib)).dec for lib in (workspace.COMPILED, None)]
 
 
 def _same_decisions(a, b) -> None:
@@ -169,8 +214,13 @@ def _same_decisions(a, b) -> None:
 
 
 @needs_native
-@pytest.mark.parametrize("params", [detector.Params(), detector.Params(
-    intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7)])
+@pytest.mark.parametrize(
+    "params",
+    [
+        detector.Params(),
+        detector.Params(intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7),
+    ],
+)
 def test_decisions_match_numpy(params):
     decided = 0
     for b, boxes, cp, cw, size in _scene_windows():
@@ -187,8 +237,9 @@ def test_a_region_of_no_width_is_decided_by_numpy():
     img = np.zeros((80, 80), np.uint8)
     img[39, 5:75] = 1
     img[10:34, 30:32] = img[46:70, 44:46] = 1  # a slanting line below, cut by the other
-    found = detector.paper.patches.find_patches(img[None], np.array([[0, 0, 80, 80]], np.int64), np.array([0]),
-                                          np.array([0]), detector.Params())
+    found = detector.paper.patches.find_patches(
+        img[None], np.array([[0, 0, 80, 80]], np.int64), np.array([0]), np.array([0]), detector.Params()
+    )
     rows = np.flatnonzero(found.kept)
     fb = batch_fit.fit_batch(found.points, found.start[rows], found.length[rows], detector.Params())
     assert len(rows) == 3 and fb.fitted.all() and [1.0, 0.0] in fb.axis.tolist()
@@ -208,8 +259,11 @@ def test_a_region_of_no_width_is_decided_by_numpy():
         fast = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80), _with_lib(Recorder()))
         slow = decide_batch(fb, boxes, ent_window, ent_patch, detector.Params(), (80, 80), _with_lib(None))
         _same_decisions(fast, slow)
-    assert calls == [True, False] and fast.valid.sum() == 0 < int(decide_batch(
-        fb, np.array([[20, 20, 60, 60]], np.int64), ent_window, ent_patch, detector.Params(), (80, 80)).valid.sum())
+    assert calls == [True, False] and fast.valid.sum() == 0 < int(
+        decide_batch(
+            fb, np.array([[20, 20, 60, 60]], np.int64), ent_window, ent_patch, detector.Params(), (80, 80)
+        ).valid.sum()
+    )
 
 
 @needs_native
@@ -220,14 +274,71 @@ def test_bad_decide_buffers_raise_value_errors():
     for bad in (dict(ent_window=i(1, 0)), dict(ent_patch=i(0, 2)), dict(ent_window=i(0, 5))):
         args = {**good, **bad}
         with pytest.raises(ValueError):
-            workspace.COMPILED.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
-                                      i(0, 0, 9, 9), f(1), 1, args["ent_window"], args["ent_patch"], 2, 0.25, 20.0,
-                                      1.5, 10.0, 10.0, np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1),
-                                      f(2))
+            workspace.COMPILED.decide_windows(
+                f(4),
+                f(4),
+                f(4),
+                f(12),
+                6,
+                i(1, 1),
+                f(2),
+                f(4),
+                np.ones(2, np.uint8),
+                2,
+                i(0, 0, 9, 9),
+                f(1),
+                1,
+                args["ent_window"],
+                args["ent_patch"],
+                2,
+                0.25,
+                20.0,
+                1.5,
+                10.0,
+                10.0,
+                np.zeros(1, np.uint8),
+                f(1),
+                f(1),
+                i(0),
+                i(0),
+                f(1),
+                f(1),
+                f(1),
+                f(2),
+            )
     with pytest.raises(ValueError):  # distances of the wrong size
-        workspace.COMPILED.decide_windows(f(4), f(4), f(4), f(12), 6, i(1, 1), f(2), f(4), np.ones(2, np.uint8), 2,
-                                  i(0, 0, 9, 9), f(1), 1, i(0, 0), i(0, 1), 2, 0.25, 20.0, 1.5, 10.0, 10.0,
-                                  np.zeros(1, np.uint8), f(1), f(1), i(0), i(0), f(1), f(1), f(1), f(3))
+        workspace.COMPILED.decide_windows(
+            f(4),
+            f(4),
+            f(4),
+            f(12),
+            6,
+            i(1, 1),
+            f(2),
+            f(4),
+            np.ones(2, np.uint8),
+            2,
+            i(0, 0, 9, 9),
+            f(1),
+            1,
+            i(0, 0),
+            i(0, 1),
+            2,
+            0.25,
+            20.0,
+            1.5,
+            10.0,
+            10.0,
+            np.zeros(1, np.uint8),
+            f(1),
+            f(1),
+            i(0),
+            i(0),
+            f(1),
+            f(1),
+            f(1),
+            f(3),
+        )
 
 
 @needs_native

@@ -29,8 +29,9 @@ def test_stride_equal_to_size_tiles_without_overlap():
     assert covered == 96 * 64
 
 
-@pytest.mark.parametrize("width,height,win,stride", [(100, 70, 32, 32), (101, 64, 64, 32), (640, 480, 64, 48),
-                                                    (77, 91, 20, 7)])
+@pytest.mark.parametrize(
+    "width,height,win,stride", [(100, 70, 32, 32), (101, 64, 64, 32), (640, 480, 64, 48), (77, 91, 20, 7)]
+)
 def test_last_window_of_each_row_and_column_touches_the_border(width, height, win, stride):
     boxes = window_boxes(width, height, win, win, stride)
     assert max(b[2] for b in boxes) == width

@@ -43,8 +43,9 @@ SIZE = (320, 240)
 RED, BLUE = (60, 60, 200), (200, 120, 30)
 
 
-def crossing_scene(angles=(30.0, 125.0), colors=(RED, BLUE), first_on_top=False, widths=(16.0, 16.0),
-                   shadow=0.55, size=SIZE):
+def crossing_scene(
+    angles=(30.0, 125.0), colors=(RED, BLUE), first_on_top=False, widths=(16.0, 16.0), shadow=0.55, size=SIZE
+):
     """Two straight tubes through the middle; `first_on_top` paints strand 0 last."""
     c = (size[0] / 2, size[1] / 2)
     strands = [draw.Strand(draw.line(c, a, 300), w, col) for a, w, col in zip(angles, widths, colors)]
@@ -80,6 +81,7 @@ def only_candidate(scene):
 
 # --- skeleton -------------------------------------------------------------------------------------
 
+
 def test_thinning_gives_connected_one_pixel_lines():
     mask = np.zeros((120, 160), np.uint8)
     cv2.line(mask, (10, 20), (150, 100), 1, 15)
@@ -101,8 +103,9 @@ def test_an_x_of_two_bands_is_one_candidate_with_four_arms(angle):
     mask = np.zeros((200, 240), np.uint8)
     for a in (0.0, angle):
         d = np.array([math.cos(math.radians(a)), math.sin(math.radians(a))]) * 110
-        cv2.line(mask, tuple((np.array([120, 100]) - d).astype(int)), tuple((np.array([120, 100]) + d).astype(int)),
-                 1, 14)
+        cv2.line(
+            mask, tuple((np.array([120, 100]) - d).astype(int)), tuple((np.array([120, 100]) + d).astype(int)), 1, 14
+        )
     m = mask.astype(bool)
     graph = build_graph(thin(m))
     radius = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
@@ -139,13 +142,16 @@ def test_a_curved_wire_has_no_crossing():
 
 def test_a_tube_end_touching_another_tube_is_no_crossing():
     # a T: three arms, not four
-    strands = [draw.Strand(draw.line((160, 120), 0.0, 260), 16, RED),
-               draw.Strand(draw.resample([[160, 120], [160, 230]]), 16, BLUE)]
+    strands = [
+        draw.Strand(draw.line((160, 120), 0.0, 260), 16, RED),
+        draw.Strand(draw.resample([[160, 120], [160, 230]]), 16, BLUE),
+    ]
     result, _ = run(draw.render(strands, SIZE, (25, 25, 25)))
     assert result.tangles == ()
 
 
 # --- the method end to end -------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("first_on_top", [False, True])
 @pytest.mark.parametrize("same_colour", [False, True])
@@ -226,6 +232,7 @@ def test_external_mask_wins():
 
 # --- the cues, one by one (score > 0 must mean the true top strand) ------------------------------
 
+
 @pytest.fixture(scope="module")
 def same_colour_crossings():
     """A same-colour crossing with each strand on top once, as (image data, frame, sign)."""
@@ -289,7 +296,6 @@ def test_parmar_nearest_patch_cue_votes_for_the_top():
         assert sign * res.score > 0
 
 
-
 def test_lazy_tiles_sample_what_the_whole_images_hold():
     """`Images` computes its images tile by tile where samples fall; they must read what the
     images computed whole would give, bit for bit, wherever the points are (outside the
@@ -315,6 +321,7 @@ def test_lazy_tiles_sample_what_the_whole_images_hold():
 
 # --- the combination -------------------------------------------------------------------------------
 
+
 def test_probability_is_odd_and_monotone():
     scores = {"colour": 0.3, "core_shading": 1.2, "axis_profile": -0.1, "edges": 0.4, "shadow": 0.05, "parmar": 0.2}
     p = probability(scores)
@@ -327,6 +334,7 @@ def test_probability_is_odd_and_monotone():
 
 # --- the recording -----------------------------------------------------------------------------------
 
+
 def test_recording_shows_the_strands_cues(tmp_path):
     from tangle_viz.viz.rrdio import read_entities
     from tangle_viz.viz.stream import write_recording
@@ -335,9 +343,17 @@ def test_recording_shows_the_strands_cues(tmp_path):
     path = tmp_path / "strands.rrd"
     result = write_recording(path, scene.image, Params(), method="strands")
     ents = read_entities(path)
-    for entity in ("/strands/mask", "/strands/skeleton", "/strands/junctions/clusters",
-                   "/strands/junctions/candidates", "/strands/junctions/arms", "/strands/cues/axes",
-                   "/strands/cues/core", "/strands/cues/summary", "/tangles/over"):
+    for entity in (
+        "/strands/mask",
+        "/strands/skeleton",
+        "/strands/junctions/clusters",
+        "/strands/junctions/candidates",
+        "/strands/junctions/arms",
+        "/strands/cues/axes",
+        "/strands/cues/core",
+        "/strands/cues/summary",
+        "/tangles/over",
+    ):
         assert entity in ents, entity
     text = ents["/strands/cues/summary"][0]["TextDocument:text"][0]
     assert all(name in text for name in CUE_NAMES)
@@ -381,7 +397,8 @@ def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
             if near:
                 found += 1
                 right += angle_diff(near[0].over_angle_deg, c["over_angle_deg"]) < angle_diff(
-                    near[0].over_angle_deg, c["under_angle_deg"])
+                    near[0].over_angle_deg, c["under_angle_deg"]
+                )
     assert found >= 0.95 * len(labelled)
     assert right >= 0.95 * found
 

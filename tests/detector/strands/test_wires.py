@@ -11,8 +11,7 @@ from detector import Params
 from detector.strands import crossing, wires
 from detector.trace import Recorder
 from tangle_viz.evaluation import metrics
-from tangle_viz.scenes import draw, synth
-from tangle_viz.scenes import backgrounds
+from tangle_viz.scenes import backgrounds, draw, synth
 
 
 def _checker(size=(640, 480), seed=7):
@@ -30,8 +29,11 @@ def test_a_checkerboard_alone_gives_no_tangle_and_a_warning():
     assert any("give --mask or --color" in w for w in after.warnings), after.warnings
 
 
-@pytest.mark.xfail(strict=True, reason="known miss (README): the wire mask loses the tubes where they merge with "
-                   "the squares; before this change the crossing was missed too, among 8 false tangles")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known miss (README): the wire mask loses the tubes where they merge with "
+    "the squares; before this change the crossing was missed too, among 8 false tangles",
+)
 def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
     scene = draw.x_crossing(background=_checker(), widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30)))
     res = detector.detect(scene.image)
@@ -42,8 +44,11 @@ def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
     assert 0.0 <= near[0].crossing_confidence <= 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="known miss (README): on the coffee photograph the tubes merge with the cup's "
-                   "regions in the Otsu mask and are dropped with them")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known miss (README): on the coffee photograph the tubes merge with the cup's "
+    "regions in the Otsu mask and are dropped with them",
+)
 def test_a_drawn_crossing_on_a_photograph_is_found():
     pytest.importorskip("skimage")
     photo = backgrounds.load_photo("coffee")
@@ -54,8 +59,11 @@ def test_a_drawn_crossing_on_a_photograph_is_found():
     assert any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in res.tangles)
 
 
-@pytest.mark.xfail(strict=True, reason="known limit (README): a long flat band of a wire's width passes; in the "
-                   "fitted model its elongation outweighs the missing tube shading")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limit (README): a long flat band of a wire's width passes; in the "
+    "fitted model its elongation outweighs the missing tube shading",
+)
 def test_flat_printed_bands_are_dropped_and_say_why_while_tubes_are_kept():
     """A flat-coloured band of a wire's width (a printed stripe) and a shaded tube beside it:
     the tube's branch is kept, the stripe's dropped with its reason, and the trace has both."""
@@ -84,11 +92,21 @@ def test_an_external_mask_is_taken_as_it_is():
 
 
 def test_crossing_confidence_is_a_probability_ordered_by_its_evidence():
-    good = {"arm_wire": 0.95, "arm_width_ratio": 0.05, "strand_width_ratio": 0.1, "bend": 5.0, "angle": 70.0,
-            "top_margin": 0.9}
+    good = {
+        "arm_wire": 0.95,
+        "arm_width_ratio": 0.05,
+        "strand_width_ratio": 0.1,
+        "bend": 5.0,
+        "angle": 70.0,
+        "top_margin": 0.9,
+    }
     p_good = crossing.crossing_confidence(good)
-    worse = [dict(good, arm_wire=0.1), dict(good, arm_width_ratio=1.0), dict(good, strand_width_ratio=1.5),
-             dict(good, top_margin=0.0)]
+    worse = [
+        dict(good, arm_wire=0.1),
+        dict(good, arm_width_ratio=1.0),
+        dict(good, strand_width_ratio=1.5),
+        dict(good, top_margin=0.0),
+    ]
     for f in worse:
         assert 0.0 <= crossing.crossing_confidence(f) < p_good <= 1.0
     extreme = {k: 1e9 for k in good}
@@ -113,9 +131,19 @@ def test_crossing_confidence_metrics():
 
 
 def test_wire_probability_reasons_name_the_weakest_measurement():
-    base = {"ridge_mean": 40.0, "ridge_max": 20.0, "tube_contrast": 30.0, "shading_ratio": 0.6, "depth": 50.0,
-            "paired_edges": 0.8, "width_spread": 0.05, "elongation": 20.0, "length": 300.0, "centre_std": 0.1,
-            "free_ends": 0}
+    base = {
+        "ridge_mean": 40.0,
+        "ridge_max": 20.0,
+        "tube_contrast": 30.0,
+        "shading_ratio": 0.6,
+        "depth": 50.0,
+        "paired_edges": 0.8,
+        "width_spread": 0.05,
+        "elongation": 20.0,
+        "length": 300.0,
+        "centre_std": 0.1,
+        "free_ends": 0,
+    }
     p, _ = wires.wire_probability(base)
     flat = dict(base, ridge_mean=0.0, ridge_max=0.0, tube_contrast=0.0, shading_ratio=0.0)
     p_flat, why = wires.wire_probability(flat)

@@ -29,8 +29,14 @@ NOBODY = 65534
 
 
 def run_cli(*args, cwd=None, timeout=60, launcher=()) -> subprocess.CompletedProcess:
-    return subprocess.run([*launcher, sys.executable, "-m", "tangle_viz.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, cwd=cwd or REPO, env=repo_env())
+    return subprocess.run(
+        [*launcher, sys.executable, "-m", "tangle_viz.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd or REPO,
+        env=repo_env(),
+    )
 
 
 def one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
@@ -113,8 +119,21 @@ def files(tmp_path_factory, scene):
     return d
 
 
-BAD_IMAGES = ["nope.png", "folder.png", "a_file/x.png", "pipe.png", "notes.png", "empty.png", "cut.png",
-              "cut.jpg", "cut_marked.jpg", "garbled.png", "row.png", "bomb.png", "bomb.jpg"]
+BAD_IMAGES = [
+    "nope.png",
+    "folder.png",
+    "a_file/x.png",
+    "pipe.png",
+    "notes.png",
+    "empty.png",
+    "cut.png",
+    "cut.jpg",
+    "cut_marked.jpg",
+    "garbled.png",
+    "row.png",
+    "bomb.png",
+    "bomb.jpg",
+]
 SPECIAL = ["/proc/self/mem", "/dev/zero"]
 
 
@@ -160,6 +179,7 @@ def _jpeg_claiming(width: int, height: int, real_jpeg: bytes) -> bytes:
 
 # --- paths that are not image files ---------------------------------------------------------
 
+
 def test_missing_path(files):
     image_error(files / "nope.png", "no such file")
 
@@ -182,8 +202,9 @@ def test_unreadable_file(files):
         launcher = ("setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups")
         # that user must be able to reach the project itself (a clone inside a private 0700
         # folder, as `mktemp -d` makes, is out of its reach)
-        reach = subprocess.run([*launcher, sys.executable, "-c", "import tangle_viz.cli"], cwd="/",
-                               capture_output=True, timeout=60)
+        reach = subprocess.run(
+            [*launcher, sys.executable, "-c", "import tangle_viz.cli"], cwd="/", capture_output=True, timeout=60
+        )
         if reach.returncode != 0:
             pytest.skip("the unprivileged user cannot read this checkout")
     with tempfile.TemporaryDirectory() as d:
@@ -212,6 +233,7 @@ def test_device_is_refused(batch):
 
 # --- files that are not (whole) images ----------------------------------------------------
 
+
 def test_not_an_image(batch, files):
     batch_error(batch, files / "notes.png", "not an image")
 
@@ -238,6 +260,7 @@ def test_garbled_png(batch, files):
 
 
 # --- image sizes ----------------------------------------------------------------------------
+
 
 def test_image_smaller_than_one_window(files):
     """Accepted (searched as one clipped window), with a one-line warning and a JSON warning."""
@@ -268,6 +291,7 @@ def test_jpeg_bomb_refused_from_its_header(batch, files):
 
 # --- image kinds that are accepted ------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def accepted(files):
     """One run over the drawn image saved as BGR, BGRA, 16-bit and grayscale PNGs."""
@@ -297,6 +321,7 @@ def test_grayscale_accepted(accepted, scene):
 
 # --- bad options and configs (exit 2, nothing on stdout) --------------------------------------
 
+
 def test_unknown_colour(files):
     usage_error(files / "x.png", "--color", "blurple", needles=("--color", "blurple"))
 
@@ -322,8 +347,9 @@ def test_malformed_toml(files):
 
 
 def test_wrong_typed_toml(files):
-    usage_error(files / "x.png", "--config", files / "typed.toml",
-                needles=(str(files / "typed.toml"), "window_width", "wide"))
+    usage_error(
+        files / "x.png", "--config", files / "typed.toml", needles=(str(files / "typed.toml"), "window_width", "wide")
+    )
 
 
 def test_missing_config(files):
@@ -356,6 +382,7 @@ def test_params_command_reports_bad_config_too(files):
 
 
 # --- batches ----------------------------------------------------------------------------------
+
 
 def test_batch_goes_on_past_bad_images(files):
     good, bad = files / "x.png", [files / "empty.png", files / "nope.png", files / "cut.jpg"]

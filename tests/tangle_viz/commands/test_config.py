@@ -29,6 +29,7 @@ def usage_error(**kw) -> str:
 
 # --- loading ---------------------------------------------------------------------------------------
 
+
 def test_good_file_under_params_table(tmp_path):
     path = write(tmp_path, '[params]\nblur_sigma = 2.5\nwindow_width = 48\ncolors = ["red", "#00ff00"]\n')
     p = build_params(path)
@@ -45,11 +46,14 @@ def test_integer_valued_float_is_accepted_for_int_knob(tmp_path):
     assert build_params(write(tmp_path, "[params]\nwindow_width = 96.0\n")).window_width == 96
 
 
-@pytest.mark.parametrize("text, words", [
-    ("[params]\nsigma = 2\n", ["sigma", "unknown", "blur_sigma"]),  # names the key and suggests the knob
-    ("[params]\nblurr_sigma = 2\n", ["blurr_sigma", "blur_sigma"]),
-    ("[params]\nnot_a_knob = 1\n", ["not_a_knob", "tangle-viz params"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[params]\nsigma = 2\n", ["sigma", "unknown", "blur_sigma"]),  # names the key and suggests the knob
+        ("[params]\nblurr_sigma = 2\n", ["blurr_sigma", "blur_sigma"]),
+        ("[params]\nnot_a_knob = 1\n", ["not_a_knob", "tangle-viz params"]),
+    ],
+)
 def test_unknown_key_is_rejected_by_name(tmp_path, text, words):
     path = write(tmp_path, text)
     msg = usage_error(config=path)
@@ -58,29 +62,35 @@ def test_unknown_key_is_rejected_by_name(tmp_path, text, words):
         assert w in msg
 
 
-@pytest.mark.parametrize("text, words", [
-    ('[params]\nblur_sigma = "wide"\n', ["blur_sigma", "number", "[0, 20]", "'wide'"]),
-    ("[params]\nwindow_width = 6.5\n", ["window_width", "integer", "[8, 4096]", "6.5"]),
-    ("[params]\nwindow_width = true\n", ["window_width", "integer", "[8, 4096]"]),
-    ('[params]\ncolor_mode = "lab"\n', ["color_mode", "'hue'", "'rgb'", "'lab'"]),
-    ("[params]\ncolor_mode = 3\n", ["color_mode", "'hue'", "'rgb'"]),
-    ('[params]\ncolors = ["mauve-ish"]\n', ["colors", "mauve-ish", "#rrggbb"]),
-    ("[params]\ncolors = 5\n", ["colors", "list"]),
-    ("[params]\nblur_ksize = 4\n", ["blur_ksize", "odd"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('[params]\nblur_sigma = "wide"\n', ["blur_sigma", "number", "[0, 20]", "'wide'"]),
+        ("[params]\nwindow_width = 6.5\n", ["window_width", "integer", "[8, 4096]", "6.5"]),
+        ("[params]\nwindow_width = true\n", ["window_width", "integer", "[8, 4096]"]),
+        ('[params]\ncolor_mode = "lab"\n', ["color_mode", "'hue'", "'rgb'", "'lab'"]),
+        ("[params]\ncolor_mode = 3\n", ["color_mode", "'hue'", "'rgb'"]),
+        ('[params]\ncolors = ["mauve-ish"]\n', ["colors", "mauve-ish", "#rrggbb"]),
+        ("[params]\ncolors = 5\n", ["colors", "list"]),
+        ("[params]\nblur_ksize = 4\n", ["blur_ksize", "odd"]),
+    ],
+)
 def test_bad_value_names_key_and_allowed_values(tmp_path, text, words):
     msg = usage_error(config=write(tmp_path, text))
     for w in words:
         assert w in msg, (w, msg)
 
 
-@pytest.mark.parametrize("key, value, bounds", [
-    ("window_width", 4, "[8, 4096]"),
-    ("blur_sigma", 21, "[0, 20]"),
-    ("min_confidence", -0.1, "[0, 1]"),
-    ("min_passes", 9, "[1, 8]"),
-    ("max_megapixels", 0, "[0.0001, 10000]"),
-])
+@pytest.mark.parametrize(
+    "key, value, bounds",
+    [
+        ("window_width", 4, "[8, 4096]"),
+        ("blur_sigma", 21, "[0, 20]"),
+        ("min_confidence", -0.1, "[0, 1]"),
+        ("min_passes", 9, "[1, 8]"),
+        ("max_megapixels", 0, "[0.0001, 10000]"),
+    ],
+)
 def test_out_of_range_names_key_and_range(tmp_path, key, value, bounds):
     msg = usage_error(config=write(tmp_path, f"[params]\n{key} = {value}\n"))
     assert key in msg and bounds in msg and str(value) in msg
@@ -107,11 +117,14 @@ def test_malformed_toml(tmp_path, text):
     assert "malformed TOML" in msg and str(path) in msg
 
 
-@pytest.mark.parametrize("text, words", [
-    ("params = 3\n", ["params", "table"]),
-    ("[params.blur_sigma]\nvalue = 2\n", ["blur_sigma", "table"]),
-    ("[parms]\nblur_sigma = 2\n", ["parms", "table"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("params = 3\n", ["params", "table"]),
+        ("[params.blur_sigma]\nvalue = 2\n", ["blur_sigma", "table"]),
+        ("[parms]\nblur_sigma = 2\n", ["parms", "table"]),
+    ],
+)
 def test_wrong_typed_toml(tmp_path, text, words):
     msg = usage_error(config=write(tmp_path, text))
     for w in words:
@@ -128,10 +141,19 @@ def test_missing_and_unreadable_config(tmp_path):
 
 # --- --set -------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("text, value", [
-    ("2", 2), ("2.5", 2.5), ('"hue"', "hue"), ("rgb", "rgb"), ('["red", "blue"]', ["red", "blue"]),
-    ("red,blue", "red,blue"), ("-1", -1),
-])
+
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("2", 2),
+        ("2.5", 2.5),
+        ('"hue"', "hue"),
+        ("rgb", "rgb"),
+        ('["red", "blue"]', ["red", "blue"]),
+        ("red,blue", "red,blue"),
+        ("-1", -1),
+    ],
+)
 def test_parse_value(text, value):
     assert parse_value(text) == value
 
@@ -142,12 +164,15 @@ def test_set_overrides_the_file(tmp_path):
     assert (p.blur_sigma, p.window_width, p.colors, p.window_stride) == (3.0, 48, ("red", "blue"), 8)
 
 
-@pytest.mark.parametrize("item, words", [
-    ("blur_sigma", ["--set", "KEY=VALUE"]),
-    ("=3", ["--set", "KEY=VALUE"]),
-    ("sigma=3", ["--set", "sigma", "blur_sigma"]),
-    ("window_width=huge", ["--set", "window_width", "[8, 4096]"]),
-])
+@pytest.mark.parametrize(
+    "item, words",
+    [
+        ("blur_sigma", ["--set", "KEY=VALUE"]),
+        ("=3", ["--set", "KEY=VALUE"]),
+        ("sigma=3", ["--set", "sigma", "blur_sigma"]),
+        ("window_width=huge", ["--set", "window_width", "[8, 4096]"]),
+    ],
+)
 def test_bad_set(item, words):
     msg = usage_error(sets=[item])
     for w in words:
@@ -165,6 +190,7 @@ def test_bad_color_option_is_blamed_on_color():
 
 
 # --- the command line ----------------------------------------------------------------------------
+
 
 def run(capsys, *argv):
     code = cli.main(list(argv))
@@ -212,8 +238,9 @@ def test_params_write_round_trip(tmp_path, capsys):
     for s in sets:
         argv += ["--set", s]
     assert run(capsys, *argv)[0] == 0
-    expected = Params(blur_sigma=2.75, colors=("red", "#00ff7f"), color_mode="rgb", window_width=40,
-                      min_confidence=0.125)
+    expected = Params(
+        blur_sigma=2.75, colors=("red", "#00ff7f"), color_mode="rgb", window_width=40, min_confidence=0.125
+    )
     assert build_params(tuned) == expected
     assert tomllib.loads(tuned.read_text())["params"]["colors"] == ["red", "#00ff7f"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["start.toml", "tuned.toml"]  # no temp files
@@ -245,8 +272,18 @@ def test_parameters_are_stored_in_json_line_and_recording(tmp_path, capsys, x_cr
     cv2.imwrite(str(image), x_crossing((160, 120), length=160).image)
     config = write(tmp_path, "[params]\nwindow_width = 48\nwindow_height = 40\n")
     rrd = tmp_path / "x.rrd"
-    code, out, err = run(capsys, "detect", str(image), str(image), "--config", str(config),
-                         "--set", "blur_sigma=2.25", "--save", str(rrd))
+    code, out, err = run(
+        capsys,
+        "detect",
+        str(image),
+        str(image),
+        "--config",
+        str(config),
+        "--set",
+        "blur_sigma=2.25",
+        "--save",
+        str(rrd),
+    )
     assert code == 0, err
     expected = Params(window_width=48, window_height=40, blur_sigma=2.25).to_dict()
     records = [json.loads(line) for line in out.splitlines()]

@@ -61,6 +61,7 @@ def test_per_image_recordings_skip_bad_images(images, tmp_path):
 
 # --- interrupted runs -----------------------------------------------------------------------
 
+
 def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, Path]:
     """Start a long recording run; once the recording has data, send `sig`. 120 images (some
     ten seconds; the run is stopped long before) so that the signal lands mid-run even when
@@ -68,8 +69,14 @@ def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, 
     _, demo = images
     out = tmp_path / "final" / "run.rrd"
     js = tmp_path / "final" / "run.jsonl"
-    proc = subprocess.Popen(cli("detect", *[demo] * 120, "--save", out, "--json", js), cwd=REPO, env=repo_env(),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cli("detect", *[demo] * 120, "--save", out, "--json", js),
+        cwd=REPO,
+        env=repo_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         partial = list(out.parent.glob(".run.rrd.*.tmp")) if out.parent.exists() else []
@@ -107,6 +114,7 @@ def test_sigkill_leaves_no_file_under_the_final_name(images, tmp_path):
 
 
 # --- servers stay local ----------------------------------------------------------------------
+
 
 def test_bind_without_serve_is_refused(images):
     proc = run_cli("detect", images[0], "--bind", "0.0.0.0")

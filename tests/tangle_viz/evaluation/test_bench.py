@@ -16,8 +16,23 @@ from tangle_viz.evaluation import bench
 
 def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     out, md = tmp_path / "bench.json", tmp_path / "bench.md"
-    rc = main(["bench", "--repeat", "2", "--ref-repeat", "1", "--rec-repeat", "1", "--photos", "1",
-               "--json", str(out), "--markdown", str(md)])
+    rc = main(
+        [
+            "bench",
+            "--repeat",
+            "2",
+            "--ref-repeat",
+            "1",
+            "--rec-repeat",
+            "1",
+            "--photos",
+            "1",
+            "--json",
+            str(out),
+            "--markdown",
+            str(md),
+        ]
+    )
     assert rc == 0
     report = json.loads(out.read_text())
     rows = {(r["method"], r["size"]): r for r in report["methods"]}
@@ -57,8 +72,11 @@ def test_a_childs_peak_memory_is_its_own():
     # reads each process's own high-water mark instead
     ballast = bytearray(300 * 2**20)
     ballast[::4096] = b"\1" * len(ballast[::4096])  # resident, not just reserved
-    child = subprocess.Popen([sys.executable, "-c", "import sys, time; sys.stdout.write('up\\n'); sys.stdout.flush(); "
-                              "time.sleep(30)"], stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; sys.stdout.write('up\\n'); sys.stdout.flush(); time.sleep(30)"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert child.stdout.readline() == "up\n"
         kb = bench._high_water_kb(child.pid)
@@ -74,8 +92,10 @@ def test_a_childs_peak_memory_is_its_own():
 def test_progress_lines_tell_how_many_images_are_done(tmp_path):
     log = tmp_path / "stderr.txt"
     assert bench._images_done(log) == 0  # not written yet
-    log.write_text("eval [##.....] 100/1000 3 s, ETA 27 s  img0099.jpg\nwarning: x\n"
-                   "eval [####...] 200/1000 6 s, ETA 24 s  img0201.png\n")
+    log.write_text(
+        "eval [##.....] 100/1000 3 s, ETA 27 s  img0099.jpg\nwarning: x\n"
+        "eval [####...] 200/1000 6 s, ETA 24 s  img0201.png\n"
+    )
     assert bench._images_done(log) == 200
 
 

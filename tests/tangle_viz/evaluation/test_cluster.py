@@ -35,8 +35,9 @@ def local_cluster():
     distributed = pytest.importorskip("distributed")
     # threads in this process, talking over TCP: the tasks and results are serialized as on a
     # real cluster, without two worker processes to start
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, host="127.0.0.1",
-                                  protocol="tcp", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, host="127.0.0.1", protocol="tcp", dashboard_address=None
+    ) as cluster:
         yield cluster
 
 
@@ -59,8 +60,9 @@ def wait_idle(cluster, timeout=20.0):
 
 
 def test_eval_on_the_cluster_gives_the_local_rows(tmp_path, dataset, local_cluster):
-    code, local = run_eval(dataset, tmp_path / "local.json", "--jobs", "1", "--review", str(tmp_path / "rl"),
-                           "--no-progress")
+    code, local = run_eval(
+        dataset, tmp_path / "local.json", "--jobs", "1", "--review", str(tmp_path / "rl"), "--no-progress"
+    )
     assert code == 0
     address = local_cluster.scheduler_address
     code, remote = run_eval(dataset, tmp_path / "remote.json", "--cluster", address, "--review", str(tmp_path / "rr"))
@@ -70,8 +72,9 @@ def test_eval_on_the_cluster_gives_the_local_rows(tmp_path, dataset, local_clust
     assert sum(r["n_tangles"] for r in local["rows"]) > 0 and all(r["review"] for r in local["rows"])
     assert remote["cluster"] == address and remote["jobs"] is None
     drop = {"time_ms_per_image", "wall_s"}
-    assert ({k: v for k, v in remote["totals"].items() if k not in drop}
-            == {k: v for k, v in local["totals"].items() if k not in drop})
+    assert {k: v for k, v in remote["totals"].items() if k not in drop} == {
+        k: v for k, v in local["totals"].items() if k not in drop
+    }
     # the workers wrote the review recordings and pictures where the client said
     names = sorted(p.name for p in (tmp_path / "rl").iterdir())
     assert sorted(p.name for p in (tmp_path / "rr").iterdir()) == names and len(names) == 3 * 2 + 2
@@ -80,8 +83,9 @@ def test_eval_on_the_cluster_gives_the_local_rows(tmp_path, dataset, local_clust
 
 
 def test_progress_bar_counts_the_cluster_results(tmp_path, dataset, local_cluster, capsys):
-    code, report = run_eval(dataset, tmp_path / "r.json", "--cluster", local_cluster.scheduler_address,
-                            "--jobs", "1", "--limit", "2")
+    code, report = run_eval(
+        dataset, tmp_path / "r.json", "--cluster", local_cluster.scheduler_address, "--jobs", "1", "--limit", "2"
+    )
     out, err = capsys.readouterr()
     assert code == 0 and report["jobs"] == 1 and len(report["rows"]) == 2
     assert "eval [" in err and "2/2" in err  # not a terminal: one line per 10 %
@@ -141,8 +145,16 @@ def test_ctrl_c_writes_no_report_and_no_index(tmp_path, dataset, local_cluster, 
         raise KeyboardInterrupt
 
     monkeypatch.setattr(ev.Progress, "update", interrupt)  # Ctrl-C when the first image is in
-    code, report = run_eval(dataset, tmp_path / "r.json", "--cluster", local_cluster.scheduler_address,
-                            "--review", str(tmp_path / "rev"), "--record", str(tmp_path / "m.rrd"))
+    code, report = run_eval(
+        dataset,
+        tmp_path / "r.json",
+        "--cluster",
+        local_cluster.scheduler_address,
+        "--review",
+        str(tmp_path / "rev"),
+        "--record",
+        str(tmp_path / "m.rrd"),
+    )
     assert code == 130 and report is None and "interrupted" in capsys.readouterr().err
     wait_idle(local_cluster)
     left = sorted(p.name for p in (tmp_path / "rev").iterdir())
@@ -150,8 +162,18 @@ def test_ctrl_c_writes_no_report_and_no_index(tmp_path, dataset, local_cluster, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rev"]
 
 
-@pytest.mark.parametrize("address", ["127.0.0.1:8786", "tcp://127.0.0.1", "tcp://127.0.0.1:http",
-                                     "http://127.0.0.1:8786", "tcp://:8786", "tcp://127.0.0.1:70000", ""])
+@pytest.mark.parametrize(
+    "address",
+    [
+        "127.0.0.1:8786",
+        "tcp://127.0.0.1",
+        "tcp://127.0.0.1:http",
+        "http://127.0.0.1:8786",
+        "tcp://:8786",
+        "tcp://127.0.0.1:70000",
+        "",
+    ],
+)
 def test_malformed_address_is_a_usage_error(tmp_path, dataset, capsys, address):
     code, report = run_eval(dataset, tmp_path / "r.json", "--cluster", address)
     err = capsys.readouterr().err
@@ -186,12 +208,13 @@ def test_relative_image_paths_are_read_from_the_clients_folder(tmp_path, monkeyp
     elsewhere = tmp_path / "worker"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    jobs = [ev._Job(i, name, {"crossings": []}, detector.Params(), detector.DEFAULT_METHOD, 12.0, None,
-                    str(tmp_path)) for i, name in enumerate(["set/a.png", "set/missing.png"])]
+    jobs = [
+        ev._Job(i, name, {"crossings": []}, detector.Params(), detector.DEFAULT_METHOD, 12.0, None, str(tmp_path))
+        for i, name in enumerate(["set/a.png", "set/missing.png"])
+    ]
     found, missing = (ev._run_one(j)[0] for j in jobs)
     assert "error" not in found and found["image"] == "set/a.png" and found["n_tangles"] >= 1
     assert missing["error"].startswith("set/missing.png:") and str(tmp_path) not in missing["error"]
-
 
 
 def test_a_cancelled_task_is_one_error(local_cluster):

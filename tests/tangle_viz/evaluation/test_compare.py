@@ -29,19 +29,51 @@ def compared(tmp_path_factory):
     a.write_text(to_toml(SETTING_A))
     b.write_text(to_toml(SETTING_B))
     rrd, js = d / "out" / "cmp.rrd", d / "cmp.json"
-    code = cli.main(["compare", str(image), "--method", "paper", "--config", str(a), "--config", str(b),
-                     "--save", str(rrd), "--json", str(js)])
+    code = cli.main(
+        [
+            "compare",
+            str(image),
+            "--method",
+            "paper",
+            "--config",
+            str(a),
+            "--config",
+            str(b),
+            "--save",
+            str(rrd),
+            "--json",
+            str(js),
+        ]
+    )
     assert code == 0
-    return {"dir": d, "image": image, "rrd": rrd, "summary": json.loads(js.read_text()),
-            "ents": read_entities(rrd), "a": a, "b": b}
+    return {
+        "dir": d,
+        "image": image,
+        "rrd": rrd,
+        "summary": json.loads(js.read_text()),
+        "ents": read_entities(rrd),
+        "a": a,
+        "b": b,
+    }
 
 
 def test_recording_holds_both_trees(compared):
     ents = compared["ents"]
     for run in ("a", "b"):
-        for e in ("input/image", "input/mask", "input/blurred", "params", "decisions", "tangles/crosshair",
-                  "tangles/over", "tangles/under", "passes/N/edges", "passes/SW/binary", "passes/E/window/box",
-                  "plots/threshold/NW"):
+        for e in (
+            "input/image",
+            "input/mask",
+            "input/blurred",
+            "params",
+            "decisions",
+            "tangles/crosshair",
+            "tangles/over",
+            "tangles/under",
+            "passes/N/edges",
+            "passes/SW/binary",
+            "passes/E/window/box",
+            "plots/threshold/NW",
+        ):
             assert f"/{run}/{e}" in ents, (run, e)
     # nothing is logged outside the two prefixes but the summary
     assert {k.split("/")[1] for k in ents if k != "/"} == {"a", "b", "compare"}
@@ -109,13 +141,16 @@ def test_match_tangles_pairs_each_once():
     assert match_tangles(a, [], 10) == ([], [0, 1, 2], [])
 
 
-@pytest.mark.parametrize("configs, extra, word", [
-    ("a", [], "exactly twice"),
-    ("abb", [], "exactly twice"),
-    ("ab", ["--method", "nope"], "unknown method"),
-    ("ab", ["--set", "window_width=2"], "window_width"),
-    ("ab", ["--match-radius", "-1"], "--match-radius"),
-])
+@pytest.mark.parametrize(
+    "configs, extra, word",
+    [
+        ("a", [], "exactly twice"),
+        ("abb", [], "exactly twice"),
+        ("ab", ["--method", "nope"], "unknown method"),
+        ("ab", ["--set", "window_width=2"], "window_width"),
+        ("ab", ["--match-radius", "-1"], "--match-radius"),
+    ],
+)
 def test_bad_usage_writes_nothing(compared, capsys, configs, extra, word):
     out_dir = compared["dir"] / "bad"
     argv = ["compare", str(compared["image"]), "--save", str(out_dir / "x.rrd"), *extra]
@@ -129,16 +164,36 @@ def test_bad_usage_writes_nothing(compared, capsys, configs, extra, word):
 
 def test_save_must_be_rrd(compared, capsys):
     out = compared["dir"] / "x.txt"
-    code = cli.main(["compare", str(compared["image"]), "--config", str(compared["a"]), "--config",
-                     str(compared["b"]), "--save", str(out)])
+    code = cli.main(
+        [
+            "compare",
+            str(compared["image"]),
+            "--config",
+            str(compared["a"]),
+            "--config",
+            str(compared["b"]),
+            "--save",
+            str(out),
+        ]
+    )
     assert code == 2 and ".rrd" in capsys.readouterr().err and not out.exists()
 
 
 def test_unreadable_image_is_one_line_error(compared, capsys, tmp_path):
     bad = tmp_path / "broken.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\nnot really")
-    code = cli.main(["compare", str(bad), "--config", str(compared["a"]), "--config", str(compared["b"]),
-                     "--save", str(tmp_path / "c.rrd")])
+    code = cli.main(
+        [
+            "compare",
+            str(bad),
+            "--config",
+            str(compared["a"]),
+            "--config",
+            str(compared["b"]),
+            "--save",
+            str(tmp_path / "c.rrd"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1 and "broken.png" in err and err.count("\n") == 1
     assert not (tmp_path / "c.rrd").exists()

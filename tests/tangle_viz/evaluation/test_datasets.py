@@ -31,6 +31,7 @@ def _alpha_loop(centre, scale, n=400):
 
 # --- skeletons --------------------------------------------------------------------------------
 
+
 def test_skeleton_of_a_bar_is_one_pixel_line():
     mask = np.zeros((60, 200), bool)
     mask[20:34, 10:190] = True
@@ -56,12 +57,15 @@ def test_skeleton_of_a_ring_is_closed_and_thin():
 
 # --- crossings from labels --------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("top", [1, 2])
 def test_two_strands_the_one_with_the_gap_is_below(top):
     labels = np.zeros((300, 400), np.uint8)
     a = ((40, 150), (360, 150))  # strand 1, horizontal
-    b = ((200 - 100 * math.cos(math.radians(60)), 150 - 100 * math.sin(math.radians(60))),
-         (200 + 100 * math.cos(math.radians(60)), 150 + 100 * math.sin(math.radians(60))))  # strand 2, 60 deg
+    b = (
+        (200 - 100 * math.cos(math.radians(60)), 150 - 100 * math.sin(math.radians(60))),
+        (200 + 100 * math.cos(math.radians(60)), 150 + 100 * math.sin(math.radians(60))),
+    )  # strand 2, 60 deg
     first, second = (a, b) if top == 2 else (b, a)
     ids = (1, 2) if top == 2 else (2, 1)
     _line(labels, *first, ids[0], 14)
@@ -129,6 +133,7 @@ def test_a_strand_ending_at_another_is_not_a_crossing():
 
 
 # --- loading ----------------------------------------------------------------------------------
+
 
 def test_label_set_layout_numeric_order_and_missing_label(tmp_path):
     for stem, top in (("img10", 1), ("img2", 2)):

@@ -32,13 +32,32 @@ def runs(tmp_path_factory):
     every true crossing is missed and has a review recording), and in this process."""
     root = tmp_path_factory.mktemp("eval")
     scenes = _write_set(root / "set")
-    strict = cli_main(["eval", str(root / "set"), "--method", "paper", "--jobs", "2", "--match-radius", "0",
-                       "--no-progress", "--json", str(root / "strict.json"), "--review", str(root / "review"),
-                       "--record", str(root / "metrics.rrd")])
-    default = cli_main(["eval", str(root / "set"), "--method", "paper", "--no-progress",
-                        "--json", str(root / "default.json")])
+    strict = cli_main(
+        [
+            "eval",
+            str(root / "set"),
+            "--method",
+            "paper",
+            "--jobs",
+            "2",
+            "--match-radius",
+            "0",
+            "--no-progress",
+            "--json",
+            str(root / "strict.json"),
+            "--review",
+            str(root / "review"),
+            "--record",
+            str(root / "metrics.rrd"),
+        ]
+    )
+    default = cli_main(
+        ["eval", str(root / "set"), "--method", "paper", "--no-progress", "--json", str(root / "default.json")]
+    )
     return {
-        "root": root, "scenes": scenes, "codes": (strict, default),
+        "root": root,
+        "scenes": scenes,
+        "codes": (strict, default),
         "strict": json.loads((root / "strict.json").read_text()),
         "default": json.loads((root / "default.json").read_text()),
     }
@@ -101,8 +120,7 @@ def test_metrics_recording_has_per_image_series_and_totals(runs):
     done = rrd_verify(path, timeout=60)
     assert done.returncode == 0, done.stderr
     ents = read_entities(path)
-    missed = sorted((r for r in ents["/metrics/image/counts/fn"] if r.get("Scalars:scalars")),
-                    key=lambda r: r["image"])
+    missed = sorted((r for r in ents["/metrics/image/counts/fn"] if r.get("Scalars:scalars")), key=lambda r: r["image"])
     assert [r["image"] for r in missed] == [0, 1, 2]
     assert [r["Scalars:scalars"][0] for r in missed] == [1.0, 0.0, 1.0]  # zero radius: every crossing missed
     assert "per crossing" in ents["/metrics/totals"][0]["TextDocument:text"][0]
@@ -115,12 +133,15 @@ def test_review_command_lists_the_failures(runs, capsys):
     assert "img0000.png" in out and "tangle-viz view" in out
 
 
-@pytest.mark.parametrize("argv, code, words", [
-    (["eval", "/nonexistent/set"], 1, "no such data set"),
-    (["eval", "{set}", "--jobs", "0"], 2, "--jobs"),
-    (["eval", "{set}", "--set", "window_width=2"], 2, "window_width"),
-    (["review", "/nonexistent/review"], 1, "no such folder"),
-])
+@pytest.mark.parametrize(
+    "argv, code, words",
+    [
+        (["eval", "/nonexistent/set"], 1, "no such data set"),
+        (["eval", "{set}", "--jobs", "0"], 2, "--jobs"),
+        (["eval", "{set}", "--set", "window_width=2"], 2, "window_width"),
+        (["review", "/nonexistent/review"], 1, "no such folder"),
+    ],
+)
 def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, capsys, argv, code, words):
     out = tmp_path / "out.json"
     argv = [a.replace("{set}", str(runs["root"] / "set")) for a in argv]
@@ -193,15 +214,22 @@ def test_eval_starts_its_worker_first_and_takes_it(tmp_path, monkeypatch, capsys
     assert started == [1]
     assert cli_main(["eval", *common, str(tmp_path / "one.json")]) == 0
     assert started == [1]  # one job: no worker
-    rows = [[{k: v for k, v in r.items() if k != "time_ms"} for r in json.loads((tmp_path / f).read_text())["rows"]]
-            for f in ("one.json", "two.json")]
+    rows = [
+        [{k: v for k, v in r.items() if k != "time_ms"} for r in json.loads((tmp_path / f).read_text())["rows"]]
+        for f in ("one.json", "two.json")
+    ]
     assert rows[0] == rows[1]
     assert multiprocessing.active_children() == [] and workers._early is None
 
 
-@pytest.mark.parametrize("argv", [["eval", "/nonexistent/set", "--jobs", "2"],
-                                  ["eval", "{set}", "--jobs=3", "--set", "window_width=2"],
-                                  ["eval", "{set}", "--jobs", "2", "--limit", "1"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["eval", "/nonexistent/set", "--jobs", "2"],
+        ["eval", "{set}", "--jobs=3", "--set", "window_width=2"],
+        ["eval", "{set}", "--jobs", "2", "--limit", "1"],
+    ],
+)
 def test_early_workers_are_stopped_when_the_run_does_not_take_them(runs, argv, capsys):
     import multiprocessing
 
@@ -235,8 +263,9 @@ def test_workers_ignore_ctrl_c_from_their_start():
     w = workers.start(1)
     try:
         pid = w.pool._pool[0].pid
-        ignored = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines()
-                       if line.startswith("SigIgn:"))
+        ignored = next(
+            line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("SigIgn:")
+        )
         assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
         assert signal.getsignal(signal.SIGINT) is before
     finally:

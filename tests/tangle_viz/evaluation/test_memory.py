@@ -31,8 +31,13 @@ def _child(keep: bool, env=None) -> dict:
     # a caller's process as it starts: not the settings the command line, run by other tests
     # in this one, left in its environment
     clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_KEEP")}
-    done = subprocess.run([sys.executable, "-c", CHILD, "1" if keep else "0"], capture_output=True, text=True,
-                          env={**clean, **(env or {})}, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", CHILD, "1" if keep else "0"],
+        capture_output=True,
+        text=True,
+        env={**clean, **(env or {})},
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -51,27 +56,39 @@ def test_it_can_be_switched_off():
 
 
 def test_the_command_line_turns_it_on(tmp_path):
-    code = ("import sys\nfrom tangle_viz import cli, memory\nrc = cli.main(['params'])\n"
-            "print('ON' if memory.in_effect() else 'OFF', file=sys.stderr)\n")
+    code = (
+        "import sys\nfrom tangle_viz import cli, memory\nrc = cli.main(['params'])\n"
+        "print('ON' if memory.in_effect() else 'OFF', file=sys.stderr)\n"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0
     assert done.stderr.strip().splitlines()[-1] == ("ON" if sys.platform.startswith("linux") else "OFF")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-@pytest.mark.parametrize("env, want", [({}, "True True"), ({"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"}, "True False"),
-                                       ({"TANGLE_VIZ_KEEP_BUFFERS": "0"}, "True False"),
-                                       ({"TANGLE_VIZ_NO_NATIVE": "1"}, "False True")])
+@pytest.mark.parametrize(
+    "env, want",
+    [
+        ({}, "True True"),
+        ({"TANGLE_VIZ_KEEP_FREED_MEMORY": "0"}, "True False"),
+        ({"TANGLE_VIZ_KEEP_BUFFERS": "0"}, "True False"),
+        ({"TANGLE_VIZ_NO_NATIVE": "1"}, "False True"),
+    ],
+)
 def test_the_command_lines_workspace_follows_its_memory_setting(env, want):
     """The command line's workspace keeps the cues' arrays where freed memory is kept, unless
     switched off; TANGLE_VIZ_NO_NATIVE=1 runs the numpy code. The detector itself reads none of
     these: it is handed the workspace."""
-    code = ("from tangle_viz import memory; memory.keep_freed_memory(); ws = memory.workspace(); "
-            "print(ws.native, ws.keep_buffers)")
+    code = (
+        "from tangle_viz import memory; memory.keep_freed_memory(); ws = memory.workspace(); "
+        "print(ws.native, ws.keep_buffers)"
+    )
     clean = {k: v for k, v in os.environ.items() if not k.startswith("TANGLE_VIZ_")}
-    out = subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True,
-                         check=True).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True, check=True
+    ).stdout.strip()
     if want.startswith("True") and "NO_NATIVE" not in str(env):
         from detector import workspace
+
         want = want.replace("True", str(workspace.COMPILED is not None), 1)
     assert out == want

@@ -17,11 +17,19 @@ def tangle(x, y, over=0.0, under=90.0, confidence=0.9):
 
 
 def truth(x, y, over_angle=0.0, under_angle=90.0, over=1, under=2):
-    return {"x": x, "y": y, "over": over, "under": under, "over_angle_deg": over_angle,
-            "under_angle_deg": under_angle, "self": over == under}
+    return {
+        "x": x,
+        "y": y,
+        "over": over,
+        "under": under,
+        "over_angle_deg": over_angle,
+        "under_angle_deg": under_angle,
+        "self": over == under,
+    }
 
 
 # --- matching -----------------------------------------------------------------------------------
+
 
 def test_radius_scales_with_the_image_diagonal():
     assert M.match_radius_px(640, 480) == pytest.approx(20.0)
@@ -67,6 +75,7 @@ def test_matching_is_one_to_one_and_respects_the_radius():
 
 # --- over / under -------------------------------------------------------------------------------
 
+
 def test_angle_difference_is_modulo_180():
     assert M.angle_diff_deg(10, 170) == pytest.approx(20)
     assert M.angle_diff_deg(0, 90) == pytest.approx(90)
@@ -84,13 +93,13 @@ def test_top_correct_compares_the_over_angle_with_both_true_angles():
 
 
 def test_top_is_unknown_for_unlabelled_self_crossings():
-    c = {"x": 0, "y": 0, "over": None, "under": None, "over_angle_deg": None, "under_angle_deg": None,
-         "self": True}
+    c = {"x": 0, "y": 0, "over": None, "under": None, "over_angle_deg": None, "under_angle_deg": None, "self": True}
     assert M.top_correct(tangle(0, 0), c) is None
     assert not M.top_known(c)
 
 
 # --- counts -------------------------------------------------------------------------------------
+
 
 def test_eq6_reproduces_the_papers_table_2():
     c = M.Counts(tp=479, tn=270, fp=175, fn=75)
@@ -118,6 +127,7 @@ def test_window_counts_on_a_two_by_two_grid():
 
 
 # --- one image ----------------------------------------------------------------------------------
+
 
 def test_score_image_counts_hits_misses_false_tangles_and_wrong_tops():
     truths = [truth(100, 100, 0, 90), truth(300, 100, 45, 135), truth(500, 400, 10, 80)]
@@ -162,6 +172,7 @@ def test_clean_image_is_a_true_negative_and_false_alarm_is_not():
 
 # --- confidence ---------------------------------------------------------------------------------
 
+
 def test_calibration_bins_hold_the_fraction_right():
     conf = [0.05, 0.15, 0.15, 0.95, 1.0]
     right = [False, True, False, True, True]
@@ -191,13 +202,22 @@ def test_quantile_edges_split_into_equal_counts():
 
 # --- totals -------------------------------------------------------------------------------------
 
+
 def test_summarize_adds_images_up():
-    a = M.score_image([truth(100, 100), truth(300, 300, 45, 135)],
-                      [tangle(102, 100), tangle(300, 303, over=135, under=45)], 640, 480,
-                      boxes=[(0, 0, 200, 200), (200, 200, 400, 400), (400, 0, 600, 200)])
+    a = M.score_image(
+        [truth(100, 100), truth(300, 300, 45, 135)],
+        [tangle(102, 100), tangle(300, 303, over=135, under=45)],
+        640,
+        480,
+        boxes=[(0, 0, 200, 200), (200, 200, 400, 400), (400, 0, 600, 200)],
+    )
     b = M.score_image([], [], 640, 480, boxes=[(0, 0, 200, 200)])
-    c = M.score_image([truth(50, 50, over=None, under=None, over_angle=None, under_angle=None)],
-                      [tangle(55, 50), tangle(400, 400, confidence=0.1)], 640, 480)
+    c = M.score_image(
+        [truth(50, 50, over=None, under=None, over_angle=None, under_angle=None)],
+        [tangle(55, 50), tangle(400, 400, confidence=0.1)],
+        640,
+        480,
+    )
     s = M.summarize([a, b, c])
     assert (s["images"], s["true_crossings"], s["tangles"]) == (3, 3, 4)
     pc = s["per_crossing"]

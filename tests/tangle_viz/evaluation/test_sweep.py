@@ -22,8 +22,20 @@ from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
 SIGMAS = (1.5, 3.0)
 # every metric except the time, which differs from run to run
-EXACT = ("f1", "precision", "recall", "f1_with_top", "over_under_accuracy", "accuracy_per_window",
-         "accuracy_per_crossing", "position_error_px", "tp", "fp", "fn", "failed_images")
+EXACT = (
+    "f1",
+    "precision",
+    "recall",
+    "f1_with_top",
+    "over_under_accuracy",
+    "accuracy_per_window",
+    "accuracy_per_crossing",
+    "position_error_px",
+    "tp",
+    "fp",
+    "fn",
+    "failed_images",
+)
 
 
 def write_drawn_dataset(folder: Path) -> None:
@@ -50,8 +62,18 @@ def expected(dataset):
 
 
 def run_sweep(out, dataset, *extra):
-    argv = ["sweep", str(dataset), "--method", "paper", "--grid", "sigma=" + ",".join(map(str, SIGMAS)),
-            "--out", str(out), "--no-progress", *extra]
+    argv = [
+        "sweep",
+        str(dataset),
+        "--method",
+        "paper",
+        "--grid",
+        "sigma=" + ",".join(map(str, SIGMAS)),
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
     return cli.main(argv)
 
 
@@ -60,8 +82,12 @@ def swept(tmp_path_factory, dataset):
     out = tmp_path_factory.mktemp("sweep") / "out"
     assert run_sweep(out, dataset) == 0
     rows = list(csv.DictReader((out / "sweep.csv").open()))
-    return {"out": out, "csv": rows, "json": json.loads((out / "sweep.json").read_text()),
-            "ents": read_entities(out / "sweep.rrd")}
+    return {
+        "out": out,
+        "csv": rows,
+        "json": json.loads((out / "sweep.json").read_text()),
+        "ents": read_entities(out / "sweep.rrd"),
+    }
 
 
 def test_files_written_and_nothing_else(swept):
@@ -102,15 +128,20 @@ def test_best_setting_is_written_as_toml(swept):
 
 def test_recording_has_one_point_per_trial(swept):
     ents, rows = swept["ents"], swept["csv"]
-    for entity, column in (("/sweep/detection/f1", "f1"), ("/sweep/detection/precision", "precision"),
-                           ("/sweep/detection/recall", "recall"), ("/sweep/over_under/accuracy", "over_under_accuracy"),
-                           ("/sweep/time/ms_per_image", "time_ms_per_image")):
+    for entity, column in (
+        ("/sweep/detection/f1", "f1"),
+        ("/sweep/detection/precision", "precision"),
+        ("/sweep/detection/recall", "recall"),
+        ("/sweep/over_under/accuracy", "over_under_accuracy"),
+        ("/sweep/time/ms_per_image", "time_ms_per_image"),
+    ):
         points = sorted((r["trial"], r["Scalars:scalars"][0]) for r in ents[entity] if "Scalars:scalars" in r)
         want = [(int(r["trial"]), float(r[column])) for r in rows if r[column] != ""]
         assert [t for t, _ in points] == [t for t, _ in want], entity
         assert [v for _, v in points] == pytest.approx([v for _, v in want], abs=1e-4), entity
-    sigma = sorted((r["trial"], r["Scalars:scalars"][0])
-                   for r in ents["/sweep/setting/sigma"] if "Scalars:scalars" in r)
+    sigma = sorted(
+        (r["trial"], r["Scalars:scalars"][0]) for r in ents["/sweep/setting/sigma"] if "Scalars:scalars" in r
+    )
     assert sigma == [(0, 1.5), (1, 3.0)]
     logs = [r["TextLog:text"][0] for r in ents["/sweep/log"]]
     assert len(logs) == 2 and logs[0].startswith("trial 0: sigma=1.5")
@@ -136,6 +167,7 @@ def test_parallel_trials_measure_the_same(tmp_path, dataset, swept):
 
 # --- the grid ------------------------------------------------------------------------------------
 
+
 def test_aliases_and_ranges():
     axes = parse_grid(["window=48,64", "sigma=1:2:0.5", "stride=16"], Params(), optimize=False)
     assert [a.knobs for a in axes] == [("window_width", "window_height"), ("blur_sigma",), ("window_stride",)]
@@ -150,15 +182,18 @@ def test_aliases_and_ranges():
     assert (cont.values, cont.low, cont.high) == (None, 0.5, 4.0)
 
 
-@pytest.mark.parametrize("grid, words", [
-    ("sigm=1,2", ["sigm", "unknown", "blur_sigma", "aliases"]),
-    ("sigma=1,50", ["blur_sigma", "[0, 20]", "50"]),
-    ("window=48.5", ["window_width", "integer"]),
-    ("sigma=1:3", ["step"]),
-    ("sigma=3:1:1", ["LO <= HI"]),
-    ("sigma=", ["KEY=V1,V2"]),
-    ("sigma=1,1", ["twice"]),
-])
+@pytest.mark.parametrize(
+    "grid, words",
+    [
+        ("sigm=1,2", ["sigm", "unknown", "blur_sigma", "aliases"]),
+        ("sigma=1,50", ["blur_sigma", "[0, 20]", "50"]),
+        ("window=48.5", ["window_width", "integer"]),
+        ("sigma=1:3", ["step"]),
+        ("sigma=3:1:1", ["LO <= HI"]),
+        ("sigma=", ["KEY=V1,V2"]),
+        ("sigma=1,1", ["twice"]),
+    ],
+)
 def test_bad_grid_is_one_line_and_writes_nothing(tmp_path, dataset, capsys, grid, words):
     out = tmp_path / "out"
     code = cli.main(["sweep", str(dataset), "--grid", grid, "--out", str(out)])
@@ -174,11 +209,14 @@ def test_key_swept_twice_is_rejected():
         parse_grid(["sigma=1,2", "blur_sigma=3"], Params(), optimize=False)
 
 
-@pytest.mark.parametrize("argv, words", [
-    ([], ["--grid"]),
-    (["--grid", "sigma=1", "--cluster", "127.0.0.1:8786"], ["tcp://HOST:PORT"]),
-    (["--grid", "sigma=1", "--objective", "speed"], ["objective"]),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        ([], ["--grid"]),
+        (["--grid", "sigma=1", "--cluster", "127.0.0.1:8786"], ["tcp://HOST:PORT"]),
+        (["--grid", "sigma=1", "--objective", "speed"], ["objective"]),
+    ],
+)
 def test_bad_options(tmp_path, dataset, capsys, argv, words):
     code = cli.main(["sweep", str(dataset), "--out", str(tmp_path / "o"), *argv])
     err = capsys.readouterr().err
@@ -192,8 +230,10 @@ def test_missing_dataset(tmp_path, capsys):
 
 # --- optional extras -----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("module, option", [("optuna", ["--optimize", "2"]),
-                                            ("distributed", ["--cluster", "tcp://127.0.0.1:8786"])])
+
+@pytest.mark.parametrize(
+    "module, option", [("optuna", ["--optimize", "2"]), ("distributed", ["--cluster", "tcp://127.0.0.1:8786"])]
+)
 def test_missing_extra_is_a_clear_error(tmp_path, dataset, capsys, monkeypatch, module, option):
     monkeypatch.setitem(sys.modules, module, None)  # import now fails, as if not installed
     code = cli.main(["sweep", str(dataset), "--grid", "sigma=1,2", "--out", str(tmp_path / "o"), *option])
@@ -216,8 +256,9 @@ def test_optimize_runs_n_trials_of_the_sampler(tmp_path, dataset, expected):
 
 def test_cluster_runs_trials_on_dask(tmp_path, dataset, swept):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1",
-                                  protocol="tcp", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1", protocol="tcp", dashboard_address=None
+    ) as cluster:
         assert run_sweep(tmp_path / "dask", dataset, "--cluster", cluster.scheduler_address) == 0
     rows = list(csv.DictReader((tmp_path / "dask" / "sweep.csv").open()))
     assert [{k: r[k] for k in EXACT} for r in rows] == [{k: r[k] for k in EXACT} for r in swept["csv"]]

@@ -116,8 +116,7 @@ def shown_tube_fraction(shot: np.ndarray, image: np.ndarray, match: Match, refer
     return float(shown / expected)
 
 
-def assert_shows_image(shot: np.ndarray, image: np.ndarray, tube_colours, min_score=0.8,
-                       scales=SCALES) -> Match:
+def assert_shows_image(shot: np.ndarray, image: np.ndarray, tube_colours, min_score=0.8, scales=SCALES) -> Match:
     """The screenshot contains `image` (found by template search) and its tubes in their colours."""
     match = find_image(shot, image, scales)
     assert match.score >= min_score, f"input image not found in the screenshot: {match}"
@@ -148,8 +147,10 @@ def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path, demo_scene
     large = np.geomspace(0.5, 3.0, 40)
 
     def input_drawn_large(shot):  # stop polling as soon as the main view shows the input
-        return (tube_colour_mask(shot, RED).sum() >= 0.5 * red_in_input
-                and find_image(shot, scene.image, large).score >= 0.8)
+        return (
+            tube_colour_mask(shot, RED).sum() >= 0.5 * red_in_input
+            and find_image(shot, scene.image, large).score >= 0.8
+        )
 
     t0 = time.monotonic()
     shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=150, ready=input_drawn_large)
@@ -169,8 +170,9 @@ def test_served_viewer_answers_and_stops_completely(tmp_path):
     rrd = tmp_path / "image.rrd"
     write_image_recording(rrd, draw.demo_scene((160, 120)).image)
     with serve_recording(rrd) as viewer:
-        assert viewer.url == (f"http://127.0.0.1:{viewer.web_port}/?url="
-                              f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{viewer.grpc_port}%2Fproxy")
+        assert viewer.url == (
+            f"http://127.0.0.1:{viewer.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{viewer.grpc_port}%2Fproxy"
+        )
         with urllib.request.urlopen(f"http://127.0.0.1:{viewer.web_port}/", timeout=5) as response:
             assert b"Rerun" in response.read()
         members = _alive(_group_members(viewer.process.pid))

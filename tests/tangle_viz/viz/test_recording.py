@@ -35,12 +35,28 @@ def test_no_temporary_file_left(x_recording):
 
 def test_every_stage_is_logged(x_recording):
     _, _, ents, _ = x_recording
-    for e in ("/input/image", "/input/filtered", "/input/mask", "/input/blurred", "/params", "/decisions",
-              "/tangles/crosshair", "/tangles/over", "/tangles/under"):
+    for e in (
+        "/input/image",
+        "/input/filtered",
+        "/input/mask",
+        "/input/blurred",
+        "/params",
+        "/decisions",
+        "/tangles/crosshair",
+        "/tangles/over",
+        "/tangles/under",
+    ):
         assert e in ents, e
     for d in DIRECTIONS:
-        for part in ("edges", "binary", "window/box", "window/patches/contours", "window/patches/midpoints",
-                     "window/patches/means", "window/patches/curves"):
+        for part in (
+            "edges",
+            "binary",
+            "window/box",
+            "window/patches/contours",
+            "window/patches/midpoints",
+            "window/patches/means",
+            "window/patches/curves",
+        ):
             assert f"/passes/{d}/{part}" in ents, (d, part)
         assert f"/plots/threshold/{d}" in ents
     # a crossing was decided in several passes, each with its crosshair and decision text
@@ -101,7 +117,11 @@ def test_blueprint_is_embedded(x_recording):
 
 def test_detect_cli_save(tmp_path, x_image_path):
     out = tmp_path / "sub" / "x.rrd"
-    r = subprocess.run([sys.executable, "-m", "tangle_viz.cli", "detect", str(x_image_path), "--method", "paper",
-                        "--save", str(out)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "tangle_viz.cli", "detect", str(x_image_path), "--method", "paper", "--save", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert out.exists() and "/passes/NW/edges" in read_entities(out)
