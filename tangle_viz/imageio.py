@@ -200,6 +200,16 @@ def atomic_path(path):
             os.unlink(tmp)
 
 
+@contextlib.contextmanager
+def text_out(where: str):
+    """stdout (`-`), or a file that appears under its name only once every line is written."""
+    if where == "-":
+        yield sys.stdout
+        return
+    with atomic_path(Path(where)) as tmp, open(tmp, "w") as fh:
+        yield fh
+
+
 def current_umask() -> int:
     """The process umask (reading it means setting it, so it is put straight back)."""
     mask = os.umask(0o022)

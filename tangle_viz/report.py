@@ -22,6 +22,16 @@ def result_record(image: str, result: Result, params: Params, elapsed_ms: float)
     return rec
 
 
+def size_warnings(result, params) -> list[str]:
+    """Warnings about the image's size against the parameters (an image smaller than a window)."""
+    if result.width < params.window_width or result.height < params.window_height:
+        return [
+            f"{result.width}x{result.height} px is smaller than one {params.window_width}x"
+            f"{params.window_height} window: searched as one window clipped to the image"
+        ]
+    return []
+
+
 def error_record(image: str, message: str) -> dict:
     return {"image": image, "error": message}
 

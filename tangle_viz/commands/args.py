@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
+from pathlib import Path
 
 from tangle_viz.errors import UsageError
 
@@ -50,3 +53,46 @@ def add_params_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+
+
+def whole_number_at_least(lo: int):
+    """Like `int_at_least`, but a bad value is a UsageError of its own: the message names the
+    value, not the option (`tangle-viz sweep`'s)."""
+
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise UsageError(f"not an integer: {text!r}") from None
+        if v < lo:
+            raise UsageError(f"must be at least {lo}: {v}")
+        return v
+
+    return parse
+
+
+def non_negative_float(text):
+    """An argparse `type` for a finite number of at least 0 (a radius in px)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be 0 or more: {text}")
+    return v
+
+
+def check_output_path(path: str, option: str) -> None:
+    """Refuse an output path that cannot be written before any work is done (its folder is
+    made here)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{option} {path}: is a directory")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
+    except OSError as e:
+        raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
+    if not os.access(p.parent, os.W_OK):
+        raise UsageError(f"{option} {path}: its folder is not writable")

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
 import sys
 import time
-from pathlib import Path
 
 import detector
 from tangle_viz import memory
-from tangle_viz.commands.args import Parser, add_params_options, method_name
+from tangle_viz.commands.args import Parser, add_params_options, check_output_path, method_name
 from tangle_viz.config import build_params
 from tangle_viz.errors import InputError, UsageError
-from tangle_viz.imageio import atomic_path, read_image
-from tangle_viz.report import dumps, error_record, result_record
+from tangle_viz.imageio import read_image, text_out
+from tangle_viz.report import dumps, error_record, result_record, size_warnings
 
 DEFAULT_BIND = "127.0.0.1"  # servers listen on this machine only unless told otherwise
 
@@ -52,9 +49,9 @@ def main(argv) -> int:
         except InputError as e:
             raise UsageError(f"--mask {e}") from None
     if args.json != "-":
-        _check_output(args.json, "--json")
+        check_output_path(args.json, "--json")
     if args.save:
-        _check_output(args.save, "--save")
+        check_output_path(args.save, "--save")
 
     failed = 0
     sinks = _NoRecording()
@@ -64,7 +61,7 @@ def main(argv) -> int:
             from tangle_viz.viz import stream as recording  # rerun is imported only when a recording is wanted
 
             sinks = recording.sinks_from_args(args, params, method)
-        with _json_out(args.json) as out:
+        with text_out(args.json) as out:
             for index, path in enumerate(args.images):
                 notes = []  # warnings about this image
                 try:
@@ -77,7 +74,7 @@ def main(argv) -> int:
                     )
                     elapsed = (time.perf_counter() - t0) * 1000
                     record = result_record(path, result, params, elapsed)
-                    notes += _size_warnings(result, params)
+                    notes += size_warnings(result, params)
                     if rec:
                         rec.finish(result)
                 except (InputError, ValueError) as e:
@@ -120,30 +117,6 @@ def _check_bind(args) -> None:
         )
 
 
-def _check_output(path: str, option: str) -> None:
-    """Refuse an output path that cannot be written before any work is done."""
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{option} {path}: is a directory")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
-    except OSError as e:
-        raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
-    if not os.access(p.parent, os.W_OK):
-        raise UsageError(f"{option} {path}: its folder is not writable")
-
-
-def _size_warnings(result, params) -> list[str]:
-    if result.width < params.window_width or result.height < params.window_height:
-        return [
-            f"{result.width}x{result.height} px is smaller than one {params.window_width}x"
-            f"{params.window_height} window: searched as one window clipped to the image"
-        ]
-    return []
-
-
 class _NoRecording:
     def begin(self, index, path):
         return None
@@ -153,13 +126,3 @@ class _NoRecording:
 
     def close(self):
         pass
-
-
-@contextlib.contextmanager
-def _json_out(where: str):
-    """stdout, or a file that appears under its name only once every line is written."""
-    if where == "-":
-        yield sys.stdout
-        return
-    with atomic_path(Path(where)) as tmp, open(tmp, "w") as fh:
-        yield fh

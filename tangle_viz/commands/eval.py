@@ -5,30 +5,17 @@ for a recording per failure case."""
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import math
 import sys
 from pathlib import Path
 
 import detector
-from tangle_viz.commands.args import Parser, int_at_least, method_name
+from tangle_viz.commands.args import Parser, int_at_least, method_name, non_negative_float
 from tangle_viz.config import build_params
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
-from tangle_viz.evaluation.datasets import load_dataset
-from tangle_viz.evaluation.evaluate import evaluate, format_table
+from tangle_viz.evaluation.evaluate import evaluate, format_table, load_samples
 from tangle_viz.imageio import write_json_atomic
-
-
-def _radius(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be 0 or more: {text}")
-    return v
 
 
 def parser() -> Parser:
@@ -60,7 +47,7 @@ def parser() -> Parser:
     p.add_argument("--limit", type=int_at_least(1), default=None, metavar="N", help="only the first N images")
     p.add_argument(
         "--match-radius",
-        type=_radius,
+        type=non_negative_float,
         default=M.DEFAULT_RADIUS,
         metavar="PX",
         help="matching radius in px at 640x480, scaled by the image diagonal (default %(default)s)",
@@ -120,16 +107,7 @@ def main(argv) -> int:
         from tangle_viz.evaluation.cluster import check
 
         check(args.cluster)  # a bad address or a missing extra, before the data set loads
-    try:
-        samples = load_dataset(args.dataset, limit=args.limit)  # the limit applies per label set there
-    except ValueError as e:
-        msg = str(e)
-        raise InputError(msg if str(args.dataset) in msg else f"{args.dataset}: {msg}") from None
-    except (OSError, KeyError, TypeError) as e:
-        raise InputError(f"{args.dataset}: cannot load data set ({e})") from None
-    samples = list(samples)[: args.limit] if args.limit else list(samples)
-    if not samples:
-        raise InputError(f"{args.dataset}: no images")
+    samples = load_samples(args.dataset, args.limit)
     with _connected(args.cluster) as cluster:
         report = evaluate(
             samples,

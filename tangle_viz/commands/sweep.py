@@ -9,15 +9,13 @@ import sys
 import time
 from pathlib import Path
 
-from detector import Params
-from tangle_viz.commands.args import Parser, method_name
-from tangle_viz.config import build_params, to_toml
+from tangle_viz.commands.args import Parser, method_name, whole_number_at_least
+from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import sweep as S
 from tangle_viz.evaluation.cluster import check as check_cluster
 from tangle_viz.evaluation.evaluate import Progress
-from tangle_viz.imageio import write_json_atomic, write_text_atomic
 
 
 def parser() -> Parser:
@@ -37,7 +35,7 @@ def parser() -> Parser:
     )
     p.add_argument(
         "--optimize",
-        type=_at_least(1),
+        type=whole_number_at_least(1),
         default=None,
         metavar="N",
         help="run N trials of Optuna's sampler instead of the full grid (extra: tangle-viz[optuna])",
@@ -48,10 +46,10 @@ def parser() -> Parser:
         default="f1",
         help="what 'best' means (default: %(default)s, detection F1 per crossing)",
     )
-    p.add_argument("--seed", type=_at_least(0), default=0, help="Optuna sampler seed (default %(default)s)")
+    p.add_argument("--seed", type=whole_number_at_least(0), default=0, help="Optuna sampler seed (default %(default)s)")
     p.add_argument(
         "--jobs",
-        type=_at_least(1),
+        type=whole_number_at_least(1),
         default=None,
         metavar="N",
         help="trials at a time: worker processes, or tasks on the cluster (default 1 / all workers)",
@@ -64,7 +62,7 @@ def parser() -> Parser:
         help="folder for sweep.csv, sweep.json, sweep.rrd, best.toml (default: %(default)s)",
     )
     p.add_argument("--connect", metavar="URL", help="also stream the plots live to a running viewer")
-    p.add_argument("--limit", type=_at_least(1), default=None, metavar="N", help="only the first N images")
+    p.add_argument("--limit", type=whole_number_at_least(1), default=None, metavar="N", help="only the first N images")
     p.add_argument(
         "--match-radius",
         type=float,
@@ -80,19 +78,6 @@ def parser() -> Parser:
     return p
 
 
-def _at_least(lo: int):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise UsageError(f"not an integer: {text!r}") from None
-        if v < lo:
-            raise UsageError(f"must be at least {lo}: {v}")
-        return v
-
-    return parse
-
-
 def main(argv) -> int:
     args = parser().parse_args(argv)
     base = build_params(args.config, args.set, args.color)
@@ -103,17 +88,12 @@ def main(argv) -> int:
     axes = S.parse_grid(args.grid, base, optimize=args.optimize is not None)
     if args.cluster is not None:
         check_cluster(args.cluster)
-    if args.optimize is not None:
-        proposer = S.OptunaProposer(axes, args.optimize, args.seed)
-    else:
-        settings = S.grid_settings(axes)
-        if len(settings) > S.MAX_TRIALS:
-            raise UsageError(f"the grid has {len(settings)} combinations, more than {S.MAX_TRIALS}: use --optimize N")
-        proposer = S.GridProposer(settings)
+    proposer = S.make_proposer(axes, args.optimize, args.seed)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
     samples = S.load_samples(args.dataset, args.limit)
+    plan = S.Plan(str(args.dataset), samples, method, radius, axes, base, proposer, args.objective)
 
     # nothing is written before the data set loaded and the cluster answered
     runner = S.make_runner(args.cluster, args.jobs, samples)
@@ -135,16 +115,7 @@ def main(argv) -> int:
     with recording:  # kept when the trials ran (or Ctrl-C stopped them), dropped on an error
         try:
             try:
-                rows, interrupted = S.run_trials(
-                    proposer,
-                    runner,
-                    lambda s: S.apply_setting(base, axes, s),
-                    samples,
-                    method,
-                    radius,
-                    args.objective,
-                    on_row,
-                )
+                rows, interrupted = plan.run(runner, on_row)
             finally:
                 bar.close()
             best = S.best_row(rows, args.objective)
@@ -152,33 +123,11 @@ def main(argv) -> int:
         except BaseException:
             runner.close(cancel=True)
             raise
-    report = S.sweep_report(
-        args.dataset,
-        samples,
-        method,
-        radius,
-        axes,
-        base,
-        proposer,
-        rows,
-        best,
-        interrupted is None,
-        time.perf_counter() - t0,
-        args.optimize is not None,
-        args.objective,
-    )
-    write_text_atomic(out / "sweep.csv", S.csv_text(rows, axes))
-    write_json_atomic(out / "sweep.json", report)
+    report = plan.report(rows, best, interrupted is None, time.perf_counter() - t0)
+    S.write_tables(out, rows, axes, report)
     print(S.terminal_table(rows, axes, best))
-    if best is not None:
-        write_text_atomic(out / "best.toml", to_toml(Params.from_dict(best["params"])))
-        print(
-            f"\nbest by {args.objective}: trial {best['trial']}: {best['setting_text']}: "
-            f"{S.summary_text(best['metrics'])}"
-        )
-    else:
-        (out / "best.toml").unlink(missing_ok=True)  # a previous sweep's best is not this one's
-        print(f"\nno trial gave a {args.objective} (no crossings in the data set?); best.toml not written")
+    S.write_best(out, best)
+    print("\n" + S.best_text(best, args.objective))
     print(
         f"written: {out / 'sweep.csv'}, {out / 'sweep.json'}, {recording.written or '(no file)'}"
         + (f", {out / 'best.toml'}" if best else ""),

@@ -204,6 +204,23 @@ def truth_colors(truth) -> list[str]:
     return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
 
 
+def load_samples(dataset, limit: int | None = None) -> list:
+    """The data set's samples (the first `limit`); InputError when it cannot be read or is empty."""
+    from tangle_viz.evaluation.datasets import load_dataset
+
+    try:
+        samples = load_dataset(dataset, limit=limit)  # the limit applies per label set there
+    except ValueError as e:
+        msg = str(e)
+        raise InputError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None
+    except (OSError, KeyError, TypeError) as e:
+        raise InputError(f"{dataset}: cannot load data set ({e})") from None
+    samples = list(samples)[:limit] if limit else list(samples)
+    if not samples:
+        raise InputError(f"{dataset}: no images")
+    return samples
+
+
 def evaluate(
     samples,
     params,

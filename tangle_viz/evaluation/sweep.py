@@ -26,11 +26,13 @@ import itertools
 import math
 import multiprocessing as mp
 from dataclasses import dataclass
+from pathlib import Path
 
 from detector import Params
-from tangle_viz.config import parse_value
+from tangle_viz.config import parse_value, to_toml
 from tangle_viz.errors import InputError, UsageError
 from tangle_viz.evaluation.cluster import Cluster
+from tangle_viz.imageio import write_json_atomic, write_text_atomic
 from tangle_viz.memory import keep_freed_memory
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
@@ -402,6 +404,13 @@ def best_row(rows: list[dict], objective: str) -> dict | None:
     return min(scored, key=lambda r: rank_key(r, objective)) if scored else None
 
 
+def best_text(best: dict | None, objective: str) -> str:
+    """The line the command ends its table with: the best trial, or why there is none."""
+    if best is None:
+        return f"no trial gave a {objective} (no crossings in the data set?); best.toml not written"
+    return f"best by {objective}: trial {best['trial']}: {best['setting_text']}: {summary_text(best['metrics'])}"
+
+
 def progress_note(rows: list[dict], objective: str) -> str:
     """The progress bar's note: the best objective so far."""
     best = best_row(rows, objective)
@@ -542,34 +551,88 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
     return sorted(rows, key=lambda r: r["trial"]), None
 
 
-def sweep_report(
-    dataset, samples, method, radius, axes, base, proposer, rows, best, complete, wall_s, optimize: bool, objective: str
-) -> dict:
-    """The sweep.json document."""
-    return {
-        "dataset": str(dataset),
-        "images": len(samples),
-        "method": method,
-        "mode": "optuna" if optimize else "grid",
-        "objective": objective,
-        "complete": complete,
-        "trials_planned": proposer.total,
-        "wall_s": round(wall_s, 2),
-        "match_radius_at_640x480": radius,
-        "aliases": {k: list(v) for k, v in ALIASES.items()},
-        "grid": [
-            {
-                "key": a.key,
-                "knobs": list(a.knobs),
-                "values": list(a.values) if a.values else None,
-                "low": a.low,
-                "high": a.high,
-            }
-            for a in axes
-        ],
-        "base_params": base.to_dict(),
-        "best": None
-        if best is None
-        else {"trial": best["trial"], "setting": best["setting"], "metrics": best["metrics"], "params": best["params"]},
-        "trials": rows,
-    }
+@dataclass
+class Plan:
+    """One sweep: the samples, the method and matching radius, the grid over `base` and who
+    proposes the trials (`GridProposer` or `OptunaProposer`), ranked by `objective`."""
+
+    dataset: str
+    samples: list
+    method: str
+    radius: float
+    axes: list[Axis]
+    base: Params
+    proposer: object
+    objective: str
+
+    def run(self, runner, on_row):
+        """`run_trials` of this plan on `runner`: (rows in trial order, the KeyboardInterrupt or None)."""
+        return run_trials(
+            self.proposer,
+            runner,
+            lambda setting: apply_setting(self.base, self.axes, setting),
+            self.samples,
+            self.method,
+            self.radius,
+            self.objective,
+            on_row,
+        )
+
+    def report(self, rows: list[dict], best: dict | None, complete: bool, wall_s: float) -> dict:
+        """The sweep.json document."""
+        return {
+            "dataset": self.dataset,
+            "images": len(self.samples),
+            "method": self.method,
+            "mode": "optuna" if isinstance(self.proposer, OptunaProposer) else "grid",
+            "objective": self.objective,
+            "complete": complete,
+            "trials_planned": self.proposer.total,
+            "wall_s": round(wall_s, 2),
+            "match_radius_at_640x480": self.radius,
+            "aliases": {k: list(v) for k, v in ALIASES.items()},
+            "grid": [
+                {
+                    "key": a.key,
+                    "knobs": list(a.knobs),
+                    "values": list(a.values) if a.values else None,
+                    "low": a.low,
+                    "high": a.high,
+                }
+                for a in self.axes
+            ],
+            "base_params": self.base.to_dict(),
+            "best": None
+            if best is None
+            else {
+                "trial": best["trial"],
+                "setting": best["setting"],
+                "metrics": best["metrics"],
+                "params": best["params"],
+            },
+            "trials": rows,
+        }
+
+
+def make_proposer(axes: list[Axis], optimize: int | None, seed: int):
+    """`optimize` trials of Optuna's sampler, or (None) every combination of the grid."""
+    if optimize is not None:
+        return OptunaProposer(axes, optimize, seed)
+    settings = grid_settings(axes)
+    if len(settings) > MAX_TRIALS:
+        raise UsageError(f"the grid has {len(settings)} combinations, more than {MAX_TRIALS}: use --optimize N")
+    return GridProposer(settings)
+
+
+def write_tables(out: Path, rows: list[dict], axes: list[Axis], report: dict) -> None:
+    """sweep.csv and sweep.json in `out`, each atomically."""
+    write_text_atomic(out / "sweep.csv", csv_text(rows, axes))
+    write_json_atomic(out / "sweep.json", report)
+
+
+def write_best(out: Path, best: dict | None) -> None:
+    """best.toml: the best trial's parameters; a previous sweep's is removed when none is best."""
+    if best is not None:
+        write_text_atomic(out / "best.toml", to_toml(Params.from_dict(best["params"])))
+    else:
+        (out / "best.toml").unlink(missing_ok=True)  # a previous sweep's best is not this one's

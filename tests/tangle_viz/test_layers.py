@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "tangle_viz"
-COMMAND_MAX_LINES = 160  # a command parses, calls and prints; more than this holds library code
+COMMAND_MAX_LINES = 150  # a command parses, calls and prints; more than this holds library code
 
 
 def _modules(under: Path = PACKAGE) -> list[Path]:
