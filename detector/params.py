@@ -1,13 +1,16 @@
 """Every knob of the detector, with its unit, allowed range and a one-line meaning.
 
-`Params` is a frozen dataclass; `Params.from_dict` / `Params.with_updates` validate and
-reject unknown keys or out-of-range values with a message naming the key and the range.
+`Params` is a frozen dataclass, validated on construction: `Params(blur_sigma=-1)` raises
+ValueError with the message the command line prints ("blur_sigma must be a number in [0, 20]
+(px), got -1"). `Params.from_dict` / `Params.with_updates` validate the same way and also reject
+unknown keys. `colors` takes one string (`"red"`, `"red, blue"`) or a sequence of them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -197,6 +200,11 @@ class Params:
     )
 
     # ------------------------------------------------------------------------------------------
+    def __post_init__(self) -> None:
+        for f in self.knobs():
+            object.__setattr__(self, f.name, _coerce(f, getattr(self, f.name)))
+        self.check()
+
     @classmethod
     def knobs(cls) -> list[dataclasses.Field]:
         return list(dataclasses.fields(cls))
@@ -210,14 +218,10 @@ class Params:
 
     def with_updates(self, **values: Any) -> Params:
         fields = {f.name: f for f in self.knobs()}
-        clean = {}
-        for key, value in values.items():
+        for key in values:
             if key not in fields:
                 raise ValueError(f"unknown parameter {key!r}{_suggest(key, fields)} (see 'tangle-viz params')")
-            clean[key] = _coerce(fields[key], value)
-        new = dataclasses.replace(self, **clean)
-        new.check()
-        return new
+        return dataclasses.replace(self, **values)  # __post_init__ converts and checks
 
     def check(self) -> None:
         if self.blur_ksize and self.blur_ksize % 2 == 0:
@@ -231,7 +235,7 @@ def _coerce(f: dataclasses.Field, value: Any) -> Any:
     if isinstance(default, tuple):
         if isinstance(value, str):
             value = [v for v in (s.strip() for s in value.split(",")) if v]
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        if not isinstance(value, Sequence) or not all(isinstance(v, str) for v in value):
             raise ValueError(f"{name} must be a list of colour names or #rrggbb strings, got {_show(raw)}")
         from detector.common.color import parse_color  # local: params must not depend on colour at import time
 

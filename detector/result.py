@@ -1,8 +1,17 @@
-"""What the detector returns: one `Tangle` per crossing, inside a `Result`."""
+"""What the detector returns: one `Tangle` per crossing, inside a `Result`.
+
+`Result.to_dict(image=...)` is the JSON line `tangle-viz detect` prints (README: What the output
+means), `Result.to_json(image=...)` the same as text: the command line builds its output with them.
+"""
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, field
+from typing import Any
+
+# how the JSON lines are spaced: {"x": 1, "y": 2}
+JSON_SEPARATORS = (", ", ": ")
 
 
 @dataclass(frozen=True)
@@ -22,6 +31,7 @@ class Tangle:
     crossing_confidence: float | None = None  # strands: P(this is a real crossing); paper: None
 
     def to_json(self) -> dict:
+        """This tangle as an object of the JSON line's "tangles" list (rounded, "pass" for pass_name)."""
         d = asdict(self)
         d["pass"] = d.pop("pass_name")
         d["passes"] = list(self.passes)
@@ -35,8 +45,31 @@ class Tangle:
 
 @dataclass(frozen=True)
 class Result:
+    """The tangles of one image. `params` and `elapsed_ms` are filled in by `detector.detect`
+    (the parameters used, and the detection time including any trace's logging)."""
+
     width: int
     height: int
     method: str
     tangles: tuple[Tangle, ...] = ()
     warnings: tuple[str, ...] = field(default=())
+    params: Any = field(default=None, compare=False)  # detector.Params
+    elapsed_ms: float | None = field(default=None, compare=False)
+
+    def to_dict(self, image: str | None = None) -> dict:
+        """The JSON line of `tangle-viz detect` as a dict, in its order: image (when given), width,
+        height, method, params, elapsed_ms, tangles, and warnings when there are any."""
+        d: dict[str, Any] = {} if image is None else {"image": str(image)}
+        d.update(width=int(self.width), height=int(self.height), method=self.method)
+        if self.params is not None:
+            d["params"] = self.params.to_dict()
+        if self.elapsed_ms is not None:
+            d["elapsed_ms"] = round(float(self.elapsed_ms), 2)
+        d["tangles"] = [t.to_json() for t in self.tangles]
+        if self.warnings:
+            d["warnings"] = list(self.warnings)
+        return d
+
+    def to_json(self, image: str | None = None) -> str:
+        """`to_dict` as one line of JSON, exactly as `tangle-viz detect` prints it."""
+        return json.dumps(self.to_dict(image), separators=JSON_SEPARATORS)

@@ -48,8 +48,15 @@ COMMANDS = {
 }
 
 
+def version() -> str:
+    """The installed package's version (pyproject.toml), or the source tree's."""
+    from tangle_viz import __version__
+
+    return __version__
+
+
 def usage() -> str:
-    lines = ["usage: tangle-viz COMMAND [ARGS]", "", "commands:"]
+    lines = ["usage: tangle-viz [--version] COMMAND [ARGS]", "", "commands:"]
     lines += [f"  {name:<9} {help_}" for name, (_, _, help_) in COMMANDS.items()]
     lines += ["", "tangle-viz COMMAND --help shows a command's options."]
     return "\n".join(lines)
@@ -62,6 +69,9 @@ def main(argv=None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
         return 0 if argv else 2
+    if argv[0] in ("-V", "--version"):
+        print(f"tangle-viz {version()}")
+        return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
         print(f"tangle-viz: error: unknown command {name!r} (one of: {', '.join(COMMANDS)})", file=sys.stderr)

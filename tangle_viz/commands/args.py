@@ -37,16 +37,26 @@ def method_name(name: str | None) -> str:
     return method
 
 
-def add_params_options(p: argparse.ArgumentParser) -> None:
+def color_help() -> str:
+    """The --color help, naming every colour name the detector knows."""
+    from detector.common.color import NAMED_COLORS
+
+    return f"colour of a wire of interest: #rrggbb or one of {', '.join(NAMED_COLORS)}; repeat for several"
+
+
+def method_help() -> str:
+    import detector
+
+    others = [m for m in detector.METHODS if m != detector.DEFAULT_METHOD]
+    return f"detection method: {detector.DEFAULT_METHOD} (the default) or {' or '.join(others)}"
+
+
+def add_params_options(p: argparse.ArgumentParser, mask_help: str | None = None) -> None:
     """The options every command that runs the detector shares."""
-    p.add_argument(
-        "--color",
-        action="append",
-        default=[],
-        metavar="C",
-        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
-    )
-    p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire) instead of colours")
-    p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
+    import detector
+
+    p.add_argument("--color", action="append", default=[], metavar="C", help=color_help())
+    p.add_argument("--mask", metavar="FILE", help=mask_help or "binary mask image (non-zero = wire) instead of colours")
+    p.add_argument("--method", default=None, metavar="{" + ",".join(detector.METHODS) + "}", help=method_help())
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-import time
 from pathlib import Path
 
 import detector
@@ -71,12 +70,10 @@ def main(argv) -> int:
                     image = read_image(path, params.max_megapixels, notes)
                     rec = sinks.begin(index, path)
                     trace = rec.trace if rec else None
-                    t0 = time.perf_counter()
                     result = detector.detect(
                         image, params, trace, method=method, mask=mask, workspace=memory.workspace()
                     )
-                    elapsed = (time.perf_counter() - t0) * 1000
-                    record = result_record(path, result, params, elapsed)
+                    record = result_record(path, result)
                     notes += _size_warnings(result, params)
                     if rec:
                         rec.finish(result)

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import detector
-from tangle_viz.commands.args import Parser, int_at_least, method_name
+from tangle_viz.commands.args import Parser, color_help, int_at_least, method_name
 from tangle_viz.config import build_params
 from tangle_viz.errors import InputError, UsageError
 from tangle_viz.evaluation import metrics as M
@@ -74,7 +74,7 @@ def parser() -> Parser:
         action="append",
         default=[],
         metavar="C",
-        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
+        help=color_help(),
     )
     p.add_argument(
         "--colors-from-truth",

@@ -110,3 +110,41 @@ def test_with_updates_returns_a_new_validated_params():
         q.with_updates(min_passes=9)
     with pytest.raises(dataclasses.FrozenInstanceError):
         q.window_width = 10
+
+
+# --- validated on construction (issue 19) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        ({"blur_sigma": -1}, "blur_sigma must be a number in [0, 20] (px), got -1"),
+        ({"window_width": 4}, "window_width must be an integer in [8, 4096] (px), got 4"),
+        ({"color_mode": "lab"}, "color_mode must be one of 'hue', 'rgb', got 'lab'"),
+        ({"blur_ksize": 4}, "blur_ksize must be 0 or odd, got 4"),
+        ({"colors": "mauve"}, "colors: unknown colour 'mauve'"),
+    ],
+)
+def test_construction_validates_with_the_messages_of_the_command_line(values, message):
+    with pytest.raises(ValueError) as direct:
+        Params(**values)
+    assert str(direct.value).startswith(message)
+    with pytest.raises(ValueError) as updated:  # what --set and --config go through
+        Params().with_updates(**values)
+    assert str(updated.value) == str(direct.value)
+
+
+def test_colors_take_one_string_or_a_sequence():
+    assert Params(colors="red").colors == ("red",)
+    assert Params(colors="red, #00ff00").colors == ("red", "#00ff00")
+    assert Params(colors=["red", "blue"]).colors == ("red", "blue")
+    assert Params(colors=("blue",)) == Params().with_updates(colors="blue")
+    with pytest.raises(ValueError, match="colors must be a list"):
+        Params(colors=3)
+
+
+def test_construction_converts_like_with_updates():
+    p = Params(window_width=48.0, blur_sigma=2)
+    assert p.window_width == 48 and isinstance(p.window_width, int)
+    assert isinstance(p.blur_sigma, float)
+    assert hash(p) == hash(Params(window_width=48, blur_sigma=2.0))
