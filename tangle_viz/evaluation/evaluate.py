@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 import queue
 import statistics
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from tangle_viz.errors import InputError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
 from tangle_viz.imageio import read_image
+from tangle_viz.progress import Progress  # noqa: F401  (sweep and the tests use it from here)
 
 
 def _get(obj, name, default=None):
@@ -143,56 +143,6 @@ def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
         "review": None,
         "picture": None,
     }
-
-
-# --- progress -----------------------------------------------------------------------------------
-
-
-class Progress:
-    """A one-line progress bar on stderr; when stderr is not a terminal, a line per 10 % (or,
-    with `every_step`, a line per step: sweep trials are few and slow)."""
-
-    def __init__(
-        self,
-        total: int,
-        enabled: bool = True,
-        stream=None,
-        width: int = 28,
-        label: str = "eval",
-        unit: str = "",
-        every_step: bool = False,
-    ):
-        self.total, self.enabled, self.width = total, enabled, width
-        self.label, self.unit, self.every_step = label, f" {unit}" if unit else "", every_step
-        self.stream = stream or sys.stderr
-        self.t0 = time.monotonic()
-        self.tty = self.enabled and self.stream.isatty()
-        self.last_decile = -1
-
-    def update(self, done: int, note: str = "") -> None:
-        if not self.enabled or not self.total:
-            return
-        elapsed = time.monotonic() - self.t0
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        fill = int(self.width * done / self.total)
-        text = (
-            f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
-            f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}"
-        )
-        if self.tty:
-            self.stream.write("\r" + text[:118].ljust(118))
-            self.stream.flush()
-        else:
-            decile = 10 * done // self.total
-            if self.every_step or decile != self.last_decile:
-                self.last_decile = decile
-                self.stream.write(text + "\n")
-                self.stream.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 # --- a data set ---------------------------------------------------------------------------------

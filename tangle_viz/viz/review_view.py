@@ -15,7 +15,7 @@ beside the result:
 - ``review/summary``    what went wrong, as text
 
 `write_failure_picture` saves the same as a picture (JPEG or PNG) (truth left, detector right)
-for the index.
+for the index, drawn by `tangle_viz.annotate.failure_picture`.
 """
 
 from __future__ import annotations
@@ -23,32 +23,24 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 import rerun as rr
 
 import detector
-from detector.common.convert import as_bgr8
 from tangle_viz import memory
+from tangle_viz.annotate import failure_picture, segment, write_picture
 from tangle_viz.evaluation.review import summary_markdown
-from tangle_viz.imageio import atomic_path
+from tangle_viz.palette import FALSE, MISSED, WRONG_TOP
 from tangle_viz.viz import style
 from tangle_viz.viz.blueprint import review_blueprint
 from tangle_viz.viz.stream import ImageRecording, Stream
-
-MISSED = (255, 60, 60)
-FALSE = (255, 160, 0)
-WRONG_TOP = (190, 110, 255)
 
 
 def _get(obj, name, default=None):
     return obj.get(name, default) if isinstance(obj, dict) else getattr(obj, name, default)
 
 
-def _segment(x, y, angle_deg, half):
-    a = math.radians(float(angle_deg))
-    dx, dy = math.cos(a) * half, math.sin(a) * half
-    return [[x - dx, y - dy], [x + dx, y + dy]]
+_segment = segment
 
 
 def _circle(x, y, r, n=40):
@@ -151,80 +143,8 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
     )
 
 
-def _bgr(rgb):
-    return tuple(int(v) for v in rgb[::-1])
-
-
-def failure_picture(image, truth, tangles, score, max_width: int = 1400) -> np.ndarray:
-    """The input twice, side by side: left the ground truth, right the detector's tangles;
-    rings mark missed (red), false (orange) and wrong-top (violet) crossings. BGR uint8."""
-    base = as_bgr8(image, 1e4)
-    h, w = base.shape[:2]
-    k = max(1.0, math.hypot(w, h) / 800.0)
-    half, thick, thin = 30 * k, max(2, round(4 * k)), max(1, round(1.5 * k))
-    left, right = (cv2.addWeighted(base, 0.75, np.zeros_like(base), 0.25, 0) for _ in range(2))
-
-    def seg(img, x, y, a, color, width):
-        (x0, y0), (x1, y1) = _segment(x, y, a, half)
-        cv2.line(img, (round(x0), round(y0)), (round(x1), round(y1)), color, width, cv2.LINE_AA)
-
-    for t in truth:
-        x, y = _get(t, "x"), _get(t, "y")
-        if _get(t, "over") is not None and _get(t, "over_angle_deg") is not None:
-            seg(left, x, y, _get(t, "under_angle_deg"), _bgr(style.TRUTH), thin)
-            seg(left, x, y, _get(t, "over_angle_deg"), _bgr(style.TRUTH), thick)
-        else:
-            for a in _branch_angles(t):
-                seg(left, x, y, a, _bgr(style.TRUTH), thin)
-        cv2.circle(left, (round(x), round(y)), round(score.radius_px), _bgr(style.TRUTH), 1, cv2.LINE_AA)
-    for d in tangles:
-        seg(right, d.x, d.y, d.under_angle_deg, _bgr(style.UNDER), thin)
-        seg(right, d.x, d.y, d.over_angle_deg, _bgr(style.OVER), thick)
-        cv2.putText(
-            right,
-            f"{d.confidence:.2f}",
-            (round(d.x + 8 * k), round(d.y - 8 * k)),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45 * k,
-            _bgr(style.CROSSHAIR),
-            max(1, round(k)),
-            cv2.LINE_AA,
-        )
-    ring = round(score.radius_px * 1.2)
-    marks = (
-        [(_get(truth[i], "x"), _get(truth[i], "y"), MISSED) for i in score.missed]
-        + [(tangles[j].x, tangles[j].y, FALSE) for j in score.false]
-        + [(_get(truth[m.truth], "x"), _get(truth[m.truth], "y"), WRONG_TOP) for m in score.wrong_top]
-    )
-    for img in (left, right):
-        for x, y, color in marks:
-            cv2.circle(img, (round(x), round(y)), ring, _bgr(color), thick, cv2.LINE_AA)
-    for img, text in ((left, "ground truth"), (right, "detector")):
-        cv2.putText(
-            img,
-            text,
-            (round(10 * k), round(28 * k)),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.8 * k,
-            (255, 255, 255),
-            max(1, round(2 * k)),
-            cv2.LINE_AA,
-        )
-    pair = np.hstack([left, np.full((h, max(2, round(4 * k)), 3), 255, np.uint8), right])
-    if pair.shape[1] > max_width:
-        f = max_width / pair.shape[1]
-        pair = cv2.resize(pair, (max_width, round(pair.shape[0] * f)), interpolation=cv2.INTER_AREA)
-    return pair
-
-
 def write_failure_picture(path, image, truth, tangles, score) -> None:
-    suffix = Path(path).suffix.lower()
-    quality = [cv2.IMWRITE_JPEG_QUALITY, 85] if suffix in (".jpg", ".jpeg") else []
-    ok, data = cv2.imencode(suffix, failure_picture(image, truth, tangles, score), quality)
-    if not ok:
-        raise OSError(f"cannot encode {path}")
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(data.tobytes())
+    write_picture(path, failure_picture(image, truth, tangles, score))
 
 
 def write_review_recording(path, image, name: str, params, method, truth, score, tangles) -> bool:

@@ -5,11 +5,7 @@ from __future__ import annotations
 import rerun as rr
 
 from detector.common.compass import DIRECTIONS
-
-CROSSHAIR = (255, 230, 0)  # yellow, as in the paper's Fig. 11
-OVER = (0, 230, 120)  # strand on top: bold green
-UNDER = (255, 80, 200)  # strand below: thin magenta
-TRUTH = (0, 180, 255)  # ground truth in review recordings
+from tangle_viz.palette import CROSSHAIR, OVER, TRUTH, UNDER  # noqa: F401  (the shared colours)
 
 # one hue per compass pass, 45 degrees apart like the masks
 PASS_COLORS = {

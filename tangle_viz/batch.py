@@ -1,0 +1,209 @@
+"""`tangle-viz detect` over a batch of images: where each output goes, and the per-image loop.
+
+- `picture_targets`: the `--draw` file of each image (one file; a folder; a `{stem}` pattern).
+- `MaskSource`: the `--mask` of each image (one file for all, or a `{stem}` pattern relative to
+  each image's folder), read and checked per image: a missing or wrong-sized mask is that
+  image's error, and the rest of the batch runs.
+- `run`: the loop. JSON Lines out, recordings, pictures, a one-line summary per image and a
+  progress bar on a terminal. Returns the exit code (0 all done, 1 some images failed).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import sys
+from pathlib import Path
+
+import detector
+from tangle_viz import memory, progress
+from tangle_viz.annotate import PICTURE_SUFFIXES, draw_result, summary_line, write_picture
+from tangle_viz.errors import InputError, UsageError
+from tangle_viz.imageio import atomic_path, read_image
+from tangle_viz.report import dumps, error_record, result_record
+
+STEM = "{stem}"
+_FIELD = re.compile(r"\{[^}]*\}")
+
+
+def check_output(path, option: str) -> None:
+    """Refuse an output path that cannot be written before any work is done."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{option} {path}: is a directory")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
+    except OSError as e:
+        raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
+    if not os.access(p.parent, os.W_OK):
+        raise UsageError(f"{option} {path}: its folder is not writable")
+
+
+def _check_pattern(option: str, pattern: str) -> None:
+    bad = [f for f in _FIELD.findall(pattern) if f != STEM]
+    if bad:
+        raise UsageError(f"{option} {pattern}: unknown field {bad[0]} (only {STEM}, the image's name without suffix)")
+
+
+def _stem(path) -> str:
+    return Path(path).stem
+
+
+def picture_targets(option: str, where: str, images) -> list[Path]:
+    """Where `--draw` writes each image's picture: `where` itself for one image; with several a
+    folder (`where/<stem>.png`), or a pattern with `{stem}`. Clashes and unwritable places are
+    bad usage, found before any work."""
+    _check_pattern(option, where)
+    if STEM in where:
+        targets = [Path(where.replace(STEM, _stem(p))) for p in images]
+    elif len(images) == 1 and not Path(where).is_dir() and not where.endswith(os.sep):
+        targets = [Path(where)]
+    elif Path(where).suffix.lower() in PICTURE_SUFFIXES:
+        raise UsageError(
+            f"{option} {where}: {len(images)} images need a folder or a pattern such as '{STEM}_drawn.png'"
+        )
+    else:
+        targets = [Path(where) / f"{_stem(p)}.png" for p in images]
+    seen: dict[Path, str] = {}
+    for image, target in zip(images, targets):
+        if target.suffix.lower() not in PICTURE_SUFFIXES:
+            raise UsageError(f"{option} {target}: a picture must end in {', '.join(PICTURE_SUFFIXES)}")
+        key = Path(os.path.abspath(target))
+        if key == Path(os.path.abspath(image)):
+            raise UsageError(f"{option} {target}: would overwrite the input image")
+        if key in seen:
+            raise UsageError(f"{option}: {seen[key]} and {image} would both be drawn to {target}")
+        seen[key] = image
+        check_output(target, option)
+    return targets
+
+
+class MaskSource:
+    """The `--mask` of each image: None, one file for all, or a `{stem}` pattern."""
+
+    def __init__(self, option: str, where: str | None, max_megapixels: float):
+        self.where, self.limit, self.option = where, max_megapixels, option
+        self.shared = None
+        if where is None:
+            return
+        _check_pattern(option, where)
+        if STEM not in where:
+            try:
+                self.shared = read_image(where, max_megapixels)
+            except InputError as e:
+                raise UsageError(f"{option} {e}") from None
+
+    def path_for(self, image) -> Path | None:
+        if self.where is None:
+            return None
+        if STEM in self.where:
+            return Path(image).parent / self.where.replace(STEM, _stem(image))
+        return Path(self.where)
+
+    def for_image(self, image_path, image):
+        """The mask for this image, checked against its size; InputError naming the mask file
+        (the caller puts the image's name before it)."""
+        if self.where is None:
+            return None
+        path = self.path_for(image_path)
+        try:
+            mask = self.shared if self.shared is not None else read_image(path, self.limit)
+        except InputError as e:
+            raise InputError(f"mask {e}") from None
+        if mask.shape[:2] != image.shape[:2]:
+            raise InputError(
+                f"mask {path}: is {mask.shape[1]}x{mask.shape[0]} px but the image is {image.shape[1]}x{image.shape[0]}"
+            )
+        return mask
+
+
+def size_warnings(result, params) -> list[str]:
+    if result.width < params.window_width or result.height < params.window_height:
+        return [
+            f"{result.width}x{result.height} px is smaller than one {params.window_width}x"
+            f"{params.window_height} window: searched as one window clipped to the image"
+        ]
+    return []
+
+
+class NoRecording:
+    def begin(self, index, path):
+        return None
+
+    def discard(self):
+        pass
+
+    def close(self):
+        pass
+
+
+@contextlib.contextmanager
+def json_out(where: str):
+    """stdout, or a file that appears under its name only once every line is written."""
+    if where == "-":
+        yield sys.stdout
+        return
+    with atomic_path(Path(where)) as tmp, open(tmp, "w") as fh:
+        yield fh
+
+
+def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures=None, show=None) -> int:
+    """Detect on every image in turn (see the module docstring). `pictures`: a target per image
+    or None; `show`: progress and summaries on stderr (None: only on a terminal)."""
+    sinks = sinks or NoRecording()
+    masks = masks or MaskSource("--mask", None, params.max_megapixels)
+    human = progress.wanted(show)
+    bar = progress.Progress(len(images), human and len(images) > 1, label="detect", unit="images")
+    failed, rec = 0, None
+    try:
+        with json_out(json_to) as out:
+            for index, path in enumerate(images):
+                notes = []  # warnings about this image
+                try:
+                    image = read_image(path, params.max_megapixels, notes)
+                    mask = masks.for_image(path, image)
+                    rec = sinks.begin(index, path)
+                    trace = rec.trace if rec else None
+                    result = detector.detect(
+                        image, params, trace, method=method, mask=mask, workspace=memory.workspace()
+                    )
+                    record = result_record(path, result)
+                    notes += size_warnings(result, params)
+                    if rec:
+                        rec.finish(result)
+                    if pictures:
+                        shown = {
+                            "tangles": result.tangles,
+                            "method": result.method,
+                            "warnings": [*result.warnings, *notes],
+                        }
+                        write_picture(pictures[index], draw_result(image, shown))
+                except (InputError, ValueError) as e:
+                    msg = str(e) if str(e).startswith(str(path)) else f"{path}: {e}"
+                    bar.line(f"tangle-viz detect: error: {msg}")
+                    record = error_record(path, msg)
+                    failed += 1
+                    if rec:
+                        rec.abandon()
+                rec = None
+                for note in notes:
+                    bar.line(f"tangle-viz detect: warning: {path}: {note}")
+                if notes and "error" not in record:
+                    record["warnings"] = record.get("warnings", []) + notes
+                if human and "error" not in record:
+                    bar.line(summary_line(str(path), result) + (f" -> {pictures[index]}" if pictures else ""))
+                out.write(dumps(record) + "\n")
+                out.flush()
+                bar.update(index + 1)
+        bar.close()
+        sinks.close()  # the shared recording appears under its name here
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM) or failed: no recording may appear half-written
+        if rec:
+            rec.abandon()
+        sinks.discard()
+        raise
+    return 1 if failed else 0
