@@ -102,3 +102,33 @@ def write_labelled_set(folder: Path, scenes: list[draw.Scene]) -> None:
             ],
         }
         (folder / f"img{i:04d}.json").write_text(json.dumps(truth))
+
+
+def write_mask_set(folder: Path, scenes: dict[str, draw.Scene], whole: bool = False) -> None:
+    """The scenes as one's own labelled photos: NAME.png with a mask per wire, NAME_mask_K.png
+    (docs/evaluation.md). `whole`: each mask the whole wire (hidden parts too), so masks overlap;
+    else what is visible, the lower wire's mask cut where the upper lies on it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, scene in scenes.items():
+        cv2.imwrite(str(folder / f"{name}.png"), scene.image)
+        size = scene.image.shape[1::-1]
+        for k, strand in enumerate(scene.strands):
+            if whole:
+                mask = draw.render([strand], size).owner >= 0
+            else:
+                mask = scene.owner == k
+            cv2.imwrite(str(folder / f"{name}_mask_{k}.png"), mask.astype("uint8") * 255)
+
+
+def write_crossings_set(folder: Path, scenes: dict[str, draw.Scene]) -> list[dict]:
+    """The scenes as hand-labelled photos: NAME.png and one crossings.json (docs/evaluation.md)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for name, scene in scenes.items():
+        cv2.imwrite(str(folder / f"{name}.png"), scene.image)
+        rows += [
+            {"image": f"{name}.png", "x": round(c.x, 1), "y": round(c.y, 1), "over_angle_deg": round(c.over_angle_deg)}
+            for c in scene.crossings
+        ] or [{"image": f"{name}.png"}]
+    (folder / "crossings.json").write_text(json.dumps(rows, indent=1))
+    return rows

@@ -14,7 +14,7 @@ from pathlib import Path
 import detector
 from tangle_viz.commands.args import Parser, color_help, int_at_least, method_name
 from tangle_viz.config import build_params
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.evaluation.evaluate import evaluate, format_table
@@ -36,7 +36,8 @@ def parser() -> Parser:
     p.add_argument(
         "dataset",
         metavar="DATASET",
-        help="a 'tangle-viz synth' folder or an instance-label set such as ../shared/data/mbest/S1",
+        help="a 'tangle-viz synth' folder, an instance-label set such as ../shared/data/mbest/S1, a folder of "
+        "images with a mask per wire (NAME_mask_0.png, ...) or with a crossings.json (docs/evaluation.md)",
     )
     p.add_argument(
         "--method",
@@ -122,14 +123,14 @@ def main(argv) -> int:
         check(args.cluster)  # a bad address or a missing extra, before the data set loads
     try:
         samples = load_dataset(args.dataset, limit=args.limit)  # the limit applies per label set there
-    except ValueError as e:
+    except ValueError as e:  # not a data set, or labels that cannot be read: bad usage, like a bad option
         msg = str(e)
-        raise InputError(msg if str(args.dataset) in msg else f"{args.dataset}: {msg}") from None
+        raise UsageError(msg if str(args.dataset) in msg else f"{args.dataset}: {msg}") from None
     except (OSError, KeyError, TypeError) as e:
-        raise InputError(f"{args.dataset}: cannot load data set ({e})") from None
+        raise UsageError(f"{args.dataset}: cannot load data set ({e})") from None
     samples = list(samples)[: args.limit] if args.limit else list(samples)
     if not samples:
-        raise InputError(f"{args.dataset}: no images")
+        raise UsageError(f"{args.dataset}: no images")
     with _connected(args.cluster) as cluster:
         report = evaluate(
             samples,

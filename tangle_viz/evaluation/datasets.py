@@ -15,6 +15,9 @@ Two kinds of folder are understood:
     X-shaped junction (two forks joined by a short bridge, merged here). The labels cannot say
     which branch is on top: such crossings have ``over = under = None`` (detection only).
 
+- one's own photos (`tangle_viz.evaluation.own_labels`): a mask per wire (``NAME_mask_0.png``,
+  ...) beside each image, or a ``crossings.json`` of crossings labelled by hand.
+
 Every crossing has the same fields as a synthetic one (x, y, over, under, over_angle_deg,
 under_angle_deg, self), see `TruthCrossing.to_json`. Strand ids are the label values (or the
 synthetic ``id``s, which follow the same convention).
@@ -74,6 +77,7 @@ class Truth:
     source: str = ""  # "synth" (drawn, exact) or "labels" (derived from instance labels)
     label_path: str | None = None
     extra: dict = field(default_factory=dict, compare=False)  # e.g. the synthetic scene description
+    error: str | None = field(default=None, compare=False)  # labels of this image that cannot be used: its error
 
 
 @dataclass(frozen=True)
@@ -100,10 +104,18 @@ def load_dataset(path, limit: int | None = None) -> list[Sample]:
         return _load_synth(path, limit)
     if _is_label_set(path):
         return _load_label_set(path, limit)
+    from tangle_viz.evaluation import own_labels
+
+    if own_labels.is_crossings_set(path):
+        return own_labels.load_crossings_json(path, limit)
+    if own_labels.is_mask_set(path):
+        return own_labels.load_mask_set(path, limit)
     subsets = sorted(d for d in glob.glob(os.path.join(path, "*")) if os.path.isdir(d) and _is_label_set(d))
     if subsets:
         return [s for d in subsets for s in _load_label_set(d, limit)]
-    raise ValueError(f"not a data set (no dataset.json, img*.json or images/+labels/): {path}")
+    raise ValueError(
+        f"not a data set (no dataset.json, img*.json, images/+labels/, crossings.json or NAME_mask_0.png): {path}"
+    )
 
 
 def _numeric_key(p: str):

@@ -65,6 +65,9 @@ def _review_name(index: int, image_path: str) -> str:
 def _run_one(job: _Job):
     """Detect, time and score one image; write its review recording when it failed."""
     row = {"index": job.index, "image": job.image_path}
+    if _get(job.truth, "error"):  # its labels could not be used (tangle_viz.evaluation.own_labels)
+        row["error"] = _get(job.truth, "error")
+        return row, None
     path = os.path.join(job.root, job.image_path)
     try:
         image = read_image(path)
@@ -78,9 +81,11 @@ def _run_one(job: _Job):
     size = (_get(job.truth, "width"), _get(job.truth, "height"))
     if None not in size and size != (result.width, result.height):
         # the truth's coordinates would not mean the same pixels: scoring would be nonsense
+        labels = _get(job.truth, "label_path")
         row["error"] = (
-            f"{job.image_path}: the image is {result.width}x{result.height} but its truth is "
-            f"{size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)"
+            f"{job.image_path}: the image is {result.width}x{result.height} but its truth"
+            + (f" ({labels})" if labels else "")
+            + f" is {size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)"
         )
         return row, None
     truth = crossings_of(job.truth)

@@ -136,7 +136,7 @@ def test_review_command_lists_the_failures(runs, capsys):
 @pytest.mark.parametrize(
     "argv, code, words",
     [
-        (["eval", "/nonexistent/set"], 1, "no such data set"),
+        (["eval", "/nonexistent/set"], 2, "no such data set"),  # bad usage, like a bad option
         (["eval", "{set}", "--jobs", "0"], 2, "--jobs"),
         (["eval", "{set}", "--set", "window_width=2"], 2, "window_width"),
         (["review", "/nonexistent/review"], 1, "no such folder"),
