@@ -7,7 +7,9 @@ import os
 import sys
 import time
 
+from tangle_viz import progress
 from tangle_viz.commands.args import int_at_least
+from tangle_viz.progress import Progress
 from tangle_viz.scenes.synth import BACKGROUND_SETS, generate
 
 
@@ -38,6 +40,11 @@ def main(argv=None) -> int:
         "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
         "(pip install 'tangle-viz[photos]')",
     )
+    shown = parser.add_mutually_exclusive_group()
+    shown.add_argument(
+        "--progress", action="store_true", default=None, help="a progress bar on stderr (default: only on a terminal)"
+    )
+    shown.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
@@ -47,11 +54,16 @@ def main(argv=None) -> int:
         if not photo_bg.available():
             parser.error("--backgrounds photo needs scikit-image: pip install 'tangle-viz[photos]'")
     t0 = time.perf_counter()
+    bar = Progress(args.n, progress.wanted(args.progress), label="synth", unit="images")
     try:
-        entries = generate(args.out, args.n, args.seed, backgrounds=args.backgrounds)
+        entries = generate(
+            args.out, args.n, args.seed, progress=lambda i, entry: bar.update(i + 1), backgrounds=args.backgrounds
+        )
     except OSError as e:
+        bar.close()
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
         return 1
+    bar.close()
     n_cross = sum(e["crossings"] for e in entries)
     print(f"wrote {len(entries)} images with {n_cross} crossings to {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0

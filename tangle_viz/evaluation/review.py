@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from tangle_viz.errors import InputError
+from tangle_viz.errors import InputError, UsageError
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
 
 INDEX_JSON = "index.json"
@@ -142,8 +142,8 @@ def index_markdown(entries, meta) -> str:
 
 def read_index(review_dir) -> dict:
     path = Path(review_dir) / INDEX_JSON
-    if not Path(review_dir).is_dir():
-        raise InputError(f"{review_dir}: no such folder")
+    if not Path(review_dir).is_dir():  # bad usage (exit 2), as a data set that is not there
+        raise UsageError(f"{review_dir}: no such folder")
     try:
         data = json.loads(path.read_text())
         failures = data["failures"]

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from detector import Params
 from tangle_viz.config import parse_value
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import UsageError
 from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.memory import keep_freed_memory
 
@@ -479,18 +479,18 @@ def _csv(v):
 
 
 def load_samples(dataset: str, limit):
-    """The data set's samples (the first `limit`); InputError when it cannot be read or is empty."""
+    """The data set's samples (the first `limit`); UsageError (exit 2, as in eval) when unreadable or empty."""
     from tangle_viz.evaluation.datasets import load_dataset
 
     try:
         samples = list(load_dataset(dataset, limit=limit))  # the limit applies per label set there
     except ValueError as e:
-        raise InputError(str(e)) from None
+        raise UsageError(str(e)) from None
     except (OSError, KeyError, TypeError) as e:
-        raise InputError(f"{dataset}: cannot load data set ({' '.join(str(e).split())})") from None
+        raise UsageError(f"{dataset}: cannot load data set ({' '.join(str(e).split())})") from None
     samples = samples[:limit] if limit else samples
     if not samples:
-        raise InputError(f"{dataset}: no images")
+        raise UsageError(f"{dataset}: no images")
     return samples
 
 

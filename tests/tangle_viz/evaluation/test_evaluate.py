@@ -139,7 +139,7 @@ def test_review_command_lists_the_failures(runs, capsys):
         (["eval", "/nonexistent/set"], 2, "no such data set"),  # bad usage, like a bad option
         (["eval", "{set}", "--jobs", "0"], 2, "--jobs"),
         (["eval", "{set}", "--set", "window_width=2"], 2, "window_width"),
-        (["review", "/nonexistent/review"], 1, "no such folder"),
+        (["review", "/nonexistent/review"], 2, "no such folder"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, capsys, argv, code, words):

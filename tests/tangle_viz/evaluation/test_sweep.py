@@ -225,7 +225,7 @@ def test_bad_options(tmp_path, dataset, capsys, argv, words):
 
 def test_missing_dataset(tmp_path, capsys):
     code = cli.main(["sweep", str(tmp_path / "nothing"), "--grid", "sigma=1", "--out", str(tmp_path / "o")])
-    assert code == 1 and "nothing" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    assert code == 2 and "nothing" in capsys.readouterr().err and not (tmp_path / "o").exists()  # bad usage
 
 
 # --- optional extras -----------------------------------------------------------------------------

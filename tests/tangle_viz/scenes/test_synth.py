@@ -158,6 +158,15 @@ def test_cli_writes_the_set(tmp_path, capsys):
     assert not [n for n in names if n.endswith(".tmp")]
 
 
+def test_cli_progress_only_on_a_terminal_or_when_asked(tmp_path, capsys):
+    assert synth_command.main([str(tmp_path / "a"), "--n", "2", "--seed", "2"]) == 0
+    assert capsys.readouterr().err == ""  # not a terminal here
+    assert synth_command.main([str(tmp_path / "b"), "--n", "2", "--seed", "2", "--progress"]) == 0
+    cap = capsys.readouterr()
+    assert "synth [" in cap.err and "2/2 images" in cap.err and "wrote 2 images" in cap.out
+    assert sorted(os.listdir(tmp_path / "a")) == sorted(os.listdir(tmp_path / "b"))
+
+
 def test_plied_texture_stripes_the_rope_and_matte_has_no_highlight():
     pts = draw.line((160, 120), 0.0, 260)
     smooth = draw.render([draw.Strand(pts, 20, (120, 170, 200))], (320, 240), (0, 0, 0))
