@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-from pathlib import Path
 
 from tangle_viz.errors import UsageError
 
@@ -40,17 +38,27 @@ def method_name(name: str | None) -> str:
     return method
 
 
-def add_params_options(p: argparse.ArgumentParser) -> None:
+def color_help() -> str:
+    """The --color help, naming every colour name the detector knows."""
+    from detector.common.color import NAMED_COLORS
+
+    return f"colour of a wire of interest: #rrggbb or one of {', '.join(NAMED_COLORS)}; repeat for several"
+
+
+def method_help() -> str:
+    import detector
+
+    others = [m for m in detector.METHODS if m != detector.DEFAULT_METHOD]
+    return f"detection method: {detector.DEFAULT_METHOD} (the default) or {' or '.join(others)}"
+
+
+def add_params_options(p: argparse.ArgumentParser, mask_help: str | None = None) -> None:
     """The options every command that runs the detector shares."""
-    p.add_argument(
-        "--color",
-        action="append",
-        default=[],
-        metavar="C",
-        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
-    )
-    p.add_argument("--mask", metavar="FILE", help="binary mask image (non-zero = wire) instead of colours")
-    p.add_argument("--method", default=None, help="detection method (default: %(default)s = the default method)")
+    import detector
+
+    p.add_argument("--color", action="append", default=[], metavar="C", help=color_help())
+    p.add_argument("--mask", metavar="FILE", help=mask_help or "binary mask image (non-zero = wire) instead of colours")
+    p.add_argument("--method", default=None, metavar="{" + ",".join(detector.METHODS) + "}", help=method_help())
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
 
@@ -80,19 +88,3 @@ def non_negative_float(text):
     if not (v >= 0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"must be 0 or more: {text}")
     return v
-
-
-def check_output_path(path: str, option: str) -> None:
-    """Refuse an output path that cannot be written before any work is done (its folder is
-    made here)."""
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{option} {path}: is a directory")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
-    except OSError as e:
-        raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
-    if not os.access(p.parent, os.W_OK):
-        raise UsageError(f"{option} {path}: its folder is not writable")

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import detector
-from tangle_viz.commands.args import Parser, int_at_least, method_name, non_negative_float
+from tangle_viz.commands.args import Parser, color_help, int_at_least, method_name, non_negative_float
 from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
@@ -23,7 +23,8 @@ def parser() -> Parser:
     p.add_argument(
         "dataset",
         metavar="DATASET",
-        help="a 'tangle-viz synth' folder or an instance-label set such as ../shared/data/mbest/S1",
+        help="a 'tangle-viz synth' folder, an instance-label set such as ../shared/data/mbest/S1, a folder of "
+        "images with a mask per wire (NAME_mask_0.png, ...) or with a crossings.json (docs/evaluation.md)",
     )
     p.add_argument(
         "--method",
@@ -61,7 +62,7 @@ def parser() -> Parser:
         action="append",
         default=[],
         metavar="C",
-        help="colour of a wire of interest (#rrggbb or a name); repeat for several",
+        help=color_help(),
     )
     p.add_argument(
         "--colors-from-truth",

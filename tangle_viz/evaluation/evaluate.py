@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 import queue
 import statistics
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,10 +26,11 @@ import cv2
 
 import detector
 from tangle_viz import memory
-from tangle_viz.errors import InputError
+from tangle_viz.errors import InputError, UsageError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
 from tangle_viz.imageio import read_image
+from tangle_viz.progress import Progress  # noqa: F401  (sweep and the tests use it from here)
 
 
 def _get(obj, name, default=None):
@@ -65,6 +65,9 @@ def _review_name(index: int, image_path: str) -> str:
 def _run_one(job: _Job):
     """Detect, time and score one image; write its review recording when it failed."""
     row = {"index": job.index, "image": job.image_path}
+    if _get(job.truth, "error"):  # its labels could not be used (tangle_viz.evaluation.own_labels)
+        row["error"] = _get(job.truth, "error")
+        return row, None
     path = os.path.join(job.root, job.image_path)
     try:
         image = read_image(path)
@@ -78,9 +81,11 @@ def _run_one(job: _Job):
     size = (_get(job.truth, "width"), _get(job.truth, "height"))
     if None not in size and size != (result.width, result.height):
         # the truth's coordinates would not mean the same pixels: scoring would be nonsense
+        labels = _get(job.truth, "label_path")
         row["error"] = (
-            f"{job.image_path}: the image is {result.width}x{result.height} but its truth is "
-            f"{size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)"
+            f"{job.image_path}: the image is {result.width}x{result.height} but its truth"
+            + (f" ({labels})" if labels else "")
+            + f" is {size[0]}x{size[1]} (a JPEG orientation tag the reader did not apply?)"
         )
         return row, None
     truth = crossings_of(job.truth)
@@ -145,56 +150,6 @@ def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
     }
 
 
-# --- progress -----------------------------------------------------------------------------------
-
-
-class Progress:
-    """A one-line progress bar on stderr; when stderr is not a terminal, a line per 10 % (or,
-    with `every_step`, a line per step: sweep trials are few and slow)."""
-
-    def __init__(
-        self,
-        total: int,
-        enabled: bool = True,
-        stream=None,
-        width: int = 28,
-        label: str = "eval",
-        unit: str = "",
-        every_step: bool = False,
-    ):
-        self.total, self.enabled, self.width = total, enabled, width
-        self.label, self.unit, self.every_step = label, f" {unit}" if unit else "", every_step
-        self.stream = stream or sys.stderr
-        self.t0 = time.monotonic()
-        self.tty = self.enabled and self.stream.isatty()
-        self.last_decile = -1
-
-    def update(self, done: int, note: str = "") -> None:
-        if not self.enabled or not self.total:
-            return
-        elapsed = time.monotonic() - self.t0
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        fill = int(self.width * done / self.total)
-        text = (
-            f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total}{self.unit} "
-            f"{elapsed:.0f} s, ETA {eta:.0f} s  {note}"
-        )
-        if self.tty:
-            self.stream.write("\r" + text[:118].ljust(118))
-            self.stream.flush()
-        else:
-            decile = 10 * done // self.total
-            if self.every_step or decile != self.last_decile:
-                self.last_decile = decile
-                self.stream.write(text + "\n")
-                self.stream.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 # --- a data set ---------------------------------------------------------------------------------
 
 
@@ -205,19 +160,19 @@ def truth_colors(truth) -> list[str]:
 
 
 def load_samples(dataset, limit: int | None = None) -> list:
-    """The data set's samples (the first `limit`); InputError when it cannot be read or is empty."""
+    """The data set's samples (the first `limit`); UsageError (exit 2, bad usage) when unreadable or empty."""
     from tangle_viz.evaluation.datasets import load_dataset
 
     try:
         samples = load_dataset(dataset, limit=limit)  # the limit applies per label set there
     except ValueError as e:
         msg = str(e)
-        raise InputError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None
+        raise UsageError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None
     except (OSError, KeyError, TypeError) as e:
-        raise InputError(f"{dataset}: cannot load data set ({e})") from None
+        raise UsageError(f"{dataset}: cannot load data set ({e})") from None
     samples = list(samples)[:limit] if limit else list(samples)
     if not samples:
-        raise InputError(f"{dataset}: no images")
+        raise UsageError(f"{dataset}: no images")
     return samples
 
 
