@@ -17,6 +17,7 @@ candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from detector.common.convert import as_bgr8
@@ -29,11 +30,11 @@ from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parm
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
-from detector.strands.wires import wire_mask, wire_warnings
+from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
 NAME = "strands"
-STAGES = ("mask", "wires", "skeleton", "junctions", "edge maps", "cues")
+STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues")
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -57,32 +58,43 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
-    wire = sm.mask
+    raw = wire = sm.mask
+    radius_map = distance_to_background(wire)
+    judged = sm.source != "mask" and params.strands_min_wire_probability > 0  # an external mask is taken as it is
+    regions = []
+    if judged:
+        wire, regions = drop_wide_regions(wire, radius_map, params)
+        if regions:
+            radius_map = distance_to_background(wire)
+    skel, graph, width = _skeleton(wire, radius_map, params, ws)
+    clock.lap("skeleton")
     prob_map = None
-    if sm.source != "mask":  # an external mask is taken as it is
-        wm = wire_mask(img, wire, params, ws=ws)
-        wire, prob_map = wm.mask, wm.probability
+    if judged:
+        # the skeleton judged branch by branch as wire; what is dropped leaves the mask and the
+        # skeleton, and the rest of the skeleton is pruned afresh
+        wm = wire_mask(img, raw, wire, graph, radius_map, params, regions)
+        prob_map = wm.probability
         said = wire_warnings(wm, coverage, sm.source == "color")
         warnings += said
         if trace is not None:
+            tube_map, p_map = trace_maps(wm)
             trace(
                 "wires",
                 mask=wm.mask,
                 raw=wm.raw,
-                tube=wm.tube,
-                probability=wm.probability,
+                tube=tube_map,
+                probability=p_map,
                 regions=wm.regions,
                 branches=wm.branches,
                 kept_fraction=wm.kept_fraction,
                 blob_fraction=wm.blob_fraction,
                 warnings=said,
             )
+        if wm.mask is not wire:
+            wire = wm.mask
+            radius_map = distance_to_background(wire)
+            skel, graph, width = _skeleton(wire, radius_map, params, ws, thin(wm.skeleton, ws))
         clock.lap("wires")
-    radius_map = distance_to_background(wire)
-    skel = thin(wire, ws)
-    on_skel = radius_map[skel]
-    width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
-    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws)
     wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
     if bridges:  # the skeleton of the mended mask
         radius_map = distance_to_background(wire)
@@ -97,6 +109,8 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             bridges=bridges,
         )
     clock.lap("skeleton")
+    if prob_map is not None and bridges:  # the skeleton moved: a pixel's tolerance
+        prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
     cands, rejected = candidates(graph, radius_map, params)
     clock.lap("junctions")
     if trace is not None:
@@ -156,3 +170,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings))
+
+
+def _skeleton(wire, radius_map, params, ws, skel=None):
+    """The pruned skeleton of the mask `wire` (or the given thin `skel` of it), its graph and the
+    median tube width on it."""
+    skel = thin(wire, ws) if skel is None else skel
+    on_skel = radius_map[skel]
+    width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws)
+    return skel, graph, width

@@ -35,9 +35,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from detector.strands.skeleton import build_graph, distance_to_background, thin
-from detector.workspace import DEFAULT
-
 
 @dataclass(frozen=True)
 class BranchVerdict:
@@ -57,13 +54,14 @@ class BranchVerdict:
 @dataclass(frozen=True)
 class WireMask:
     mask: np.ndarray  # bool HxW: what is kept
-    raw: np.ndarray  # bool HxW: the mask judged
-    tube: np.ndarray  # float32 HxW: tube contrast painted on the raw mask (nearest branch's), for the trace
+    raw: np.ndarray  # bool HxW: the Otsu mask
+    skeleton: np.ndarray  # bool HxW: the judged skeleton less its dropped branches and dead junctions
     regions: list = field(default_factory=list)  # dicts x, y, w, h, area, why: regions dropped whole
-    branches: list = field(default_factory=list)  # BranchVerdict per branch
+    branches: list = field(default_factory=list)  # BranchVerdict per branch of `graph`
     kept_fraction: float = 1.0  # share of the raw mask kept
     blob_fraction: float = 0.0  # share of the raw mask dropped as regions or blobs (not wire-shaped)
-    probability: np.ndarray | None = None  # float32 HxW: P(wire) of the nearest branch, on the raw mask
+    probability: np.ndarray | None = None  # float32 HxW: P(wire) on the judged skeleton (1 at junctions)
+    graph: object = None  # the judged skeleton's `skeleton.Graph`
 
     @property
     def rejected(self) -> list:
@@ -104,49 +102,66 @@ REASONS = {
 
 
 def feature_vector(feats: dict, model=WIRE_MODEL) -> np.ndarray:
-    """The transformed, clipped measurements the model weighs, in `model`'s order."""
+    """The transformed, clipped measurements the model weighs, in `model`'s order (the last
+    axis; each measurement a number or an array over branches)."""
     out = []
     for name, how, lo, hi, _ in model:
-        v = min(max(float(feats[name]), lo), hi)
+        v = np.clip(np.asarray(feats[name], np.float64), lo, hi)
         out.append(np.log(v) if how == "log" else v)
-    return np.array(out)
+    return np.stack(out, axis=-1)
+
+
+def wire_probabilities(feats: dict, model=WIRE_MODEL, intercept=None) -> tuple[np.ndarray, list[str]]:
+    """P(wire) of each branch from its measurements (`feats`: arrays over branches), and what
+    counted most against each."""
+    b = WIRE_INTERCEPT if intercept is None else intercept
+    terms = feature_vector(feats, model) * np.array([m[4] for m in model])
+    z = np.maximum(b + terms.sum(axis=-1), -50.0)
+    p = np.where(z > -50.0, 1.0 / (1.0 + np.exp(-z)), 0.0)
+    return p, [REASONS[model[int(i)][0]] for i in np.atleast_1d(np.argmin(terms, axis=-1))]
 
 
 def wire_probability(feats: dict, model=WIRE_MODEL, intercept=None) -> tuple[float, str]:
-    """P(wire) of a branch from its measurements, and what counted most against it."""
-    b = WIRE_INTERCEPT if intercept is None else intercept
-    x = feature_vector(feats, model)
-    wts = np.array([m[4] for m in model])
-    terms = wts * x
-    z = float(b + terms.sum())
-    p = 1.0 / (1.0 + np.exp(-z)) if z >= -50 else 0.0
-    return float(p), REASONS[model[int(np.argmin(terms))][0]]
+    """P(wire) of one branch from its measurements, and what counted most against it."""
+    p, why = wire_probabilities(feats, model, intercept)
+    return float(p), why[0]
 
 
 def luminance(image: np.ndarray) -> np.ndarray:
-    """float32 grey levels, lightly smoothed (JPEG blocks, sensor noise)."""
-    g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    return cv2.GaussianBlur(g, (0, 0), 1.0)
+    """float32 grey levels, lightly smoothed (JPEG blocks, sensor noise); smoothed in uint8,
+    several times faster than in float and off by half a grey level at most."""
+    return cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (0, 0), 1.0).astype(np.float32)
 
 
 def _sample(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at float positions (clamped at the border)."""
-    mx = np.ascontiguousarray(x, np.float32).reshape(-1, 1)
-    my = np.ascontiguousarray(y, np.float32).reshape(-1, 1)
-    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    """Bilinear samples of a float32 image at float positions (clamped at the border), in
+    x's shape; the positions laid out as rows of 1024 (remap's maps have under 32767 rows)."""
+    n = x.size
+    cols = min(max(n, 1), 1024)
+    rows = -(-n // cols)
+    mx, my = (np.zeros(rows * cols, np.float32) for _ in range(2))
+    mx[:n], my[:n] = x.ravel(), y.ravel()
+    out = cv2.remap(
+        img, mx.reshape(rows, cols), my.reshape(rows, cols), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return out.ravel()[:n].reshape(x.shape)
 
 
-def _drop_wide_regions(mask: np.ndarray, max_radius: float, min_core_area: float):
-    """Remove the regions whose inscribed discs are wider than a wire over more than a crossing's
-    area. Returns (mask, regions dropped)."""
-    dist = distance_to_background(mask)
+def drop_wide_regions(mask: np.ndarray, dist: np.ndarray, params):
+    """Remove the regions whose inscribed discs are wider than a wire (`strands_max_wire_width_px`)
+    over more than a crossing's area; `dist`: the mask's `distance_to_background`. Returns (mask,
+    regions dropped): the same mask when none is."""
+    h, w = mask.shape
+    max_radius = 0.5 * params.strands_max_wire_width_px * float(np.hypot(w, h)) / 800.0
+    if params.strands_min_wire_probability <= 0:
+        return mask, []
     core = (dist > max_radius).view(np.uint8)
     if not core.any():
-        return mask, [], dist
+        return mask, []
     n, lab, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8)
-    big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_core_area) + 1
+    big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= 2.0 * max_radius * max_radius) + 1
     if not len(big):
-        return mask, [], dist
+        return mask, []
     sel = np.zeros(n, np.uint8)
     sel[big] = 1
     seeds = sel[lab]
@@ -156,69 +171,89 @@ def _drop_wide_regions(mask: np.ndarray, max_radius: float, min_core_area: float
     out = mask & ~grown.view(bool)
     regions = []
     for k in big:
-        x, y, w, h, a = (int(v) for v in stats[k])
-        regions.append(
-            {
-                "x": x,
-                "y": y,
-                "w": w,
-                "h": h,
-                "area": a,
-                "why": f"wider than a wire: inscribed discs over {2 * max_radius:.0f} px across",
-            }
-        )
-    return out, regions, None
+        x, y, bw, bh, a = (int(v) for v in stats[k])
+        why = f"wider than a wire: inscribed discs over {2 * max_radius:.0f} px across"
+        regions.append({"x": x, "y": y, "w": bw, "h": bh, "area": a, "why": why})
+    return out, regions
 
 
-def wire_mask(image: np.ndarray, raw: np.ndarray, params, gray: np.ndarray | None = None, ws=DEFAULT) -> WireMask:
-    """Judge the raw wire mask `raw` (bool HxW) of `image` (BGR uint8) piece by piece (see the
-    module's doc); `gray`: the image's `luminance`, if made already."""
+def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None) -> WireMask:
+    """Judge the skeleton `graph` (`skeleton.prune_spurs`' of `mask`, the raw Otsu mask `raw` less
+    its wide `regions`) branch by branch (see the module's doc); `dist`: `mask`'s distance to
+    background; `gray`: the image's `luminance`, if made already. The kept mask drops the pixels
+    whose nearest skeleton pixel is on a dropped branch (or at a junction none of whose branches
+    was kept); `WireMask.skeleton` is the skeleton less those."""
     h, w = raw.shape
-    scale = float(np.hypot(w, h)) / 800.0  # the knobs are set at 640x480
     raw_count = int(np.count_nonzero(raw))
-    empty = np.zeros((h, w), np.float32)
+    skel = graph.skeleton
     if raw_count == 0 or params.strands_min_wire_probability <= 0:
-        return WireMask(raw, raw, empty, kept_fraction=1.0)
-    max_radius = 0.5 * params.strands_max_wire_width_px * scale
-    mask, regions, dist = _drop_wide_regions(raw, max_radius, 2.0 * max_radius * max_radius)
-    if dist is None:
-        dist = distance_to_background(mask)
+        return WireMask(raw, raw, skel, list(regions), [], 1.0, 0.0, None)
     region_px = raw_count - int(np.count_nonzero(mask))
-    skel = thin(mask, ws)
-    graph = build_graph(skel)
+    scale = float(np.hypot(w, h)) / 800.0  # the knobs are set at 640x480
     g = luminance(image) if gray is None else gray
-    verdicts, pts, owner, blob_px = _judge(graph, dist, g, params, scale)
-    tube = empty
-    if not graph.branches:
-        return WireMask(
-            mask, raw, tube, regions, verdicts, int(np.count_nonzero(mask)) / raw_count, region_px / raw_count
-        )
-    # every mask pixel goes with its nearest skeleton pixel: a kept branch's, a dropped one's,
-    # or a junction's (kept while any branch at it is kept)
-    kept_b = np.array([v.kept for v in verdicts], bool)
-    tc_b = np.array([v.tube_contrast for v in verdicts], np.float32)
-    p_b = np.array([v.probability for v in verdicts], np.float32)
-    bmap = np.full((h, w), -1, np.int64)
-    bmap[pts[:, 1], pts[:, 0]] = owner
-    sy, sx = np.nonzero(skel)
-    sb = bmap[sy, sx]
-    on_branch = sb >= 0
-    drop_l = np.zeros(len(sx) + 1, bool)  # labels number the skeleton's pixels in raster order, from 1
-    drop_l[1:][on_branch] = ~kept_b[sb[on_branch]]
+    verdicts, blob_px = _judge(graph, dist, g, params, scale)
+    # P(wire) on the skeleton: each branch's on its pixels, 1 on the junctions (judged by their
+    # branches), 0 off the skeleton
+    prob = np.zeros((h, w), np.float32)
+    prob[skel] = 1.0
+    drop = np.zeros((h, w), bool)
+    for b, v in zip(graph.branches, verdicts):
+        prob[b.path[:, 1], b.path[:, 0]] = v.probability
+        if not v.kept:
+            drop[b.path[:, 1], b.path[:, 0]] = True
     dead = _dead_junctions(graph, verdicts)
-    if dead is not None:
-        cl = graph.cluster_labels[sy, sx]
-        drop_l[1:][~on_branch] = dead[cl[~on_branch]]
-    contrast_l = np.zeros(len(sx) + 1, np.float32)
-    contrast_l[1:][on_branch] = tc_b[sb[on_branch]]
-    prob_l = np.ones(len(sx) + 1, np.float32)  # junction pixels: 1 (judged by their branches)
-    prob_l[1:][on_branch] = p_b[sb[on_branch]]
-    _, nearest = cv2.distanceTransformWithLabels((~skel).view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
-    out = mask & ~drop_l[nearest]
-    tube = np.where(mask, contrast_l[nearest], 0.0).astype(np.float32)
-    prob = np.where(mask, prob_l[nearest], 0.0).astype(np.float32)
-    kept = int(np.count_nonzero(out))
-    return WireMask(out, raw, tube, regions, verdicts, kept / raw_count, (region_px + blob_px) / raw_count, prob)
+    if dead is not None and dead.any():
+        drop |= dead[graph.cluster_labels]
+    out, kept_skel = mask, skel
+    if drop.any():
+        out = mask & ~_nearest_on(skel, drop, mask, 2 * int(np.ceil(params.strands_max_wire_width_px * scale)))
+        kept_skel = skel & ~drop
+    return WireMask(
+        out,
+        raw,
+        kept_skel,
+        list(regions),
+        verdicts,
+        np.count_nonzero(out) / raw_count,
+        (region_px + blob_px) / raw_count,
+        prob,
+        graph,
+    )
+
+
+def _nearest_on(skel: np.ndarray, flag: np.ndarray, mask: np.ndarray, margin: int) -> np.ndarray:
+    """The mask pixels whose nearest skeleton pixel is flagged, looked for within `margin` px of
+    the flagged pixels (a mask pixel is seldom farther than a wire's width from the skeleton)."""
+    h, w = skel.shape
+    x, y, bw, bh = cv2.boundingRect(flag.view(np.uint8))
+    x0, y0, x1, y1 = max(x - margin, 0), max(y - margin, 0), min(x + bw + margin, w), min(y + bh + margin, h)
+    out = np.zeros((h, w), bool)
+    out[y0:y1, x0:x1] = nearest_values(skel[y0:y1, x0:x1], flag[y0:y1, x0:x1], mask[y0:y1, x0:x1])
+    return out
+
+
+def nearest_values(skel: np.ndarray, values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Each mask pixel's value of `values` at its nearest skeleton pixel (0 off the mask)."""
+    sy, sx = np.nonzero(skel)
+    lut = np.zeros(len(sy) + 1, values.dtype)  # labels number the skeleton's pixels in raster order, from 1
+    lut[1:] = values[sy, sx]
+    _, nearest = cv2.distanceTransformWithLabels(
+        np.ascontiguousarray(~skel).view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    return np.where(mask, lut[nearest], lut.dtype.type(0))
+
+
+def trace_maps(wm: WireMask) -> tuple[np.ndarray, np.ndarray]:
+    """For the recording: the tube contrast and P(wire) of each raw-mask pixel's nearest branch
+    (float32 HxW, 0 off the mask)."""
+    if wm.graph is None or not wm.branches:
+        z = np.zeros(wm.raw.shape, np.float32)
+        return z, (wm.probability if wm.probability is not None else z)
+    tube = np.zeros(wm.raw.shape, np.float32)
+    for b, v in zip(wm.graph.branches, wm.branches):
+        tube[b.path[:, 1], b.path[:, 0]] = v.tube_contrast
+    skel = wm.graph.skeleton
+    return nearest_values(skel, tube, wm.raw), nearest_values(skel, wm.probability, wm.raw)
 
 
 def _dead_junctions(graph, verdicts):
@@ -236,15 +271,32 @@ def _dead_junctions(graph, verdicts):
     return ~alive
 
 
+def segment_quantiles(values: np.ndarray, seg: np.ndarray, n_seg: int, qs) -> list[np.ndarray]:
+    """Per segment (`seg`: each value's segment, 0..n_seg-1, none empty), the q-quantiles of the
+    values for each q of `qs`, by np.percentile's linear rule (q = 0.5: np.median): one sort for
+    all segments rather than a call per segment."""
+    v = values[np.lexsort((values, seg))]
+    count = np.bincount(seg, minlength=n_seg)
+    first = np.cumsum(count) - count
+    out = []
+    for q in qs:
+        pos = first + q * (count - 1)
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, first + count - 1)
+        out.append(v[lo] + (pos - lo) * (v[hi] - v[lo]))
+    return out
+
+
 def _judge(graph, dist, gray, params, scale):
-    """Verdicts of every branch (vectorised over all their pixels), with the skeleton pixels
-    of the kept and dropped branches, and the pixel count dropped as blobs."""
+    """Verdicts of every branch (measured over all their pixels at once), and the pixel count
+    dropped as blobs."""
     branches = graph.branches
     if not branches:
-        return [], np.zeros((0, 2), np.int64), np.zeros(0, np.int64), 0
-    lengths = np.fromiter((len(b.path) for b in branches), np.int64, len(branches))
+        return [], 0
+    nb = len(branches)
+    lengths = np.fromiter((len(b.path) for b in branches), np.int64, nb)
     pts = np.concatenate([b.path for b in branches]).astype(np.int64)
-    owner = np.repeat(np.arange(len(branches)), lengths)
+    owner = np.repeat(np.arange(nb), lengths)
     start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     idx = np.arange(len(pts))
     k = 3
@@ -255,80 +307,91 @@ def _judge(graph, dist, gray, params, scale):
     norm[norm == 0] = 1.0
     nx, ny = -d[:, 1] / norm, d[:, 0] / norm
     r = dist[pts[:, 1], pts[:, 0]]
+    # the luminance across the branch, all samples in one call, at signed distances along the
+    # normal: the axis, 0.6 radius to either side, just inside (r - 1) and outside (r + 2) each
+    # boundary, and 7 samples over the inner 3/4
     off = 0.6 * np.maximum(r, 1.0)
-    x, y = pts[:, 0].astype(np.float32), pts[:, 1].astype(np.float32)
-    centre = _sample(gray, x, y)
-    side = 0.5 * (_sample(gray, x + off * nx, y + off * ny) + _sample(gray, x - off * nx, y - off * ny))
-    contrast = centre - side
-    # paired edges: inside minus outside just across each boundary (r - 1 vs r + 2), the same
-    # sign on both sides for a band (brighter or darker than what lies around it)
     rin, rout = np.maximum(r - 1.0, 0.0), r + 2.0
-    e_pos = _sample(gray, x + rin * nx, y + rin * ny) - _sample(gray, x + rout * nx, y + rout * ny)
-    e_neg = _sample(gray, x - rin * nx, y - rin * ny) - _sample(gray, x - rout * nx, y - rout * ny)
+    t = np.stack([0 * r, off, -off, rin, -rin, rout, -rout] + [f * r for f in np.linspace(-0.75, 0.75, 7)])
+    x, y = pts[:, 0].astype(np.float32), pts[:, 1].astype(np.float32)
+    at = _sample(gray, x + t * nx, y + t * ny).reshape(t.shape)
+    centre, side_p, side_n, in_p, in_n, out_p, out_n = at[:7]
+    contrast = centre - 0.5 * (side_p + side_n)
+    # paired edges: inside minus outside just across each boundary, the same sign on both
+    # sides for a band (brighter or darker than what lies around it)
+    e_pos, e_neg = in_p - out_p, in_n - out_n
     paired = np.where(np.sign(e_pos) == np.sign(e_neg), np.minimum(np.abs(e_pos), np.abs(e_neg)), 0.0)
-    # the ridge across the band: the brightest of 7 samples over its inner 3/4 against its rims
-    # (the mask edges, r - 1 from the skeleton): finds the tube's axis also where the mask holds
-    # the tube and its shadow, and the skeleton runs between them
-    inner = np.max([_sample(gray, x + f * r * nx, y + f * r * ny) for f in np.linspace(-0.75, 0.75, 7)], axis=0)
-    rim_p = _sample(gray, x + rin * nx, y + rin * ny)
-    rim_n = _sample(gray, x - rin * nx, y - rin * ny)
-    ridge_mean = inner - 0.5 * (rim_p + rim_n)
-    ridge_max = inner - np.maximum(rim_p, rim_n)
-    outside = 0.5 * (_sample(gray, x + rout * nx, y + rout * ny) + _sample(gray, x - rout * nx, y - rout * ny))
-    depth = np.abs(centre - outside)
+    # the ridge across the band: the brightest inner sample against the rims (the mask edges):
+    # finds the tube's axis also where the mask holds the tube and its shadow, and the
+    # skeleton runs between them
+    inner = at[7:].max(axis=0)
+    ridge_mean = inner - 0.5 * (in_p + in_n)
+    ridge_max = inner - np.maximum(in_p, in_n)
+    depth = np.abs(centre - 0.5 * (out_p + out_n))
+    # the ends of a branch run into junctions or round tube ends: judge its middle
+    (r_all,) = segment_quantiles(r, owner, nb, [0.5])
+    trim = np.where(lengths > 8, np.minimum(lengths // 4, np.ceil(r_all).astype(np.int64)), 0)
+    pos = idx - start[owner]
+    mid = (pos >= trim[owner]) & (pos < (lengths - trim)[owner])
+    om = owner[mid]
+    tc, dep, rmed, ridge_m, ridge_x, pair_m = (
+        segment_quantiles(v[mid], om, nb, [0.5])[0] for v in (contrast, depth, r, ridge_mean, ridge_max, paired)
+    )
+    q1, q3 = segment_quantiles(r[mid], om, nb, [0.25, 0.75])
+    n_mid = np.bincount(om, minlength=nb)
+    q1, q3 = np.where(n_mid >= 4, q1, rmed), np.where(n_mid >= 4, q3, rmed)
+    c = centre[mid].astype(np.float64)
+    c_mean = np.bincount(om, c, nb) / n_mid
+    c_std = np.sqrt(np.maximum(np.bincount(om, c * c, nb) / n_mid - c_mean * c_mean, 0.0))
+    starts = np.fromiter((b.start for b in branches), np.int64, nb)
+    ends = np.fromiter((b.end for b in branches), np.int64, nb)
+    free = (starts < 0).astype(np.int64) + (ends < 0)
+    width = 2.0 * rmed
+    dep4 = np.maximum(dep, 4.0)
+    feats = {
+        "ridge_mean": ridge_m,
+        "ridge_max": ridge_x,
+        "tube_contrast": tc,
+        "shading_ratio": tc / dep4,
+        "depth": dep,
+        "paired_edges": pair_m / dep4,
+        "width_spread": (q3 - q1) / np.maximum(rmed, 1.0),
+        "elongation": lengths / np.maximum(width, 1.0),
+        "length": lengths / scale,
+        "centre_std": c_std / dep4,
+        "free_ends": free,
+    }
+    p, weakest = wire_probabilities(feats)
     min_p = params.strands_min_wire_probability
     verdicts = []
     blob_px = 0
+    names = list(feats)
+    rows = np.round(np.stack([np.asarray(feats[k], np.float64) for k in names], axis=1), 4).tolist()
     for bi, b in enumerate(branches):
-        s, n = int(start[bi]), int(lengths[bi])
-        rr = r[s : s + n]
-        # the ends of a branch run into junctions or round tube ends: judge its middle
-        trim = min(n // 4, int(np.ceil(np.median(rr)))) if n > 8 else 0
-        sl = slice(s + trim, s + n - trim) if trim else slice(s, s + n)
-        rm = r[sl]
-        tc = float(np.median(contrast[sl]))
-        dep = float(np.median(depth[sl]))
-        rmed = float(np.median(rm))
-        q1, q3 = np.percentile(rm, [25, 75]) if len(rm) >= 4 else (rmed, rmed)
-        width = 2.0 * rmed
-        free = (b.start < 0) + (b.end < 0)
-        feats = {
-            "ridge_mean": float(np.median(ridge_mean[sl])),
-            "ridge_max": float(np.median(ridge_max[sl])),
-            "tube_contrast": tc,
-            "shading_ratio": tc / max(dep, 4.0),
-            "depth": dep,
-            "paired_edges": float(np.median(paired[sl])) / max(dep, 4.0),
-            "width_spread": float((q3 - q1) / max(rmed, 1.0)),
-            "elongation": n / max(width, 1.0),
-            "length": n / scale,
-            "centre_std": float(np.std(centre[sl])) / max(dep, 4.0),
-            "free_ends": free,
-        }
-        p, why = wire_probability(feats)
-        blob = free == 2 and feats["elongation"] < 2.0
-        if p >= min_p:
+        f = dict(zip(names, rows[bi]))
+        pb = float(p[bi])
+        if pb >= min_p:
             why = ""
-        elif blob:
-            why = f"short and wide: a blob ({feats['elongation']:.1f} widths long); P(wire) {p:.2f}"
-            blob_px += int(np.pi * rmed * rmed + n * width)
+        elif free[bi] == 2 and f["elongation"] < 2.0:
+            why = f"short and wide: a blob ({f['elongation']:.1f} widths long); P(wire) {pb:.2f}"
+            blob_px += int(np.pi * rmed[bi] ** 2 + lengths[bi] * width[bi])
         else:
-            why = f"{why}; P(wire) {p:.2f}"
+            why = f"{weakest[bi]}; P(wire) {pb:.2f}"
         verdicts.append(
             BranchVerdict(
                 b.path,
                 not why,
                 why,
-                round(tc, 2),
-                round(width, 2),
-                round(feats["width_spread"], 3),
-                float(n),
-                {k: round(float(v), 4) for k, v in feats.items()},
-                round(p, 4),
+                round(float(tc[bi]), 2),
+                round(float(width[bi]), 2),
+                round(f["width_spread"], 3),
+                float(lengths[bi]),
+                f,
+                round(pb, 4),
             )
         )
     verdicts = _keep_bridges(branches, verdicts, params)
-    return verdicts, pts, owner, blob_px
+    return verdicts, blob_px
 
 
 def _keep_bridges(branches, verdicts, params):
