@@ -38,6 +38,19 @@ def parser() -> Parser:
         metavar="N",
         help="synthetic photos per size for the typical time (default 3)",
     )
+    p.add_argument(
+        "--real",
+        type=int_at_least(0),
+        default=10,
+        metavar="N",
+        help="mBEST photographs and synthetic photo-background images, each set against the yardstick (10; 0: none)",
+    )
+    p.add_argument(
+        "--mbest",
+        metavar="DIR",
+        default=str(bench.MBEST),
+        help="the mBEST data set folder (S1, S2, S3; default ../shared/data/mbest beside the repo; skipped if absent)",
+    )
     p.add_argument("--json", metavar="OUT", help="write the whole report as JSON")
     p.add_argument("--markdown", metavar="OUT", help="write the README table as markdown")
     g = p.add_argument_group("batch evaluation (slow)")
@@ -81,6 +94,8 @@ def main(argv) -> int:
         batch,
         log=lambda s: print(s, file=sys.stderr),
         photos=args.photos,
+        real=args.real,
+        mbest_dir=args.mbest,
     )
     table = bench.markdown(report)
     print(table)

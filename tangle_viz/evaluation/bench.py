@@ -14,6 +14,9 @@ held to one thread:
   an orange wire on a floor of nearly the same colour with wood grain, where the colour filter
   passes most of the image and the edge maps fill it: time, against the typical (demo and
   photo) time of the same size, and the warning in the result;
+- the default method with no hints on real photographs (the mBEST ones from ../shared/data/mbest
+  when present, 672x896) and on synthetic images with photo/print backgrounds (640x480), each
+  set against the yardstick at its size timed in the same rounds (issue 16);
 - `--batch`: `tangle-viz eval` on synthetic images with one worker and with `--jobs N`, and
   the peak memory over a small and a large set (slow: it draws the images first).
 
@@ -532,7 +535,77 @@ def bench_photos(method: str, repeat: int, per_size: int) -> dict:
     return out
 
 
-def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None, log=print, photos: int = 3) -> dict:
+MBEST = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mbest"  # ../shared beside the repo
+
+
+def real_images(mbest_dir, n: int) -> dict[str, list[np.ndarray]]:
+    """The images `bench_real` times: `n` of the mBEST photographs (every k-th of
+    `mbest_dir`/S*/images/*.jpg, sorted; none when the folder is absent) and `n` synthetic
+    images on photo/print backgrounds (`synth --backgrounds photo`, seed 0; none without
+    scikit-image), by name."""
+    from tangle_viz.scenes import backgrounds, synth
+
+    out = {}
+    files = sorted(Path(mbest_dir).glob("S*/images/*.jpg")) if mbest_dir else []
+    if files:
+        step = max(1, len(files) // n)
+        out["mbest photographs"] = [cv2.imread(str(f)) for f in files[::step][:n]]
+    if backgrounds.available():
+        rng = [np.random.default_rng([0, i]) for i in range(n)]
+        out["synthetic, photo backgrounds"] = [synth.make_image(r, synth.SMALL, backgrounds="photo")[0] for r in rng]
+    return out
+
+
+def bench_real(sets: dict, repeat: int) -> list[dict]:
+    """The default method (no hints) on each set of `real_images`, with the yardstick at the
+    set's size timed in the same rounds: per set, the median over images and rounds (ms), the
+    yardstick's and their ratio (issue 16's target: at most 2x on the mBEST photographs)."""
+    method, params = detector.DEFAULT_METHOD, detector.Params()
+    ws = memory.workspace()
+    fn = functools.partial(detector.METHODS[method], workspace=ws)
+    rows = []
+    for name, images in sets.items():
+        gray = gaussian_blur(cv2.cvtColor(images[0], cv2.COLOR_BGR2GRAY), params.blur_sigma, params.blur_ksize)
+        fn(images[0], params)
+        yardstick(gray)
+        times, yard, laps = [], [], []
+        for _ in range(repeat):
+            for img in images:
+                t = {}
+                t0 = time.perf_counter()
+                fn(img, params, timings=t)
+                times.append(time.perf_counter() - t0)
+                laps.append(t)
+                t0 = time.perf_counter()
+                yardstick(gray)
+                yard.append(time.perf_counter() - t0)
+        ms, y = _median_ms(times), _median_ms(yard)
+        rows.append(
+            {
+                "set": name,
+                "method": method,
+                "size": f"{images[0].shape[1]}x{images[0].shape[0]}",
+                "images": len(images),
+                "runs": repeat,
+                "ms_per_image": ms,
+                "yardstick_ms": y,
+                "times_yardstick": round(ms / y, 2),
+                "stages_ms": {k: _median_ms([t.get(k, 0.0) for t in laps]) for k in stages_of(method)},
+            }
+        )
+    return rows
+
+
+def run(
+    repeat: int,
+    ref_repeat: int,
+    rec_repeat: int,
+    batch: dict | None = None,
+    log=print,
+    photos: int = 3,
+    real: int = 10,
+    mbest_dir=MBEST,
+) -> dict:
     cv2.setNumThreads(1)
     report = {
         "machine": machine(),
@@ -577,6 +650,12 @@ def run(repeat: int, ref_repeat: int, rec_repeat: int, batch: dict | None = None
                 f"  {method} synthetic photos {size}: {row['ms_per_image']:.0f} ms per image"
                 f" (median of {row['images']})"
             )
+    report["real"] = bench_real(real_images(mbest_dir, real), max(3, repeat // 10)) if real else []
+    for row in report["real"]:
+        log(
+            f"  {row['method']} on {row['set']} ({row['images']} at {row['size']}): {row['ms_per_image']:.0f} ms per"
+            f" image, {row['times_yardstick']}x the yardstick at that size ({row['yardstick_ms']:.1f} ms)"
+        )
     cliff_params = detector.Params(colors=CLIFF_COLORS)
     report["cliff"] = []
     cpu_typical = {(r["method"], r["size"]): r["cpu_ms_per_image"] for r in report["methods"]}
@@ -667,6 +746,14 @@ def markdown(report: dict) -> str:
                 f"`{method}` on synthetic photos ({ph['images']} at {size}, their strands' colours as the "
                 f"filter): median {ph['ms_per_image']:.0f} ms per image (CPU {ph['cpu_ms_per_image']:.0f} ms)."
             )
+    for r in report.get("real", []):
+        lines.append(
+            f"`{r['method']}` (no hints) on {r['set']} ({r['images']} at {r['size']}): median "
+            f"{r['ms_per_image']:.0f} ms per image, {r['times_yardstick']}x the yardstick at that size "
+            f"({r['yardstick_ms']:.1f} ms, timed in the same rounds); stages: "
+            + ", ".join(f"{k} {v:.1f}" for k, v in r["stages_ms"].items())
+            + " ms."
+        )
     for c in report["cliff"]:
         lines.append(
             f"`{c['method']}`, cliff case ({c['size']}, colour filter passing most of a wood-grain floor): "

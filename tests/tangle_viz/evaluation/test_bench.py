@@ -27,6 +27,10 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
             "1",
             "--photos",
             "1",
+            "--real",
+            "1",
+            "--mbest",
+            str(tmp_path / "no-mbest"),
             "--json",
             str(out),
             "--markdown",
@@ -52,6 +56,29 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     assert report["yardstick_ms"] > 0 and f"{report['yardstick_ms']:.1f} ms here" in table
     assert "| strands | 640x480 |" in table and "| paper | 1280x720 |" in table
     assert table in capsys.readouterr().out
+    for r in report["real"]:  # no mBEST folder here: only the synthetic photo backgrounds (with scikit-image)
+        assert r["set"] == "synthetic, photo backgrounds" and r["size"] == "640x480"
+        assert r["times_yardstick"] == round(r["ms_per_image"] / r["yardstick_ms"], 2)
+        assert f"on {r['set']} (1 at 640x480)" in table
+
+
+def test_bench_times_the_mbest_photographs_against_the_yardstick_at_their_size(tmp_path, demo_scene):
+    import cv2
+    import numpy as np
+
+    img = cv2.resize(demo_scene.image, (672, 896))
+    for s in ("S1", "S2"):
+        (tmp_path / s / "images").mkdir(parents=True)
+        for i in range(2):
+            cv2.imwrite(str(tmp_path / s / "images" / f"img{i}.jpg"), np.roll(img, 40 * i, axis=1))
+    sets = bench.real_images(tmp_path, 3)
+    assert len(sets["mbest photographs"]) == 3 and sets["mbest photographs"][0].shape == (896, 672, 3)
+    (row,) = bench.bench_real({"mbest photographs": sets["mbest photographs"]}, 1)
+    assert row["set"] == "mbest photographs" and row["size"] == "672x896" and row["images"] == 3
+    assert row["method"] == detector.DEFAULT_METHOD and row["runs"] == 1
+    assert row["ms_per_image"] > 0 and row["yardstick_ms"] > 0
+    assert set(row["stages_ms"]) == set(bench.stages_of(detector.DEFAULT_METHOD))
+    assert bench.real_images(tmp_path / "absent", 3).get("mbest photographs") is None
 
 
 def test_same_tangles_tells_rounding_from_a_difference(demo_scene):
