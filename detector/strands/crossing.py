@@ -26,14 +26,14 @@ import math
 import numpy as np
 
 # (feature, clip low, clip high, weight)
-CROSSING_INTERCEPT = 0.4315
+CROSSING_INTERCEPT = 0.9238
 CROSSING_MODEL = (
-    ("arm_wire", 0.0, 1.0, 1.6355),
-    ("arm_width_ratio", 0.0, 2.0, -1.2604),
-    ("strand_width_ratio", 0.0, 2.0, -2.1951),
-    ("bend", 0.0, 90.0, -0.0134),
-    ("angle", 0.0, 90.0, -0.0066),
-    ("top_margin", 0.0, 1.0, 2.0881),
+    ("arm_wire", 0.0, 1.0, 1.8150),
+    ("arm_width_ratio", 0.0, 2.0, -1.3386),
+    ("strand_width_ratio", 0.0, 2.0, -2.4043),
+    ("bend", 0.0, 90.0, -0.0035),
+    ("angle", 0.0, 90.0, -0.0108),
+    ("top_margin", 0.0, 1.0, 1.6688),
 )
 
 

@@ -29,7 +29,7 @@ from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
-from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
+from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
@@ -66,13 +66,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         wire, regions = drop_wide_regions(wire, radius_map, params)
         if regions:
             radius_map = distance_to_background(wire)
-    skel, graph, width = _skeleton(wire, radius_map, params, ws)
+    skel, graph, width, whole = _skeleton(wire, radius_map, params, ws)
     clock.lap("skeleton")
     prob_map = None
     if judged:
         # the skeleton judged branch by branch as wire; what is dropped leaves the mask and the
         # skeleton, and the rest of the skeleton is pruned afresh
-        wm = wire_mask(img, raw, wire, graph, radius_map, params, regions)
+        wm = wire_mask(img, raw, wire, whole, radius_map, params, regions)
         prob_map = wm.probability
         said = wire_warnings(wm, coverage, sm.source == "color")
         warnings += said
@@ -93,7 +93,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         if wm.mask is not wire:
             wire = wm.mask
             radius_map = distance_to_background(wire)
-            skel, graph, width = _skeleton(wire, radius_map, params, ws, thin(wm.skeleton, ws))
+            skel, graph, width, _ = _skeleton(wire, radius_map, params, ws, thin(wm.skeleton, ws))
         clock.lap("wires")
     wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
     if bridges:  # the skeleton of the mended mask
@@ -173,10 +173,12 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
 
 
 def _skeleton(wire, radius_map, params, ws, skel=None):
-    """The pruned skeleton of the mask `wire` (or the given thin `skel` of it), its graph and the
-    median tube width on it."""
+    """The pruned skeleton of the mask `wire` (or the given thin `skel` of it), its graph, the
+    median tube width on it, and the graph before pruning (the wire stage judges its branches:
+    a spur is judged too, and its pixels leave the mask when it is no wire)."""
     skel = thin(wire, ws) if skel is None else skel
     on_skel = radius_map[skel]
     width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
-    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws)
-    return skel, graph, width
+    whole = build_graph(skel)
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws, graph=whole)
+    return skel, graph, width, whole

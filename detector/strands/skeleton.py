@@ -475,11 +475,13 @@ def _is_spur(b: Branch) -> bool:
     return (b.start < 0) != (b.end < 0) or (b.start < 0 and b.end < 0) or b.start == b.end
 
 
-def prune_spurs(mask_skel: np.ndarray, max_length: float, rounds: int = 3, ws=DEFAULT) -> tuple[np.ndarray, Graph]:
+def prune_spurs(
+    mask_skel: np.ndarray, max_length: float, rounds: int = 3, ws=DEFAULT, graph: Graph | None = None
+) -> tuple[np.ndarray, Graph]:
     """Remove spurs (see `_is_spur`) shorter than `max_length` px; repeat, since a spur removed
-    can leave a shorter one. Returns (skeleton, graph)."""
+    can leave a shorter one. `graph`: the skeleton's graph, if built already. Returns (skeleton, graph)."""
     skel = mask_skel
-    graph = build_graph(skel)
+    graph = build_graph(skel) if graph is None else graph
     for _ in range(rounds):
         spurs = [b for b in graph.branches if b.length < max_length and _is_spur(b)]
         if not spurs:

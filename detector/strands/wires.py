@@ -72,19 +72,19 @@ class WireMask:
 # WIRE_MODEL: (feature, transform, clip low, clip high, weight); fitted by `python tools/fit_wires.py`
 # (see there: the data, the seed and the held-out scores). The reasons name the measurement that
 # pulled a dropped branch down the most.
-WIRE_INTERCEPT = -1.9104
+WIRE_INTERCEPT = -1.9209
 WIRE_MODEL = (
-    ("ridge_mean", "lin", -30.0, 80.0, 0.0466),
-    ("ridge_max", "lin", -30.0, 60.0, -0.0361),
-    ("tube_contrast", "lin", -30.0, 60.0, 0.0414),
-    ("shading_ratio", "lin", -1.0, 2.0, 1.0925),
+    ("ridge_mean", "lin", -30.0, 80.0, 0.0469),
+    ("ridge_max", "lin", -30.0, 60.0, -0.0364),
+    ("tube_contrast", "lin", -30.0, 60.0, 0.0416),
+    ("shading_ratio", "lin", -1.0, 2.0, 1.0862),
     ("depth", "lin", 0.0, 120.0, 0.0078),
-    ("paired_edges", "lin", 0.0, 2.0, 0.3743),
-    ("width_spread", "lin", 0.0, 2.0, -2.5474),
-    ("elongation", "log", 0.1, 100.0, 0.7502),
-    ("length", "log", 2.0, 2000.0, 0.0149),
-    ("centre_std", "lin", 0.0, 2.0, -0.3306),
-    ("free_ends", "lin", 0.0, 2.0, -0.6984),
+    ("paired_edges", "lin", 0.0, 2.0, 0.3981),
+    ("width_spread", "lin", 0.0, 2.0, -2.5388),
+    ("elongation", "log", 0.1, 100.0, 0.7482),
+    ("length", "log", 2.0, 2000.0, 0.0156),
+    ("centre_std", "lin", 0.0, 2.0, -0.3349),
+    ("free_ends", "lin", 0.0, 2.0, -0.6992),
 )
 REASONS = {
     "ridge_mean": "flat: no tube shading across it",
@@ -178,7 +178,7 @@ def drop_wide_regions(mask: np.ndarray, dist: np.ndarray, params):
 
 
 def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None) -> WireMask:
-    """Judge the skeleton `graph` (`skeleton.prune_spurs`' of `mask`, the raw Otsu mask `raw` less
+    """Judge the skeleton `graph` (`skeleton.build_graph`'s of `mask`, the raw Otsu mask `raw` less
     its wide `regions`) branch by branch (see the module's doc); `dist`: `mask`'s distance to
     background; `gray`: the image's `luminance`, if made already. The kept mask drops the pixels
     whose nearest skeleton pixel is on a dropped branch (or at a junction none of whose branches
