@@ -3,7 +3,10 @@
 1. wire mask (`strands.mask`): Otsu on the colour difference to the background (estimated by
    a wide median), narrowed to the colours of `--color` when given, or an external mask;
 2. skeleton and its graph (`strands.skeleton`): thinning, junction clusters, branches, spurs
-   pruned, and the gaps a top tube's dark rim cuts into the tube below bridged;
+   pruned, and the gaps a top tube's dark rim cuts into the tube below bridged; without a
+   given mask, that skeleton's branches are first judged as wires (`strands.wires`: regions
+   wider than a wire dropped before thinning, each branch's P(wire)), and what is no wire
+   leaves the mask and the skeleton, which is then pruned afresh;
 3. crossing candidates (`strands.junctions`): 4-way junctions and pairs of 3-way junctions
    joined by a short bridge, their four arms paired into two strands by direction continuity;
 4. cues (`strands.cues`): colour, core shading, axis profile, T-junction edges, shadow and
@@ -11,7 +14,7 @@
 5. a logistic combination (`strands.combine`) gives P(A on top); the tangle reports the more
    likely strand on top with that probability as its confidence.
 
-Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
+Trace events (see `detector.trace`): input, strand_mask, wires, skeleton, junctions, cues (one per
 candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage (STAGES).
 """
 

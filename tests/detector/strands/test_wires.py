@@ -179,3 +179,62 @@ def test_synth_classic_index_has_no_backgrounds_key(tmp_path):
     assert "backgrounds" not in json.loads((tmp_path / "dataset.json").read_text())
     with pytest.raises(ValueError):
         synth.make_image(np.random.default_rng(0), backgrounds="nope")
+
+
+def test_segment_quantiles_are_numpys_percentiles_per_segment():
+    rng = np.random.default_rng(3)
+    seg = np.sort(rng.integers(0, 7, 200))
+    seg = np.concatenate([np.arange(7), seg])  # every segment present, one of them a single value
+    values = rng.normal(size=len(seg)).astype(np.float32)
+    order = np.argsort(seg, kind="stable")
+    seg, values = seg[order], values[order]
+    got = wires.segment_quantiles(values, seg, 7, [0.25, 0.5, 0.75])
+    for s in range(7):
+        want = np.percentile(values[seg == s], [25, 50, 75])
+        assert np.allclose([g[s] for g in got], want, atol=1e-6)
+
+
+def test_wire_probabilities_of_many_branches_are_each_ones():
+    rng = np.random.default_rng(5)
+    names = [m[0] for m in wires.WIRE_MODEL]
+    feats = {k: rng.uniform(-5, 60, 9) for k in names}
+    feats["free_ends"] = rng.integers(0, 3, 9)
+    p, why = wires.wire_probabilities(feats)
+    for i in range(9):
+        pi, wi = wires.wire_probability({k: v[i] for k, v in feats.items()})
+        assert p[i] == pytest.approx(pi) and why[i] == wi
+
+
+def _blotched_crossing():
+    """The x-crossing scene with a flat, short and wide blotch printed away from the tubes."""
+    import cv2
+
+    bg = np.full((480, 640, 3), 30.0, np.float32)
+    cv2.ellipse(bg, (90, 400), (30, 16), 20, 0, 360, (200, 200, 200), -1)  # flat: no tube shading
+    return draw.x_crossing(background=bg)
+
+
+def test_a_dropped_branch_leaves_the_mask_and_the_skeleton_the_wires_stay():
+    scene = _blotched_crossing()
+    rec = Recorder()
+    res = detector.detect(scene.image, trace=rec)
+    ev = rec.of("wires")[0]
+    assert ev["raw"][400, 90] and not ev["mask"][400, 90]  # the blotch: in Otsu's mask, not in the wire mask
+    assert any(not b.kept and np.hypot(*(b.path.mean(axis=0) - (90, 400))) < 30 for b in ev["branches"])
+    assert (ev["mask"] <= ev["raw"]).all()
+    assert ev["tube"].shape == ev["raw"].shape and ev["probability"].shape == ev["raw"].shape
+    assert (ev["probability"][~ev["raw"]] == 0).all()
+    skel = rec.of("skeleton")[0]["skeleton"]
+    assert not skel[370:430, 50:130].any()  # the method's skeleton, pruned afresh, has lost it too
+    c = scene.crossings[0]
+    assert len(res.tangles) == 1 and np.hypot(res.tangles[0].x - c.x, res.tangles[0].y - c.y) < 10
+
+
+def test_when_every_branch_is_wire_the_method_runs_on_as_without_the_stage(demo_scene):
+    """Nothing dropped: the skeleton and graph built once are the method's (no second pass),
+    and the tangles are those without the wire stage."""
+    rec = Recorder()
+    with_stage = detector.detect(demo_scene.image, trace=rec)
+    assert all(b.kept for b in rec.of("wires")[0]["branches"])
+    without = detector.detect(demo_scene.image, Params(strands_min_wire_probability=0.0))
+    assert [(t.x, t.y, t.confidence) for t in with_stage.tangles] == [(t.x, t.y, t.confidence) for t in without.tangles]
