@@ -152,7 +152,9 @@ def drop_wide_regions(mask: np.ndarray, dist: np.ndarray, params):
     over more than a crossing's area; `dist`: the mask's `distance_to_background`. Returns (mask,
     regions dropped): the same mask when none is."""
     h, w = mask.shape
-    max_radius = 0.5 * params.strands_max_wire_width_px * float(np.hypot(w, h)) / 800.0
+    # the width limit grows with the image, but never below its 640x480 value: a small image is
+    # not one whose wires are thinner (a 16 px tube on a 200x160 crop is still a wire)
+    max_radius = 0.5 * params.strands_max_wire_width_px * max(float(np.hypot(w, h)) / 800.0, 1.0)
     if params.strands_min_wire_probability <= 0:
         return mask, []
     core = (dist > max_radius).view(np.uint8)
@@ -206,7 +208,8 @@ def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None) -> W
         drop |= dead[graph.cluster_labels]
     out, kept_skel = mask, skel
     if drop.any():
-        out = mask & ~_nearest_on(skel, drop, mask, 2 * int(np.ceil(params.strands_max_wire_width_px * scale)))
+        reach = 2 * int(np.ceil(params.strands_max_wire_width_px * max(scale, 1.0)))
+        out = mask & ~_nearest_on(skel, drop, mask, reach)
         kept_skel = skel & ~drop
     return WireMask(
         out,

@@ -238,3 +238,12 @@ def test_when_every_branch_is_wire_the_method_runs_on_as_without_the_stage(demo_
     assert all(b.kept for b in rec.of("wires")[0]["branches"])
     without = detector.detect(demo_scene.image, Params(strands_min_wire_probability=0.0))
     assert [(t.x, t.y, t.confidence) for t in with_stage.tangles] == [(t.x, t.y, t.confidence) for t in without.tangles]
+
+
+@pytest.mark.parametrize("size", [(200, 160), (320, 240), (640, 480)])
+def test_a_small_image_keeps_its_wires(size):
+    """The width limit of a wire does not shrink below its 640x480 value with the image: a drawn
+    16 px tube crossing on a 200x160 crop is found, with no busy-background warning."""
+    result = detector.detect(draw.x_crossing(size, length=min(size) - 10).image)
+    assert len(result.tangles) == 1
+    assert not result.warnings
