@@ -8,9 +8,12 @@ It never imports rerun; pass `trace=` (see `detector.trace`) to see every interm
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from detector import paper, strands
 from detector.params import Params
 from detector.result import Result, Tangle
+from detector.strands.tracing import for_tangles
 from detector.workspace import Workspace
 
 METHODS = {paper.NAME: paper.detect, strands.NAME: strands.detect}
@@ -35,7 +38,12 @@ def detect(
     name = method or DEFAULT_METHOD
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}: choose from {', '.join(METHODS)}")
-    return METHODS[name](image, params or Params(), trace=trace, mask=mask, workspace=workspace)
+    params = params or Params()
+    result = METHODS[name](image, params, trace=trace, mask=mask, workspace=workspace)
+    if name == paper.NAME:  # the strands' tracing, with the paper's tangles attached to it
+        tangles, traced, groups = for_tangles(image, params, result.tangles, mask, workspace, trace)
+        result = replace(result, tangles=tangles, strands=traced, groups=groups)
+    return result
 
 
 __all__ = ["detect", "Params", "Result", "Tangle", "Workspace", "METHODS", "DEFAULT_METHOD"]

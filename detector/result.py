@@ -20,6 +20,8 @@ class Tangle:
     passes: tuple[str, ...] = ()  # every pass that saw this crossing
     votes: int = 1  # window decisions merged into this tangle
     crossing_confidence: float | None = None  # strands: P(this is a real crossing); paper: None
+    over_strand: int | None = None  # id of the traced strand on top (`Result.strands`); None: not traced
+    under_strand: int | None = None  # id of the strand below (equal to over_strand: a strand crossing itself)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -40,3 +42,5 @@ class Result:
     method: str
     tangles: tuple[Tangle, ...] = ()
     warnings: tuple[str, ...] = field(default=())
+    strands: tuple = ()  # `detector.strands.tracing.Strand`: every wire followed through its crossings
+    groups: tuple = ()  # `detector.strands.knots.Group`: connected strands, their knot diagram and plan

@@ -36,6 +36,11 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
                 `CueResult`, see `detector.strands.cues`: score > 0 says strand A on top, and
                 the samples it looked at), features (dict cue name -> clipped score), probability
                 (P(strand A on top) from `detector.strands.combine`), over (0: A, 1: B on top)
+- `strands`     strands (tuple of `detector.strands.tracing.Strand`), groups (tuple of
+                `detector.strands.knots.Group`: Gauss codes, the Reidemeister moves, verdict, plan),
+                tangles (labelled with over_strand / under_strand), gaps (list of (x0, y0, x1, y1):
+                strand ends joined across a gap). Emitted before `tangles` by `strands`, after it
+                by `paper` (whose tangles are attached to the strands' tracing)
 """
 
 from __future__ import annotations

@@ -16,6 +16,8 @@ def result_record(image: str, result: Result, params: Params, elapsed_ms: float)
         "params": params.to_dict(),
         "elapsed_ms": round(elapsed_ms, 2),
         "tangles": [t.to_json() for t in result.tangles],
+        "strands": [s.to_json() for s in result.strands],
+        "groups": [g.to_json() for g in result.groups],
     }
     if result.warnings:
         rec["warnings"] = list(result.warnings)

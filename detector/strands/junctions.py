@@ -27,6 +27,7 @@ class Arm:
     points: np.ndarray  # (K, 2) float: centre-line samples used for the fit, ordered outward
     direction: np.ndarray  # (2,) unit vector pointing away from the crossing
     radius: float  # px, half the tube width along this arm (distance transform on its centre line)
+    from_end: bool = False  # the arm leaves the crossing from the branch's last pixel (see `make_arms`)
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,7 @@ def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0
         pts = arm_samples(path, centre, d0, max(d1, d_fit), distance=d)
         ip = pts.astype(np.intp)  # skeleton pixels: whole numbers, inside the image
         r = float(median(radius_map[ip[:, 1], ip[:, 0]]))
-        arms.append(Arm(bi, pts, _direction(near, centre), r))
+        arms.append(Arm(bi, pts, _direction(near, centre), r, from_end))
     return arms
 
 

@@ -9,10 +9,13 @@
 4. cues (`strands.cues`): colour, core shading, axis profile, T-junction edges, shadow and
    Parmar's nearest-patch rule, each a signed score;
 5. a logistic combination (`strands.combine`) gives P(A on top); the tangle reports the more
-   likely strand on top with that probability as its confidence.
+   likely strand on top with that probability as its confidence;
+6. every strand traced through its crossings (`strands.tracing`), its knot diagram and a plan
+   (`strands.knots`).
 
 Trace events (see `detector.trace`): input, strand_mask, skeleton, junctions, cues (one per
-candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage (STAGES).
+candidate), strands (`strands.tracing`, `strands.knots`), tangles. `detect(..., timings={})` adds
+the seconds spent per stage (STAGES).
 """
 
 from __future__ import annotations
@@ -29,11 +32,12 @@ from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parm
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin
+from detector.strands.tracing import strands_of
 from detector.strands.wires import wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
 NAME = "strands"
-STAGES = ("mask", "wires", "skeleton", "junctions", "edge maps", "cues")
+STAGES = ("mask", "wires", "skeleton", "junctions", "edge maps", "cues", "tracing")
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -107,7 +111,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             candidates=cands,
             rejected=rejected,
         )
-    tangles = []
+    tangles, kept = [], []
     if cands:
         frames = [frame(c) for c in cands]
         # the edge maps are read in the Parmar cue's windows only
@@ -150,9 +154,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
                     crossing_confidence=pc,
                 )
             )
-    tangles.sort(key=lambda t: (t.y, t.x))
-    tangles = tuple(tangles)
+            kept.append((i, over))
+    order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
+    tangles = tuple(tangles[j] for j in order)
     clock.lap("cues")
+    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}  # candidate -> (tangle, strand on top)
+    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace)
+    clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)
-    return Result(w, h, NAME, tangles, tuple(warnings))
+    return Result(w, h, NAME, tangles, tuple(warnings), strands, groups)

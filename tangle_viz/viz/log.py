@@ -118,6 +118,10 @@ class TraceLogger:
         self.flush()
         self.log_tangles("tangles", tangles)
 
+    def on_strands(self, strands, groups, tangles, gaps):
+        """The traced strands and their knot analysis: drawn by the strands logger (`log_strands`);
+        the paper's recording leaves them out."""
+
     def flush(self) -> None:
         """Send what the logger keeps back (the paper's windows of the current pass)."""
 

@@ -186,7 +186,7 @@ def test_trace_events_come_in_order_and_agree_with_the_result():
     scene = crossing_scene()
     result, rec = run(scene)
     names = [e for e, _ in rec.events]
-    assert names == ["input", "strand_mask", "wires", "skeleton", "junctions", "cues", "tangles"]
+    assert names == ["input", "strand_mask", "wires", "skeleton", "junctions", "cues", "strands", "tangles"]
     m = rec.of("strand_mask")[0]
     assert m["source"] == "otsu" and m["mask"].shape == scene.image.shape[:2]
     # the tubes (but for their darkest rims) and nothing else

@@ -12,9 +12,10 @@ import detector
 from detector import Params
 from helpers import REPO, repo_env, straight_wire, x_crossing
 
-TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles"}
+TOP_KEYS = {"image", "width", "height", "method", "params", "elapsed_ms", "tangles", "strands", "groups"}
 TANGLE_KEYS = {"x", "y", "confidence", "over_angle_deg", "under_angle_deg", "pass"}
-TANGLE_EXTRA_KEYS = {"window", "passes", "votes", "crossing_confidence"}  # documented in the README as well
+# documented in the README as well
+TANGLE_EXTRA_KEYS = {"window", "passes", "votes", "crossing_confidence", "over_strand", "under_strand"}
 
 
 def tangle_viz(*args, cwd):

@@ -1,0 +1,360 @@
+"""The `strands` method, step 7: every strand followed along its whole length, through its crossings.
+
+The skeleton graph (`strands.skeleton.Graph`) cuts each wire into branches at every junction.
+A branch end is a *port* `(branch, 0)` (its first pixel) or `(branch, 1)` (its last). Ports are
+linked, and a strand is a maximal chain of branches joined by links:
+
+- at a crossing candidate (`strands.junctions.Candidate`), the arm pairing the junction code
+  made by direction continuity links the two arms of each strand; the bridge between two 3-way
+  junctions belongs to the crossing and to no strand. Candidates that were not reported (below
+  `min_crossing_confidence`) are passed through the same way but leave no crossing;
+- at any other junction (a T, a rejected crossing), the branch ends are paired greedily by
+  direction continuity, straightest first, while they bend less than `strands_max_bend_deg`;
+  the rest are strand ends;
+- a strand end that faces another across a short gap (the part of a lower tube an upper one
+  hides, when the skeleton did not bridge it) is joined to it: at most `GAP_WIDTHS` tube widths
+  apart, each end heading within `GAP_MAX_DEG` of the other.
+
+Following the links from a branch both ways gives an open strand (two ends) or, when it comes
+back to where it began, a closed loop. Strands shorter than `MIN_WIDTHS` tube widths that
+cross nothing are dropped (specks). Pure functions of the graph and the candidates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from detector.strands.junctions import make_arms
+
+STEP_PX = 5.0  # spacing of a strand's points in the JSON
+GAP_WIDTHS = 4.0  # strand ends at most this many tube widths apart may be joined across a gap
+GAP_MAX_DEG = 35.0  # ... when each heads within this angle of the other
+MIN_WIDTHS = 3.0  # shorter strands with no crossing are dropped
+
+
+@dataclass(frozen=True)
+class Strand:
+    """One traced strand. `crossings`: (tangle index, on top there, arc length px from the first
+    end), in order along the strand; a strand crossing itself lists that tangle twice."""
+
+    id: int
+    points: np.ndarray  # (N, 2) float (x, y), about every STEP_PX px, from the first end
+    length_px: float
+    closed: bool
+    crossings: tuple[tuple[int, bool, float], ...] = ()
+
+    @property
+    def ends(self) -> tuple:
+        return () if self.closed else (tuple(self.points[0].tolist()), tuple(self.points[-1].tolist()))
+
+    def to_json(self) -> dict:
+        return {
+            "id": self.id,
+            "points": [[round(float(x), 1), round(float(y), 1)] for x, y in self.points],
+            "length_px": round(self.length_px, 1),
+            "ends": [[round(float(x), 1), round(float(y), 1)] for x, y in self.ends],
+            "crossings": [{"tangle": t, "over": bool(o)} for t, o, _ in self.crossings],
+        }
+
+
+@dataclass(frozen=True)
+class Tracing:
+    strands: tuple[Strand, ...]
+    slots: dict  # candidate index -> (strand id of its strand 0, strand id of its strand 1)
+    gaps: tuple[tuple[float, float, float, float], ...] = ()  # (x0, y0, x1, y1) gaps jumped
+
+
+def _port_heading(graph, port, width: float):
+    """(position, heading) of a branch end: where it is and the direction a strand moves in when it
+    leaves the branch there."""
+    bi, e = port
+    path = graph.branches[bi].path
+    path = path[::-1] if e == 1 else path  # path[0] is this end
+    k = min(len(path) - 1, max(2, int(round(1.5 * width))))
+    d = (path[0] - path[k]).astype(float)
+    n = math.hypot(*d)
+    return path[0].astype(float), (d / n if n > 0 else np.array([1.0, 0.0]))
+
+
+def _pair_greedy(dirs: list[np.ndarray], max_bend_deg: float) -> list[tuple[int, int]]:
+    """Pairs of outward directions that run on most nearly straight, straightest first."""
+    options = []
+    for i in range(len(dirs)):
+        for j in range(i + 1, len(dirs)):
+            bend = math.degrees(math.acos(min(1.0, max(-1.0, -float(dirs[i] @ dirs[j])))))
+            if bend <= max_bend_deg:
+                options.append((bend, i, j))
+    used, pairs = set(), []
+    for _, i, j in sorted(options):
+        if i not in used and j not in used:
+            used.update((i, j))
+            pairs.append((i, j))
+    return pairs
+
+
+def links(graph, cands, kept: dict, radius_map, width: float, params):
+    """The links between ports: {port: (port, crossing)} (symmetric), crossing = (candidate index,
+    strand 0/1) where a reported crossing is passed, else None; and the bridge branches (inside
+    crossings)."""
+    link: dict = {}
+    inside: set[int] = set()
+    in_cand: set[int] = set()
+
+    def join(p, q, x):
+        link[p] = (q, x)
+        link[q] = (p, x)
+
+    for ci, cand in enumerate(cands):
+        in_cand.update(cand.clusters)
+        arm_branches = {a.branch for a in cand.arms}
+        if len(cand.clusters) == 2:
+            a, b = cand.clusters
+            for bi, br in enumerate(graph.branches):
+                if {br.start, br.end} == {a, b} and bi not in arm_branches:
+                    inside.add(bi)
+                    break
+        for s in (0, 1):
+            i, j = cand.strands[s].arms
+            pi = (cand.arms[i].branch, int(cand.arms[i].from_end))
+            pj = (cand.arms[j].branch, int(cand.arms[j].from_end))
+            join(pi, pj, (ci, s) if ci in kept else None)
+    ends_at: dict[int, list] = {}
+    for bi, br in enumerate(graph.branches):
+        if bi in inside:
+            continue
+        for e, c in ((0, br.start), (1, br.end)):
+            if c >= 0 and c not in in_cand:
+                ends_at.setdefault(c, []).append((bi, e))
+    d0, d1 = params.strands_arm_from_widths * width, params.strands_arm_to_widths * width
+    for c, ports in sorted(ends_at.items()):
+        centre = graph.cluster_centres[c]
+        arms = make_arms(graph, [(bi, bool(e)) for bi, e in ports], centre, radius_map, d0, d1, d1)
+        for i, j in _pair_greedy([a.direction for a in arms], params.strands_max_bend_deg):
+            join(ports[i], ports[j], None)
+    return link, inside
+
+
+def _gap_joins(graph, link, inside, width: float):
+    """Join strand ends that face each other across a short gap; returns the gaps jumped."""
+    free = []
+    for bi, br in enumerate(graph.branches):
+        if bi in inside or br.length < 3:
+            continue
+        for e in (0, 1):
+            if (bi, e) not in link:
+                pos, head = _port_heading(graph, (bi, e), width)
+                free.append(((bi, e), pos, head))
+    reach = GAP_WIDTHS * max(width, 2.0)
+    cos_max = math.cos(math.radians(GAP_MAX_DEG))
+    options = []
+    for a in range(len(free)):
+        pa, xa, ha = free[a]
+        for b in range(a + 1, len(free)):
+            pb, xb, hb = free[b]
+            if pa[0] == pb[0]:
+                continue
+            d = xb - xa
+            n = math.hypot(*d)
+            if n > reach or n == 0:
+                continue
+            u = d / n
+            ca, cb = float(ha @ u), float(-hb @ u)
+            if ca >= cos_max and cb >= cos_max:
+                options.append((n * (3.0 - ca - cb), a, b))
+    used, gaps = set(), []
+    for _, a, b in sorted(options):
+        if a in used or b in used:
+            continue
+        used.update((a, b))
+        link[free[a][0]] = (free[b][0], None)
+        link[free[b][0]] = (free[a][0], None)
+        gaps.append((*free[a][1].tolist(), *free[b][1].tolist()))
+    return gaps
+
+
+def _walk(link, first_port, stop_branch):
+    """Items from `first_port` on: ('x', crossing) and ('b', branch, forward); and whether it
+    came back to `stop_branch` (a loop)."""
+    items = []
+    cur = first_port
+    seen = {stop_branch}
+    while cur in link:
+        (nb, ne), x = link[cur]
+        if x is not None:
+            items.append(("x", x))
+        if nb == stop_branch:
+            return items, True
+        if nb in seen:  # should not happen: links are one per port
+            break
+        seen.add(nb)
+        items.append(("b", nb, ne == 0))
+        cur = (nb, 1 - ne)
+    return items, False
+
+
+def _resample(pts: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    seg = np.hypot(*np.diff(pts, axis=0).T) if len(pts) > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(2, int(math.ceil(s[-1] / step)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1), s
+
+
+def trace_strands(graph, cands, kept: dict, radius_map, width: float, params) -> Tracing:
+    """Strands of a skeleton graph. `cands`: every crossing candidate; `kept`: candidate index ->
+    (tangle index, strand on top 0/1) for the reported ones."""
+    link, inside = links(graph, cands, kept, radius_map, width, params)
+    gaps = _gap_joins(graph, link, inside, width)
+    used: set[int] = set()
+    raw = []
+    for bi in range(len(graph.branches)):
+        if bi in used or bi in inside:
+            continue
+        fwd, closed = _walk(link, (bi, 1), bi)
+        items = [("b", bi, True)] + fwd
+        if not closed:
+            back, _ = _walk(link, (bi, 0), bi)
+            items = [(it[0], it[1], not it[2]) if it[0] == "b" else it for it in reversed(back)] + items
+        for it in items:
+            if it[0] == "b":
+                used.add(it[1])
+        raw.append((items, closed))
+    strands, slots = [], {}
+    for items, closed in raw:
+        pts, marks = [], []  # marks: (crossing, index into pts)
+        for it in items:
+            if it[0] == "b":
+                p = graph.branches[it[1]].path
+                pts.extend((p if it[2] else p[::-1]).astype(float).tolist())
+            else:
+                ci, s = it[1]
+                marks.append((it[1], len(pts)))
+                pts.append([cands[ci].x, cands[ci].y])
+        if closed and pts:
+            pts.append(pts[0])
+        arr = np.asarray(pts, float).reshape(-1, 2)
+        if len(arr) < 2:
+            continue
+        flip = not closed and (arr[-1, 0], arr[-1, 1]) < (arr[0, 0], arr[0, 1])
+        if flip:  # the first end is the one further left (then up): the same strand, the same way
+            arr = arr[::-1]
+            marks = [(x, len(arr) - 1 - k) for x, k in reversed(marks)]
+        points, s = _resample(arr, STEP_PX)
+        length = float(s[-1])
+        if not marks and length < MIN_WIDTHS * width:
+            continue
+        sid = len(strands)
+        crossings = []
+        for (ci, slot), k in marks:
+            ti, over = kept[ci]
+            crossings.append((ti, slot == over, float(s[k])))
+            slots.setdefault(ci, [None, None])[slot] = sid
+        strands.append(Strand(sid, points, length, closed, tuple(crossings)))
+    return Tracing(tuple(strands), {k: tuple(v) for k, v in slots.items()}, tuple(gaps))
+
+
+def label_tangles(tangles, tracing: Tracing, kept: dict) -> tuple:
+    """The tangles with `over_strand` and `under_strand` set from the tracing."""
+    by_tangle = {ti: (ci, over) for ci, (ti, over) in kept.items()}
+    out = []
+    for ti, t in enumerate(tangles):
+        if ti in by_tangle and by_tangle[ti][0] in tracing.slots:
+            ci, over = by_tangle[ti]
+            ids = tracing.slots[ci]
+            out.append(replace(t, over_strand=ids[over], under_strand=ids[1 - over]))
+        else:
+            out.append(t)
+    return tuple(out)
+
+
+def nearest_candidates(tangles, cands, radius: float) -> dict:
+    """For tangles found another way (`--method paper`): candidate index -> (tangle index, strand
+    on top 0/1). Each tangle goes to the nearest candidate within `radius` px not yet taken (tangles
+    in order of distance); the strand on top is the candidate's strand whose direction at the
+    crossing is nearer the tangle's `over_angle_deg`."""
+    options = []
+    for ti, t in enumerate(tangles):
+        for ci, c in enumerate(cands):
+            d = math.hypot(t.x - c.x, t.y - c.y)
+            if d <= radius:
+                options.append((d, ti, ci))
+    kept, taken = {}, set()
+    for _, ti, ci in sorted(options):
+        if ti in taken or ci in kept:
+            continue
+        taken.add(ti)
+        c, t = cands[ci], tangles[ti]
+        diffs = []
+        for s in (0, 1):
+            d = abs(c.strands[s].angle_deg(c.u[s]) - t.over_angle_deg) % 180.0
+            diffs.append(min(d, 180.0 - d))
+        kept[ci] = (ti, 0 if diffs[0] <= diffs[1] else 1)
+    return kept
+
+
+def analyse(strands) -> tuple:
+    """The knot analysis (`strands.knots`) of traced strands, with each group's plan."""
+    from detector.strands import knots  # noqa: PLC0415 (kept apart: knots is pure and small)
+
+    codes = {s.id: [(t, o) for t, o, _ in s.crossings] for s in strands}
+    closed = {s.id: s.closed for s in strands}
+    by_id = {s.id: s for s in strands}
+
+    def position(sid, arc):
+        st = by_id[sid]
+        seg = np.hypot(*np.diff(st.points, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)]) * (st.length_px / max(float(seg.sum()), 1e-9))
+        return (float(np.interp(arc, s, st.points[:, 0])), float(np.interp(arc, s, st.points[:, 1])))
+
+    groups = []
+    for g in knots.analyse(codes, closed):
+        entries = {sid: list(by_id[sid].crossings) for sid in g.strands}
+        lengths = {sid: by_id[sid].length_px for sid in g.strands}
+        groups.append(replace(g, plan=tuple(knots.plan(entries, closed, position, lengths))))
+    return tuple(groups)
+
+
+def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None):
+    """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
+    strands, groups). Emits the `strands` trace event."""
+    tracing = trace_strands(graph, cands, kept, radius_map, width, params)
+    tangles = label_tangles(tangles, tracing, kept)
+    groups = analyse(tracing.strands)
+    if trace is not None:
+        trace("strands", strands=tracing.strands, groups=groups, tangles=tangles, gaps=tracing.gaps)
+    return tangles, tracing.strands, groups
+
+
+def for_tangles(image, params, tangles, mask=None, ws=None, trace=None):
+    """The tracing for tangles another method found (`--method paper`): the strands method's wire
+    mask, skeleton and crossing candidates (no cues), each tangle attached to the nearest
+    candidate (`nearest_candidates`, within max(merge_radius_px, 2 tube widths)). Returns
+    (tangles, strands, groups); a tangle with no candidate near keeps over_strand None."""
+    from detector.common.convert import as_bgr8  # noqa: PLC0415 (the paper method's extra, not the default path)
+    from detector.common.small_arrays import median  # noqa: PLC0415
+    from detector.strands.junctions import candidates  # noqa: PLC0415
+    from detector.strands.mask import strand_mask  # noqa: PLC0415
+    from detector.strands.skeleton import bridge_gaps, distance_to_background, prune_spurs, thin  # noqa: PLC0415
+    from detector.strands.wires import wire_mask  # noqa: PLC0415
+    from detector.workspace import DEFAULT  # noqa: PLC0415
+
+    ws = ws or DEFAULT
+    img = as_bgr8(image, params.max_megapixels)
+    # the steps of `strands.method.detect` up to the candidates, without its trace
+    sm = strand_mask(img, params, mask, ws)
+    wire = sm.mask if sm.source == "mask" else wire_mask(img, sm.mask, params, ws=ws).mask
+    radius_map = distance_to_background(wire)
+    skel = thin(wire, ws)
+    on_skel = radius_map[skel]
+    width = 2.0 * float(median(on_skel)) if on_skel.size else 0.0
+    skel, graph = prune_spurs(skel, params.strands_spur_widths * width, ws=ws)
+    wire, bridges = bridge_gaps(wire, graph, radius_map, params.strands_gap_widths * width)
+    if bridges:
+        radius_map = distance_to_background(wire)
+        skel, graph = prune_spurs(thin(wire, ws), params.strands_spur_widths * width, ws=ws)
+    cands, _ = candidates(graph, radius_map, params)
+    kept = nearest_candidates(tangles, cands, max(params.merge_radius_px, 2.0 * width))
+    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace)

@@ -1,0 +1,223 @@
+"""Drawn knots and links with exact truth: which strand passes each crossing, over or under.
+
+A scene is a set of space curves (x, y, z): drawn from above, the piece that is higher (larger z)
+at a crossing is painted later, so it lies on top (`draw.render`'s `order`). So a trefoil is the
+trefoil knot's space curve, a figure-eight the figure-eight knot's; a loop whose z never lets it
+catch comes apart. `truth` gives each strand's Gauss code (crossings numbered as `draw.render`
+lists them) and the verdict `detector.strands.knots` should reach.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tangle_viz.scenes import draw
+
+W, H = 640, 480
+
+
+def _order(pieces, heights) -> list[int]:
+    """Paint order of the pieces: at every crossing the higher piece after the lower one (Kahn's
+    algorithm, pieces in their own order where free); None when the constraints form a cycle."""
+    n = len(pieces)
+    after = [set() for _ in range(n)]
+    need = [0] * n
+    for i, j, x, y, _, _ in draw.piece_hits(pieces):
+        zi, zj = heights(i, x, y), heights(j, x, y)
+        lo, hi = (i, j) if zi < zj else (j, i)
+        if hi not in after[lo]:
+            after[lo].add(hi)
+            need[hi] += 1
+    ready = sorted(k for k in range(n) if need[k] == 0)
+    out = []
+    while ready:
+        k = ready.pop(0)
+        out.append(k)
+        for m in sorted(after[k]):
+            need[m] -= 1
+            if need[m] == 0:
+                ready.append(m)
+        ready.sort()
+    return out if len(out) == n else None
+
+
+def render_space_curves(
+    curves, closed=None, widths=None, colors=None, size=(W, H), background=(30, 30, 30)
+) -> draw.Scene:
+    """Paint (N, 3) space curves (x, y px, z any unit) seen from above: higher on top. A closed
+    curve's last point joins its first."""
+    curves = [np.vstack([c, c[:1]]) if closed and closed[k] else np.asarray(c, float) for k, c in enumerate(curves)]
+    palette = ((40, 40, 210), (200, 120, 30), (40, 190, 210), (60, 170, 60))
+    strands = [
+        draw.Strand(
+            np.asarray(c, float)[:, :2],
+            (widths or [15.0] * len(curves))[k],
+            (colors or palette)[k % 4],
+            f"s{k}",
+        )
+        for k, c in enumerate(curves)
+    ]
+    arcs = [_arc(c) for c in curves]
+    for piece_len in (48.0, 24.0, 12.0):
+        pieces = draw.pieces(strands, piece_len)
+        starts = _piece_starts(strands, pieces)
+
+        def heights(i, x, y, pieces=pieces, starts=starts):
+            si, _, pts = pieces[i]
+            j = int(np.argmin(np.hypot(pts[:, 0] - x, pts[:, 1] - y)))
+            arc = starts[i] + float(np.hypot(*np.diff(pts[: j + 1], axis=0).T).sum()) if j else starts[i]
+            return float(np.interp(arc, arcs[si], np.asarray(curves[si], float)[:, 2]))
+
+        order = _order(pieces, heights)
+        if order is not None:
+            return draw.render(strands, size, background, order=order, piece_len=piece_len)
+    raise ValueError("the crossings' heights cannot be painted in one order")
+
+
+def _arc(c) -> np.ndarray:
+    c = np.asarray(c, float)
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(c[:, :2], axis=0).T))])
+
+
+def _piece_starts(strands, pieces) -> list[float]:
+    """Arc length along its strand where each piece begins (`draw.pieces` cuts the strand's
+    resampled centre line, which keeps its arc length)."""
+    out, run, last = [], 0.0, None
+    for si, _, pts in pieces:
+        if si != last:
+            run, last = 0.0, si
+        out.append(run)
+        run += float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    return out
+
+
+def _tails(curve: np.ndarray, cut: float, tail_px: float) -> np.ndarray:
+    """An open strand from a closed space curve: the stretch of `cut` (fraction of its points)
+    around its point farthest from the centre removed, a straight tail on each side running on
+    outward from the centre."""
+    n = len(curve)
+    centre = curve[:, :2].mean(axis=0)
+    far = int(np.argmax(np.hypot(*(curve[:, :2] - centre).T)))
+    half = int(cut * n / 2)
+    idx = [(far + half + k) % n for k in range(n - 2 * half)]
+    body = curve[idx]
+    out = []
+    for end in (body[0], body[-1]):
+        d = end[:2] - centre
+        d /= np.linalg.norm(d)
+        pts = [end[:2] + d * t for t in np.linspace(0, tail_px, 20)[1:]]
+        out.append(np.array([[p[0], p[1], end[2]] for p in pts]))
+    return np.vstack([out[0][::-1], body, out[1]])
+
+
+def trefoil_curve(scale=62.0, centre=(W / 2, H / 2 + 20), n=600, flip: int | None = None) -> np.ndarray:
+    """The trefoil knot: (sin t + 2 sin 2t, cos t - 2 cos 2t, -sin 3t). `flip`: turn the heights
+    round near one of its three crossings (crossing k's neighbourhood), making it an unknot."""
+    t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    x, y, z = np.sin(t) + 2 * np.sin(2 * t), np.cos(t) - 2 * np.cos(2 * t), -np.sin(3 * t)
+    if flip is not None:
+        z = np.where(np.abs(((t - flip * 2 * math.pi / 3) + math.pi) % (2 * math.pi) - math.pi) < 0.6, -z, z)
+    return np.stack([centre[0] + scale * x, centre[1] + scale * y, z], axis=1)
+
+
+def figure_eight_curve(scale=70.0, centre=(W / 2, H / 2), n=800) -> np.ndarray:
+    """The figure-eight knot: ((2 + cos 2t) cos 3t, (2 + cos 2t) sin 3t, sin 4t)."""
+    t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    r = 2 + np.cos(2 * t)
+    return np.stack([centre[0] + scale * r * np.cos(3 * t), centre[1] + scale * r * np.sin(3 * t), np.sin(4 * t)], 1)
+
+
+def ring(centre, radius, n=300, z=None) -> np.ndarray:
+    a = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    zz = np.zeros(n) if z is None else z(a)
+    return np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), zz], axis=1)
+
+
+def alpha_curve(n=400) -> np.ndarray:
+    """An open strand with one curl (it crosses itself once, the later part on top): comes apart."""
+    t = np.linspace(-1.4, 1.4, n)
+    return np.stack([110 * (t**2 - 1) + 230, 140 * t * (t**2 - 1) + 240, t], axis=1)
+
+
+def line3(p0, p1, z, n=120) -> np.ndarray:
+    t = np.linspace(0, 1, n)[:, None]
+    p = np.asarray(p0, float) * (1 - t) + np.asarray(p1, float) * t
+    return np.hstack([p, np.full((n, 1), float(z))])
+
+
+# name -> (curves, closed per curve, verdict, knot)
+def catalogue() -> dict:
+    return {
+        "trefoil": ([trefoil_curve()], [True], "knotted", "trefoil"),
+        "overhand": ([_tails(trefoil_curve(), 0.12, 90.0)], [False], "knotted", "trefoil"),
+        "fake_trefoil": ([trefoil_curve(flip=0)], [True], "unknotted", None),
+        "figure_eight": ([figure_eight_curve()], [True], "knotted", "figure-eight"),
+        "curl": ([alpha_curve()], [False], "unknotted", None),
+        "rings_linked": (
+            [ring((260, 240), 100, z=lambda a: np.sin(a)), ring((380, 240), 100, z=lambda a: 0 * a)],
+            [True, True],
+            "knotted",
+            "linked",
+        ),
+        "rings_apart": (
+            [ring((260, 240), 100, z=lambda a: 1 + 0 * a), ring((380, 240), 100, z=lambda a: 0 * a)],
+            [True, True],
+            "unknotted",
+            None,
+        ),
+        "ring_and_line": (
+            [ring((320, 240), 110), line3((60, 195), (580, 285), 1.0)],
+            [True, False],
+            "unknotted",
+            None,
+        ),
+        "lines_crossing": (
+            [line3((80, 80), (560, 400), 0.0), line3((80, 400), (560, 80), 1.0)],
+            [False, False],
+            "unknotted",
+            None,
+        ),
+    }
+
+
+def scene(name: str) -> tuple[draw.Scene, dict]:
+    """A catalogue scene and its truth: {"closed", "verdict", "knot"} (crossings: the scene's)."""
+    curves, closed, verdict, knot = catalogue()[name]
+    sc = render_space_curves(curves, closed)
+    return sc, {"closed": closed, "verdict": verdict, "knot": knot, "name": name}
+
+
+def passes(curves, closed, crossings, near_px: float = 4.0) -> list[list[tuple[int, int, float, float]]]:
+    """For each crossing (x, y), its two passes: (curve, point index, height, arc length px), the
+    higher first. A pass is the run of a curve's points within `near_px` of the crossing."""
+    out = []
+    for c in crossings:
+        found = []
+        for k, curve in enumerate(curves):
+            cv = np.asarray(curve, float)
+            d = np.hypot(cv[:, 0] - c.x, cv[:, 1] - c.y)
+            idx = np.flatnonzero(d < near_px)
+            if not len(idx):
+                continue
+            runs = np.split(idx, np.flatnonzero(np.diff(idx) > 3) + 1)
+            if closed[k] and len(runs) > 1 and runs[0][0] == 0 and runs[-1][-1] == len(cv) - 1:
+                runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
+            arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(cv[:, :2], axis=0).T))])
+            for r in runs:
+                i = int(r[np.argmin(d[r])])
+                found.append((k, i, float(cv[i, 2]), float(arc[i])))
+        found.sort(key=lambda p: -p[2])
+        out.append(found[:2])
+    return out
+
+
+def truth_codes(curves, closed, crossings) -> dict:
+    """Each curve's Gauss code [(crossing index, over)], in order along it (a closed curve from its
+    first point)."""
+    seqs: dict[int, list] = {k: [] for k in range(len(curves))}
+    for ci, ps in enumerate(passes(curves, closed, crossings)):
+        for rank, (k, i, _, _) in enumerate(ps):
+            seqs[k].append((i, ci, rank == 0))
+    return {k: [(c, o) for _, c, o in sorted(v)] for k, v in seqs.items()}
