@@ -461,3 +461,75 @@ def summarize(scores: list[ImageScore], bins: int = 10) -> dict:
             [c for s in scores for c in s.crossing_confidences], [m for s in scores for m in s.matched], bins
         ),
     }
+
+
+# --- strands (issue 17) ----------------------------------------------------------------------------
+#
+# Strand identity. Each traced strand is mapped to the labelled wire most of its points lie on
+# (`strand_labels`; a label image: 0 background, else the wire's id; a synthetic scene's owner
+# map + 1 does the same). At a matched crossing whose truth names its strands:
+#   * `same_or_two`: the tangle's over_strand == under_strand exactly when the truth is a strand
+#     crossing itself;
+#   * `pair`: the two traced strands map to the truth's two wires (self: to its one wire);
+#   * `top`: the strand named on top maps to the wire the truth has on top (truth top known only).
+# Unmatched crossings and tangles with no strand count as wrong for `same_or_two` and `pair`.
+
+
+def strand_labels(strands, labels: np.ndarray) -> dict:
+    """Traced strand id -> the labelled wire most of its points lie on (0: none)."""
+    h, w = labels.shape
+    out = {}
+    for s in strands:
+        pts = np.asarray(_get(s, "points"), float).round().astype(int).reshape(-1, 2)
+        v = labels[pts[:, 1].clip(0, h - 1), pts[:, 0].clip(0, w - 1)]
+        v = v[v > 0]
+        out[_get(s, "id")] = int(np.bincount(v).argmax()) if len(v) else 0
+    return out
+
+
+def strand_identity(truth, tangles, strand_wire: dict, radius: float) -> dict:
+    """Counts at the true crossings (see above): crossings, matched, same_or_two, pair, top,
+    top_known."""
+    out = dict(crossings=len(truth), matched=0, same_or_two=0, pair=0, top=0, top_known=0)
+    txy = _xy([(_get(c, "x"), _get(c, "y")) for c in truth])
+    dxy = _xy([(_get(t, "x"), _get(t, "y")) for t in tangles])
+    for m in match(txy, dxy, radius):
+        c, t = truth[m.truth], tangles[m.tangle]
+        out["matched"] += 1
+        over, under = _get(t, "over_strand"), _get(t, "under_strand")
+        if over is None:
+            continue
+        is_self = bool(_get(c, "self_crossing", _get(c, "self", False)))
+        out["same_or_two"] += (over == under) == is_self
+        wires = {strand_wire.get(over), strand_wire.get(under)}
+        ids = set(_get(c, "strands", ()) or ())
+        out["pair"] += bool(ids) and wires == ids
+        if _get(c, "over") is not None and not is_self:
+            out["top_known"] += 1
+            out["top"] += strand_wire.get(over) == _get(c, "over")
+    return out
+
+
+def strands_end_to_end(strands, owner_ids: np.ndarray) -> tuple[int, int]:
+    """(traced strands whose points stay on one drawn strand, traced strands): a strand that
+    switches to another drawn one part way is not traced end to end. `owner_ids`: the label of
+    the visible strand at every pixel (0 background); points on background or on crossings
+    (another strand visible on top) are skipped when they are short runs."""
+    good = 0
+    for s in strands:
+        pts = np.asarray(_get(s, "points"), float).round().astype(int).reshape(-1, 2)
+        h, w = owner_ids.shape
+        v = owner_ids[pts[:, 1].clip(0, h - 1), pts[:, 0].clip(0, w - 1)]
+        v = v[v > 0]
+        if not len(v):
+            continue
+        main = np.bincount(v).argmax()
+        # another strand over more than 12 points in a row (60 px) is a switch; a crossing shows
+        # the strand on top for about a tube width
+        other = v != main
+        run = best = 0
+        for o in other.tolist():
+            run = run + 1 if o else 0
+            best = max(best, run)
+        good += best <= 12
+    return good, len(strands)
