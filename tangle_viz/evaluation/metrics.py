@@ -491,9 +491,7 @@ def strand_identity(truth, tangles, strand_wire: dict, radius: float) -> dict:
     """Counts at the true crossings (see above): crossings, matched, same_or_two, pair, top,
     top_known."""
     out = dict(crossings=len(truth), matched=0, same_or_two=0, pair=0, top=0, top_known=0)
-    txy = _xy([(_get(c, "x"), _get(c, "y")) for c in truth])
-    dxy = _xy([(_get(t, "x"), _get(t, "y")) for t in tangles])
-    for m in match(txy, dxy, radius):
+    for m in match(_xy(truth), _xy(tangles), radius):
         c, t = truth[m.truth], tangles[m.tangle]
         out["matched"] += 1
         over, under = _get(t, "over_strand"), _get(t, "under_strand")

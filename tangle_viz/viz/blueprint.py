@@ -113,6 +113,18 @@ def strands_blueprint() -> rrb.Blueprint:
                     rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
+                    rrb.Spatial2DView(
+                        name="strands, crossings and plan",
+                        origin="/",
+                        contents=["/input/image", "/knots/**", "-/knots/reduction/**"],
+                    ),
+                    rrb.Spatial2DView(
+                        name="reduction (timeline: reduction)",
+                        origin="/",
+                        contents=["/input/image", "/knots/strands", "/knots/reduction/**"],
+                    ),
+                    rrb.TextDocumentView(name="knot diagram", origin="/knots/summary"),
+                    rrb.TextDocumentView(name="reduction step", origin="/knots/reduction/step"),
                     rrb.TextDocumentView(name="parameters", origin="/params"),
                 ),
                 rrb.TextDocumentView(name="cues per crossing", origin="/strands/cues"),

@@ -94,6 +94,9 @@ class StrandsLogger(TraceLogger):
         )
         self.rec.log("strands/wires/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
+    def on_strands(self, strands, groups, tangles, gaps=()):
+        log_knots(self, strands, groups, tangles, gaps)
+
     def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
         if bridges:
@@ -252,3 +255,194 @@ class StrandsLogger(TraceLogger):
                 level="INFO",
             ),
         )
+
+
+def _strand_color(sid: int):
+    return style.STRAND_COLORS[sid % len(style.STRAND_COLORS)]
+
+
+def knots_summary(strands, groups, tangles) -> str:
+    """The knot diagram as markdown: per group its strands' Gauss codes, the moves, the verdict
+    and why, and the plan."""
+    lines = ["# strands, knot diagram and plan", ""]
+    if not strands:
+        return "\n".join(lines + ["no strand traced"])
+    lines += [
+        f"{len(strands)} strands, {len(tangles)} tangles. Gauss code: the tangles a strand passes "
+        "from its first end, O on top, U below (tangle numbers as in the JSON).",
+        "",
+    ]
+    for gi, g in enumerate(groups):
+        why = {
+            "free": "it crosses nothing",
+            "unknotted": "the moves below remove every crossing",
+            "knotted": f"{g.reduced_crossings} crossings are left that no move removes",
+        }[g.verdict]
+        name = f" ({g.knot})" if g.knot else ""
+        lines += [
+            f"## group {gi}: strands {', '.join(map(str, g.strands))}: **{g.verdict}**{name}",
+            "",
+            f"{g.crossings} crossings, {g.reduced_crossings} after the moves: {why}.",
+            "",
+            "| strand | closed | Gauss code | after the moves |",
+            "|---|---|---|---|",
+        ]
+        by_id = {s.id: s for s in strands}
+        for sid in g.strands:
+            lines.append(
+                f"| {sid} | {'loop' if by_id[sid].closed else 'open'} | `{g.gauss[sid] or '-'}` | "
+                f"`{g.reduced[sid] or '-'}` |"
+            )
+        if g.moves:
+            lines += ["", "| move | kind | removes | strands |", "|---|---|---|---|"]
+            lines += [
+                f"| {k + 1} | {m.kind} | {', '.join(map(str, m.crossings))} | {', '.join(map(str, m.strands))} |"
+                for k, m in enumerate(g.moves)
+            ]
+        if g.plan:
+            lines += ["", "plan (what to pull first):", ""]
+            lines += [
+                f"{k + 1}. strand {m.strand}, end {m.end} at ({m.at[0]:.0f}, {m.at[1]:.0f}): "
+                f"{'lift it' if m.over else 'pull it out from under'} back past crossing {m.crossing} "
+                f"({m.pull_px:.0f} px)"
+                for k, m in enumerate(g.plan)
+            ]
+        elif g.crossings:
+            lines += ["", "plan: none (no free end reaches a crossing: closed loops)"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def log_knots(logger, strands, groups, tangles, gaps) -> None:
+    """`knots/...`: the strands coloured by id with their ids, ends and direction, the crossing
+    numbers, the knot diagram's summary, the plan as arrows, and on the `reduction` timeline each
+    move with the crossings it removes."""
+    rec = logger.rec
+    logger._at_image_start()
+    rec.log("knots", rr.Clear(recursive=True))
+    if strands:
+        rec.log(
+            "knots/strands",
+            rr.LineStrips2D(
+                [s.points.astype(np.float32) + 0.5 for s in strands],
+                colors=[_strand_color(s.id) for s in strands],
+                radii=rr.Radius.ui_points(3.0),
+                labels=[f"strand {s.id}{' (loop)' if s.closed else ''}" for s in strands],
+            ),
+        )
+        origins, vectors, colors = [], [], []
+        for s in strands:  # direction: arrows at a quarter, half and three quarters of the way
+            n = len(s.points)
+            for f in (0.25, 0.5, 0.75):
+                i = min(int(f * (n - 1)), n - 2)
+                j = min(i + 3, n - 1)
+                origins.append(s.points[i] + 0.5)
+                vectors.append(s.points[j] - s.points[i])
+                colors.append(_strand_color(s.id))
+        rec.log("knots/direction", rr.Arrows2D(origins=origins, vectors=vectors, colors=colors))
+        ends = [(s.id, k, e) for s in strands for k, e in enumerate(s.ends)]
+        if ends:
+            rec.log(
+                "knots/ends",
+                rr.Points2D(
+                    [[e[0] + 0.5, e[1] + 0.5] for _, _, e in ends],
+                    colors=[_strand_color(sid) for sid, _, _ in ends],
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=[f"{sid}.{'first' if k == 0 else 'last'}" for sid, k, _ in ends],
+                ),
+            )
+    if tangles:
+        rec.log(
+            "knots/crossings",
+            rr.Points2D(
+                [[t.x + 0.5, t.y + 0.5] for t in tangles],
+                colors=[style.CROSSHAIR],
+                radii=rr.Radius.ui_points(4.0),
+                labels=[
+                    f"{i}: {t.over_strand} over {t.under_strand}" if t.over_strand is not None else f"{i}: untraced"
+                    for i, t in enumerate(tangles)
+                ],
+            ),
+        )
+    if gaps:
+        rec.log(
+            "knots/gaps",
+            rr.LineStrips2D(
+                [[[x0 + 0.5, y0 + 0.5], [x1 + 0.5, y1 + 0.5]] for x0, y0, x1, y1 in gaps],
+                colors=[(255, 255, 255)],
+                radii=rr.Radius.ui_points(1.0),
+                labels=["gap jumped"] * len(gaps),
+            ),
+        )
+    plan = [(gi, m) for gi, g in enumerate(groups) for m in g.plan]
+    if plan:
+        rec.log(
+            "knots/plan",
+            rr.Arrows2D(
+                origins=[[m.at[0] + 0.5, m.at[1] + 0.5] for _, m in plan],
+                vectors=[[m.to[0] - m.at[0], m.to[1] - m.at[1]] for _, m in plan],
+                colors=[style.PLAN],
+                radii=rr.Radius.ui_points(2.0),
+                labels=[
+                    f"{k + 1}: {'lift' if m.over else 'pull'} {m.strand}.{m.end} past {m.crossing}"
+                    for k, (_, m) in enumerate(plan)
+                ],
+            ),
+        )
+    rec.log("knots/summary", rr.TextDocument(knots_summary(strands, groups, tangles), media_type=rr.MediaType.MARKDOWN))
+    _log_reduction(logger, groups, tangles)
+
+
+def _log_reduction(logger, groups, tangles) -> None:
+    """Timeline `reduction`: 0 = the whole diagram, then one sequence number per move of every
+    group in turn; `knots/reduction/left` the crossings still there, `removed` those the move took,
+    `step` what it was."""
+    rec = logger.rec
+    xy = {i: [t.x + 0.5, t.y + 0.5] for i, t in enumerate(tangles)}
+    left = {c for g in groups for code in g.gauss.values() for c in _crossings_of(code)}
+    k = 0
+
+    def at(seq):
+        rec.set_time("image", sequence=logger.image_index)
+        rec.set_time("step", sequence=logger.first_step)
+        rec.set_time("reduction", sequence=seq)
+
+    def show(removed, text):
+        on = sorted(c for c in left if c in xy)
+        rec.log(
+            "knots/reduction/left",
+            rr.Points2D([xy[c] for c in on], colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(6.0), labels=on)
+            if on
+            else rr.Clear(recursive=False),
+        )
+        gone = [c for c in removed if c in xy]
+        rec.log(
+            "knots/reduction/removed",
+            rr.Points2D([xy[c] for c in gone], colors=[style.REMOVED], radii=rr.Radius.ui_points(9.0), labels=gone)
+            if gone
+            else rr.Clear(recursive=False),
+        )
+        rec.log("knots/reduction/step", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
+
+    rec.reset_time()
+    at(0)
+    show([], f"the diagram: {len(left)} crossings")
+    for gi, g in enumerate(groups):
+        for m in g.moves:
+            k += 1
+            at(k)
+            left -= set(m.crossings)
+            codes = "; ".join(f"{s}: `{c or '-'}`" for s, c in m.gauss_after.items())
+            show(
+                list(m.crossings),
+                f"group {gi}, move {k}: **{m.kind}** removes crossings {', '.join(map(str, m.crossings))} "
+                f"(strands {', '.join(map(str, m.strands))}). After it: {codes}",
+            )
+    k += 1
+    at(k)
+    verdicts = ", ".join(f"group {gi}: {g.verdict}{f' ({g.knot})' if g.knot else ''}" for gi, g in enumerate(groups))
+    show([], f"done: {len(left)} crossings left. {verdicts or 'no strand'}")
+
+
+def _crossings_of(code: str) -> list[int]:
+    return [int(tok[1:]) for tok in code.split()]

@@ -46,3 +46,19 @@ _PATCH_COLORS = [
 ANNOTATIONS = [rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0, 0))] + [
     rr.AnnotationInfo(id=i + 1, label=f"patch {i + 1}", color=c) for i, c in enumerate(_PATCH_COLORS)
 ]
+
+# traced strands, by id (cycled)
+STRAND_COLORS = [
+    (230, 25, 75),
+    (60, 180, 75),
+    (255, 225, 25),
+    (0, 130, 200),
+    (245, 130, 48),
+    (145, 30, 180),
+    (70, 240, 240),
+    (240, 50, 230),
+    (210, 245, 60),
+    (250, 190, 212),
+]
+REMOVED = (255, 40, 40)  # crossings a Reidemeister move removed
+PLAN = (255, 255, 255)  # the plan's arrows

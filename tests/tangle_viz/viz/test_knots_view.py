@@ -1,0 +1,51 @@
+"""The strands' recording (`tangle_viz.viz.log_strands.log_knots`): what it shows is what the JSON says."""
+
+from __future__ import annotations
+
+import pytest
+
+import detector
+from tangle_viz.scenes import knots
+from tangle_viz.viz.rrdio import read_entities
+from tangle_viz.viz.stream import write_recording
+
+
+@pytest.fixture(scope="module")
+def ring_recording(tmp_path_factory):
+    scene, _ = knots.scene("ring_and_line")
+    path = tmp_path_factory.mktemp("rec") / "ring.rrd"
+    result = write_recording(path, scene.image, detector.Params())
+    return result, read_entities(path)
+
+
+def test_each_strand_is_drawn_in_its_own_colour_with_its_id(ring_recording):
+    result, ents = ring_recording
+    (row,) = ents["/knots/strands"]
+    assert len(row["LineStrips2D:strips"]) == len(result.strands) == 2
+    assert len({tuple(c) if isinstance(c, list) else c for c in row["LineStrips2D:colors"]}) == 2
+    assert row["LineStrips2D:labels"] == [f"strand {s.id}{' (loop)' if s.closed else ''}" for s in result.strands]
+    (crossings,) = ents["/knots/crossings"]
+    assert crossings["Points2D:labels"] == [
+        f"{i}: {t.over_strand} over {t.under_strand}" for i, t in enumerate(result.tangles)
+    ]
+
+
+def test_the_plan_is_drawn_as_arrows_from_the_ends(ring_recording):
+    result, ents = ring_recording
+    (g,) = result.groups
+    (row,) = ents["/knots/plan"]
+    assert len(row["Arrows2D:origins"]) == len(g.plan) == 2
+    for (ox, oy), m in zip(row["Arrows2D:origins"], g.plan):
+        assert (ox - 0.5, oy - 0.5) == pytest.approx(m.at, abs=0.01)
+
+
+def test_the_reduction_has_its_own_timeline_one_step_per_move(ring_recording):
+    result, ents = ring_recording
+    (g,) = result.groups
+    steps = ents["/knots/reduction/step"]
+    assert [r["reduction"] for r in steps] == list(range(len(g.moves) + 2))  # the diagram, each move, done
+    assert "R2" in steps[1]["TextDocument:text"][0]
+    (removed,) = [r["Points2D:labels"] for r in ents["/knots/reduction/removed"] if r.get("reduction") == 1]
+    assert sorted(int(x) for x in removed) == sorted(g.moves[0].crossings)
+    summary = ents["/knots/summary"][0]["TextDocument:text"][0]
+    assert "**unknotted**" in summary and g.gauss[0] in summary
