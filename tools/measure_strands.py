@@ -1,12 +1,11 @@
 """Issue 17's measurements: the traced strands against labelled wires and drawn knots.
 
     python tools/measure_strands.py /work/shared/data/mbest/S1 [--limit N] [--json out.json]
-    python tools/measure_strands.py --knots
 
 Per image set: images whose number of strands equals the number of labelled wires, strand
 identity at matched crossings (`tangle_viz.evaluation.metrics.strand_identity`), and the time the
 tracing and knot analysis take against the whole detection (the `tracing` stage of `timings`).
-`--knots`: the drawn knots of `tangle_viz.scenes.knots`: strands traced end to end, verdicts.
+The drawn knots: `tangle-viz synth OUT --knots` then `tangle-viz eval OUT --json` (totals.strands).
 """
 
 from __future__ import annotations
@@ -19,12 +18,10 @@ import time
 import cv2
 import numpy as np
 
-import detector
 from detector import Params
 from detector.strands import method as strands_method
 from tangle_viz.evaluation import metrics
 from tangle_viz.evaluation.datasets import load_dataset, read_labels
-from tangle_viz.scenes import knots
 
 
 def measure_set(path: str, limit: int | None) -> dict:
@@ -55,39 +52,13 @@ def measure_set(path: str, limit: int | None) -> dict:
     return tot
 
 
-def measure_knots() -> dict:
-    rows = []
-    for name in knots.catalogue():
-        sc, truth = knots.scene(name)
-        r = detector.detect(sc.image)
-        good, n = metrics.strands_end_to_end(r.strands, sc.owner + 1)
-        verdicts = [(g.verdict, g.knot) for g in r.groups if g.crossings]
-        rows.append(
-            dict(
-                name=name,
-                strands=n,
-                drawn=len(sc.strands),
-                end_to_end=good,
-                verdict=verdicts,
-                truth=(truth["verdict"], truth["knot"]),
-                right=verdicts == [(truth["verdict"], truth["knot"])],
-                gauss=[g.gauss for g in r.groups],
-                truth_gauss=knots.truth_gauss(name),
-            )
-        )
-    return {"scenes": rows, "verdicts_right": sum(r["right"] for r in rows), "of": len(rows)}
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sets", nargs="*")
     ap.add_argument("--limit", type=int)
-    ap.add_argument("--knots", action="store_true")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
     out = {s: measure_set(s, a.limit) for s in a.sets}
-    if a.knots:
-        out["knots"] = measure_knots()
     text = json.dumps(out, indent=1, default=lambda o: o.item() if isinstance(o, np.generic) else str(o))
     print(text)
     if a.json:

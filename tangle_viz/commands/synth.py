@@ -38,6 +38,12 @@ def main(argv=None) -> int:
         "and distractors that are not wires (blobs, thin printed lines); needs scikit-image "
         "(pip install 'tangle-viz[photos]')",
     )
+    parser.add_argument(
+        "--knots",
+        action="store_true",
+        help="drawn knots and links instead (trefoil, overhand, figure-eight, a curl, linked and "
+        "unlinked rings, a ring and a line, two lines), with Gauss codes and the verdict in the truth",
+    )
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
@@ -48,7 +54,12 @@ def main(argv=None) -> int:
             parser.error("--backgrounds photo needs scikit-image: pip install 'tangle-viz[photos]'")
     t0 = time.perf_counter()
     try:
-        entries = generate(args.out, args.n, args.seed, backgrounds=args.backgrounds)
+        if args.knots:
+            from tangle_viz.scenes import knots
+
+            entries = knots.generate(args.out, args.n, args.seed)
+        else:
+            entries = generate(args.out, args.n, args.seed, backgrounds=args.backgrounds)
     except OSError as e:
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)
         return 1

@@ -160,7 +160,7 @@ def _synth_sample(folder: str, t: dict) -> Sample:
         tuple(s["id"] for s in strands),
         "synth",
         label,
-        {"scene": t.get("scene", {}), "strands": strands},
+        {"scene": t.get("scene", {}), "strands": strands, **({"knot": t["knot"]} if "knot" in t else {})},
     )
     return Sample(os.path.join(folder, t["image"]), truth)
 

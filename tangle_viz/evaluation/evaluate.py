@@ -90,6 +90,7 @@ def _run_one(job: _Job):
     boxes = window_boxes(result.width, result.height, p.window_width, p.window_height, p.window_stride)
     score = M.score_image(truth, result.tangles, result.width, result.height, job.radius, boxes)
     row.update(_row(score, result, elapsed_ms))
+    row["strands"] = _strand_row(job.truth, truth, result, score.radius_px)
     if job.review_dir and score.errors:
         from tangle_viz.viz.review_view import write_failure_picture, write_review_recording
 
@@ -103,6 +104,20 @@ def _run_one(job: _Job):
         if not same:
             row["warning"] = "the traced run found other tangles than the timed run"
     return row, score
+
+
+def _strand_row(truth, crossings, result, radius: float) -> dict | None:
+    """The traced strands against the truth's wire labels (`metrics.strand_row`); None when the
+    truth has no label image."""
+    label_path = _get(truth, "label_path")
+    if not label_path or not os.path.isfile(label_path):
+        return None
+    from tangle_viz.evaluation.datasets import read_labels
+
+    labels = read_labels(label_path)
+    n_wires = len(_get(truth, "strand_ids", ()) or ())
+    knot = (_get(truth, "extra", None) or {}).get("knot")
+    return M.strand_row(crossings, result, labels, n_wires, radius, knot)
 
 
 def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
@@ -273,6 +288,9 @@ def evaluate(
     times = [r["time_ms"] for r in rows if "time_ms" in r]
     totals = M.summarize(scores, bins)
     totals["failed_images"] = sum("error" in r for r in rows)
+    strands = M.strand_totals(rows)
+    if strands:
+        totals["strands"] = strands
     totals["time_ms_per_image"] = {
         "mean": round(statistics.fmean(times), 2) if times else None,
         "median": round(statistics.median(times), 2) if times else None,

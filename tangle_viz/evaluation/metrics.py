@@ -531,3 +531,65 @@ def strands_end_to_end(strands, owner_ids: np.ndarray) -> tuple[int, int]:
             best = max(best, run)
         good += best <= 12
     return good, len(strands)
+
+
+def verdict_right(groups, knot_truth) -> bool:
+    """The drawn knot's truth ({"verdict", "knot"}) against the detected groups: one group with
+    crossings, with that verdict and knot name (a scene with no crossing: no such group)."""
+    crossed = [g for g in groups if _get(g, "crossings")]
+    if knot_truth.get("verdict") == "free":
+        return not crossed
+    return len(crossed) == 1 and (_get(crossed[0], "verdict"), _get(crossed[0], "knot")) == (
+        knot_truth.get("verdict"),
+        knot_truth.get("knot"),
+    )
+
+
+def strand_row(truth_crossings, result, labels: np.ndarray, n_wires: int, radius: float, knot_truth=None) -> dict:
+    """One image's strand measurements: strands against labelled wires (`labels`: 0 background,
+    else the wire id, as the mBEST labels and the synthetic `_label.png` files), strand identity
+    at the crossings, strands traced end to end, and the verdict where the truth has one."""
+    wire_of = strand_labels(result.strands, labels)
+    good, n = strands_end_to_end(result.strands, labels)
+    row = {
+        "n_strands": len(result.strands),
+        "n_wires": n_wires,
+        "end_to_end": good,
+        **strand_identity(truth_crossings, result.tangles, wire_of, radius),
+    }
+    if knot_truth:
+        row["verdict_right"] = verdict_right(result.groups, knot_truth)
+        row["verdicts"] = [[_get(g, "verdict"), _get(g, "knot")] for g in result.groups if _get(g, "crossings")]
+    return row
+
+
+def strand_totals(rows) -> dict:
+    """`strand_row`s summed: rates of strand count = wire count per image, identity at matched
+    crossings (same or two strands, right pair, right one on top), strands traced end to end, and
+    verdicts right."""
+    rs = [r["strands"] for r in rows if r.get("strands")]
+    if not rs:
+        return {}
+    s = lambda k: sum(int(r.get(k, 0)) for r in rs)  # noqa: E731
+    out = {
+        "images": len(rs),
+        "count_right": sum(r["n_strands"] == r["n_wires"] for r in rs),
+        "matched_crossings": s("matched"),
+        "same_or_two_right": s("same_or_two"),
+        "pair_right": s("pair"),
+        "top_known": s("top_known"),
+        "top_right": s("top"),
+        "strands": s("n_strands"),
+        "end_to_end": s("end_to_end"),
+    }
+    out["count_rate"] = round_or_none(_ratio(out["count_right"], out["images"]))
+    out["same_or_two_rate"] = round_or_none(_ratio(out["same_or_two_right"], out["matched_crossings"]))
+    out["pair_rate"] = round_or_none(_ratio(out["pair_right"], out["matched_crossings"]))
+    out["top_rate"] = round_or_none(_ratio(out["top_right"], out["top_known"]))
+    out["end_to_end_rate"] = round_or_none(_ratio(out["end_to_end"], out["strands"]))
+    verdicts = [r["verdict_right"] for r in rs if "verdict_right" in r]
+    if verdicts:
+        out["verdicts"] = len(verdicts)
+        out["verdicts_right"] = sum(verdicts)
+        out["verdict_rate"] = round_or_none(_ratio(sum(verdicts), len(verdicts)))
+    return out

@@ -221,3 +221,113 @@ def truth_codes(curves, closed, crossings) -> dict:
         for rank, (k, i, _, _) in enumerate(ps):
             seqs[k].append((i, ci, rank == 0))
     return {k: [(c, o) for _, c, o in sorted(v)] for k, v in seqs.items()}
+
+
+# --- a data set of drawn knots (`tangle-viz synth OUT --knots`) ------------------------------------
+
+PALETTE_BGR = ((40, 40, 210), (200, 120, 30), (40, 190, 210), (60, 170, 60), (170, 60, 170), (30, 140, 240))
+
+
+def _transform(curves, rng, size):
+    """The curves turned, scaled, mirrored and moved about the image centre, kept inside it."""
+    w, h = size
+    c = np.array([W / 2, H / 2])
+    for _ in range(20):
+        a = rng.uniform(0, 2 * math.pi)
+        k = rng.uniform(0.8, 1.05)
+        m = -1.0 if rng.random() < 0.5 else 1.0
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) @ np.diag([m, 1.0]) * k
+        shift = np.array([w / 2, h / 2]) + rng.uniform(-20, 20, 2)
+        out = [np.hstack([(np.asarray(cv[:, :2]) - c) @ rot.T + shift, cv[:, 2:3]]) for cv in curves]
+        pts = np.vstack([o[:, :2] for o in out])
+        if pts.min() > 25 and pts[:, 0].max() < w - 25 and pts[:, 1].max() < h - 25:
+            return out
+    return [np.asarray(cv, float) for cv in curves]
+
+
+def make_knot_image(rng, name: str, size=(W, H)):
+    """One drawn knot scene of the catalogue, randomly placed and coloured: (image, label, truth)."""
+    curves, closed, verdict, knot = catalogue()[name]
+    curves = _transform(curves, rng, size)
+    widths = [float(rng.uniform(12.0, 18.0))] * len(curves)
+    colours = [PALETTE_BGR[int(i)] for i in rng.permutation(len(PALETTE_BGR))[: len(curves)]]
+    grey = int(rng.integers(15, 60))
+    background = np.full((size[1], size[0], 3), grey, np.float32)
+    background += np.linspace(0, rng.uniform(-10, 10), size[0], dtype=np.float32)[None, :, None]
+    sc = render_space_curves(curves, closed, widths, colours, size, np.clip(background, 0, 255))
+    codes = truth_codes(curves, closed, sc.crossings)
+    label = (sc.owner + 1).astype(np.uint8)
+    truth = {
+        "width": size[0],
+        "height": size[1],
+        "scene": {"kind": "knot", "knot_scene": name, "background": "flat", "jpeg_quality": None},
+        "strands": [
+            {
+                "id": k + 1,
+                "color": "#{:02x}{:02x}{:02x}".format(*colours[k][::-1]),
+                "kind": "tube",
+                "thickness": round(widths[k], 2),
+                "closed": bool(closed[k]),
+                "points": [[round(float(x), 1), round(float(y), 1)] for x, y in draw.resample(curves[k][:, :2], 4.0)],
+            }
+            for k in range(len(curves))
+        ],
+        "crossings": [
+            {
+                "x": round(c.x, 2),
+                "y": round(c.y, 2),
+                "over": c.over + 1,
+                "under": c.under + 1,
+                "over_angle_deg": round(c.over_angle_deg, 2),
+                "under_angle_deg": round(c.under_angle_deg, 2),
+                "self": c.over == c.under,
+            }
+            for c in sc.crossings
+        ],
+        "knot": {
+            "verdict": verdict,
+            "knot": knot,
+            "gauss": {str(k + 1): " ".join(f"{'O' if o else 'U'}{ci}" for ci, o in code) for k, code in codes.items()},
+        },
+    }
+    return sc.image, label, truth
+
+
+def generate(out_dir, n: int, seed: int = 0) -> list[dict]:
+    """`n` drawn knots (the catalogue's scenes in turn, each placed by the seed) in the layout of
+    `tangle_viz.scenes.synth.generate`: imgNNNN.png, imgNNNN_label.png, imgNNNN.json (with a
+    `knot` entry: verdict, knot, Gauss codes per strand) and dataset.json."""
+    import json
+    import os
+
+    import cv2
+
+    os.makedirs(out_dir, exist_ok=True)
+    names = list(catalogue())
+    entries = []
+    for i in range(n):
+        image, label, truth = make_knot_image(np.random.default_rng([seed, i, 17]), names[i % len(names)])
+        stem = f"img{i:04d}"
+        truth = {"image": stem + ".png", "label": stem + "_label.png", **truth}
+        for path, data in (
+            (stem + ".png", cv2.imencode(".png", image)[1].tobytes()),
+            (truth["label"], cv2.imencode(".png", label)[1].tobytes()),
+            (stem + ".json", (json.dumps(truth, indent=1, sort_keys=True) + "\n").encode()),
+        ):
+            with open(os.path.join(out_dir, path + ".tmp"), "wb") as f:
+                f.write(data)
+            os.replace(os.path.join(out_dir, path + ".tmp"), os.path.join(out_dir, path))
+        entries.append(
+            {
+                "image": truth["image"],
+                "truth": stem + ".json",
+                "label": truth["label"],
+                "width": truth["width"],
+                "height": truth["height"],
+                "crossings": len(truth["crossings"]),
+            }
+        )
+    index = {"generator": "tangle_viz.synth", "version": 1, "seed": seed, "n": n, "knots": True, "images": entries}
+    with open(os.path.join(out_dir, "dataset.json"), "w") as f:
+        f.write(json.dumps(index, indent=1, sort_keys=True) + "\n")
+    return entries
