@@ -112,13 +112,14 @@ def _tails(curve: np.ndarray, cut: float, tail_px: float) -> np.ndarray:
     return np.vstack([out[0][::-1], body, out[1]])
 
 
-def trefoil_curve(scale=62.0, centre=(W / 2, H / 2 + 20), n=600, flip: int | None = None) -> np.ndarray:
-    """The trefoil knot: (sin t + 2 sin 2t, cos t - 2 cos 2t, -sin 3t). `flip`: turn the heights
-    round near one of its three crossings (crossing k's neighbourhood), making it an unknot."""
+def trefoil_curve(scale=62.0, centre=(W / 2, H / 2 + 20), n=600, flip_at: float | None = None) -> np.ndarray:
+    """The trefoil knot: (sin t + 2 sin 2t, cos t - 2 cos 2t, -sin 3t). `flip_at`: the parameter t
+    of one pass through a crossing (0.272 is one), whose height is turned round (to -1.5 z, past
+    the other pass's) within 0.25 of it: that crossing changes, the trefoil becomes an unknot."""
     t = np.linspace(0, 2 * math.pi, n, endpoint=False)
     x, y, z = np.sin(t) + 2 * np.sin(2 * t), np.cos(t) - 2 * np.cos(2 * t), -np.sin(3 * t)
-    if flip is not None:
-        z = np.where(np.abs(((t - flip * 2 * math.pi / 3) + math.pi) % (2 * math.pi) - math.pi) < 0.6, -z, z)
+    if flip_at is not None:
+        z = np.where(np.abs(((t - flip_at) + math.pi) % (2 * math.pi) - math.pi) < 0.25, -1.5 * z, z)
     return np.stack([centre[0] + scale * x, centre[1] + scale * y, z], axis=1)
 
 
@@ -152,7 +153,7 @@ def catalogue() -> dict:
     return {
         "trefoil": ([trefoil_curve()], [True], "knotted", "trefoil"),
         "overhand": ([_tails(trefoil_curve(), 0.12, 90.0)], [False], "knotted", "trefoil"),
-        "fake_trefoil": ([trefoil_curve(flip=0)], [True], "unknotted", None),
+        "fake_trefoil": ([trefoil_curve(flip_at=0.272)], [True], "unknotted", None),
         "figure_eight": ([figure_eight_curve()], [True], "knotted", "figure-eight"),
         "curl": ([alpha_curve()], [False], "unknotted", None),
         "rings_linked": (
@@ -209,6 +210,8 @@ def passes(curves, closed, crossings, near_px: float = 4.0) -> list[list[tuple[i
                 i = int(r[np.argmin(d[r])])
                 found.append((k, i, float(cv[i, 2]), float(arc[i])))
         found.sort(key=lambda p: -p[2])
+        if len(found) >= 2 and found[0][2] == found[1][2]:
+            raise ValueError(f"crossing at ({c.x:.0f}, {c.y:.0f}): both passes at the same height")
         out.append(found[:2])
     return out
 
