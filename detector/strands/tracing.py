@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from detector.strands import knots
 from detector.strands.junctions import make_arms
 
 STEP_PX = 5.0  # spacing of a strand's points in the JSON
@@ -107,13 +108,17 @@ def links(graph, cands, kept: dict, radius_map, width: float, params):
         link[p] = (q, x)
         link[q] = (p, x)
 
+    between: dict = {}  # (cluster, cluster) -> branches joining them
+    for bi, br in enumerate(graph.branches):
+        if br.start >= 0 and br.end >= 0 and br.start != br.end:
+            between.setdefault((min(br.start, br.end), max(br.start, br.end)), []).append(bi)
     for ci, cand in enumerate(cands):
         in_cand.update(cand.clusters)
         arm_branches = {a.branch for a in cand.arms}
         if len(cand.clusters) == 2:
-            a, b = cand.clusters
-            for bi, br in enumerate(graph.branches):
-                if {br.start, br.end} == {a, b} and bi not in arm_branches:
+            a, b = sorted(cand.clusters)
+            for bi in between.get((a, b), []):
+                if bi not in arm_branches:
                     inside.add(bi)
                     break
         for s in (0, 1):
@@ -150,20 +155,25 @@ def _gap_joins(graph, link, inside, width: float):
     reach = GAP_WIDTHS * max(width, 2.0)
     cos_max = math.cos(math.radians(GAP_MAX_DEG))
     options = []
-    for a in range(len(free)):
-        pa, xa, ha = free[a]
-        for b in range(a + 1, len(free)):
-            pb, xb, hb = free[b]
-            if pa[0] == pb[0]:
+    if len(free) >= 2:  # many pairs at once: a cluttered skeleton has thousands of ends
+        xy = np.array([f[1] for f in free])
+        hd = np.array([f[2] for f in free])
+        branch = np.array([f[0][0] for f in free])
+        for lo in range(0, len(free), 256):
+            a_idx = np.arange(lo, min(lo + 256, len(free)))
+            d = xy[None, :, :] - xy[a_idx, None, :]  # d[a, b] = xy[b] - xy[a]
+            n = np.hypot(d[..., 0], d[..., 1])
+            near = (n <= reach) & (n > 0) & (np.arange(len(free))[None, :] > a_idx[:, None])
+            ia, ib = np.nonzero(near)
+            if not len(ia):
                 continue
-            d = xb - xa
-            n = math.hypot(*d)
-            if n > reach or n == 0:
-                continue
-            u = d / n
-            ca, cb = float(ha @ u), float(-hb @ u)
-            if ca >= cos_max and cb >= cos_max:
-                options.append((n * (3.0 - ca - cb), a, b))
+            u = d[ia, ib] / n[ia, ib, None]
+            ca = np.einsum("ik,ik->i", hd[a_idx[ia]], u)  # a heads towards b
+            cb = -np.einsum("ik,ik->i", hd[ib], u)  # b heads towards a
+            ok = (ca >= cos_max) & (cb >= cos_max) & (branch[a_idx[ia]] != branch[ib])
+            for k in np.flatnonzero(ok):
+                a, b = int(a_idx[ia[k]]), int(ib[k])
+                options.append((float(n[ia[k], ib[k]] * (3.0 - ca[k] - cb[k])), a, b))
     used, gaps = set(), []
     for _, a, b in sorted(options):
         if a in used or b in used:
@@ -297,8 +307,6 @@ def nearest_candidates(tangles, cands, radius: float) -> dict:
 
 def analyse(strands) -> tuple:
     """The knot analysis (`strands.knots`) of traced strands, with each group's plan."""
-    from detector.strands import knots  # noqa: PLC0415 (kept apart: knots is pure and small)
-
     codes = {s.id: [(t, o) for t, o, _ in s.crossings] for s in strands}
     closed = {s.id: s.closed for s in strands}
     by_id = {s.id: s for s in strands}
