@@ -84,13 +84,23 @@ def strands_blueprint() -> rrb.Blueprint:
     overlay = rrb.Spatial2DView(
         name="skeleton, crossings and tangles over the input",
         origin="/",
-        contents=["/input/image", "/strands/skeleton/**", "/strands/junctions/**", "/tangles/**", "/truth/**"],
+        contents=[
+            "/input/image",
+            "/strands/skeleton/**",
+            "/strands/junctions/**",
+            "/tangles/**",
+            "/truth/**",
+            "/knots/strands",
+            "/knots/crossings",
+            "/knots/plan",
+        ],
     )
     return rrb.Blueprint(
         rrb.Horizontal(
             overlay,
             rrb.Vertical(
                 rrb.Tabs(
+                    rrb.TextDocumentView(name="knot diagram", origin="/knots/summary"),
                     rrb.Spatial2DView(name="wire mask", origin="/", contents=["/strands/mask"]),
                     rrb.Spatial2DView(
                         name="wires: kept and dropped",
@@ -123,7 +133,6 @@ def strands_blueprint() -> rrb.Blueprint:
                         origin="/",
                         contents=["/input/image", "/knots/strands", "/knots/reduction/**"],
                     ),
-                    rrb.TextDocumentView(name="knot diagram", origin="/knots/summary"),
                     rrb.TextDocumentView(name="reduction step", origin="/knots/reduction/step"),
                     rrb.TextDocumentView(name="parameters", origin="/params"),
                 ),
