@@ -98,6 +98,7 @@ class Group:
     reduced: dict  # strand id -> Gauss code after the moves
     moves: tuple[Move, ...] = ()
     plan: tuple[PlanMove, ...] = field(default=())
+    doubtful: tuple = ()  # (crossing, confidence, verdict, knot were it flipped), see `analyse`
 
     def to_json(self) -> dict:
         return {
@@ -110,6 +111,10 @@ class Group:
             "reduced_gauss": {str(k): v for k, v in self.reduced.items()},
             "moves": [m.to_json() for m in self.moves],
             "plan": [m.to_json() for m in self.plan],
+            "doubtful": [
+                {"crossing": c, "confidence": round(p, 4), "verdict_if_flipped": v, "knot_if_flipped": k}
+                for c, p, v, k in self.doubtful
+            ],
         }
 
 
@@ -239,36 +244,57 @@ def knot_type(code) -> str | None:
     return {TREFOIL: "trefoil", FIGURE_EIGHT: "figure-eight"}.get(shape)
 
 
-def analyse(codes: dict, closed: dict) -> list[Group]:
-    """One `Group` per set of strands that share crossings (strand id -> code, strand id -> closed)."""
+def _diagnose(sub: dict, closed: dict):
+    """(verdict, knot, reduced codes, moves, crossings left) of one group's codes."""
+    members = sorted(sub)
+    n = len({c for code in sub.values() for c, _ in code})
+    reduced, moves = reduce(sub, {s: closed[s] for s in members})
+    left = {c for code in reduced.values() for c, _ in code}
+    knot = None
+    if n == 0:
+        verdict = "free"
+    elif not left:
+        verdict = "unknotted"
+    elif len(members) == 1:
+        (code,) = reduced.values()
+        knot = knot_type(code)
+        if knot is None and (len(left) < 3 or (len(left) == 3 and not _alternating(code))):
+            verdict = "unknotted"  # every diagram with fewer than 3 crossings is the unknot
+            moves = moves + [Move("small", tuple(sorted(left)), tuple(members), {members[0]: ""})]
+            left = set()
+        else:
+            verdict = "knotted"
+    else:
+        verdict = "knotted"
+        owners: dict[int, set] = {}
+        for s, code in reduced.items():
+            for c, _ in code:
+                owners.setdefault(c, set()).add(s)
+        if any(len(v) == 2 for v in owners.values()):
+            knot = "linked"
+    return verdict, knot, reduced, moves, left
+
+
+def analyse(codes: dict, closed: dict, confidence: dict | None = None, doubt_below: float = 0.9) -> list[Group]:
+    """One `Group` per set of strands that share crossings (strand id -> code, strand id -> closed).
+
+    `confidence`: crossing -> the probability that its strand on top is right (the tangles'
+    `confidence`). Each crossing below `doubt_below` is listed in the group's `doubtful` with the
+    verdict the group would get were its over and under the other way round: whether the
+    verdict hangs on it."""
     out = []
     for members in connected_groups(codes):
         sub = {s: codes[s] for s in members}
         n = len({c for code in sub.values() for c, _ in code})
-        reduced, moves = reduce(sub, {s: closed[s] for s in members})
-        left = {c for code in reduced.values() for c, _ in code}
-        knot = None
-        if n == 0:
-            verdict = "free"
-        elif not left:
-            verdict = "unknotted"
-        elif len(members) == 1:
-            (code,) = reduced.values()
-            knot = knot_type(code)
-            if knot is None and (len(left) < 3 or (len(left) == 3 and not _alternating(code))):
-                verdict = "unknotted"  # every diagram with fewer than 3 crossings is the unknot
-                moves = moves + [Move("small", tuple(sorted(left)), tuple(members), {members[0]: ""})]
-                left = set()
-            else:
-                verdict = "knotted"
-        else:
-            verdict = "knotted"
-            owners: dict[int, set] = {}
-            for s, code in reduced.items():
-                for c, _ in code:
-                    owners.setdefault(c, set()).add(s)
-            if any(len(v) == 2 for v in owners.values()):
-                knot = "linked"
+        verdict, knot, reduced, moves, left = _diagnose(sub, closed)
+        doubtful = []
+        for c in sorted({c for code in sub.values() for c, _ in code}):
+            p = (confidence or {}).get(c)
+            if p is None or p >= doubt_below:
+                continue
+            flipped = {s: [(x, (not o) if x == c else o) for x, o in code] for s, code in sub.items()}
+            v, k, *_ = _diagnose(flipped, closed)
+            doubtful.append((c, float(p), v, k))
         out.append(
             Group(
                 tuple(members),
@@ -279,6 +305,7 @@ def analyse(codes: dict, closed: dict) -> list[Group]:
                 {s: gauss_string(sub[s]) for s in members},
                 {s: gauss_string(reduced[s]) for s in members},
                 tuple(moves),
+                doubtful=tuple(doubtful),
             )
         )
     return out

@@ -305,8 +305,9 @@ def nearest_candidates(tangles, cands, radius: float) -> dict:
     return kept
 
 
-def analyse(strands) -> tuple:
-    """The knot analysis (`strands.knots`) of traced strands, with each group's plan."""
+def analyse(strands, tangles=()) -> tuple:
+    """The knot analysis (`strands.knots`) of traced strands, with each group's plan; the tangles'
+    confidences say which crossings are doubtful."""
     codes = {s.id: [(t, o) for t, o, _ in s.crossings] for s in strands}
     closed = {s.id: s.closed for s in strands}
     by_id = {s.id: s for s in strands}
@@ -318,7 +319,8 @@ def analyse(strands) -> tuple:
         return (float(np.interp(arc, s, st.points[:, 0])), float(np.interp(arc, s, st.points[:, 1])))
 
     groups = []
-    for g in knots.analyse(codes, closed):
+    confidence = {i: float(t.confidence) for i, t in enumerate(tangles)}
+    for g in knots.analyse(codes, closed, confidence):
         entries = {sid: list(by_id[sid].crossings) for sid in g.strands}
         lengths = {sid: by_id[sid].length_px for sid in g.strands}
         groups.append(replace(g, plan=tuple(knots.plan(entries, closed, position, lengths))))
@@ -330,7 +332,7 @@ def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=Non
     strands, groups). Emits the `strands` trace event."""
     tracing = trace_strands(graph, cands, kept, radius_map, width, params)
     tangles = label_tangles(tangles, tracing, kept)
-    groups = analyse(tracing.strands)
+    groups = analyse(tracing.strands, tangles)
     if trace is not None:
         trace("strands", strands=tracing.strands, groups=groups, tangles=tangles, gaps=tracing.gaps)
     return tangles, tracing.strands, groups

@@ -293,6 +293,12 @@ def knots_summary(strands, groups, tangles) -> str:
                 f"| {sid} | {'loop' if by_id[sid].closed else 'open'} | `{g.gauss[sid] or '-'}` | "
                 f"`{g.reduced[sid] or '-'}` |"
             )
+        for c, p, v, k in g.doubtful:
+            same = (v, k) == (g.verdict, g.knot)
+            lines.append(
+                f"crossing {c}: on top with confidence {p:.2f} only; the other way round the group would be "
+                f"{v}{f' ({k})' if k else ''}{' too' if same else ': **the verdict hangs on it**'}."
+            )
         if g.moves:
             lines += ["", "| move | kind | removes | strands |", "|---|---|---|---|"]
             lines += [

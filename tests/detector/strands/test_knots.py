@@ -138,3 +138,15 @@ def test_on_drawn_knots_every_crossing_an_end_can_reach_is_taken_once(name, move
     for m in plans:  # the strand pulled lies on top there, as the drawing has it
         t = r.tangles[m.crossing]
         assert m.over == (t.over_strand == m.strand)
+
+
+def test_a_doubtful_crossing_is_listed_with_the_verdict_it_would_give_flipped():
+    codes = {0: parse_gauss("O1 U2 O3 U1 O2 U3")}
+    (g,) = analyse(codes, {0: True}, confidence={1: 0.7, 2: 0.95, 3: 0.99})
+    assert (g.verdict, g.knot) == ("knotted", "trefoil")
+    assert g.doubtful == ((1, 0.7, "unknotted", None),)  # the verdict hangs on crossing 1
+    assert g.to_json()["doubtful"] == [
+        {"crossing": 1, "confidence": 0.7, "verdict_if_flipped": "unknotted", "knot_if_flipped": None}
+    ]
+    (g,) = analyse({0: parse_gauss("O1"), 1: parse_gauss("U1")}, {0: False, 1: False}, confidence={1: 0.6})
+    assert g.doubtful == ((1, 0.6, "unknotted", None),)  # two strands across: it does not matter
