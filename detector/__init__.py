@@ -41,7 +41,8 @@ def detect(
     params = params or Params()
     result = METHODS[name](image, params, trace=trace, mask=mask, workspace=workspace)
     if name == paper.NAME:  # the strands' tracing, with the paper's tangles attached to it
-        tangles, traced, groups = for_tangles(image, params, result.tangles, mask, workspace, trace)
+        # untraced: the paper's recording ends with its tangles, and does not draw the strands
+        tangles, traced, groups = for_tangles(image, params, result.tangles, mask, workspace)
         result = replace(result, tangles=tangles, strands=traced, groups=groups)
     return result
 

@@ -36,7 +36,7 @@ GAP_MAX_DEG = 35.0  # ... when each heads within this angle of the other
 MIN_WIDTHS = 3.0  # shorter strands with no crossing are dropped
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Strand:
     """One traced strand. `crossings`: (tangle index, on top there, arc length px from the first
     end), in order along the strand; a strand crossing itself lists that tangle twice."""
@@ -46,6 +46,18 @@ class Strand:
     length_px: float
     closed: bool
     crossings: tuple[tuple[int, bool, float], ...] = ()
+
+    def __eq__(self, other) -> bool:  # the points are an array: compared as one
+        if not isinstance(other, Strand):
+            return NotImplemented
+        return (self.id, self.length_px, self.closed, self.crossings) == (
+            other.id,
+            other.length_px,
+            other.closed,
+            other.crossings,
+        ) and np.array_equal(self.points, other.points)
+
+    __hash__ = None
 
     @property
     def ends(self) -> tuple:

@@ -4,6 +4,7 @@
 and returns the true crossing: position, which strand is on top and both strands' directions.
 """
 
+import dataclasses
 import functools
 import math
 import re
@@ -303,7 +304,10 @@ def test_trace_sees_every_event_and_changes_nothing():
     n_windows = len(window_boxes(640, 480, Params().window_width, Params().window_height, Params().window_stride))
     assert kinds.count("pass_begin") == kinds.count("edges") == 8
     assert kinds.count("window") == 8 * n_windows
-    assert rec.of("tangles")[0]["tangles"] == with_trace.tangles
+    # the traced tangles are the paper's, before the strands' tracing names their strands
+    assert rec.of("tangles")[0]["tangles"] == tuple(
+        dataclasses.replace(t, over_strand=None, under_strand=None) for t in with_trace.tangles
+    )
     edges = rec.of("edges")
     assert [e["direction"] for e in edges] == list(detector.paper.method.DIRECTIONS)
     assert all(e["binary"].shape == img.shape[:2] and e["binary"].dtype == bool for e in edges)

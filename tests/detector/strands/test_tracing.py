@@ -135,3 +135,10 @@ def test_the_json_gains_strands_groups_and_each_tangle_its_strands(x_result):
     assert s["crossings"][0]["tangle"] == 0 and isinstance(s["crossings"][0]["over"], bool)
     (g,) = rec["groups"]
     assert g["strands"] == [0, 1] and g["crossings"] == 1
+
+
+def test_results_with_strands_compare_by_value(x_result):
+    again = detector.detect(x_crossing().image)
+    assert again == x_result  # the strands' point arrays are compared as arrays
+    moved = detector.detect(np.ascontiguousarray(x_crossing().image[:, ::-1]))
+    assert moved.strands != x_result.strands
