@@ -559,6 +559,10 @@ def strand_row(truth_crossings, result, labels: np.ndarray, n_wires: int, radius
     }
     if knot_truth:
         row["verdict_right"] = verdict_right(result.groups, knot_truth)
+        if knot_truth.get("gauss"):
+            row["plan_allowed"], row["plan_moves"] = plan_moves_valid(
+                result.groups, result.tangles, wire_of, truth_crossings, knot_truth["gauss"], radius
+            )
         row["verdicts"] = [[_get(g, "verdict"), _get(g, "knot")] for g in result.groups if _get(g, "crossings")]
     return row
 
@@ -587,9 +591,46 @@ def strand_totals(rows) -> dict:
     out["pair_rate"] = round_or_none(_ratio(out["pair_right"], out["matched_crossings"]))
     out["top_rate"] = round_or_none(_ratio(out["top_right"], out["top_known"]))
     out["end_to_end_rate"] = round_or_none(_ratio(out["end_to_end"], out["strands"]))
+    if any("plan_moves" in r for r in rs):
+        out["plan_moves"], out["plan_allowed"] = s("plan_moves"), s("plan_allowed")
     verdicts = [r["verdict_right"] for r in rs if "verdict_right" in r]
     if verdicts:
         out["verdicts"] = len(verdicts)
         out["verdicts_right"] = sum(verdicts)
         out["verdict_rate"] = round_or_none(_ratio(sum(verdicts), len(verdicts)))
     return out
+
+
+def plan_moves_valid(groups, tangles, strand_wire: dict, truth_crossings, truth_gauss: dict, radius: float):
+    """(moves the truth allows, moves) of the detected plans, against the truth's Gauss codes
+    (wire id -> "O0 U1 ...", crossings numbered as `truth_crossings`). A move (pull end e of a
+    strand back past crossing c) is allowed when, in the truth, c is the first crossing left from
+    that end of the strand's wire after the moves before it: then it makes no crossing. The
+    strand's direction against its wire's comes from their codes (the same order or reversed);
+    a move whose strand or crossing cannot be put on the truth counts as not allowed."""
+    to_truth = {m.tangle: m.truth for m in match(_xy(truth_crossings), _xy(tangles), radius)}
+    seqs = {int(w): [int(tok[1:]) for tok in code.split()] for w, code in truth_gauss.items()}
+    ok = total = 0
+    for g in groups:
+        left = {w: list(s) for w, s in seqs.items()}
+        for m in _get(g, "plan", ()):
+            total += 1
+            strand, end, crossing = _get(m, "strand"), _get(m, "end"), _get(m, "crossing")
+            w = strand_wire.get(strand)
+            code = _get(g, "gauss", {}).get(strand) or _get(g, "gauss", {}).get(str(strand), "")
+            mine = [to_truth.get(int(tok[1:])) for tok in code.split()]
+            if w not in seqs or crossing not in to_truth or None in mine:
+                continue
+            if mine == seqs[w]:
+                truth_end = end
+            elif mine == seqs[w][::-1]:
+                truth_end = 1 - end
+            else:
+                continue
+            c = to_truth[crossing]
+            rest = left[w]
+            if rest and (rest[0] if truth_end == 0 else rest[-1]) == c:
+                ok += 1
+            for k in left:
+                left[k] = [x for x in left[k] if x != c]
+    return ok, total

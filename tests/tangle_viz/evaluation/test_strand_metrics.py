@@ -91,3 +91,16 @@ def test_strand_totals_add_up_the_rows():
     assert (t["images"], t["count_right"], t["count_rate"]) == (2, 1, 0.5)
     assert (t["same_or_two_rate"], t["pair_rate"], t["top_rate"]) == (round(2 / 3, 4), round(1 / 3, 4), round(1 / 3, 4))
     assert (t["end_to_end"], t["strands"], t["verdict_rate"]) == (4, 5, 0.5)
+
+
+def test_a_plan_move_is_allowed_when_the_truth_has_its_crossing_nearest_that_end():
+    truth = [{"x": 10, "y": 0}, {"x": 20, "y": 0}, {"x": 30, "y": 0}]
+    tangles = [{"x": 30, "y": 0}, {"x": 10, "y": 0}, {"x": 20, "y": 0}]  # tangle k -> truth (2, 0, 1)[k]
+    truth_gauss = {"1": "O0 U1 O2 U0 O1 U2"}  # an overhand knot, from wire 1's first point
+    # traced the other way round: tangle codes reversed against the truth's
+    group = {"gauss": {0: "U0 O2 U1 O0 U2 O1"}, "plan": [{"strand": 0, "end": 1, "crossing": 1}]}
+    assert M.plan_moves_valid([group], tangles, {0: 1}, truth, truth_gauss, 3) == (1, 1)  # its last = truth's first
+    group["plan"] = [{"strand": 0, "end": 0, "crossing": 1}]  # truth crossing 0 is not nearest that end
+    assert M.plan_moves_valid([group], tangles, {0: 1}, truth, truth_gauss, 3) == (0, 1)
+    group["plan"] = [{"strand": 0, "end": 1, "crossing": 1}, {"strand": 0, "end": 1, "crossing": 2}]
+    assert M.plan_moves_valid([group], tangles, {0: 1}, truth, truth_gauss, 3) == (2, 2)  # then truth 1
