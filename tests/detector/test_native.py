@@ -286,6 +286,10 @@ class _Spy:
                 "quad_sum_rows",
                 "fit_patches",
                 "decide_windows",
+                # the strands' tracing its tangles are attached to: the wire mask and skeleton
+                "zhang_suen",
+                "remove_staircases",
+                "foreground_distance_indexed",
             },
         ),
     ],
