@@ -91,7 +91,6 @@ def strands_blueprint() -> rrb.Blueprint:
             "/tangles/**",
             "/truth/**",
             "/knots/strands",
-            "/knots/crossings",
             "/knots/plan",
         ],
     )

@@ -269,7 +269,8 @@ def knots_summary(strands, groups, tangles) -> str:
         return "\n".join(lines + ["no strand traced"])
     lines += [
         f"{len(strands)} strands, {len(tangles)} tangles. Gauss code: the tangles a strand passes "
-        "from its first end, O on top, U below (tangle numbers as in the JSON).",
+        "from its first end, O on top, U below. Crossing k is the JSON's tangle index k, labelled "
+        "`tangle k+1` on the overlay.",
         "",
     ]
     for gi, g in enumerate(groups):
@@ -293,9 +294,12 @@ def knots_summary(strands, groups, tangles) -> str:
                 f"| {sid} | {'loop' if by_id[sid].closed else 'open'} | `{g.gauss[sid] or '-'}` | "
                 f"`{g.reduced[sid] or '-'}` |"
             )
+        if g.doubtful:
+            lines.append("")
         for c, p, v, k in g.doubtful:
             same = (v, k) == (g.verdict, g.knot)
             lines.append(
+                "- "
                 f"crossing {c}: on top with confidence {p:.2f} only; the other way round the group would be "
                 f"{v}{f' ({k})' if k else ''}{' too' if same else ': **the verdict hangs on it**'}."
             )
@@ -390,7 +394,8 @@ def log_knots(logger, strands, groups, tangles, gaps) -> None:
                 colors=[style.PLAN],
                 radii=rr.Radius.ui_points(2.0),
                 labels=[
-                    f"{k + 1}: {'lift' if m.over else 'pull'} {m.strand}.{m.end} past {m.crossing}"
+                    f"{k + 1}: {'lift' if m.over else 'pull out'} strand {m.strand} "
+                    f"({'first' if m.end == 0 else 'last'} end) past crossing {m.crossing}"
                     for k, (_, m) in enumerate(plan)
                 ],
             ),
