@@ -17,6 +17,7 @@ import numpy as np
 from detector import paper, strands
 from detector.params import Params
 from detector.result import Result, Tangle
+from detector.strands.tracing import for_tangles
 from detector.workspace import Workspace
 
 METHODS = {paper.NAME: paper.detect, strands.NAME: strands.detect}
@@ -57,6 +58,10 @@ def detect(
         raise ValueError(f"params must be a detector.Params, got {type(params).__name__}")
     t0 = time.perf_counter()
     result = METHODS[name](image, params, trace=trace, mask=mask, workspace=workspace)
+    if name == paper.NAME:  # the strands' tracing, with the paper's tangles attached to it
+        # untraced: the paper's recording ends with its tangles, and does not draw the strands
+        tangles, traced, groups = for_tangles(image, params, result.tangles, mask, workspace)
+        result = dataclasses.replace(result, tangles=tangles, strands=traced, groups=groups)
     elapsed = (time.perf_counter() - t0) * 1000
     return dataclasses.replace(result, params=params, elapsed_ms=elapsed)
 

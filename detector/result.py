@@ -29,6 +29,8 @@ class Tangle:
     passes: tuple[str, ...] = ()  # every pass that saw this crossing
     votes: int = 1  # window decisions merged into this tangle
     crossing_confidence: float | None = None  # strands: P(this is a real crossing); paper: None
+    over_strand: int | None = None  # id of the traced strand on top (`Result.strands`); None: not traced
+    under_strand: int | None = None  # id of the strand below (equal to over_strand: a strand crossing itself)
 
     def to_json(self) -> dict:
         """This tangle as an object of the JSON line's "tangles" list (rounded, "pass" for pass_name)."""
@@ -53,6 +55,8 @@ class Result:
     method: str
     tangles: tuple[Tangle, ...] = ()
     warnings: tuple[str, ...] = field(default=())
+    strands: tuple = ()  # `detector.strands.tracing.Strand`: every wire followed through its crossings
+    groups: tuple = ()  # `detector.strands.knots.Group`: connected strands, their knot diagram and plan
     params: Any = field(default=None, compare=False)  # detector.Params
     elapsed_ms: float | None = field(default=None, compare=False)
 
@@ -66,6 +70,8 @@ class Result:
         if self.elapsed_ms is not None:
             d["elapsed_ms"] = round(float(self.elapsed_ms), 2)
         d["tangles"] = [t.to_json() for t in self.tangles]
+        d["strands"] = [s.to_json() for s in self.strands]
+        d["groups"] = [g.to_json() for g in self.groups]
         if self.warnings:
             d["warnings"] = list(self.warnings)
         return d

@@ -12,13 +12,18 @@
 4. cues (`strands.cues`): colour, core shading, axis profile, T-junction edges, shadow and
    Parmar's nearest-patch rule, each a signed score;
 5. a logistic combination (`strands.combine`) gives P(A on top); the tangle reports the more
-   likely strand on top with that probability as its confidence.
+   likely strand on top with that probability as its confidence;
+6. every strand traced through its crossings (`strands.tracing`), its knot diagram and a plan
+   (`strands.knots`).
 
 Trace events (see `detector.trace`): input, strand_mask, wires, skeleton, junctions, cues (one per
-candidate), tangles. `detect(..., timings={})` adds the seconds spent per stage (STAGES).
+candidate), strands (`strands.tracing`, `strands.knots`), tangles. `detect(..., timings={})` adds
+the seconds spent per stage (STAGES).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -33,11 +38,27 @@ from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parm
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
+from detector.strands.tracing import strands_of
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
 NAME = "strands"
-STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues")
+STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
+
+
+@dataclass
+class WireGraph:
+    """What `wire_graph` found: the wire mask's stage, the skeleton graph, the crossing candidates,
+    each pixel's distance to background, the median tube width, P(wire) on the skeleton (None
+    with an external mask) and the warnings so far."""
+
+    strand_mask: object
+    graph: object
+    candidates: list
+    radius_map: np.ndarray
+    width: float
+    prob_map: np.ndarray | None
+    warnings: list
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -49,6 +70,76 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
+    g = wire_graph(img, params, mask, ws, trace, clock)
+    sm, graph, cands, radius_map, width, prob_map, warnings = (
+        g.strand_mask,
+        g.graph,
+        g.candidates,
+        g.radius_map,
+        g.width,
+        g.prob_map,
+        g.warnings,
+    )
+    tangles, kept = [], []
+    if cands:
+        frames = [frame(c) for c in cands]
+        # the edge maps are read in the Parmar cue's windows only
+        boxes = [parmar_box(f, params, w, h) for f in frames]
+        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored, ws), ws)
+        clock.lap("edge maps")
+        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
+            scores = {k: c.score for k, c in cues.items()}
+            p_a = probability(scores)
+            over = 0 if p_a >= 0.5 else 1
+            xf = crossing_features(cand, prob_map, width, p_a)
+            pc = crossing_confidence(xf)
+            if trace is not None:
+                trace(
+                    "cues",
+                    index=i,
+                    candidate=cand,
+                    cues=cues,
+                    features=features(scores),
+                    probability=p_a,
+                    over=over,
+                    crossing_features=xf,
+                    crossing_confidence=pc,
+                    kept=pc >= params.min_crossing_confidence,
+                )
+            if pc < params.min_crossing_confidence:
+                continue
+            angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
+            tangles.append(
+                Tangle(
+                    cand.x,
+                    cand.y,
+                    max(p_a, 1.0 - p_a),
+                    angles[over],
+                    angles[1 - over],
+                    NAME,
+                    -1,
+                    (NAME,),
+                    1,
+                    crossing_confidence=pc,
+                )
+            )
+            kept.append((i, over))
+    order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
+    tangles = tuple(tangles[j] for j in order)
+    clock.lap("cues")
+    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}  # candidate -> (tangle, strand on top)
+    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace)
+    clock.lap("tracing")
+    if trace is not None:
+        trace("tangles", tangles=tangles)
+    return Result(w, h, NAME, tangles, tuple(warnings), strands, groups)
+
+
+def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
+    """Steps 1-3 on a BGR uint8 image: the wire mask (judged as wires unless `mask` is given),
+    its skeleton graph with gaps bridged, and the crossing candidates. `--method paper` runs them
+    too, to trace its tangles' strands (`strands.tracing.for_tangles`)."""
+    clock = clock or Clock(None)
     sm = strand_mask(img, params, mask, ws)
     clock.lap("mask")
     if trace is not None:
@@ -124,55 +215,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             candidates=cands,
             rejected=rejected,
         )
-    tangles = []
-    if cands:
-        frames = [frame(c) for c in cands]
-        # the edge maps are read in the Parmar cue's windows only
-        boxes = [parmar_box(f, params, w, h) for f in frames]
-        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored, ws), ws)
-        clock.lap("edge maps")
-        for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
-            scores = {k: c.score for k, c in cues.items()}
-            p_a = probability(scores)
-            over = 0 if p_a >= 0.5 else 1
-            xf = crossing_features(cand, prob_map, width, p_a)
-            pc = crossing_confidence(xf)
-            if trace is not None:
-                trace(
-                    "cues",
-                    index=i,
-                    candidate=cand,
-                    cues=cues,
-                    features=features(scores),
-                    probability=p_a,
-                    over=over,
-                    crossing_features=xf,
-                    crossing_confidence=pc,
-                    kept=pc >= params.min_crossing_confidence,
-                )
-            if pc < params.min_crossing_confidence:
-                continue
-            angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
-            tangles.append(
-                Tangle(
-                    cand.x,
-                    cand.y,
-                    max(p_a, 1.0 - p_a),
-                    angles[over],
-                    angles[1 - over],
-                    NAME,
-                    -1,
-                    (NAME,),
-                    1,
-                    crossing_confidence=pc,
-                )
-            )
-    tangles.sort(key=lambda t: (t.y, t.x))
-    tangles = tuple(tangles)
-    clock.lap("cues")
-    if trace is not None:
-        trace("tangles", tangles=tangles)
-    return Result(w, h, NAME, tangles, tuple(warnings))
+    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings)
 
 
 def _skeleton(wire, radius_map, params, ws, skel=None):

@@ -45,6 +45,12 @@ def main(argv=None) -> int:
         "--progress", action="store_true", default=None, help="a progress bar on stderr (default: only on a terminal)"
     )
     shown.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    parser.add_argument(
+        "--knots",
+        action="store_true",
+        help="drawn knots and links instead (trefoil, overhand, figure-eight, a curl, linked and "
+        "unlinked rings, a ring and a line, two lines), with Gauss codes and the verdict in the truth",
+    )
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"OUT exists and is not a folder: {args.out}")
@@ -56,9 +62,14 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     bar = Progress(args.n, progress.wanted(args.progress), label="synth", unit="images")
     try:
-        entries = generate(
-            args.out, args.n, args.seed, progress=lambda i, entry: bar.update(i + 1), backgrounds=args.backgrounds
-        )
+        if args.knots:
+            from tangle_viz.scenes import knots
+
+            entries = knots.generate(args.out, args.n, args.seed)
+        else:
+            entries = generate(
+                args.out, args.n, args.seed, progress=lambda i, entry: bar.update(i + 1), backgrounds=args.backgrounds
+            )
     except OSError as e:
         bar.close()
         print(f"tangle-viz synth: error: {e.strerror or e}: {e.filename or args.out}", file=sys.stderr)

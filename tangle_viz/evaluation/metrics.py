@@ -461,3 +461,176 @@ def summarize(scores: list[ImageScore], bins: int = 10) -> dict:
             [c for s in scores for c in s.crossing_confidences], [m for s in scores for m in s.matched], bins
         ),
     }
+
+
+# --- strands (issue 17) ----------------------------------------------------------------------------
+#
+# Strand identity. Each traced strand is mapped to the labelled wire most of its points lie on
+# (`strand_labels`; a label image: 0 background, else the wire's id; a synthetic scene's owner
+# map + 1 does the same). At a matched crossing whose truth names its strands:
+#   * `same_or_two`: the tangle's over_strand == under_strand exactly when the truth is a strand
+#     crossing itself;
+#   * `pair`: the two traced strands map to the truth's two wires (self: to its one wire);
+#   * `top`: the strand named on top maps to the wire the truth has on top (truth top known only).
+# Unmatched crossings and tangles with no strand count as wrong for `same_or_two` and `pair`.
+
+
+def strand_labels(strands, labels: np.ndarray) -> dict:
+    """Traced strand id -> the labelled wire most of its points lie on (0: none)."""
+    h, w = labels.shape
+    out = {}
+    for s in strands:
+        pts = np.asarray(_get(s, "points"), float).round().astype(int).reshape(-1, 2)
+        v = labels[pts[:, 1].clip(0, h - 1), pts[:, 0].clip(0, w - 1)]
+        v = v[v > 0]
+        out[_get(s, "id")] = int(np.bincount(v).argmax()) if len(v) else 0
+    return out
+
+
+def strand_identity(truth, tangles, strand_wire: dict, radius: float) -> dict:
+    """Counts at the true crossings (see above): crossings, matched, same_or_two, pair, top,
+    top_known."""
+    out = dict(crossings=len(truth), matched=0, same_or_two=0, pair=0, top=0, top_known=0)
+    for m in match(_xy(truth), _xy(tangles), radius):
+        c, t = truth[m.truth], tangles[m.tangle]
+        out["matched"] += 1
+        over, under = _get(t, "over_strand"), _get(t, "under_strand")
+        if over is None:
+            continue
+        is_self = bool(_get(c, "self_crossing", _get(c, "self", False)))
+        out["same_or_two"] += (over == under) == is_self
+        wires = {strand_wire.get(over), strand_wire.get(under)}
+        ids = set(_get(c, "strands", ()) or ())
+        out["pair"] += bool(ids) and wires == ids
+        if _get(c, "over") is not None and not is_self:
+            out["top_known"] += 1
+            out["top"] += strand_wire.get(over) == _get(c, "over")
+    return out
+
+
+def strands_end_to_end(strands, owner_ids: np.ndarray) -> tuple[int, int]:
+    """(traced strands whose points stay on one drawn strand, traced strands): a strand that
+    switches to another drawn one part way is not traced end to end. `owner_ids`: the label of
+    the visible strand at every pixel (0 background); points on background or on crossings
+    (another strand visible on top) are skipped when they are short runs."""
+    good = 0
+    for s in strands:
+        pts = np.asarray(_get(s, "points"), float).round().astype(int).reshape(-1, 2)
+        h, w = owner_ids.shape
+        v = owner_ids[pts[:, 1].clip(0, h - 1), pts[:, 0].clip(0, w - 1)]
+        v = v[v > 0]
+        if not len(v):
+            continue
+        main = np.bincount(v).argmax()
+        # another strand over more than 12 points in a row (60 px) is a switch; a crossing shows
+        # the strand on top for about a tube width
+        other = v != main
+        run = best = 0
+        for o in other.tolist():
+            run = run + 1 if o else 0
+            best = max(best, run)
+        good += best <= 12
+    return good, len(strands)
+
+
+def verdict_right(groups, knot_truth) -> bool:
+    """The drawn knot's truth ({"verdict", "knot"}) against the detected groups: one group with
+    crossings, with that verdict and knot name (a scene with no crossing: no such group)."""
+    crossed = [g for g in groups if _get(g, "crossings")]
+    if knot_truth.get("verdict") == "free":
+        return not crossed
+    return len(crossed) == 1 and (_get(crossed[0], "verdict"), _get(crossed[0], "knot")) == (
+        knot_truth.get("verdict"),
+        knot_truth.get("knot"),
+    )
+
+
+def strand_row(truth_crossings, result, labels: np.ndarray, n_wires: int, radius: float, knot_truth=None) -> dict:
+    """One image's strand measurements: strands against labelled wires (`labels`: 0 background,
+    else the wire id, as the mBEST labels and the synthetic `_label.png` files), strand identity
+    at the crossings, strands traced end to end, and the verdict where the truth has one."""
+    wire_of = strand_labels(result.strands, labels)
+    good, n = strands_end_to_end(result.strands, labels)
+    row = {
+        "n_strands": len(result.strands),
+        "n_wires": n_wires,
+        "end_to_end": good,
+        **strand_identity(truth_crossings, result.tangles, wire_of, radius),
+    }
+    if knot_truth:
+        row["verdict_right"] = verdict_right(result.groups, knot_truth)
+        if knot_truth.get("gauss"):
+            row["plan_allowed"], row["plan_moves"] = plan_moves_valid(
+                result.groups, result.tangles, wire_of, truth_crossings, knot_truth["gauss"], radius
+            )
+        row["verdicts"] = [[_get(g, "verdict"), _get(g, "knot")] for g in result.groups if _get(g, "crossings")]
+    return row
+
+
+def strand_totals(rows) -> dict:
+    """`strand_row`s summed: rates of strand count = wire count per image, identity at matched
+    crossings (same or two strands, right pair, right one on top), strands traced end to end, and
+    verdicts right."""
+    rs = [r["strands"] for r in rows if r.get("strands")]
+    if not rs:
+        return {}
+    s = lambda k: sum(int(r.get(k, 0)) for r in rs)  # noqa: E731
+    out = {
+        "images": len(rs),
+        "count_right": sum(r["n_strands"] == r["n_wires"] for r in rs),
+        "matched_crossings": s("matched"),
+        "same_or_two_right": s("same_or_two"),
+        "pair_right": s("pair"),
+        "top_known": s("top_known"),
+        "top_right": s("top"),
+        "strands": s("n_strands"),
+        "end_to_end": s("end_to_end"),
+    }
+    out["count_rate"] = round_or_none(_ratio(out["count_right"], out["images"]))
+    out["same_or_two_rate"] = round_or_none(_ratio(out["same_or_two_right"], out["matched_crossings"]))
+    out["pair_rate"] = round_or_none(_ratio(out["pair_right"], out["matched_crossings"]))
+    out["top_rate"] = round_or_none(_ratio(out["top_right"], out["top_known"]))
+    out["end_to_end_rate"] = round_or_none(_ratio(out["end_to_end"], out["strands"]))
+    if any("plan_moves" in r for r in rs):
+        out["plan_moves"], out["plan_allowed"] = s("plan_moves"), s("plan_allowed")
+    verdicts = [r["verdict_right"] for r in rs if "verdict_right" in r]
+    if verdicts:
+        out["verdicts"] = len(verdicts)
+        out["verdicts_right"] = sum(verdicts)
+        out["verdict_rate"] = round_or_none(_ratio(sum(verdicts), len(verdicts)))
+    return out
+
+
+def plan_moves_valid(groups, tangles, strand_wire: dict, truth_crossings, truth_gauss: dict, radius: float):
+    """(moves the truth allows, moves) of the detected plans, against the truth's Gauss codes
+    (wire id -> "O0 U1 ...", crossings numbered as `truth_crossings`). A move (pull end e of a
+    strand back past crossing c) is allowed when, in the truth, c is the first crossing left from
+    that end of the strand's wire after the moves before it: then it makes no crossing. The
+    strand's direction against its wire's comes from their codes (the same order or reversed);
+    a move whose strand or crossing cannot be put on the truth counts as not allowed."""
+    to_truth = {m.tangle: m.truth for m in match(_xy(truth_crossings), _xy(tangles), radius)}
+    seqs = {int(w): [int(tok[1:]) for tok in code.split()] for w, code in truth_gauss.items()}
+    ok = total = 0
+    for g in groups:
+        left = {w: list(s) for w, s in seqs.items()}
+        for m in _get(g, "plan", ()):
+            total += 1
+            strand, end, crossing = _get(m, "strand"), _get(m, "end"), _get(m, "crossing")
+            w = strand_wire.get(strand)
+            code = _get(g, "gauss", {}).get(strand) or _get(g, "gauss", {}).get(str(strand), "")
+            mine = [to_truth.get(int(tok[1:])) for tok in code.split()]
+            if w not in seqs or crossing not in to_truth or None in mine:
+                continue
+            if mine == seqs[w]:
+                truth_end = end
+            elif mine == seqs[w][::-1]:
+                truth_end = 1 - end
+            else:
+                continue
+            c = to_truth[crossing]
+            rest = left[w]
+            if rest and (rest[0] if truth_end == 0 else rest[-1]) == c:
+                ok += 1
+            for k in left:
+                left[k] = [x for x in left[k] if x != c]
+    return ok, total

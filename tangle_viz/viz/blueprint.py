@@ -84,13 +84,22 @@ def strands_blueprint() -> rrb.Blueprint:
     overlay = rrb.Spatial2DView(
         name="skeleton, crossings and tangles over the input",
         origin="/",
-        contents=["/input/image", "/strands/skeleton/**", "/strands/junctions/**", "/tangles/**", "/truth/**"],
+        contents=[
+            "/input/image",
+            "/strands/skeleton/**",
+            "/strands/junctions/**",
+            "/tangles/**",
+            "/truth/**",
+            "/knots/strands",
+            "/knots/plan",
+        ],
     )
     return rrb.Blueprint(
         rrb.Horizontal(
             overlay,
             rrb.Vertical(
                 rrb.Tabs(
+                    rrb.TextDocumentView(name="knot diagram", origin="/knots/summary"),
                     rrb.Spatial2DView(name="wire mask", origin="/", contents=["/strands/mask"]),
                     rrb.Spatial2DView(
                         name="wires: kept and dropped",
@@ -113,6 +122,17 @@ def strands_blueprint() -> rrb.Blueprint:
                     rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
+                    rrb.Spatial2DView(
+                        name="strands, crossings and plan",
+                        origin="/",
+                        contents=["/input/image", "/knots/**", "-/knots/reduction/**"],
+                    ),
+                    rrb.Spatial2DView(
+                        name="reduction (timeline: reduction)",
+                        origin="/",
+                        contents=["/input/image", "/knots/strands", "/knots/reduction/**"],
+                    ),
+                    rrb.TextDocumentView(name="reduction step", origin="/knots/reduction/step"),
                     rrb.TextDocumentView(name="parameters", origin="/params"),
                 ),
                 rrb.TextDocumentView(name="cues per crossing", origin="/strands/cues"),

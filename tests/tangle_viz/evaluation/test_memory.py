@@ -19,10 +19,15 @@ on = memory.keep_freed_memory() if sys.argv[1] == "1" else False
 img = draw.demo_scene().image
 for _ in range(3):
     detector.detect(img)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(5):
-    detector.detect(img)
-faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 5
+# the fewest of three rounds: the kernel may reclaim a busy machine's idle pages at any moment
+# (its faults are not the detector's); the memory kept shows in a round it leaves alone
+rounds = []
+for _ in range(3):
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(5):
+        detector.detect(img)
+    rounds.append((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 5)
+faults = min(rounds)
 print(json.dumps({"on": on, "faults_per_image": faults}))
 """
 

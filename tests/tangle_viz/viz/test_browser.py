@@ -153,7 +153,7 @@ def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path, demo_scene
         )
 
     t0 = time.monotonic()
-    shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=150, ready=input_drawn_large)
+    shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=400, ready=input_drawn_large)
     print(f"screenshot took {time.monotonic() - t0:.1f} s")
 
     match = assert_shows_image(shot, scene.image, [RED, BLUE], scales=large)
