@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from tangle_viz.scenes import draw
+from tangle_viz.scenes import draw, synth
 
 W, H = 640, 480
 
@@ -275,18 +275,7 @@ def make_knot_image(rng, name: str, size=(W, H)):
             }
             for k in range(len(curves))
         ],
-        "crossings": [
-            {
-                "x": round(c.x, 2),
-                "y": round(c.y, 2),
-                "over": c.over + 1,
-                "under": c.under + 1,
-                "over_angle_deg": round(c.over_angle_deg, 2),
-                "under_angle_deg": round(c.under_angle_deg, 2),
-                "self": c.over == c.under,
-            }
-            for c in sc.crossings
-        ],
+        "crossings": [synth.crossing_truth(c) for c in sc.crossings],
         "knot": {
             "verdict": verdict,
             "knot": knot,

@@ -160,6 +160,19 @@ def _write_atomic(path: str, data: bytes) -> None:
 # --- one image --------------------------------------------------------------------------------
 
 
+def crossing_truth(c) -> dict:
+    """A drawn crossing (`draw.Crossing`, strands numbered from 0) as the truth file lists it."""
+    return {
+        "x": round(c.x, 2),
+        "y": round(c.y, 2),
+        "over": c.over + 1,
+        "under": c.under + 1,
+        "over_angle_deg": round(c.over_angle_deg, 2),
+        "under_angle_deg": round(c.under_angle_deg, 2),
+        "self": c.over == c.under,
+    }
+
+
 def make_image(
     rng: np.random.Generator, size=SMALL, crossings: bool = True, max_tries: int = 200, backgrounds: str = "classic"
 ):
@@ -224,18 +237,7 @@ def make_image(
             }
             for k, p in enumerate(planned)
         ],
-        "crossings": [
-            {
-                "x": round(c.x, 2),
-                "y": round(c.y, 2),
-                "over": c.over + 1,
-                "under": c.under + 1,
-                "over_angle_deg": round(c.over_angle_deg, 2),
-                "under_angle_deg": round(c.under_angle_deg, 2),
-                "self": c.over == c.under,
-            }
-            for c in kept
-        ],
+        "crossings": [crossing_truth(c) for c in kept],
     }
     return image, label, truth
 
