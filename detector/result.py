@@ -55,10 +55,10 @@ class Result:
     method: str
     tangles: tuple[Tangle, ...] = ()
     warnings: tuple[str, ...] = field(default=())
-    strands: tuple = ()  # `detector.strands.tracing.Strand`: every wire followed through its crossings
-    groups: tuple = ()  # `detector.strands.knots.Group`: connected strands, their knot diagram and plan
     params: Any = field(default=None, compare=False)  # detector.Params
     elapsed_ms: float | None = field(default=None, compare=False)
+    strands: tuple = ()  # `detector.strands.tracing.Strand`: every wire followed through its crossings
+    groups: tuple = ()  # `detector.strands.knots.Group`: connected strands, their knot diagram and plan
 
     def to_dict(self, image: str | None = None) -> dict:
         """The JSON line of `tangle-viz detect` as a dict, in its order: image (when given), width,

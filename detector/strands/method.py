@@ -132,7 +132,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)
-    return Result(w, h, NAME, tangles, tuple(warnings), strands, groups)
+    return Result(w, h, NAME, tangles, tuple(warnings), strands=strands, groups=groups)
 
 
 def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:

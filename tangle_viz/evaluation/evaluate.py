@@ -115,8 +115,8 @@ def _strand_row(truth, crossings, result, radius: float) -> dict | None:
     """The traced strands against the truth's wire labels (`metrics.strand_row`); None when the
     truth has no label image."""
     label_path = _get(truth, "label_path")
-    if not label_path or not os.path.isfile(label_path):
-        return None
+    if not label_path or not os.path.isfile(label_path) or str(label_path).endswith(".json"):
+        return None  # no wire labels (a crossings.json names crossings, not wires)
     from tangle_viz.evaluation.datasets import read_labels
 
     labels = read_labels(label_path)

@@ -90,9 +90,7 @@ def strands_blueprint() -> rrb.Blueprint:
             "/strands/junctions/**",
             "/tangles/**",
             "/truth/**",
-            "/knots/strands",
-            "/knots/plan",
-        ],
+        ],  # the traced strands and the plan have a tab of their own: here they would hide the input
     )
     return rrb.Blueprint(
         rrb.Horizontal(

@@ -336,7 +336,7 @@ def log_knots(logger, strands, groups, tangles, gaps) -> None:
             rr.LineStrips2D(
                 [s.points.astype(np.float32) + 0.5 for s in strands],
                 colors=[_strand_color(s.id) for s in strands],
-                radii=rr.Radius.ui_points(3.0),
+                radii=rr.Radius.ui_points(1.0),  # thin: the tubes under them stay visible
                 labels=[f"strand {s.id}{' (loop)' if s.closed else ''}" for s in strands],
             ),
         )

@@ -14,7 +14,18 @@ def test_to_dict_is_the_documented_json_line_in_its_order():
     t = Tangle(1.234, 5.678, 0.912345, 30.0, 120.0, "strands", -1, ("strands",), 1, 0.87654)
     r = Result(640, 480, "strands", (t,), ("look out",), Params(colors="red"), 12.3456)
     d = r.to_dict("a.jpg")
-    assert list(d) == ["image", "width", "height", "method", "params", "elapsed_ms", "tangles", "warnings"]
+    assert list(d) == [
+        "image",
+        "width",
+        "height",
+        "method",
+        "params",
+        "elapsed_ms",
+        "tangles",
+        "strands",
+        "groups",
+        "warnings",
+    ]
     assert d["params"]["colors"] == ["red"] and d["elapsed_ms"] == 12.35
     assert d["tangles"][0]["x"] == 1.23 and d["tangles"][0]["pass"] == "strands"
     assert d["tangles"][0]["crossing_confidence"] == 0.8765
