@@ -63,6 +63,7 @@ def usage() -> str:
 
 
 def main(argv=None) -> int:
+    program = argv is None  # run as the program (not called by a test or a script): owns the process
     argv = list(sys.argv[1:] if argv is None else argv)
     if sys.stderr is None:  # started with stderr closed: messages must not land in the JSON on stdout
         sys.stderr = open(os.devnull, "w")
@@ -91,6 +92,10 @@ def main(argv=None) -> int:
         return 1
     except KeyboardInterrupt as e:
         signum = e.signum if isinstance(e, Terminated) else signal.SIGINT
+        if program and threading.current_thread() is threading.main_thread():
+            # decided: this process exits with 128 + signum. A Ctrl-C delivered late (Python resets
+            # its handlers to the default at exit) would otherwise kill it by the signal instead
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"tangle-viz {name}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return 128 + signum
     except BrokenPipeError:
