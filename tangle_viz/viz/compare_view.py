@@ -11,7 +11,7 @@ import rerun as rr
 
 from tangle_viz.viz.blueprint import compare_blueprint
 from tangle_viz.viz.log import TraceLogger, log_static_styling
-from tangle_viz.viz.stream import Stream, logger_for
+from tangle_viz.viz.stream import Stream, StreamOwner, logger_for
 
 ONLY_COLORS = {"a": (255, 120, 0), "b": (0, 220, 255)}  # bright orange / cyan rings
 RING_RADIUS_PX = 22.0
@@ -22,22 +22,12 @@ def _ring(x: float, y: float, r: float, n: int = 40) -> np.ndarray:
     return np.stack([x + r * np.cos(t), y + r * np.sin(t)], axis=1)
 
 
-class CompareRecording:
+class CompareRecording(StreamOwner):
     """One recording of both runs; a context manager, as `Stream` (kept when the block ends,
     dropped when it raises)."""
 
     def __init__(self, save: Path | None, connect: str | None, names):
         self.stream = Stream(save, connect, blueprint=compare_blueprint(*names), styling=False)  # styled per run
-
-    def __enter__(self) -> CompareRecording:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.stream.__exit__(exc_type, exc, tb)
-
-    @property
-    def written(self) -> Path | None:
-        return self.stream.written
 
     def trace(self, run: str, name: str, params, method: str) -> TraceLogger:
         """Run `run`'s trace (its entities under `run/`), with its styling and parameters."""

@@ -193,3 +193,20 @@ def write_recording(path, image, params, method=None, mask=None):
     with Stream(Path(path), blueprint=blueprint_for(method)) as stream:
         rec = ImageRecording(stream, str(path), params, method or detector.DEFAULT_METHOD, own_stream=False)
         return detector.detect(image, params, rec.trace, method=method, mask=mask, workspace=memory.workspace())
+
+
+class StreamOwner:
+    """A recording made of one `Stream` (`self.stream`): a context manager as the stream is (kept
+    when the block ends, dropped when it raises), `written` its file."""
+
+    stream: Stream
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.stream.__exit__(exc_type, exc, tb)
+
+    @property
+    def written(self) -> Path | None:
+        return self.stream.written

@@ -11,7 +11,7 @@ import rerun as rr
 from detector import Params
 from tangle_viz.evaluation.sweep import Axis, params_markdown, summary_text
 from tangle_viz.viz.blueprint import sweep_blueprint
-from tangle_viz.viz.stream import Stream
+from tangle_viz.viz.stream import Stream, StreamOwner
 
 PLOTS = {  # entity under sweep/ -> (metric, series name, colour)
     "detection/f1": ("f1", "F1", (0, 200, 120)),
@@ -24,7 +24,7 @@ PLOTS = {  # entity under sweep/ -> (metric, series name, colour)
 }
 
 
-class SweepRecording:
+class SweepRecording(StreamOwner):
     """One point per trial on the `trial` timeline; the table of trials at the end. A context
     manager, as `Stream`: the file is kept when the block ends, dropped when it raises."""
 
@@ -73,13 +73,3 @@ class SweepRecording:
 
     def log_table(self, markdown: str) -> None:
         self.stream.rec.log("sweep/table", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
-
-    def __enter__(self) -> SweepRecording:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.stream.__exit__(exc_type, exc, tb)
-
-    @property
-    def written(self) -> Path | None:
-        return self.stream.written
