@@ -60,17 +60,95 @@ def _read_regular_file(path, max_bytes: int | None) -> bytes:
         os.close(fd)
 
 
-def header_size(data: bytes) -> tuple[str, int, int] | None:
-    """(format, width, height) from a PNG, JPEG or BMP header, without decoding; else None."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR" and len(data) >= 24:
-        w, h = struct.unpack(">II", data[16:24])
-        return "PNG", w, h
-    if data[:2] == b"BM" and len(data) >= 26:
-        w, h = struct.unpack("<ii", data[18:26])
-        return "BMP", abs(w), abs(h)  # negative height = rows stored top-down
-    if data[:2] == b"\xff\xd8":
-        return _jpeg_size(data)
+def header_size(data: bytes) -> tuple[str, int | None, int | None] | None:
+    """(format, width, height) from the header of an image, without decoding it.
+
+    Width and height are None when the format is known but its header is cut short, or is one
+    whose size is not read here (JPEG 2000, AVIF, Radiance HDR, OpenEXR); None for data in no
+    format OpenCV decodes. Every format OpenCV can decode is recognised here, so nothing reaches
+    the decoder unchecked."""
+    for kind, magic in _MAGIC:
+        if data.startswith(magic) if isinstance(magic, bytes) else magic(data):
+            size = _SIZE_READERS.get(kind, lambda _: None)(data)
+            return (kind, *size) if size else (kind, None, None)
     return None
+
+
+def _u(fmt: str, data: bytes, at: int) -> tuple | None:
+    """struct.unpack_from, or None when the data ends first."""
+    return struct.unpack_from(fmt, data, at) if at + struct.calcsize(fmt) <= len(data) else None
+
+
+def _png_size(data):
+    return _u(">II", data, 16) if data[12:16] == b"IHDR" else None
+
+
+def _bmp_size(data):
+    header = _u("<I", data, 14)
+    if header == (12,):  # OS/2 1.x BITMAPCOREHEADER: 16-bit unsigned width and height
+        return _u("<HH", data, 18)
+    wh = _u("<ii", data, 18)
+    return (abs(wh[0]), abs(wh[1])) if wh else None  # negative height = rows stored top-down
+
+
+def _gif_size(data):
+    """The logical screen, or a frame reaching beyond it (the decoder allocates both)."""
+    screen = _u("<HH", data, 6)
+    if not screen or len(data) < 13:
+        return None
+    w, h = screen
+    i = 13 + (3 << ((data[10] & 7) + 1) if data[10] & 0x80 else 0)
+    while i < len(data) and data[i] != 0x3B:  # trailer
+        if data[i] == 0x2C:  # image descriptor: left, top, width, height, flags
+            frame = _u("<HHHHB", data, i + 1)
+            if not frame:
+                break
+            w, h = max(w, frame[0] + frame[2]), max(h, frame[1] + frame[3])
+            i += 10 + (3 << ((frame[4] & 7) + 1) if frame[4] & 0x80 else 0) + 1  # + LZW code size
+        elif data[i] == 0x21:  # extension: label, then sub-blocks
+            i += 2
+        else:
+            break  # not a block: the decoder will judge
+        while i < len(data) and data[i]:  # sub-blocks, each led by its length, up to an empty one
+            i += 1 + data[i]
+        i += 1
+    return w, h
+
+
+def _webp_size(data):
+    chunk = data[12:16]
+    if chunk == b"VP8 " and data[23:26] == b"\x9d\x01\x2a":  # lossy: after the frame tag and start code
+        wh = _u("<HH", data, 26)
+        return (wh[0] & 0x3FFF, wh[1] & 0x3FFF) if wh else None
+    if chunk == b"VP8L" and data[20:21] == b"\x2f":  # lossless: 14 bits each, minus one
+        bits = _u("<I", data, 21)
+        return ((bits[0] & 0x3FFF) + 1, ((bits[0] >> 14) & 0x3FFF) + 1) if bits else None
+    if chunk == b"VP8X" and len(data) >= 30:  # extended: the canvas, 24 bits each, minus one
+        return 1 + int.from_bytes(data[24:27], "little"), 1 + int.from_bytes(data[27:30], "little")
+    return None
+
+
+def _tiff_size(data):
+    """The largest width and height over the chain of image directories (tags 256 and 257)."""
+    order = "<" if data[:2] == b"II" else ">"
+    at, seen, w, h = _u(order + "I", data, 4), set(), None, None
+    at = at[0] if at else 0
+    while at and at not in seen and len(seen) < 1000:
+        seen.add(at)
+        count = _u(order + "H", data, at)
+        if not count:
+            return None
+        for k in range(count[0]):
+            entry = _u(order + "HHI4s", data, at + 2 + 12 * k)
+            if not entry:
+                return None
+            tag, kind, _, value = entry
+            if tag in (256, 257):
+                v = struct.unpack(order + ("H" if kind == 3 else "I"), value[: 2 if kind == 3 else 4])[0]
+                w, h = (max(w or 0, v), h) if tag == 256 else (w, max(h or 0, v))
+        nxt = _u(order + "I", data, at + 2 + 12 * count[0])
+        at = nxt[0] if nxt else 0
+    return (w, h) if w is not None and h is not None else None
 
 
 # start-of-frame markers (baseline, progressive, lossless, ...) carry the frame size; C4, C8 and
@@ -78,12 +156,16 @@ def header_size(data: bytes) -> tuple[str, int, int] | None:
 _JPEG_SOF = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 
 
-def _jpeg_size(data: bytes) -> tuple[str, int, int] | None:
-    """Walk the JPEG segments up to the first start-of-frame marker."""
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """Walk the JPEG segments up to the first start-of-frame marker. Stray bytes between
+    segments are skipped up to the next 0xFF, as libjpeg does (with a warning)."""
     i = 2
     while i + 4 <= len(data):
         if data[i] != 0xFF:
-            return None  # not a marker where one must be: let the decoder judge
+            i = data.find(b"\xff", i)
+            if i < 0:
+                return None
+            continue
         marker = data[i + 1]
         if marker == 0xFF:  # fill byte
             i += 1
@@ -91,13 +173,64 @@ def _jpeg_size(data: bytes) -> tuple[str, int, int] | None:
         if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
             i += 2
             continue
-        if marker in _JPEG_SOF and i + 9 <= len(data):
-            h, w = struct.unpack(">HH", data[i + 5 : i + 9])
-            return "JPEG", w, h
+        if marker in _JPEG_SOF:
+            hw = _u(">HH", data, i + 5)
+            return (hw[1], hw[0]) if hw else None
         if marker in (0xD9, 0xDA):  # end of image, or scan data before any frame header
             return None
         i += 2 + struct.unpack(">H", data[i + 2 : i + 4])[0]
     return None
+
+
+_PNM_TOKEN = re.compile(rb"(?:\s|#[^\n]*\n?)*(\d+)")
+
+
+def _pnm_size(data):
+    """Netpbm (P1-P6, PF/Pf: width and height after the magic, comments allowed; P7: WIDTH and
+    HEIGHT lines)."""
+    if data[:2] == b"P7":
+        head = data[: data.find(b"ENDHDR")] if b"ENDHDR" in data[:4096] else b""
+        w, h = re.search(rb"\nWIDTH\s+(\d+)", head), re.search(rb"\nHEIGHT\s+(\d+)", head)
+        return (int(w.group(1)), int(h.group(1))) if w and h else None
+    w = _PNM_TOKEN.match(data, 2)
+    h = w and _PNM_TOKEN.match(data, w.end())
+    return (int(w.group(1)), int(h.group(1))) if h else None
+
+
+def _is_avif(data):
+    return data[4:8] == b"ftyp" and data[8:12] in (b"avif", b"avis")
+
+
+# every signature OpenCV's decoders accept (imgcodecs: m_signature / checkSignature of each)
+_MAGIC = [
+    ("PNG", b"\x89PNG\r\n\x1a\n"),
+    ("JPEG", b"\xff\xd8"),
+    ("BMP", b"BM"),
+    ("GIF", b"GIF8"),
+    ("WebP", lambda d: d[:4] == b"RIFF" and d[8:12] == b"WEBP"),
+    ("TIFF", b"II*\x00"),
+    ("TIFF", b"MM\x00*"),
+    ("BigTIFF", b"II+\x00"),
+    ("BigTIFF", b"MM\x00+"),
+    ("PNM", lambda d: len(d) > 2 and d[0:1] == b"P" and d[1:2] in b"1234567Ff" and d[2:3].isspace()),
+    ("Sun raster", b"\x59\xa6\x6a\x95"),
+    ("JPEG 2000", b"\x00\x00\x00\x0cjP  \r\n\x87\n"),
+    ("JPEG 2000", b"\xff\x4f\xff\x51"),
+    ("AVIF", _is_avif),
+    ("Radiance HDR", b"#?RADIANCE"),
+    ("Radiance HDR", b"#?RGBE"),
+    ("OpenEXR", b"\x76\x2f\x31\x01"),
+]
+_SIZE_READERS = {
+    "PNG": _png_size,
+    "JPEG": _jpeg_size,
+    "BMP": _bmp_size,
+    "GIF": _gif_size,
+    "WebP": _webp_size,
+    "TIFF": _tiff_size,
+    "PNM": _pnm_size,
+    "Sun raster": lambda d: _u(">II", d, 4),
+}
 
 
 def _pixel_limit_error(path, w: int, h: int, max_megapixels: float) -> InputError:
@@ -143,12 +276,24 @@ def _decoder_note(text: str) -> str:
     return ""
 
 
+def _undecodable(path, kind: str, data: bytes, note: str = "") -> InputError:
+    """The error for an image of format `kind` that cannot be decoded, naming the likely cause:
+    a file cut short lacks its closing marker."""
+    if kind == "PNG" and b"IEND" not in data[-16:]:
+        return InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
+    if kind == "JPEG" and b"\xff\xd9" not in data[-16:]:
+        return InputError(f"{path}: truncated JPEG (no end-of-image marker)")
+    return InputError(f"{path}: truncated or corrupt {kind}" + (f" ({note})" if note else ""))
+
+
 def read_image(path, max_megapixels: float | None = None, warnings: list | None = None) -> np.ndarray:
     """Decode the image at `path` as is (8/16-bit, gray/BGR/BGRA); InputError when it can't be.
 
-    Above `max_megapixels` the image is refused; for PNG, JPEG and BMP this is decided from
-    the header, before anything is decoded (so a small file that would inflate to gigabytes is
-    never decoded). Decoder complaints about an image that still decodes go to `warnings`.
+    With `max_megapixels`, nothing is decoded before its size is read from the header
+    (`header_size`) and found within the limit: a small file that would inflate to gigabytes is
+    refused in microseconds, and an image whose size cannot be read (cut short, or a format
+    not sized here) is refused rather than decoded blind. Decoder complaints about an image
+    that still decodes go to `warnings`.
     """
     max_bytes = None
     if max_megapixels is not None:
@@ -156,10 +301,19 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     data = _read_regular_file(path, max_bytes)
     if not data:
         raise InputError(f"{path}: empty file (0 bytes)")
-    header = header_size(data)
-    if header and max_megapixels is not None and header[1] * header[2] > max_megapixels * 1e6:
-        raise _pixel_limit_error(path, header[1], header[2], max_megapixels)
-    kind = header[0] if header else None
+    kind, w, h = header_size(data) or (None, None, None)
+    if max_megapixels is not None:
+        if kind is None:
+            raise InputError(f"{path}: not an image (no PNG, JPEG, BMP, GIF, WebP, TIFF or PNM header)")
+        if w is None and kind in _SIZE_READERS:
+            raise _undecodable(path, kind, data, "no image size in its header")
+        if w is None:
+            raise InputError(
+                f"{path}: a {kind} image, whose size is not read before decoding: refused under the pixel "
+                "limit (convert it to PNG)"
+            )
+        if w * h > max_megapixels * 1e6:
+            raise _pixel_limit_error(path, w, h, max_megapixels)
     # JPEGs are 8-bit without alpha: decode them as colour, which applies the EXIF orientation
     # (a camera's portrait photo is stored sideways); everything else exactly as stored
     flags = cv2.IMREAD_COLOR if kind == "JPEG" else cv2.IMREAD_UNCHANGED
@@ -167,13 +321,9 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     with _quiet_stderr(said):
         img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     note = _decoder_note(said[0] if said else "")
-    if img is None:  # name the likely cause: a file cut short lacks its closing marker
-        if kind == "PNG" and b"IEND" not in data[-16:]:
-            raise InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
-        if kind == "JPEG" and b"\xff\xd9" not in data[-16:]:
-            raise InputError(f"{path}: truncated JPEG (no end-of-image marker)")
+    if img is None:
         if kind:
-            raise InputError(f"{path}: truncated or corrupt {kind}" + (f" ({note})" if note else ""))
+            raise _undecodable(path, kind, data, note)
         raise InputError(f"{path}: not an image OpenCV can decode")
     if kind == "JPEG" and "premature end" in note:  # libjpeg pads a cut-off scan with grey
         raise InputError(f"{path}: truncated or corrupt JPEG ({note})")

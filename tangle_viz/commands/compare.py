@@ -73,13 +73,13 @@ def main(argv) -> int:
     methods = _methods(args.method)
     params = tuple(build_params(c, args.set, args.color) for c in args.config)
     radius = args.match_radius if args.match_radius is not None else max(p.merge_radius_px for p in params)
-    mask = None
+    mask, limit = None, min(p.max_megapixels for p in params)
     if args.mask:
         try:
-            mask = read_image(args.mask)
+            mask = read_image(args.mask, limit)
         except InputError as e:
             raise UsageError(f"--mask {e}") from None
-    image = read_image(args.image)
+    image = read_image(args.image, limit)
     save = (
         Path(args.save)
         if args.save

@@ -108,7 +108,7 @@ def main(argv) -> int:
         from tangle_viz.evaluation.cluster import check
 
         check(args.cluster)  # a bad address or a missing extra, before the data set loads
-    samples = load_samples(args.dataset, args.limit)
+    samples = load_samples(args.dataset, args.limit, params.max_megapixels)
     with _connected(args.cluster) as cluster:
         report = evaluate(
             samples,

@@ -92,7 +92,7 @@ def main(argv) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
-    samples = S.load_samples(args.dataset, args.limit)
+    samples = S.load_samples(args.dataset, args.limit, base.max_megapixels)
     plan = S.Plan(str(args.dataset), samples, method, radius, axes, base, proposer, args.objective)
 
     # nothing is written before the data set loaded and the cluster answered

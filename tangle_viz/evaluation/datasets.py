@@ -39,6 +39,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from tangle_viz.errors import InputError
+from tangle_viz.imageio import read_image
+
 
 @dataclass(frozen=True)
 class TruthCrossing:
@@ -89,10 +92,11 @@ class Sample:
 # --- loading ----------------------------------------------------------------------------------
 
 
-def load_dataset(path, limit: int | None = None) -> list[Sample]:
+def load_dataset(path, limit: int | None = None, max_megapixels: float | None = None) -> list[Sample]:
     """All samples of the data set at `path` (see the module docstring for the layouts).
 
-    `limit` keeps the first samples only (per label set when `path` holds several).
+    `limit` keeps the first samples only (per label set when `path` holds several); label
+    images and masks above `max_megapixels` are refused (`imageio.read_image`).
     Raises ValueError when `path` is not a data set.
     """
     path = os.fspath(path)
@@ -103,16 +107,16 @@ def load_dataset(path, limit: int | None = None) -> list[Sample]:
     if os.path.isfile(os.path.join(path, "dataset.json")) or glob.glob(os.path.join(path, "img*.json")):
         return _load_synth(path, limit)
     if _is_label_set(path):
-        return _load_label_set(path, limit)
+        return _load_label_set(path, limit, max_megapixels)
     from tangle_viz.evaluation import own_labels
 
     if own_labels.is_crossings_set(path):
         return own_labels.load_crossings_json(path, limit)
     if own_labels.is_mask_set(path):
-        return own_labels.load_mask_set(path, limit)
+        return own_labels.load_mask_set(path, limit, max_megapixels)
     subsets = sorted(d for d in glob.glob(os.path.join(path, "*")) if os.path.isdir(d) and _is_label_set(d))
     if subsets:
-        return [s for d in subsets for s in _load_label_set(d, limit)]
+        return [s for d in subsets for s in _load_label_set(d, limit, max_megapixels)]
     raise ValueError(
         f"not a data set (no dataset.json, img*.json, images/+labels/, crossings.json or NAME_mask_0.png): {path}"
     )
@@ -181,7 +185,7 @@ def _is_label_set(folder: str) -> bool:
     return os.path.isdir(os.path.join(folder, "images")) and os.path.isdir(os.path.join(folder, "labels"))
 
 
-def _load_label_set(folder: str, limit) -> list[Sample]:
+def _load_label_set(folder: str, limit, max_megapixels=None) -> list[Sample]:
     images = sorted(
         (p for p in glob.glob(os.path.join(folder, "images", "*")) if p.lower().endswith((".jpg", ".jpeg", ".png"))),
         key=_numeric_key,
@@ -192,7 +196,7 @@ def _load_label_set(folder: str, limit) -> list[Sample]:
         label_path = os.path.join(folder, "labels", stem + ".png")
         if not os.path.isfile(label_path):
             raise ValueError(f"image without a label file: {img} (expected {label_path})")
-        labels = read_labels(label_path)
+        labels = read_labels(label_path, max_megapixels)
         h, w = labels.shape
         ids = tuple(int(v) for v in np.unique(labels) if v != 0)
         truth = Truth(w, h, tuple(crossings_from_labels(labels)), ids, "labels", label_path)
@@ -200,11 +204,13 @@ def _load_label_set(folder: str, limit) -> list[Sample]:
     return samples
 
 
-def read_labels(path: str) -> np.ndarray:
-    """An instance-label image as a 2-D uint8 array (0 background, 1..k strand id)."""
-    labels = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-    if labels is None:
-        raise ValueError(f"cannot read label image: {path}")
+def read_labels(path: str, max_megapixels: float | None = None) -> np.ndarray:
+    """An instance-label image as a 2-D uint8 array (0 background, 1..k strand id); ValueError
+    when it cannot be read or is above `max_megapixels`."""
+    try:
+        labels = read_image(path, max_megapixels)
+    except InputError as e:
+        raise ValueError(f"label image {e}") from None
     if labels.ndim == 3:  # a label saved as colour: all channels carry the id
         labels = labels[..., 0]
     return labels.astype(np.uint8)

@@ -70,7 +70,7 @@ def _run_one(job: _Job):
         return row, None
     path = os.path.join(job.root, job.image_path)
     try:
-        image = read_image(path)
+        image = read_image(path, job.params.max_megapixels)
         t0 = time.perf_counter()
         result = detector.detect(image, job.params, method=job.method, workspace=memory.workspace())
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
@@ -95,7 +95,7 @@ def _run_one(job: _Job):
     boxes = window_boxes(result.width, result.height, p.window_width, p.window_height, p.window_stride)
     score = M.score_image(truth, result.tangles, result.width, result.height, job.radius, boxes)
     row.update(_row(score, result, elapsed_ms))
-    row["strands"] = _strand_row(job.truth, truth, result, score.radius_px)
+    row["strands"] = _strand_row(job.truth, truth, result, score.radius_px, job.params.max_megapixels)
     if job.review_dir and score.errors:
         from tangle_viz.viz.review_view import write_failure_picture, write_review_recording
 
@@ -111,7 +111,7 @@ def _run_one(job: _Job):
     return row, score
 
 
-def _strand_row(truth, crossings, result, radius: float) -> dict | None:
+def _strand_row(truth, crossings, result, radius: float, max_megapixels: float) -> dict | None:
     """The traced strands against the truth's wire labels (`metrics.strand_row`); None when the
     truth has no label image."""
     label_path = _get(truth, "label_path")
@@ -119,7 +119,7 @@ def _strand_row(truth, crossings, result, radius: float) -> dict | None:
         return None  # no wire labels (a crossings.json names crossings, not wires)
     from tangle_viz.evaluation.datasets import read_labels
 
-    labels = read_labels(label_path)
+    labels = read_labels(label_path, max_megapixels)
     n_wires = len(_get(truth, "strand_ids", ()) or ())
     knot = (_get(truth, "extra", None) or {}).get("knot")
     return M.strand_row(crossings, result, labels, n_wires, radius, knot)
@@ -174,12 +174,13 @@ def truth_colors(truth) -> list[str]:
     return sorted({s["color"] for s in extra.get("strands", []) if s.get("color")})
 
 
-def load_samples(dataset, limit: int | None = None) -> list:
+def load_samples(dataset, limit: int | None = None, max_megapixels: float | None = None) -> list:
     """The data set's samples (the first `limit`); UsageError (exit 2, bad usage) when unreadable or empty."""
     from tangle_viz.evaluation.datasets import load_dataset
 
     try:
-        samples = load_dataset(dataset, limit=limit)  # the limit applies per label set there
+        # the limit applies per label set there
+        samples = load_dataset(dataset, limit=limit, max_megapixels=max_megapixels)
     except ValueError as e:
         msg = str(e)
         raise UsageError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None

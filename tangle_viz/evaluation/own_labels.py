@@ -27,7 +27,9 @@ import re
 import cv2
 import numpy as np
 
+from tangle_viz.errors import InputError
 from tangle_viz.evaluation import datasets as D
+from tangle_viz.imageio import read_image
 
 CROSSINGS_JSON = "crossings.json"
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -54,7 +56,7 @@ def _failed(image: str, message: str) -> D.Sample:
 # --- a mask per wire ----------------------------------------------------------------------------
 
 
-def load_mask_set(folder: str, limit=None) -> list[D.Sample]:
+def load_mask_set(folder: str, limit=None, max_megapixels=None) -> list[D.Sample]:
     masks: dict[str, list[tuple[int, str]]] = {}
     for n in os.listdir(folder):
         m = _MASK.match(n)
@@ -69,18 +71,19 @@ def load_mask_set(folder: str, limit=None) -> list[D.Sample]:
             samples.append(_failed(image, f"{image}: no masks (expected {os.path.join(folder, stem)}_mask_0.png, ...)"))
             continue
         try:
-            samples.append(D.Sample(image, truth_from_masks(files)))
+            samples.append(D.Sample(image, truth_from_masks(files, max_megapixels=max_megapixels)))
         except ValueError as e:
             samples.append(_failed(image, f"{image}: {e}"))
     return samples
 
 
-def read_masks(files) -> list[np.ndarray]:
+def read_masks(files, max_megapixels: float | None = None) -> list[np.ndarray]:
     out = []
     for f in files:
-        m = cv2.imread(f, cv2.IMREAD_UNCHANGED)
-        if m is None:
-            raise ValueError(f"{f}: cannot read this mask")
+        try:
+            m = read_image(f, max_megapixels)
+        except InputError as e:
+            raise ValueError(f"mask {e}") from None
         m = m.max(axis=2) if m.ndim == 3 else m
         if out and m.shape != out[0].shape:
             raise ValueError(
@@ -90,10 +93,10 @@ def read_masks(files) -> list[np.ndarray]:
     return out
 
 
-def truth_from_masks(files, min_area: int = 30) -> D.Truth:
+def truth_from_masks(files, min_area: int = 30, max_megapixels: float | None = None) -> D.Truth:
     """The crossings of one image from its wire masks (see the module docstring); strand ids
     are the mask numbers + 1 (NAME_mask_0.png is strand 1)."""
-    masks = read_masks(files)
+    masks = read_masks(files, max_megapixels)
     if len(masks) > 254:
         raise ValueError(f"{len(masks)} masks: at most 254 wires per image")
     h, w = masks[0].shape

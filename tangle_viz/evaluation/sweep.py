@@ -487,12 +487,14 @@ def _csv(v):
 # --- a sweep ------------------------------------------------------------------------------------------
 
 
-def load_samples(dataset: str, limit):
-    """The data set's samples (the first `limit`); UsageError (exit 2, as in eval) when unreadable or empty."""
+def load_samples(dataset: str, limit, max_megapixels: float | None = None):
+    """The data set's samples (the first `limit`, labels within `max_megapixels`); UsageError (exit 2, as in
+    eval) when unreadable or empty."""
     from tangle_viz.evaluation.datasets import load_dataset
 
     try:
-        samples = list(load_dataset(dataset, limit=limit))  # the limit applies per label set there
+        # the limit applies per label set there
+        samples = list(load_dataset(dataset, limit=limit, max_megapixels=max_megapixels))
     except ValueError as e:
         raise UsageError(str(e)) from None
     except (OSError, KeyError, TypeError) as e:
