@@ -20,7 +20,7 @@ import detector
 from tangle_viz import memory, progress
 from tangle_viz.annotate import PICTURE_SUFFIXES, draw_result, summary_line, write_picture
 from tangle_viz.errors import InputError, UsageError
-from tangle_viz.imageio import atomic_path, read_image
+from tangle_viz.imageio import atomic_path, output_target, read_image
 from tangle_viz.report import dumps, error_record, result_record
 
 STEM = "{stem}"
@@ -28,17 +28,21 @@ _FIELD = re.compile(r"\{[^}]*\}")
 
 
 def check_output(path, option: str) -> None:
-    """Refuse an output path that cannot be written before any work is done."""
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{option} {path}: is a directory")
+    """Refuse an output path that cannot be written before any work is done (`output_target`:
+    a device or a FIFO is written as it is, a directory or a socket never)."""
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
+        target, direct = output_target(path)
+    except InputError as e:
+        raise UsageError(f"{option} {e}") from None
+    if direct:
+        return
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
     except OSError as e:
         raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
-    if not os.access(p.parent, os.W_OK):
+    if not os.access(target.parent, os.W_OK):
         raise UsageError(f"{option} {path}: its folder is not writable")
 
 

@@ -334,20 +334,74 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     return img
 
 
+def output_target(path) -> tuple[Path, bool]:
+    """Where the output named `path` goes, and whether it is written there directly.
+
+    A regular file, or a new name, is replaced atomically (a temporary file beside it, renamed
+    over it when complete); through a symbolic link, the link's target is (the link stays a
+    link). A character device (/dev/null, a terminal) or a FIFO is written directly: nothing is
+    created or renamed. Anything else (a directory, a socket, a block device) is never
+    replaced: InputError."""
+    if str(path) == "-":
+        raise InputError("-: this output cannot go to stdout; name a file")
+    try:
+        mode = os.stat(path).st_mode  # through symbolic links
+    except FileNotFoundError:
+        return Path(os.path.realpath(path)), False  # new (a dangling link: its target is created)
+    except OSError as e:
+        raise InputError(f"{path}: cannot write ({(e.strerror or str(e)).lower()})") from None
+    if stat.S_ISREG(mode):
+        return Path(os.path.realpath(path)), False
+    if stat.S_ISCHR(mode) or stat.S_ISFIFO(mode):
+        return Path(path), True
+    kind = "a directory" if stat.S_ISDIR(mode) else "a socket" if stat.S_ISSOCK(mode) else "a block device"
+    raise InputError(f"{path}: is {kind}, not a file to write (not replaced)")
+
+
+class Output:
+    """One output being written (see `output_target`): write to `path`, then `commit()` renames
+    it into place, or `discard()` removes it (both do nothing for a direct output)."""
+
+    def __init__(self, name):
+        self.name = name
+        self.target, self.direct = output_target(name)
+        self.path = self.target
+        if self.direct:
+            return
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent)
+        os.close(fd)
+        self.path = Path(tmp)
+        try:
+            os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes it private; the result is an ordinary file
+        except BaseException:
+            self.discard()
+            raise
+
+    def commit(self) -> None:
+        if not self.direct:
+            os.replace(self.path, self.target)
+
+    def discard(self) -> None:
+        if not self.direct:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
+
+
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside `path`; it replaces `path` only if the block completes."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
+    """Yield the path to write the output `path` to (`Output`): it appears under its name only
+    if the block completes, and no temporary file stays either way."""
+    out = Output(path)
     try:
-        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes it private; the result is an ordinary file
-        yield Path(tmp)
-        os.replace(tmp, target)
+        yield out.path
+        out.commit()
+    except OSError as e:  # a write failed (disk full, ...): name the output, not its temporary file
+        if e.filename not in (None, str(out.path)):
+            raise
+        raise OSError(e.errno, e.strerror, str(path)) from None
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        out.discard()  # after a commit, nothing is left to remove
 
 
 def current_umask() -> int:
@@ -358,6 +412,11 @@ def current_umask() -> int:
 
 
 def write_text_atomic(path, text: str) -> None:
+    """`text` into the output `path` (`atomic_path`), or onto stdout for '-'."""
+    if str(path) == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
     with atomic_path(path) as tmp:
         tmp.write_text(text)
 
@@ -365,7 +424,11 @@ def write_text_atomic(path, text: str) -> None:
 def write_json_atomic(path, obj) -> None:
     """`obj` as indented JSON (and a newline), replacing `path` only when complete. Streamed:
     json.dumps with an indent joins hundreds of thousands of small strings (about 15 MB for an
-    evaluation of 1000 images, whose text is 1.5 MB), json.dump writes them as they come."""
+    evaluation of 1000 images, whose text is 1.5 MB), json.dump writes them as they come. '-': stdout."""
+    if str(path) == "-":
+        json.dump(obj, sys.stdout, indent=1)
+        print(flush=True)
+        return
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             json.dump(obj, f, indent=1)

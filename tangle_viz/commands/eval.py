@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import detector
+from tangle_viz.batch import check_output
 from tangle_viz.commands.args import Parser, color_help, int_at_least, method_name, non_negative_float
 from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
@@ -76,13 +77,8 @@ def parser() -> Parser:
 
 
 def _check_output(path, what):
-    if path is None:
-        return
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"{what} {path}: is a directory")
-    if p.parent != Path("") and p.parent.exists() and not p.parent.is_dir():
-        raise UsageError(f"{what} {path}: {p.parent} is not a directory")
+    if path is not None and path != "-":
+        check_output(path, what)
 
 
 def _connected(address):

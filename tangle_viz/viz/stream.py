@@ -6,13 +6,14 @@ image's method (`logger_for`)."""
 from __future__ import annotations
 
 import os
+import select
 import sys
-import tempfile
+import threading
 from pathlib import Path
 
 import rerun as rr
 
-from tangle_viz.imageio import current_umask
+from tangle_viz.imageio import Output
 from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.viz.log import TraceLogger, log_static_styling
 from tangle_viz.viz.log_paper import PaperLogger
@@ -28,8 +29,62 @@ def logger_for(method: str) -> type[TraceLogger]:
     return LOGGERS[method]
 
 
+class _SinkPipe:
+    """A pipe that rerun's FileSink writes the recording into, and a thread copying it to the
+    output file. rerun's own file writer stops at its first write error (disk full, file too
+    large) and the stream's flush then waits for it forever, deaf to signals; here the pipe is
+    always drained, and the first write error is kept for `finish` to raise."""
+
+    def __init__(self, out: Output):
+        self.out, self.error, self.dropping = out, None, False
+        try:
+            self.fd = os.open(out.path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))  # a FIFO waits for its reader
+            os.set_blocking(self.fd, False)  # a FIFO's reader that stops reading must not hold `drop` up
+        except OSError as e:
+            raise OSError(e.errno, e.strerror, str(out.name)) from None
+        self.read_end, self.write_end = os.pipe()
+        self.sink_path = f"/dev/fd/{self.write_end}"  # rerun opens its own descriptor of the pipe
+        self.thread = threading.Thread(target=self._copy, name="recording-writer", daemon=True)
+        self.thread.start()
+
+    def sink_opened(self) -> None:
+        """rerun holds the pipe now: the end of the recording is the end of the pipe."""
+        if self.write_end is not None:
+            os.close(self.write_end)
+            self.write_end = None
+
+    def drop(self) -> None:
+        """The recording is not wanted: stop writing it, only drain the pipe (so that rerun's
+        flush ends even when a FIFO's reader stopped reading)."""
+        self.dropping = True
+
+    def _copy(self) -> None:
+        while chunk := os.read(self.read_end, 1 << 16):
+            view = memoryview(chunk)
+            while view and self.error is None and not self.dropping:
+                try:
+                    view = view[os.write(self.fd, view) :]
+                except BlockingIOError:  # a FIFO whose reader is behind: wait, looking at `dropping`
+                    select.select([], [self.fd], [], 0.25)
+                except OSError as e:
+                    self.error = e  # keep draining the pipe: rerun must never block on it
+        os.close(self.read_end)
+
+    def finish(self) -> None:
+        """After the sink closed: wait for the last bytes, close the file; OSError if a write failed."""
+        self.sink_opened()
+        self.thread.join()
+        try:
+            os.close(self.fd)
+        except OSError as e:
+            self.error = self.error or e
+        if self.error is not None:
+            raise OSError(self.error.errno, self.error.strerror, str(self.out.name))
+
+
 class Stream:
-    """A RecordingStream plus the temporary file it writes, renamed into place by `close`.
+    """A RecordingStream plus the output it writes (`imageio.Output`: a temporary file renamed
+    into place by `close`, or a device or FIFO written directly).
 
     As a context manager: `close` when the block ends, `discard` when it raises (an error,
     Ctrl-C, SIGTERM), so no recording is left half-written; `written` is then the file."""
@@ -37,23 +92,23 @@ class Stream:
     def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
         self.save = Path(save) if save else None
-        self.tmp = None
+        self.out = self.pipe = None
         self.next_step = 0
         self.images = 0
         self.closed = False
         self.written = None
         sinks = []
-        if self.save:
-            self.save.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.save.name}.", suffix=".tmp", dir=self.save.parent)
-            os.close(fd)
-            self.tmp = Path(tmp)
-            sinks.append(rr.FileSink(str(self.tmp)))
         try:
+            if self.save:
+                self.out = Output(self.save)
+                self.pipe = _SinkPipe(self.out)
+                sinks.append(rr.FileSink(self.pipe.sink_path))
             if grpc_url:
                 sinks.append(rr.GrpcSink(grpc_url))
             bp = blueprint if blueprint is not None else detector_blueprint()
             self.rec.set_sinks(*sinks, default_blueprint=bp)
+            if self.pipe:
+                self.pipe.sink_opened()
             if styling:  # the detector's annotation contexts and series styles; not for sweep plots
                 log_static_styling(self.rec)
         except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
@@ -74,23 +129,41 @@ class Stream:
     def advance(self, log: TraceLogger) -> None:
         self.next_step = log.step + 1
 
+    def _flush(self) -> None:
+        """Flush in short waits: a signal (Ctrl-C, SIGTERM) is handled between them, not only
+        once a slow reader (a FIFO, a viewer) has taken everything."""
+        while True:
+            try:
+                self.rec.flush(timeout_sec=0.25)
+                return
+            except RuntimeError as e:
+                if "timed out" not in str(e):
+                    raise
+
     def close(self, keep: bool = True) -> Path | None:
         """Flush and finish the stream; the file appears under its final name only now.
-        Only the first call does anything; it returns (and sets `written` to) the file kept."""
+        Only the first call does anything; it returns (and sets `written` to) the file kept.
+        OSError when the file could not be written (disk full, ...): nothing is left of it."""
         if self.closed:
             return self.written
         self.closed = True
-        self.rec.flush()
-        self.rec.disconnect()  # writes the footer: the file is complete only after this
-        if self.tmp is None:
-            return None
-        if keep:
-            os.chmod(self.tmp, 0o666 & ~current_umask())
-            os.replace(self.tmp, self.save)
-            self.written = self.save
-            return self.save
-        self.tmp.unlink(missing_ok=True)
-        return None
+        if self.pipe and not keep:
+            self.pipe.drop()
+        try:
+            self._flush()
+            self.rec.disconnect()  # writes the footer: the file is complete only after this
+            if self.pipe:
+                self.pipe.finish()
+            if keep and self.out:
+                self.out.commit()
+                self.written = self.save
+        finally:
+            if self.written is None:  # failed or interrupted (a signal while flushing): nothing stays
+                if self.pipe:
+                    self.pipe.drop()
+                if self.out:
+                    self.out.discard()
+        return self.written
 
     def discard(self) -> None:
         self.close(keep=False)
