@@ -20,6 +20,7 @@ import numpy as np
 
 from detector.common.convert import as_bgr8
 from tangle_viz import palette
+from tangle_viz.errors import shown
 from tangle_viz.imageio import atomic_path
 
 PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -281,7 +282,7 @@ def write_picture(path, picture: np.ndarray) -> None:
     the whole file is written."""
     suffix = Path(path).suffix.lower()
     if suffix not in PICTURE_SUFFIXES:
-        raise ValueError(f"{path}: a picture must end in {', '.join(PICTURE_SUFFIXES)}")
+        raise ValueError(f"{shown(path)}: a picture must end in {', '.join(PICTURE_SUFFIXES)}")
     quality = [cv2.IMWRITE_JPEG_QUALITY, 90] if suffix in (".jpg", ".jpeg") else []
     ok, data = cv2.imencode(suffix, picture, quality)
     if not ok:

@@ -19,7 +19,7 @@ from pathlib import Path
 import detector
 from tangle_viz import memory, progress
 from tangle_viz.annotate import PICTURE_SUFFIXES, draw_result, summary_line, write_picture
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import InputError, UsageError, one_line, shown
 from tangle_viz.imageio import atomic_path, output_target, read_image
 from tangle_viz.report import dumps, error_record, result_record
 
@@ -39,11 +39,12 @@ def check_output(path, option: str) -> None:
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
-        raise UsageError(f"{option} {path}: a part of the path is a file, not a folder") from None
+        raise UsageError(f"{option} {shown(path)}: a part of the path is a file, not a folder") from None
     except OSError as e:
-        raise UsageError(f"{option} {path}: cannot create its folder ({(e.strerror or str(e)).lower()})") from None
+        why = (e.strerror or str(e)).lower()
+        raise UsageError(f"{option} {shown(path)}: cannot create its folder ({why})") from None
     if not os.access(target.parent, os.W_OK):
-        raise UsageError(f"{option} {path}: its folder is not writable")
+        raise UsageError(f"{option} {shown(path)}: its folder is not writable")
 
 
 def _check_pattern(option: str, pattern: str) -> None:
@@ -179,22 +180,22 @@ def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures
                     if rec:
                         rec.finish(result)
                     if pictures:
-                        shown = {
+                        drawn = {
                             "tangles": result.tangles,
                             "method": result.method,
                             "warnings": [*result.warnings, *notes],
                         }
-                        write_picture(pictures[index], draw_result(image, shown))
+                        write_picture(pictures[index], draw_result(image, drawn))
                 except (InputError, ValueError) as e:
-                    msg = str(e) if str(e).startswith(str(path)) else f"{path}: {e}"
-                    bar.line(f"tangle-viz detect: error: {msg}")
+                    msg = str(e) if str(e).startswith(shown(path)) else f"{shown(path)}: {e}"
+                    bar.line(f"tangle-viz detect: error: {one_line(msg)}")
                     record = error_record(path, msg)
                     failed += 1
                     if rec:
                         rec.abandon()
                 rec = None
                 for note in notes:
-                    bar.line(f"tangle-viz detect: warning: {path}: {note}")
+                    bar.line(one_line(f"tangle-viz detect: warning: {shown(path)}: {note}"))
                 if notes and "error" not in record:
                     record["warnings"] = record.get("warnings", []) + notes
                 if human and "error" not in record:

@@ -9,7 +9,7 @@ import signal
 import sys
 import threading
 
-from tangle_viz.errors import InputError, Terminated, UsageError
+from tangle_viz.errors import InputError, Terminated, UsageError, one_line, shown
 from tangle_viz.evaluation import workers
 from tangle_viz.memory import keep_freed_memory
 
@@ -85,10 +85,10 @@ def main(argv=None) -> int:
                 workers.start_early(rest)
             return int(getattr(importlib.import_module(module), func)(rest) or 0)
     except UsageError as e:
-        print(f"tangle-viz {name}: error: {e}", file=sys.stderr)
+        print(f"tangle-viz {name}: error: {one_line(e)}", file=sys.stderr)
         return 2
     except InputError as e:
-        print(f"tangle-viz {name}: error: {e}", file=sys.stderr)
+        print(f"tangle-viz {name}: error: {one_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as e:
         signum = e.signum if isinstance(e, Terminated) else signal.SIGINT
@@ -104,8 +104,8 @@ def main(argv=None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except OSError as e:  # the file system refused an output (disk full, read-only, ...)
-        where = f"{e.filename}: " if e.filename else ""
-        print(f"tangle-viz {name}: error: {where}{(e.strerror or str(e)).lower()}", file=sys.stderr)
+        where = f"{shown(e.filename)}: " if e.filename else ""
+        print(f"tangle-viz {name}: error: {one_line(where + (e.strerror or str(e)).lower())}", file=sys.stderr)
         return 1
     finally:
         workers.discard()  # early workers the command did not take (it failed, or ran in one process)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from detector import Params
 from detector.params import range_text
-from tangle_viz.errors import UsageError
+from tangle_viz.errors import UsageError, shown
 
 
 def parse_value(text: str):
@@ -22,25 +22,25 @@ def parse_value(text: str):
 def load_config(path) -> dict:
     p = Path(path)
     if p.is_dir():
-        raise UsageError(f"{path}: cannot read config (is a directory)")
+        raise UsageError(f"{shown(path)}: cannot read config (is a directory)")
     if p.exists() and not p.is_file():  # a FIFO or a device would block or never end
-        raise UsageError(f"{path}: cannot read config (not a regular file)")
+        raise UsageError(f"{shown(path)}: cannot read config (not a regular file)")
     try:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:
-        raise UsageError(f"{path}: config file not found") from None
+        raise UsageError(f"{shown(path)}: config file not found") from None
     except (OSError, UnicodeDecodeError) as e:
         why = e.strerror.lower() if isinstance(e, OSError) and e.strerror else str(e)
-        raise UsageError(f"{path}: cannot read config ({why})") from None
+        raise UsageError(f"{shown(path)}: cannot read config ({why})") from None
     except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"{path}: malformed TOML ({e})") from None
+        raise UsageError(f"{shown(path)}: malformed TOML ({e})") from None
     if "params" in data:
         if not isinstance(data["params"], dict):
-            raise UsageError(f"{path}: 'params' must be a table ([params]), got {type(data['params']).__name__}")
+            raise UsageError(f"{shown(path)}: 'params' must be a table ([params]), got {type(data['params']).__name__}")
         data = {**{k: v for k, v in data.items() if k != "params"}, **data["params"]}
     for key, value in data.items():
         if isinstance(value, dict):  # e.g. [params.blur_sigma] or a misspelt [parms]
-            raise UsageError(f"{path}: [{key}] is a table, expected 'key = value' lines under [params]")
+            raise UsageError(f"{shown(path)}: [{key}] is a table, expected 'key = value' lines under [params]")
     return data
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tangle_viz.errors import InputError
+from tangle_viz.errors import InputError, shown
 
 # Most bytes per pixel of any file we accept (16-bit BGRA, uncompressed), plus room for metadata:
 # a bigger file cannot hold an image under the pixel limit, so it is refused before it is read.
@@ -26,10 +26,10 @@ METADATA_SLACK_BYTES = 16 << 20
 
 def _stat_error(path, e: OSError) -> InputError:
     if e.errno == errno.ENOENT:
-        return InputError(f"{path}: no such file")
+        return InputError(f"{shown(path)}: no such file")
     if e.errno == errno.ENOTDIR:
-        return InputError(f"{path}: no such file (a part of the path is a file, not a folder)")
-    return InputError(f"{path}: cannot open ({(e.strerror or str(e)).lower()})")
+        return InputError(f"{shown(path)}: no such file (a part of the path is a file, not a folder)")
+    return InputError(f"{shown(path)}: cannot open ({(e.strerror or str(e)).lower()})")
 
 
 def _read_regular_file(path, max_bytes: int | None) -> bytes:
@@ -44,18 +44,20 @@ def _read_regular_file(path, max_bytes: int | None) -> bytes:
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise InputError(f"{path}: is a directory, not an image")
+            raise InputError(f"{shown(path)}: is a directory, not an image")
         if not stat.S_ISREG(st.st_mode):
             kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
-            raise InputError(f"{path}: not a regular file ({kind})")
+            raise InputError(f"{shown(path)}: not a regular file ({kind})")
         if max_bytes is not None and st.st_size > max_bytes:
-            raise InputError(f"{path}: file is {st.st_size / 1e6:.0f} MB, too big for an image under the pixel limit")
+            raise InputError(
+                f"{shown(path)}: file is {st.st_size / 1e6:.0f} MB, too big for an image under the pixel limit"
+            )
         chunks = []
         while chunk := os.read(fd, 1 << 20):
             chunks.append(chunk)
         return b"".join(chunks)
     except OSError as e:
-        raise InputError(f"{path}: cannot read ({(e.strerror or str(e)).lower()})") from None
+        raise InputError(f"{shown(path)}: cannot read ({(e.strerror or str(e)).lower()})") from None
     finally:
         os.close(fd)
 
@@ -235,7 +237,7 @@ _SIZE_READERS = {
 
 def _pixel_limit_error(path, w: int, h: int, max_megapixels: float) -> InputError:
     return InputError(
-        f"{path}: image is {w}x{h} = {w * h / 1e6:.1f} Mpx, above the limit of "
+        f"{shown(path)}: image is {w}x{h} = {w * h / 1e6:.1f} Mpx, above the limit of "
         f"{max_megapixels:g} Mpx (raise it with --set max_megapixels=N)"
     )
 
@@ -280,10 +282,10 @@ def _undecodable(path, kind: str, data: bytes, note: str = "") -> InputError:
     """The error for an image of format `kind` that cannot be decoded, naming the likely cause:
     a file cut short lacks its closing marker."""
     if kind == "PNG" and b"IEND" not in data[-16:]:
-        return InputError(f"{path}: truncated PNG (no IEND chunk at the end)")
+        return InputError(f"{shown(path)}: truncated PNG (no IEND chunk at the end)")
     if kind == "JPEG" and b"\xff\xd9" not in data[-16:]:
-        return InputError(f"{path}: truncated JPEG (no end-of-image marker)")
-    return InputError(f"{path}: truncated or corrupt {kind}" + (f" ({note})" if note else ""))
+        return InputError(f"{shown(path)}: truncated JPEG (no end-of-image marker)")
+    return InputError(f"{shown(path)}: truncated or corrupt {kind}" + (f" ({note})" if note else ""))
 
 
 def read_image(path, max_megapixels: float | None = None, warnings: list | None = None) -> np.ndarray:
@@ -300,16 +302,16 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
         max_bytes = int(max_megapixels * 1e6 * MAX_BYTES_PER_PIXEL) + METADATA_SLACK_BYTES
     data = _read_regular_file(path, max_bytes)
     if not data:
-        raise InputError(f"{path}: empty file (0 bytes)")
+        raise InputError(f"{shown(path)}: empty file (0 bytes)")
     kind, w, h = header_size(data) or (None, None, None)
     if max_megapixels is not None:
         if kind is None:
-            raise InputError(f"{path}: not an image (no PNG, JPEG, BMP, GIF, WebP, TIFF or PNM header)")
+            raise InputError(f"{shown(path)}: not an image (no PNG, JPEG, BMP, GIF, WebP, TIFF or PNM header)")
         if w is None and kind in _SIZE_READERS:
             raise _undecodable(path, kind, data, "no image size in its header")
         if w is None:
             raise InputError(
-                f"{path}: a {kind} image, whose size is not read before decoding: refused under the pixel "
+                f"{shown(path)}: a {kind} image, whose size is not read before decoding: refused under the pixel "
                 "limit (convert it to PNG)"
             )
         if w * h > max_megapixels * 1e6:
@@ -324,9 +326,9 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
     if img is None:
         if kind:
             raise _undecodable(path, kind, data, note)
-        raise InputError(f"{path}: not an image OpenCV can decode")
+        raise InputError(f"{shown(path)}: not an image OpenCV can decode")
     if kind == "JPEG" and "premature end" in note:  # libjpeg pads a cut-off scan with grey
-        raise InputError(f"{path}: truncated or corrupt JPEG ({note})")
+        raise InputError(f"{shown(path)}: truncated or corrupt JPEG ({note})")
     if max_megapixels is not None and img.shape[0] * img.shape[1] > max_megapixels * 1e6:
         raise _pixel_limit_error(path, img.shape[1], img.shape[0], max_megapixels)
     if note and warnings is not None:
@@ -349,13 +351,13 @@ def output_target(path) -> tuple[Path, bool]:
     except FileNotFoundError:
         return Path(os.path.realpath(path)), False  # new (a dangling link: its target is created)
     except OSError as e:
-        raise InputError(f"{path}: cannot write ({(e.strerror or str(e)).lower()})") from None
+        raise InputError(f"{shown(path)}: cannot write ({(e.strerror or str(e)).lower()})") from None
     if stat.S_ISREG(mode):
         return Path(os.path.realpath(path)), False
     if stat.S_ISCHR(mode) or stat.S_ISFIFO(mode):
         return Path(path), True
     kind = "a directory" if stat.S_ISDIR(mode) else "a socket" if stat.S_ISSOCK(mode) else "a block device"
-    raise InputError(f"{path}: is {kind}, not a file to write (not replaced)")
+    raise InputError(f"{shown(path)}: is {kind}, not a file to write (not replaced)")
 
 
 class Output:

@@ -13,7 +13,7 @@ import detector
 from tangle_viz.batch import check_output
 from tangle_viz.commands.args import Parser, color_help, int_at_least, method_name, non_negative_float
 from tangle_viz.config import build_params
-from tangle_viz.errors import UsageError
+from tangle_viz.errors import UsageError, one_line
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation.evaluate import evaluate, format_table, load_samples
 from tangle_viz.imageio import write_json_atomic
@@ -121,7 +121,7 @@ def main(argv) -> int:
     print(format_table(report, str(args.dataset)))
     for row in report["rows"]:
         if "error" in row:
-            print(f"tangle-viz eval: error: {row['error']}", file=sys.stderr)
+            print(f"tangle-viz eval: error: {one_line(row['error'])}", file=sys.stderr)
     if args.json:
         write_json_atomic(args.json, report)
         print(f"report written: {args.json}", file=sys.stderr)

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from tangle_viz.errors import InputError
+from tangle_viz.errors import InputError, shown
 from tangle_viz.imageio import read_image
 
 
@@ -103,7 +103,7 @@ def load_dataset(path, limit: int | None = None, max_megapixels: float | None = 
     if os.path.isfile(path) and os.path.basename(path) == "dataset.json":
         return _load_synth(os.path.dirname(path) or ".", limit)
     if not os.path.isdir(path):
-        raise ValueError(f"no such data set folder: {path}")
+        raise ValueError(f"no such data set folder: {shown(path)}")
     if os.path.isfile(os.path.join(path, "dataset.json")) or glob.glob(os.path.join(path, "img*.json")):
         return _load_synth(path, limit)
     if _is_label_set(path):

@@ -26,7 +26,7 @@ import cv2
 
 import detector
 from tangle_viz import memory
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import InputError, UsageError, shown
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
 from tangle_viz.imageio import read_image
@@ -75,8 +75,9 @@ def _run_one(job: _Job):
         result = detector.detect(image, job.params, method=job.method, workspace=memory.workspace())
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
     except (InputError, ValueError) as e:
-        msg = str(e).replace(path, job.image_path)  # the row names the image as the data set does
-        row["error"] = msg if msg.startswith(job.image_path) else f"{job.image_path}: {e}"
+        name = shown(job.image_path)
+        msg = str(e).replace(shown(path), name)  # the row names the image as the data set does
+        row["error"] = msg if msg.startswith(name) else f"{name}: {e}"
         return row, None
     size = (_get(job.truth, "width"), _get(job.truth, "height"))
     if None not in size and size != (result.width, result.height):
@@ -185,10 +186,10 @@ def load_samples(dataset, limit: int | None = None, max_megapixels: float | None
         msg = str(e)
         raise UsageError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None
     except (OSError, KeyError, TypeError) as e:
-        raise UsageError(f"{dataset}: cannot load data set ({e})") from None
+        raise UsageError(f"{shown(dataset)}: cannot load data set ({e})") from None
     samples = list(samples)[:limit] if limit else list(samples)
     if not samples:
-        raise UsageError(f"{dataset}: no images")
+        raise UsageError(f"{shown(dataset)}: no images")
     return samples
 
 

@@ -27,7 +27,7 @@ import re
 import cv2
 import numpy as np
 
-from tangle_viz.errors import InputError
+from tangle_viz.errors import InputError, shown
 from tangle_viz.evaluation import datasets as D
 from tangle_viz.imageio import read_image
 
@@ -155,9 +155,9 @@ def load_crossings_json(folder: str, limit=None) -> list[D.Sample]:
         with open(path) as f:
             data = json.load(f)
     except (OSError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+        raise ValueError(f"{shown(path)}: cannot read ({getattr(e, 'strerror', None) or e})") from None
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not JSON ({e})") from None
+        raise ValueError(f"{shown(path)}: not JSON ({e})") from None
     rows = data.get("crossings") if isinstance(data, dict) else data
     if not isinstance(rows, list):
         raise ValueError(f'{path}: expected a list of {{"image": ..., "x": ..., "y": ..., "over_angle_deg": ...}}')

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import InputError, UsageError, shown
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
 
 INDEX_JSON = "index.json"
@@ -150,7 +150,7 @@ def read_index(review_dir) -> dict:
         if not isinstance(failures, list):
             raise TypeError
     except FileNotFoundError:
-        raise InputError(f"{path}: not found (write one with 'tangle-viz eval DATASET --review DIR')") from None
+        raise InputError(f"{shown(path)}: not found (write one with 'tangle-viz eval DATASET --review DIR')") from None
     except (OSError, ValueError, KeyError, TypeError):
-        raise InputError(f"{path}: not a review index") from None
+        raise InputError(f"{shown(path)}: not a review index") from None
     return data

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from detector import Params
 from tangle_viz.config import parse_value, to_toml
-from tangle_viz.errors import UsageError
+from tangle_viz.errors import UsageError, shown
 from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
 from tangle_viz.memory import keep_freed_memory
@@ -498,10 +498,10 @@ def load_samples(dataset: str, limit, max_megapixels: float | None = None):
     except ValueError as e:
         raise UsageError(str(e)) from None
     except (OSError, KeyError, TypeError) as e:
-        raise UsageError(f"{dataset}: cannot load data set ({' '.join(str(e).split())})") from None
+        raise UsageError(f"{shown(dataset)}: cannot load data set ({' '.join(str(e).split())})") from None
     samples = samples[:limit] if limit else samples
     if not samples:
-        raise UsageError(f"{dataset}: no images")
+        raise UsageError(f"{shown(dataset)}: no images")
     return samples
 
 

@@ -395,3 +395,30 @@ def test_batch_goes_on_past_bad_images(files):
     assert [r["image"] for r in records] == [str(p) for p in [good, *bad, good]]
     assert ["error" in r for r in records] == [False, True, True, True, False]
     assert records[0]["tangles"] and records[0]["tangles"] == records[-1]["tangles"]
+
+
+# --- names with control characters ------------------------------------------------------------
+
+
+def test_missing_image_with_a_newline_in_its_name(tmp_path):
+    """The name is shown quoted with its newline escaped: still one line, the name unmistakable."""
+    name = tmp_path / "two\nlines.png"
+    proc = run_cli("detect", name)
+    assert proc.returncode == 1
+    assert one_line(proc) == f"tangle-viz detect: error: {str(name)!r}: no such file"
+    assert json_lines(proc)[0]["error"] == f"{str(name)!r}: no such file"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("detect", "x.png", "--config", "a\nb.toml"),
+        ("detect", "x.png", "--json", "a_file/\r\x1b[31mx.json"),
+        ("eval", "no\nsuch\tset"),
+    ],
+)
+def test_control_characters_in_names_stay_on_one_line(files, args):
+    proc = run_cli(*args, cwd=files)
+    assert proc.returncode in (1, 2)
+    line = one_line(proc)
+    assert "\x1b" not in line and "\r" not in line and "\t" not in line

@@ -84,9 +84,12 @@ def test_symlink_is_followed_and_stays_a_link(image, tmp_path):
     (tmp_path / "real" / "out.jsonl").write_text("old\n")
     (tmp_path / "out.jsonl").symlink_to(tmp_path / "real" / "out.jsonl")
     (tmp_path / "run.rrd").symlink_to(tmp_path / "real" / "new.rrd")  # dangling: its target is made
-    proc = run_cli("detect", image, "--json", tmp_path / "out.jsonl", "--save", tmp_path / "run.rrd")
+    (tmp_path / "drawn.png").symlink_to(tmp_path / "real" / "drawn.png")
+    links = [tmp_path / n for n in ("out.jsonl", "run.rrd", "drawn.png")]
+    proc = run_cli("detect", image, "--json", links[0], "--save", links[1], "--draw", links[2])
     assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / "out.jsonl").is_symlink() and (tmp_path / "run.rrd").is_symlink()
+    assert all(link.is_symlink() for link in links)
+    assert cv2.imread(str(tmp_path / "real" / "drawn.png")) is not None
     assert '"tangles"' in (tmp_path / "real" / "out.jsonl").read_text()
     assert rrd_verify(tmp_path / "real" / "new.rrd").returncode == 0
     assert leftovers(tmp_path) == []
