@@ -85,10 +85,7 @@ def main(argv) -> int:
             raise UsageError(f"--write {out}: is a directory")
         if out.exists() and not args.force:
             raise UsageError(f"--write {out}: file exists (add --force to replace it)")
-        try:
-            write_text_atomic(out, to_toml(params))
-        except OSError as e:
-            raise UsageError(f"--write {out}: cannot write ({e.strerror or e})") from None
+        write_text_atomic(out, to_toml(params))  # a write error (disk full): one line, exit 1, as for every output
         print(f"parameters written: {out}", file=sys.stderr)
         return 0
     rows = knob_rows(params)

@@ -238,3 +238,12 @@ def test_sigterm_while_a_recording_waits_on_its_reader(demo_image_path, tmp_path
         os.close(reader)
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert err.strip() == "tangle-viz detect: interrupted (SIGTERM)"
+
+
+def test_file_too_large_params_write(tmp_path):
+    """A write error is exit 1 for every output (params --write said 2, bad usage)."""
+    out = tmp_path / "p.toml"
+    proc = run_cli("params", "--write", out, file_limit=100)
+    assert proc.returncode == 1
+    assert one_line(proc) == f"tangle-viz params: error: {out}: file too large"
+    assert list(tmp_path.iterdir()) == []
