@@ -311,7 +311,7 @@ def read_image(path, max_megapixels: float | None = None, warnings: list | None 
             raise _undecodable(path, kind, data, "no image size in its header")
         if w is None:
             raise InputError(
-                f"{shown(path)}: a {kind} image, whose size is not read before decoding: refused under the pixel "
+                f"{shown(path)}: {kind} image, whose size is not read before decoding: refused under the pixel "
                 "limit (convert it to PNG)"
             )
         if w * h > max_megapixels * 1e6:

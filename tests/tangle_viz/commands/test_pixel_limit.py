@@ -149,7 +149,7 @@ def test_format_not_sized_is_refused_under_a_limit(tmp_path, capsys, no_decoding
     path = tmp_path / "sky.hdr"
     path.write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 20000 +X 20000\n" + bytes(64))
     assert cli.main(["detect", str(path)]) == 1
-    assert "Radiance HDR image, whose size is not read before decoding" in one_error_line(capsys)
+    assert f"{path}: Radiance HDR image, whose size is not read before decoding" in one_error_line(capsys)
 
 
 def test_eval_refuses_a_bomb_image(tmp_path, capsys, no_decoding, x_crossing):
