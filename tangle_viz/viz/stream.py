@@ -47,12 +47,6 @@ class _SinkPipe:
         self.thread = threading.Thread(target=self._copy, name="recording-writer", daemon=True)
         self.thread.start()
 
-    def sink_opened(self) -> None:
-        """rerun holds the pipe now: the end of the recording is the end of the pipe."""
-        if self.write_end is not None:
-            os.close(self.write_end)
-            self.write_end = None
-
     def drop(self) -> None:
         """The recording is not wanted: stop writing it, only drain the pipe (so that rerun's
         flush ends even when a FIFO's reader stopped reading)."""
@@ -65,14 +59,20 @@ class _SinkPipe:
                 try:
                     view = view[os.write(self.fd, view) :]
                 except BlockingIOError:  # a FIFO whose reader is behind: wait, looking at `dropping`
-                    select.select([], [self.fd], [], 0.25)
+                    writable = select.poll()
+                    writable.register(self.fd, select.POLLOUT)
+                    writable.poll(250)
                 except OSError as e:
                     self.error = e  # keep draining the pipe: rerun must never block on it
         os.close(self.read_end)
 
     def finish(self) -> None:
-        """After the sink closed: wait for the last bytes, close the file; OSError if a write failed."""
-        self.sink_opened()
+        """After the sink closed: wait for the last bytes, close the file; OSError if a write failed.
+        Our end of the pipe stays open until now, so that its number cannot name another file
+        while rerun may still open it."""
+        if self.write_end is not None:
+            os.close(self.write_end)  # rerun's own descriptor is closed: the pipe ends
+            self.write_end = None
         self.thread.join()
         try:
             os.close(self.fd)
@@ -107,8 +107,6 @@ class Stream:
                 sinks.append(rr.GrpcSink(grpc_url))
             bp = blueprint if blueprint is not None else detector_blueprint()
             self.rec.set_sinks(*sinks, default_blueprint=bp)
-            if self.pipe:
-                self.pipe.sink_opened()
             if styling:  # the detector's annotation contexts and series styles; not for sweep plots
                 log_static_styling(self.rec)
         except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
