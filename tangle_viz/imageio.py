@@ -66,9 +66,9 @@ def header_size(data: bytes) -> tuple[str, int | None, int | None] | None:
     """(format, width, height) from the header of an image, without decoding it.
 
     Width and height are None when the format is known but its header is cut short, or is one
-    whose size is not read here (JPEG 2000, AVIF, Radiance HDR, OpenEXR); None for data in no
-    format OpenCV decodes. Every format OpenCV can decode is recognised here, so nothing reaches
-    the decoder unchecked."""
+    whose size is not read here (AVIF, OpenEXR); None for data in no
+    format recognised here (the signatures of OpenCV's decoders): under a pixel limit, neither
+    reaches the decoder (`read_image`)."""
     for kind, magic in _MAGIC:
         if data.startswith(magic) if isinstance(magic, bytes) else magic(data):
             size = _SIZE_READERS.get(kind, lambda _: None)(data)
@@ -199,6 +199,32 @@ def _pnm_size(data):
     return (int(w.group(1)), int(h.group(1))) if h else None
 
 
+def _jpeg2000_size(data):
+    """The reference grid less its offset, from the SIZ segment after the start of the
+    codestream: the file's start, or in a JP2 file the contiguous-codestream box (boxes walked)."""
+    at, i = (0 if data.startswith(b"\xff\x4f\xff\x51") else None), 0
+    while at is None and i + 8 <= len(data):
+        length, kind = struct.unpack_from(">I4s", data, i)
+        head = 8
+        if length == 1:  # a 64-bit length follows
+            length, head = (_u(">Q", data, i + 8) or (0,))[0], 16
+        elif length == 0:  # up to the end of the file
+            length = len(data) - i
+        if kind == b"jp2c":
+            at = i + head
+        elif length < head:
+            return None
+        i += length
+    siz = _u(">HHIIII", data, at + 4) if at is not None and data[at : at + 4] == b"\xff\x4f\xff\x51" else None
+    return (max(0, siz[2] - siz[4]), max(0, siz[3] - siz[5])) if siz else None  # Lsiz Rsiz Xsiz Ysiz XOsiz YOsiz
+
+
+def _hdr_size(data):
+    """Radiance: header lines, an empty line, then '-Y height +X width' (the one layout OpenCV reads)."""
+    m = re.search(rb"\n\n-Y (\d+) \+X (\d+)", data[:65536])
+    return (int(m.group(2)), int(m.group(1))) if m else None
+
+
 def _is_avif(data):
     return data[4:8] == b"ftyp" and data[8:12] in (b"avif", b"avis")
 
@@ -232,6 +258,8 @@ _SIZE_READERS = {
     "TIFF": _tiff_size,
     "PNM": _pnm_size,
     "Sun raster": lambda d: _u(">II", d, 4),
+    "JPEG 2000": _jpeg2000_size,
+    "Radiance HDR": _hdr_size,
 }
 
 

@@ -19,7 +19,7 @@ from helpers import write_labelled_set
 from tangle_viz import cli
 from tangle_viz.imageio import header_size, read_image
 
-SMALL = np.full((16, 24, 3), 90, np.uint8)
+SMALL = np.full((48, 64, 3), 90, np.uint8)
 
 
 def _png_chunk(kind: bytes, data: bytes) -> bytes:
@@ -57,7 +57,7 @@ def webp_lossy(w: int, h: int) -> bytes:
 
 def webp_extended(w: int, h: int) -> bytes:
     vp8x = b"VP8X" + struct.pack("<I", 10) + bytes(4) + (w - 1).to_bytes(3, "little") + (h - 1).to_bytes(3, "little")
-    body = b"WEBP" + vp8x + webp_lossless(24, 16)[12:]
+    body = b"WEBP" + vp8x + webp_lossless(64, 48)[12:]
     return b"RIFF" + struct.pack("<I", len(body)) + body
 
 
@@ -87,6 +87,14 @@ def os2_bmp(w: int, h: int, pixels: bool = True) -> bytes:
     return b"BM" + struct.pack("<IHHI", 26 + len(pixels), 0, 0, 26) + core + pixels
 
 
+def jpeg2000_claiming(w: int, h: int) -> bytes:
+    """A real JP2 file, the reference grid in its codestream's SIZ segment rewritten."""
+    data = bytearray(cv2.imencode(".jp2", SMALL)[1].tobytes())
+    at = data.index(b"\xff\x4f\xff\x51")
+    struct.pack_into(">II", data, at + 8, w, h)
+    return bytes(data)
+
+
 BOMBS = {
     "stray.jpg": (jpeg_with_stray_byte, 20000, 20000),
     "lossless.webp": (webp_lossless, 16000, 16000),
@@ -96,6 +104,8 @@ BOMBS = {
     "big.tiff": (tiff_claiming, 20000, 20000),
     "big.bmp": (lambda w, h: os2_bmp(w, h, pixels=False), 60000, 60000),
     "big.pgm": (lambda w, h: b"P5\n# a comment\n%d %d\n255\n" % (w, h) + bytes(64), 20000, 20000),
+    "big.jp2": (jpeg2000_claiming, 20000, 20000),
+    "sky.hdr": (lambda w, h: b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n" % (h, w) + bytes(64), 30000, 20000),
 }
 
 
@@ -138,6 +148,14 @@ def test_gif_frame_beyond_its_screen_is_sized_by_the_frame(tmp_path):
     assert header_size(gif_screen(10, 10, frame=(30000, 20000)))[1:] == (30000, 20000)
 
 
+@pytest.mark.parametrize("ext", ".png .jpg .bmp .gif .webp .tiff .ppm .pfm .ras .jp2 .hdr".split())
+def test_real_images_of_every_sized_format_are_read(tmp_path, ext):
+    path = tmp_path / f"x{ext}"
+    path.write_bytes(cv2.imencode(ext, SMALL)[1].tobytes())
+    assert header_size(path.read_bytes())[1:] == (64, 48)
+    assert read_image(path, 50).shape[:2] == (48, 64)
+
+
 def test_os2_bitmap_is_read_with_16_bit_sizes(tmp_path):
     """Its 16-bit width and height were read as 32-bit: 100x80 was refused as 5242980x1572865."""
     path = tmp_path / "os2.bmp"
@@ -146,10 +164,10 @@ def test_os2_bitmap_is_read_with_16_bit_sizes(tmp_path):
 
 
 def test_format_not_sized_is_refused_under_a_limit(tmp_path, capsys, no_decoding):
-    path = tmp_path / "sky.hdr"
-    path.write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 20000 +X 20000\n" + bytes(64))
+    path = tmp_path / "photo.avif"
+    path.write_bytes(b"\0\0\0\x1cftypavif" + bytes(64))
     assert cli.main(["detect", str(path)]) == 1
-    assert f"{path}: Radiance HDR image, whose size is not read before decoding" in one_error_line(capsys)
+    assert f"{path}: AVIF image, whose size is not read before decoding" in one_error_line(capsys)
 
 
 def test_eval_refuses_a_bomb_image(tmp_path, capsys, no_decoding, x_crossing):
