@@ -65,10 +65,10 @@ def _read_regular_file(path, max_bytes: int | None) -> bytes:
 def header_size(data: bytes) -> tuple[str, int | None, int | None] | None:
     """(format, width, height) from the header of an image, without decoding it.
 
-    Width and height are None when the format is known but its header is cut short, or is one
-    whose size is not read here (AVIF, OpenEXR); None for data in no
-    format recognised here (the signatures of OpenCV's decoders): under a pixel limit, neither
-    reaches the decoder (`read_image`)."""
+    Width and height are None when the format is known but its header is cut short or malformed,
+    or is one whose size is not read here (AVIF, OpenEXR); None for data in no format recognised
+    here (the signatures of OpenCV's decoders). Under a pixel limit, neither reaches the decoder
+    (`read_image`)."""
     for kind, magic in _MAGIC:
         if data.startswith(magic) if isinstance(magic, bytes) else magic(data):
             size = _SIZE_READERS.get(kind, lambda _: None)(data)
@@ -110,7 +110,7 @@ def _gif_size(data):
         elif data[i] == 0x21:  # extension: label, then sub-blocks
             i += 2
         else:
-            break  # not a block: the decoder will judge
+            return None  # not a block: a frame could hide behind it
         while i < len(data) and data[i]:  # sub-blocks, each led by its length, up to an empty one
             i += 1 + data[i]
         i += 1
