@@ -172,7 +172,7 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
         if marker == 0xFF:  # fill byte
             i += 1
             continue
-        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
+        if marker in (0x00, 0x01) or 0xD0 <= marker <= 0xD8:  # no length (FF 00 is no marker: libjpeg skips it)
             i += 2
             continue
         if marker in _JPEG_SOF:

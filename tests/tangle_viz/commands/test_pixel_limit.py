@@ -40,6 +40,20 @@ def jpeg_with_stray_byte(w: int, h: int) -> bytes:
     return data[:i] + b"\x00" + data[i:]
 
 
+def jpeg_hiding_its_frame(w: int, h: int) -> bytes:
+    """FF 00 before the frame header: libjpeg skips those bytes and decodes the real frame (w x h).
+    Read as a segment instead, the next two bytes are a "length" that jumps over the frame into
+    an APP1 segment, which libjpeg skips whole, onto a decoy frame of 8x8."""
+    data = cv2.imencode(".jpg", SMALL)[1].tobytes()
+    i = data.index(b"\xff\xc0")
+    end = i + 2 + struct.unpack(">H", data[i + 2 : i + 4])[0]
+    real = data[i : i + 5] + struct.pack(">HH", h, w) + data[i + 9 : end]
+    decoy = real[:5] + struct.pack(">HH", 8, 8) + real[9:]
+    jump = b"\xff\x00" + struct.pack(">H", 2 + len(real) + 4)
+    app1 = b"\xff\xe1" + struct.pack(">H", 2 + len(decoy)) + decoy
+    return data[:i] + jump + real + app1 + data[end:]
+
+
 def webp_lossless(w: int, h: int) -> bytes:
     data = bytearray(cv2.imencode(".webp", SMALL, [cv2.IMWRITE_WEBP_QUALITY, 101])[1].tobytes())
     assert data[12:16] == b"VP8L"
@@ -97,6 +111,7 @@ def jpeg2000_claiming(w: int, h: int) -> bytes:
 
 BOMBS = {
     "stray.jpg": (jpeg_with_stray_byte, 20000, 20000),
+    "hidden.jpg": (jpeg_hiding_its_frame, 20000, 20000),
     "lossless.webp": (webp_lossless, 16000, 16000),
     "lossy.webp": (webp_lossy, 16000, 16000),
     "extended.webp": (webp_extended, 16000, 16000),
