@@ -14,9 +14,10 @@ held to one thread:
   an orange wire on a floor of nearly the same colour with wood grain, where the colour filter
   passes most of the image and the edge maps fill it: time, against the typical (demo and
   photo) time of the same size, and the warning in the result;
-- the default method with no hints on real photographs (the mBEST ones from ../shared/data/mbest
-  when present, 672x896) and on synthetic images with photo/print backgrounds (640x480), each
-  set against the yardstick at its size timed in the same rounds (issue 16);
+- the default method and `paper`, with no hints, on real photographs (the mBEST ones from
+  ../shared/data/mbest when present, 672x896) and on synthetic images with photo/print
+  backgrounds (640x480), each set against the yardstick at its size timed in the same rounds
+  (issues 16 and 20);
 - `--batch`: `tangle-viz eval` on synthetic images with one worker and with `--jobs N`, and
   the peak memory over a small and a large set (slow: it draws the images first).
 
@@ -556,44 +557,62 @@ def real_images(mbest_dir, n: int) -> dict[str, list[np.ndarray]]:
     return out
 
 
-def bench_real(sets: dict, repeat: int) -> list[dict]:
-    """The default method (no hints) on each set of `real_images`, with the yardstick at the
-    set's size timed in the same rounds: per set, the median over images and rounds (ms), the
-    yardstick's and their ratio (issue 16's target: at most 2x on the mBEST photographs)."""
-    method, params = detector.DEFAULT_METHOD, detector.Params()
+# the methods `bench_real` times with no hints (no colours, no mask), and their targets there as
+# multiples of the yardstick at the image's size: issue 16 (strands, mBEST), issue 20 (paper, textured photos)
+REAL_METHODS = (detector.DEFAULT_METHOD, detector.paper.method.NAME)
+
+
+def bench_real(sets: dict, repeat: int, methods=REAL_METHODS) -> list[dict]:
+    """Each method (no hints) on each set of `real_images`, with the yardstick at the set's
+    size timed in the same rounds (one image of every method, then the yardstick, image by
+    image): per set and method, the median over images and rounds (ms), the yardstick's and
+    their ratio (issue 16's target: `strands` at most 2x on the mBEST photographs; issue 20's:
+    `paper` at most 4x on textured photos)."""
+    params = detector.Params()
     ws = memory.workspace()
-    fn = functools.partial(detector.METHODS[method], workspace=ws)
+    fns = {m: functools.partial(detector.METHODS[m], workspace=ws) for m in methods}
     rows = []
     for name, images in sets.items():
         gray = gaussian_blur(cv2.cvtColor(images[0], cv2.COLOR_BGR2GRAY), params.blur_sigma, params.blur_ksize)
-        fn(images[0], params)
+        for fn in fns.values():
+            fn(images[0], params)
         yardstick(gray)
-        times, yard, laps = [], [], []
+        times, laps, yard = {m: [] for m in methods}, {m: [] for m in methods}, []
         for _ in range(repeat):
             for img in images:
-                t = {}
-                t0 = time.perf_counter()
-                fn(img, params, timings=t)
-                times.append(time.perf_counter() - t0)
-                laps.append(t)
+                for m, fn in fns.items():
+                    t = {}
+                    t0 = time.perf_counter()
+                    fn(img, params, timings=t)
+                    times[m].append(time.perf_counter() - t0)
+                    laps[m].append(t)
                 t0 = time.perf_counter()
                 yardstick(gray)
                 yard.append(time.perf_counter() - t0)
-        ms, y = _median_ms(times), _median_ms(yard)
-        rows.append(
-            {
-                "set": name,
-                "method": method,
-                "size": f"{images[0].shape[1]}x{images[0].shape[0]}",
-                "images": len(images),
-                "runs": repeat,
-                "ms_per_image": ms,
-                "yardstick_ms": y,
-                "times_yardstick": round(ms / y, 2),
-                "stages_ms": {k: _median_ms([t.get(k, 0.0) for t in laps]) for k in stages_of(method)},
-            }
-        )
+        y = _median_ms(yard)
+        for m in methods:
+            ms = _median_ms(times[m])
+            rows.append(
+                {
+                    "set": name,
+                    "method": m,
+                    "size": f"{images[0].shape[1]}x{images[0].shape[0]}",
+                    "images": len(images),
+                    "runs": repeat,
+                    "ms_per_image": ms,
+                    "yardstick_ms": y,
+                    "times_yardstick": round(ms / y, 2),
+                    "stages_ms": {k: _median_ms([t.get(k, 0.0) for t in laps[m]]) for k in _lap_names(m)},
+                }
+            )
     return rows
+
+
+def _lap_names(method: str) -> tuple[str, ...]:
+    """The names of the laps `method` reports with `timings` (`paper`: its own, preprocessing whole)."""
+    if method == detector.paper.method.NAME:
+        return ("preprocess",) + PAPER_STAGES[2:]
+    return stages_of(method)
 
 
 def run(

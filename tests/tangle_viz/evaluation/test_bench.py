@@ -59,7 +59,8 @@ def test_bench_reports_every_method_size_stage_and_variant(tmp_path, capsys):
     for r in report["real"]:  # no mBEST folder here: only the synthetic photo backgrounds (with scikit-image)
         assert r["set"] == "synthetic, photo backgrounds" and r["size"] == "640x480"
         assert r["times_yardstick"] == round(r["ms_per_image"] / r["yardstick_ms"], 2)
-        assert f"on {r['set']} (1 at 640x480)" in table
+        assert f"`{r['method']}` (no hints) on {r['set']} (1 at 640x480)" in table
+    assert not report["real"] or {r["method"] for r in report["real"]} == {detector.DEFAULT_METHOD, "paper"}
 
 
 def test_bench_times_the_mbest_photographs_against_the_yardstick_at_their_size(tmp_path, demo_scene):
@@ -73,11 +74,16 @@ def test_bench_times_the_mbest_photographs_against_the_yardstick_at_their_size(t
             cv2.imwrite(str(tmp_path / s / "images" / f"img{i}.jpg"), np.roll(img, 40 * i, axis=1))
     sets = bench.real_images(tmp_path, 3)
     assert len(sets["mbest photographs"]) == 3 and sets["mbest photographs"][0].shape == (896, 672, 3)
-    (row,) = bench.bench_real({"mbest photographs": sets["mbest photographs"]}, 1)
-    assert row["set"] == "mbest photographs" and row["size"] == "672x896" and row["images"] == 3
-    assert row["method"] == detector.DEFAULT_METHOD and row["runs"] == 1
-    assert row["ms_per_image"] > 0 and row["yardstick_ms"] > 0
-    assert set(row["stages_ms"]) == set(bench.stages_of(detector.DEFAULT_METHOD))
+    rows = bench.bench_real({"mbest photographs": sets["mbest photographs"]}, 1)
+    # the default method and the paper's, both with no hints, against one yardstick timed in the same rounds
+    assert [r["method"] for r in rows] == [detector.DEFAULT_METHOD, "paper"]
+    assert len({r["yardstick_ms"] for r in rows}) == 1
+    for row in rows:
+        assert row["set"] == "mbest photographs" and row["size"] == "672x896" and row["images"] == 3
+        assert row["runs"] == 1 and row["ms_per_image"] > 0 and row["yardstick_ms"] > 0
+        assert row["times_yardstick"] == round(row["ms_per_image"] / row["yardstick_ms"], 2)
+    assert set(rows[0]["stages_ms"]) == set(bench.stages_of(detector.DEFAULT_METHOD))
+    assert {"windows+patches", "fit+decide", "merge"} <= set(rows[1]["stages_ms"])
     assert bench.real_images(tmp_path / "absent", 3).get("mbest photographs") is None
 
 
