@@ -522,7 +522,26 @@ static int on_curve(const curves *cv, Py_ssize_t p, const double *rg, double x, 
 {
     double lo, hi;
     axis_stretch(cv, p, rg, &lo, &hi);
-    for (int k = 0; k < N_ON_CURVE; k++) {
+    /* batch_decide._on_curve's cut: a sample is at least as far from the point as along the
+     * curve's axis, so only the samples whose u lies within tol (plus a margin far above the
+     * rounding) of the point's, and two more on either side, can be within tol */
+    const double *o = cv->o + 2 * p, *a = cv->a + 2 * p, *c = cv->c + cv->n_coef * p;
+    double up = (x - o[0]) * a[0] + (y - o[1]) * a[1];
+    double u_abs = fmax(fabs(lo), fabs(hi)), s_abs = 2 * u_abs / cv->scale[p] + 1;
+    double v_abs = fabs(c[cv->n_coef - 1]);
+    for (int j = cv->n_coef - 2; j >= 0; j--)
+        v_abs = v_abs * s_abs + fabs(c[j]);
+    double reach = tol + 1e-6 * (1 + fabs(o[0]) + fabs(o[1]) + fabs(x) + fabs(y) + u_abs + 2 * v_abs);
+    double step = (hi - lo) / (N_ON_CURVE - 1);
+    int k0 = 0, k1 = N_ON_CURVE - 1;
+    if (isfinite(reach) && step > 1e-9 * (1 + u_abs)) {
+        double f0 = floor((up - reach - lo) / step) - 2, f1 = floor((up + reach - lo) / step) + 2;
+        if (isfinite(f0) && isfinite(f1)) {
+            k0 = f0 < 0 ? 0 : (f0 > N_ON_CURVE ? N_ON_CURVE : (int)f0);
+            k1 = f1 < -1 ? -1 : (f1 > N_ON_CURVE - 1 ? N_ON_CURVE - 1 : (int)f1);
+        }
+    }
+    for (int k = k0; k <= k1; k++) {
         double qx, qy;
         point_at(cv, p, cv->n_coef, linspace_at(lo, hi, N_ON_CURVE, k), &qx, &qy);
         if (hypot(qx - x, qy - y) <= tol)
