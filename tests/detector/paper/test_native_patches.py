@@ -54,6 +54,10 @@ def test_scene_and_noise_patches_are_traced_as_opencv_traces_them():
             boxes = np.array(window_boxes(150, 120, win, win, stride), np.int64)
             p = detector.Params(min_patch_pixels=min_pixels)
             _same_rows(noise, boxes, *_every_window(noise, boxes), p)
+        # boxes of many sizes in one call, as the strands method's Parmar cue asks (one per crossing)
+        x0, y0 = rng.integers(0, 100, 60), rng.integers(0, 80, 60)
+        boxes = np.stack([x0, y0, x0 + rng.integers(1, 50, 60), y0 + rng.integers(1, 40, 60)], 1).astype(np.int64)
+        _same_rows(noise, boxes, rng.integers(0, 3, 60), np.arange(60), detector.Params())
 
 
 @needs_native
