@@ -4,7 +4,7 @@
  *
  *   common/_otsu.c      compass_histograms, compass_binaries   (common/otsu.py)
  *   common/_color.c     colour_index                           (common/color.py)
- *   paper/_patches.c    quad_sum_rows, trace_windows           (paper/patches.py)
+ *   paper/_patches.c    quad_sum_rows                          (paper/patches.py)
  *   paper/_curves.c     fit_patches, decide_windows            (paper/batch_fit.py, batch_decide.py)
  *   strands/_mask.c     foreground_distance_indexed            (strands/mask.py)
  *   strands/_skeleton.c zhang_suen, remove_staircases          (strands/skeleton.py)
@@ -23,7 +23,6 @@ static PyMethodDef methods[] = {
     {"colour_index", colour_index, METH_VARARGS, "Each pixel's distinct colour, and those colours."},
     {"foreground_distance_indexed", foreground_distance_indexed, METH_VARARGS, "Weighted Lab distance from colour tables, float32."},
     {"quad_sum_rows", quad_sum_rows, METH_VARARGS, "Rows of the summed-area tables of 2x2 quad codes."},
-    {"trace_windows", trace_windows, METH_VARARGS, "The patches of many windows, traced (see find_patches)."},
     {"fit_patches", fit_patches, METH_VARARGS, "Polynomial fits of many patches (see batch_fit)."},
     {"decide_windows", decide_windows, METH_VARARGS, "Section VI's decision for many windows (see batch_decide)."},
     {NULL, NULL, 0, NULL},

@@ -21,7 +21,6 @@ PyObject *compass_binaries(PyObject *self, PyObject *args);
 PyObject *colour_index(PyObject *self, PyObject *args);
 PyObject *foreground_distance_indexed(PyObject *self, PyObject *args);
 PyObject *quad_sum_rows(PyObject *self, PyObject *args);
-PyObject *trace_windows(PyObject *self, PyObject *args);
 PyObject *fit_patches(PyObject *self, PyObject *args);
 PyObject *decide_windows(PyObject *self, PyObject *args);
 

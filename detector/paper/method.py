@@ -199,7 +199,7 @@ def decide_windows(
     clock = clock or Clock(None)
     st = WindowStages()
     st.cand_pass, st.cand_window = cand_pass, cand_window
-    found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params, areas=want_all, ws=ws)  # a trace shows
+    found = find_patches(binaries, boxes, st.cand_pass, st.cand_window, params, areas=want_all)  # a trace shows them
     nc = len(st.cand_pass)
     kept = np.flatnonzero(found.kept)
     k_cand = found.cand[kept]

@@ -98,13 +98,7 @@ class FoundPatches:
 
 
 def find_patches(
-    binaries: np.ndarray,
-    boxes: np.ndarray,
-    cand_pass: np.ndarray,
-    cand_window: np.ndarray,
-    params,
-    areas: bool = True,
-    ws=DEFAULT,
+    binaries: np.ndarray, boxes: np.ndarray, cand_pass: np.ndarray, cand_window: np.ndarray, params, areas: bool = True
 ) -> FoundPatches:
     """The components of at least `min_patch_pixels` pixels of every candidate window
     (binaries[cand_pass[c]] cropped to boxes[cand_window[c]]), traced and border-tested.
@@ -113,10 +107,7 @@ def find_patches(
     have one size; boxes of different sizes are traced in tiles of the largest, each crop in
     its tile's top-left corner with blank pixels beside it. Without `areas`, the patches'
     pixel counts are not made (`area` is None): only the filter needs them, and `_large`
-    settles most patches by their border's length alone. In C where it was built
-    (`_traced_native`), the same rows, areas always made."""
-    if ws.lib is not None and binaries.dtype == np.uint8 and binaries.flags.c_contiguous and len(cand_pass):
-        return _traced_native(ws.lib, binaries, boxes, cand_pass, cand_window, params)
+    settles most patches by their border's length alone."""
     chunks = [(a, min(a + _CHUNK_WINDOWS, len(cand_pass))) for a in range(0, len(cand_pass), _CHUNK_WINDOWS)]
     traced = [_trace_chunk(binaries, boxes, cand_pass[a:b], cand_window[a:b]) for a, b in chunks]
     contours = [c for t in traced for c in t[0]]
@@ -142,40 +133,6 @@ def find_patches(
         np.concatenate([p[i] for p in parts]) if areas or i != 1 else None for i in range(6)
     )
     return FoundPatches(cand, area, start, lengths, points, kept, whole)
-
-
-def _traced_native(lib, binaries, boxes, cand_pass, cand_window, params) -> FoundPatches:
-    """find_patches in C (`trace_windows` in _patches.c): each crop labelled and its large
-    components traced in place, with no mosaic and no border left unused. A contour visits a
-    pixel at most four times (see `_large`), so four points per edge pixel of the crops, plus
-    the two a walk writes before it stops, always suffice; rows: at most one per pixel."""
-    n_pass, h, w = binaries.shape
-    box = np.ascontiguousarray(boxes[cand_window], np.int64)
-    cp = np.ascontiguousarray(cand_pass, np.int64)
-    edges = int(window_edge_pixels(binaries, box, cp).sum())
-    cap_pts, cap_rows = 4 * edges + 2, max(edges // max(params.min_patch_pixels, 1), 1)
-    points = np.empty((cap_pts, 2), np.int32)
-    cand, area, start, length, border = (np.empty(cap_rows, np.int64) for _ in range(5))
-    n = lib.trace_windows(
-        binaries, n_pass, h, w, cp, box, len(cp), int(params.min_patch_pixels), points, cap_pts,
-        cand, area, start, length, border, cap_rows,
-    )  # fmt: skip
-    if n < 0:
-        raise RuntimeError("trace_windows: the buffers sized for the crops' edge pixels overflowed")
-    cand, area, start, length, border = (a[:n] for a in (cand, area, start, length, border))
-    frac = border.astype(np.float64) / length  # find_patches' border test: the same quotient
-    return FoundPatches(cand, area, start, length, points, frac <= params.max_border_fraction, border == 0)
-
-
-def window_edge_pixels(binaries: np.ndarray, box: np.ndarray, cand_pass: np.ndarray) -> np.ndarray:
-    """Edge pixels of binaries[cand_pass[c]] inside box[c] (x0, y0, x1, y1), for every c."""
-    out = np.zeros(len(box), np.int64)
-    x0, y0, x1, y1 = box.T
-    for p in np.unique(cand_pass).tolist():
-        at = np.flatnonzero(cand_pass == p)
-        sat = cv2.integral(binaries[p], sdepth=cv2.CV_32S)
-        out[at] = sat[y1[at], x1[at]] - sat[y0[at], x1[at]] - sat[y1[at], x0[at]] + sat[y0[at], x0[at]]
-    return out
 
 
 def _trace_chunk(binaries, boxes, cand_pass, cand_window):
