@@ -96,6 +96,14 @@ class Params:
     min_passes: int = _knob(3, "count", "a tangle must be seen by at least this many of the 8 passes", lo=1, hi=8)
     # --- input limits -------------------------------------------------------------------------
     max_megapixels: float = _knob(50.0, "Mpx", "larger images are refused", lo=0.0001, hi=10000)
+    max_memory_mb: int = _knob(
+        4096,
+        "MB",
+        "paper: settings whose windows are estimated to need more memory than this are refused "
+        "(a small window_stride on a large image)",
+        lo=16,
+        hi=10**7,
+    )
     # --- method `strands` (detector/skeleton.py): skeleton crossings and over/under cues ---------
     strands_close_px: int = _knob(
         2,

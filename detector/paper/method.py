@@ -174,9 +174,32 @@ def _windows(binaries, boxes, filled, params, image_size, want_all: bool, clock,
         maybe = component_bound(clean, boxes, [c.holes for c in comps], ws) >= 2
         whole = count_inside(boxes, [c.big for c in comps], margin=1)
         cand_pass, cand_window = np.nonzero(maybe & (whole <= params.max_patches_per_window) & ~filled)
+    check_memory(len(cand_pass), params)
     return decide_windows(
         clean, boxes, cand_pass, cand_window, params, image_size, want_all, clock, undecided=filled[cand_window], ws=ws
     )
+
+
+# Measured peak memory per candidate window (traced, fitted and decided together), per pixel of
+# the window: 7 to 26 bytes on mBEST photos and their shrunk copies at strides 4 to 2, 64x64
+# windows; about 60 at stride 1 (21.5 GB on 640x480). Rounded up: the estimate is a bound.
+_BYTES_PER_WINDOW_PIXEL = 32
+
+
+def memory_estimate_mb(n_candidates: int, params) -> float:
+    """The memory the windows stage needs for `n_candidates` windows of the passes: it grows
+    with their number, which grows as 1 / window_stride**2."""
+    return n_candidates * params.window_width * params.window_height * _BYTES_PER_WINDOW_PIXEL / 2**20
+
+
+def check_memory(n_candidates: int, params) -> None:
+    """ValueError naming `max_memory_mb` when the windows would need more than it, before they are traced."""
+    need = memory_estimate_mb(n_candidates, params)
+    if need > params.max_memory_mb:
+        raise ValueError(
+            f"window_stride={params.window_stride} gives {n_candidates} windows to trace, about {need:.0f} MB, "
+            f"above the limit of {params.max_memory_mb} MB (max_memory_mb): raise window_stride or max_memory_mb"
+        )
 
 
 def decide_windows(

@@ -281,6 +281,15 @@ def test_image_above_the_pixel_limit(files):
     image_error(files / "x.png", "200x160", "0.02 Mpx", "max_megapixels", extra=("--set", "max_megapixels=0.02"))
 
 
+def test_window_memory_above_the_limit(files):
+    """The paper method's windows grow as 1 / window_stride**2 (stride 1 on 640x480 took 21.5
+    GB): their memory is estimated before they are traced and refused above `max_memory_mb`,
+    in one line naming the knobs. The same image with the defaults fits in the limit."""
+    stride = ("--method", "paper", "--set", "window_stride=2")
+    image_error(files / "x.png", "window_stride=2", "MB", "max_memory_mb", extra=(*stride, "--set", "max_memory_mb=16"))
+    assert run_cli("detect", files / "x.png", "--method", "paper", "--set", "max_memory_mb=16").returncode == 0
+
+
 def test_png_bomb_refused_from_its_header(batch, files):
     batch_error(batch, files / "bomb.png", "8000x8000", "above the limit of 50 Mpx")
 
