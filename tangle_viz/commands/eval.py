@@ -14,6 +14,7 @@ from tangle_viz.commands.args import Parser, color_help, int_at_least, method_na
 from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
+from tangle_viz.evaluation import workers
 from tangle_viz.evaluation.evaluate import evaluate, format_table, load_samples
 from tangle_viz.imageio import write_json_atomic
 
@@ -108,13 +109,14 @@ def main(argv) -> int:
         from tangle_viz.evaluation.cluster import check
 
         check(args.cluster)  # a bad address or a missing extra, before the data set loads
+    jobs = args.jobs if args.cluster else workers.capped(args.jobs, "eval")
     samples = load_samples(args.dataset, args.limit)
     with _connected(args.cluster) as cluster:
         report = evaluate(
             samples,
             params,
             method,
-            jobs=args.jobs,
+            jobs=jobs,
             progress=not args.no_progress,
             review_dir=args.review,
             radius=args.match_radius,

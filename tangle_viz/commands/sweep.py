@@ -16,6 +16,7 @@ from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import sweep as S
 from tangle_viz.evaluation.cluster import check as check_cluster
 from tangle_viz.evaluation.evaluate import Progress
+from tangle_viz.evaluation.workers import capped
 
 
 def parser() -> Parser:
@@ -96,7 +97,8 @@ def main(argv) -> int:
     plan = S.Plan(str(args.dataset), samples, method, radius, axes, base, proposer, args.objective)
 
     # nothing is written before the data set loaded and the cluster answered
-    runner = S.make_runner(args.cluster, args.jobs, samples)
+    jobs = args.jobs if args.cluster else capped(args.jobs, "sweep")
+    runner = S.make_runner(args.cluster, jobs, samples)
     try:
         out.mkdir(parents=True, exist_ok=True)
         from tangle_viz.viz.sweep_view import SweepRecording  # rerun is imported only once the arguments are good

@@ -15,6 +15,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 from dataclasses import dataclass
 
@@ -59,16 +60,37 @@ def start(count: int) -> Workers:
     return Workers(count, tasks, results, pool, [pool.apply_async(_work_through) for _ in range(count)])
 
 
+def cores() -> int:
+    """The cores this process may run on (its affinity, which a container or `taskset` narrows)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+def capped(jobs: int | None, command: str) -> int | None:
+    """`--jobs` at most the cores: more processes than cores only share them (and each costs
+    its memory); a one-line note on stderr says so."""
+    n = cores()
+    if jobs is None or jobs <= n:
+        return jobs
+    print(f"tangle-viz {command}: --jobs {jobs} capped at {n}, the cores this process may use", file=sys.stderr)
+    return n
+
+
 _early: Workers | None = None
 
 
 def start_early(argv: list[str]) -> None:
     """Start `eval`'s workers now if its arguments ask for two or more processes (`--jobs N`,
-    no `--cluster`); anything unclear is left to the command's own parser, without workers."""
+    no `--cluster`) and the data set, the first argument, exists: workers are not started for
+    arguments that are certainly wrong. Anything unclear is left to the command's own parser,
+    without workers; the count is capped at the cores as the command caps it (`capped`)."""
     global _early
     jobs = _jobs_option(argv)
-    if jobs is not None and jobs >= 2 and not any(a == "--cluster" or a.startswith("--cluster=") for a in argv):
-        _early = start(jobs - 1)
+    if jobs is None or not argv or argv[0].startswith("-") or not os.path.exists(argv[0]):
+        return
+    if min(jobs, cores()) >= 2 and not any(a == "--cluster" or a.startswith("--cluster=") for a in argv):
+        _early = start(min(jobs, cores()) - 1)
 
 
 def _jobs_option(argv: list[str]) -> int | None:

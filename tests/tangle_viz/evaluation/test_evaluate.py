@@ -270,3 +270,29 @@ def test_workers_ignore_ctrl_c_from_their_start():
         assert signal.getsignal(signal.SIGINT) is before
     finally:
         w.stop()
+
+
+def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path, monkeypatch, capsys):
+    """`--jobs 3` on two cores starts one worker (this process is the other), and says so in
+    one line; with a data set that does not exist, no worker is started at all."""
+    import os
+
+    from tangle_viz.evaluation import workers
+
+    _write_set(tmp_path / "set")
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    started = []
+    real_start = workers.start
+    monkeypatch.setattr(workers, "start", lambda n: started.append(n) or real_start(n))
+    common = ["--method", "paper", "--no-progress", "--jobs", "3"]
+    assert cli_main(["eval", str(tmp_path / "set"), *common]) == 0
+    assert started == [1]
+    assert "--jobs 3 capped at 2, the cores" in capsys.readouterr().err
+    assert cli_main(["eval", str(tmp_path / "nothing"), *common]) == 2
+    assert started == [1]
+
+
+@pytest.mark.parametrize("jobs", ["0", "-1"])
+def test_jobs_below_one_are_refused(tmp_path, capsys, jobs):
+    assert cli_main(["eval", str(tmp_path), "--jobs", jobs]) == 2
+    assert "--jobs" in capsys.readouterr().err

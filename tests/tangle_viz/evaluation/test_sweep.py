@@ -15,9 +15,10 @@ from helpers import curved_wire, demo_scene, rrd_verify, write_labelled_set, x_c
 from tangle_viz import cli
 from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
+from tangle_viz.evaluation import sweep
 from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.evaluation.evaluate import evaluate
-from tangle_viz.evaluation.sweep import apply_setting, grid_settings, metrics_of, parse_grid, rank_key
+from tangle_viz.evaluation.sweep import InlineRunner, apply_setting, grid_settings, metrics_of, parse_grid, rank_key
 from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
 SIGMAS = (1.5, 3.0)
@@ -221,6 +222,16 @@ def test_bad_options(tmp_path, dataset, capsys, argv, words):
     code = cli.main(["sweep", str(dataset), "--out", str(tmp_path / "o"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and all(w in err for w in words) and not (tmp_path / "o").exists()
+
+
+def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path, dataset, capsys, monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    asked = []
+    monkeypatch.setattr(sweep, "make_runner", lambda cluster, jobs, samples: asked.append(jobs) or InlineRunner())
+    assert run_sweep(tmp_path / "o", dataset, "--jobs", "4") == 0
+    assert asked == [1] and "--jobs 4 capped at 1, the cores" in capsys.readouterr().err
 
 
 def test_missing_dataset(tmp_path, capsys):
