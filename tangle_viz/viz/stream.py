@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 import rerun as rr
+import rerun_bindings
 
 from tangle_viz.imageio import current_umask
 from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
@@ -35,6 +36,9 @@ class Stream:
     Ctrl-C, SIGTERM), so no recording is left half-written; `written` is then the file."""
 
     def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
+        # a stream keeps its threads (about 2-4) until it is dropped AND the SDK sweeps the dropped
+        # ones (which rr.init does; not dropping them, `detect --record` of 500 images held 2000)
+        rerun_bindings.flush_and_cleanup_orphaned_recordings()
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
         self.save = Path(save) if save else None
         self.tmp = None
@@ -53,7 +57,7 @@ class Stream:
             if grpc_url:
                 sinks.append(rr.GrpcSink(grpc_url))
             bp = blueprint if blueprint is not None else detector_blueprint()
-            self.rec.set_sinks(*sinks, default_blueprint=bp)
+            rerun_bindings.set_sinks(sinks, default_blueprint=_blueprint_storage(bp), recording=self.rec.to_native())
             if styling:  # the detector's annotation contexts and series styles; not for sweep plots
                 log_static_styling(self.rec)
         except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
@@ -94,6 +98,25 @@ class Stream:
 
     def discard(self) -> None:
         self.close(keep=False)
+
+
+_blueprints = None  # the one stream this process logs blueprints to (see _blueprint_storage)
+
+
+def _blueprint_storage(blueprint):
+    """`blueprint` logged into a fresh memory sink, for `set_sinks(default_blueprint=...)`.
+
+    `rr.RecordingStream.set_sinks(default_blueprint=bp)` makes a new blueprint stream each time,
+    whose threads the SDK (0.41) never ends, even once dropped: `detect --record` of 500 images
+    held 2000 threads. Here one blueprint stream serves every recording, a new sink each time."""
+    global _blueprints
+    if _blueprints is None:
+        native = rerun_bindings.new_blueprint(APP_ID, make_default=False, make_thread_default=False)
+        _blueprints = rr.RecordingStream._from_native(native)
+        _blueprints.set_time("blueprint", sequence=0)
+    memory = _blueprints.memory_recording()
+    blueprint.to_blueprint()._log_to_stream(_blueprints)
+    return memory.storage
 
 
 class ImageRecording:

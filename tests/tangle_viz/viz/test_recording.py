@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -125,3 +127,29 @@ def test_detect_cli_save(tmp_path, x_image_path):
     )
     assert r.returncode == 0, r.stderr
     assert out.exists() and "/passes/NW/edges" in read_entities(out)
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="counts threads in /proc")
+def test_record_of_many_images_keeps_the_threads_bounded(tmp_path, monkeypatch, capsys):
+    """`detect --record` writes a recording per image; each one's threads end with it (the SDK
+    kept about 4 per recording: 500 images, 2000 threads). Each file keeps its blueprint."""
+    import cv2
+
+    from helpers import x_crossing
+    from tangle_viz.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    image = x_crossing((120, 100), length=80).image
+    paths = []
+    for i in range(30):
+        paths.append(f"i{i}.png")
+        cv2.imwrite(paths[-1], image)
+
+    def threads():
+        return len(list(Path("/proc/self/task").iterdir()))
+
+    assert main(["detect", *paths[:3], "--record", "--json", os.devnull]) == 0
+    after_three = threads()
+    assert main(["detect", *paths, "--record", "--json", os.devnull]) == 0
+    assert threads() <= after_three + 2
+    assert all(has_blueprint(tmp_path / "recordings" / f"i{i}.rrd") for i in (0, 29))
