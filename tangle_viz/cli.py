@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import importlib
 import os
 import signal
@@ -67,6 +68,8 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if sys.stderr is None:  # started with stderr closed: messages must not land in the JSON on stdout
         sys.stderr = open(os.devnull, "w")
+    if sys.stdout is None:  # started with stdout closed: what goes there is an error, said in one line
+        sys.stdout = _ClosedStdout()
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
         return 0 if argv else 2
@@ -109,6 +112,20 @@ def main(argv=None) -> int:
         return 1
     finally:
         workers.discard()  # early workers the command did not take (it failed, or ran in one process)
+
+
+class _ClosedStdout:
+    """sys.stdout when the process started without one (`>&-`): writing is an OSError (EBADF),
+    which `main` reports as one line, exit 1."""
+
+    def write(self, text):
+        raise OSError(errno.EBADF, "standard output is closed")
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
 
 
 @contextlib.contextmanager

@@ -17,6 +17,12 @@ def parse_value(text: str):
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise UsageError(f"{_short(text)}: nested too deeply") from None
+
+
+def _short(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def load_config(path) -> dict:
@@ -34,6 +40,8 @@ def load_config(path) -> dict:
         raise UsageError(f"{path}: cannot read config ({why})") from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{path}: malformed TOML ({e})") from None
+    except RecursionError:
+        raise UsageError(f"{path}: malformed TOML (nested too deeply)") from None
     if "params" in data:
         if not isinstance(data["params"], dict):
             raise UsageError(f"{path}: 'params' must be a table ([params]), got {type(data['params']).__name__}")

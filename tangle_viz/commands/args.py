@@ -79,6 +79,17 @@ def whole_number_at_least(lo: int):
     return parse
 
 
+def port_number(text):
+    """An argparse `type` for a TCP port, 1..65535."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 < v < 65536:
+        raise argparse.ArgumentTypeError(f"a port is 1..65535, got {v}")
+    return v
+
+
 def non_negative_float(text):
     """An argparse `type` for a finite number of at least 0 (a radius in px)."""
     try:

@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from tangle_viz.commands.args import Parser
-from tangle_viz.errors import UsageError
+from tangle_viz.commands.args import Parser, port_number
+from tangle_viz.errors import InputError, UsageError
 
 
 def main(argv) -> int:
@@ -22,9 +22,11 @@ def main(argv) -> int:
     p.add_argument("--web", action="store_true", help="serve in the web viewer even where there is a display")
     p.add_argument("--native", action="store_true", help="open the native viewer (needs a display)")
     p.add_argument("--bind", default="127.0.0.1", help="address the web viewer binds (default: %(default)s)")
-    p.add_argument("--port", type=int, help="gRPC port the recording streams from (default: a free one)")
-    p.add_argument("--web-port", type=int, help="HTTP port of the viewer page (default: a free one)")
+    p.add_argument("--port", type=port_number, help="gRPC port the recording streams from (default: a free one)")
+    p.add_argument("--web-port", type=port_number, help="HTTP port of the viewer page (default: a free one)")
     args = p.parse_args(argv)
+    if args.port is not None and args.port == args.web_port:
+        raise UsageError(f"--port and --web-port are both {args.port}: the viewer needs two ports")
     rrd = Path(args.recording)
     if not rrd.is_file():
         raise UsageError(f"{rrd}: no such recording")
@@ -32,7 +34,13 @@ def main(argv) -> int:
 
     if args.native or (not args.web and os.environ.get("DISPLAY")):
         return subprocess.call([str(webview.rerun_executable()), str(rrd)])
-    with webview.serve_recording(rrd, port=args.port, web_port=args.web_port, bind=args.bind) as viewer:
+    try:
+        viewer = webview.serve_recording(rrd, port=args.port, web_port=args.web_port, bind=args.bind)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    except (RuntimeError, TimeoutError) as e:  # the viewer did not start (a port in use, ...)
+        raise InputError(f"{rrd}: cannot serve ({e})") from None
+    with viewer:
         print(f"serving {rrd} at {viewer.url}", flush=True)
         print("press Ctrl-C to stop", file=sys.stderr, flush=True)
         try:

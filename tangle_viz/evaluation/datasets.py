@@ -129,7 +129,7 @@ def _load_synth(folder: str, limit) -> list[Sample]:
         try:
             with open(index) as f:
                 truth_files = [os.path.join(folder, e["truth"]) for e in json.load(f)["images"]]
-        except (OSError, ValueError, KeyError, TypeError) as e:
+        except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
             raise ValueError(f"bad data set index {index}: {e}") from None
     else:
         truth_files = sorted(glob.glob(os.path.join(folder, "img*.json")), key=_numeric_key)
@@ -139,35 +139,59 @@ def _load_synth(folder: str, limit) -> list[Sample]:
             with open(tf) as f:
                 t = json.load(f)
             samples.append(_synth_sample(folder, t))
-        except (OSError, ValueError, KeyError, TypeError) as e:
+        except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
             raise ValueError(f"bad truth file {tf}: {e}") from None
     return samples
 
 
+def _finite(obj: dict, key: str, optional: bool = False) -> float | None:
+    """obj[key] as a float; a ValueError naming the key unless it is a finite number (or None when `optional`)."""
+    v = obj[key]
+    if v is None and optional:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{key} must be a finite number, got {json.dumps(v)[:40]}")
+    return float(v)
+
+
+def _objects(t: dict, key: str, default=None) -> list[dict]:
+    """t[key] (missing: `default`, else a KeyError), which must be a list of JSON objects."""
+    items = t[key] if default is None else t.get(key, default)
+    if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+        raise ValueError(f"{key} must be a list of objects, got {json.dumps(items)[:40]}")
+    return items
+
+
 def _synth_sample(folder: str, t: dict) -> Sample:
+    if not isinstance(t, dict):
+        raise ValueError("expected a JSON object")
     crossings = []
-    for c in t["crossings"]:
+    for c in _objects(t, "crossings"):
         is_self = bool(c.get("self", c["over"] == c["under"]))
+        over, under = _finite(c, "over_angle_deg", optional=True), _finite(c, "under_angle_deg", optional=True)
         crossings.append(
             TruthCrossing(
-                float(c["x"]),
-                float(c["y"]),
+                _finite(c, "x"),
+                _finite(c, "y"),
                 c["over"],
                 c["under"],
-                c["over_angle_deg"],
-                c["under_angle_deg"],
+                over,
+                under,
                 is_self,
                 (c["over"],) if is_self else (c["over"], c["under"]),
-                (c["over_angle_deg"], c["under_angle_deg"]),
+                (over, under),
             )
         )
     # a strand's description without its centre line: the points take about 100 KB an image as
     # Python floats, and an evaluation of thousands of images would hold them all
-    strands = [{k: v for k, v in s.items() if k != "points"} for s in t.get("strands", [])]
+    strands = [{k: v for k, v in s.items() if k != "points"} for s in _objects(t, "strands", [])]
     label = os.path.join(folder, t["label"]) if t.get("label") else None
+    width, height = _finite(t, "width"), _finite(t, "height")
+    if not (width >= 1 and height >= 1 and width.is_integer() and height.is_integer()):
+        raise ValueError(f"width and height must be whole numbers of pixels, got {width:g}x{height:g}")
     truth = Truth(
-        int(t["width"]),
-        int(t["height"]),
+        int(width),
+        int(height),
         tuple(crossings),
         tuple(s["id"] for s in strands),
         "synth",

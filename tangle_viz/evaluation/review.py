@@ -147,10 +147,22 @@ def read_index(review_dir) -> dict:
     try:
         data = json.loads(path.read_text())
         failures = data["failures"]
-        if not isinstance(failures, list):
+        if not isinstance(failures, list) or not all(map(_is_entry, failures)):
             raise TypeError
     except FileNotFoundError:
         raise InputError(f"{path}: not found (write one with 'tangle-viz eval DATASET --review DIR')") from None
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, RecursionError):
         raise InputError(f"{path}: not a review index") from None
     return data
+
+
+_COUNTS = ("rank", "errors", "missed", "false", "wrong_top")
+
+
+def _is_entry(e) -> bool:
+    """A failure case as write_index writes it: counts, the image and its recording."""
+    return (
+        isinstance(e, dict)
+        and all(isinstance(e.get(k), int) and not isinstance(e.get(k), bool) for k in _COUNTS)
+        and all(isinstance(e.get(k), str) and e.get(k) for k in ("image", "recording"))
+    )

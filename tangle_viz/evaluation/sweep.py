@@ -140,9 +140,10 @@ def parse_axis(item: str, base: Params, optimize: bool) -> Axis:
         step = parts[2]
         if step <= 0:
             raise UsageError(f"--grid {item}: the step must be > 0")
-        n = int(math.floor((hi - lo) / step + 1e-9)) + 1
-        if n > MAX_TRIALS:
-            raise UsageError(f"--grid {item}: {n} values, more than {MAX_TRIALS}")
+        steps = (hi - lo) / step  # inf when the step is tiny enough
+        if not steps + 1 <= MAX_TRIALS:
+            raise UsageError(f"--grid {item}: {steps + 1:.3g} values, more than {MAX_TRIALS}")
+        n = int(math.floor(steps + 1e-9)) + 1
         raw = [round(lo + i * step, 10) for i in range(n)]
         values = [int(v) if integer else v for v in raw]
         if integer and any(not float(v).is_integer() for v in raw):

@@ -6,13 +6,16 @@ image's method (`logger_for`)."""
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import tempfile
+import urllib.parse
 from pathlib import Path
 
 import rerun as rr
 import rerun_bindings
 
+from tangle_viz.errors import UsageError
 from tangle_viz.imageio import current_umask
 from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.viz.log import TraceLogger, log_static_styling
@@ -29,6 +32,22 @@ def logger_for(method: str) -> type[TraceLogger]:
     return LOGGERS[method]
 
 
+def check_viewer_url(url: str, timeout_s: float = 5.0) -> None:
+    """A UsageError unless a viewer answers at `url` (rerun+http://HOST:PORT/proxy): else the
+    recording would be streamed nowhere, and its flush would wait for the viewer forever."""
+    parts = urllib.parse.urlsplit(url)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:  # a port out of range
+        host = port = None
+    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not host or not port:
+        raise UsageError(f"--connect {url}: expected rerun+http://HOST:PORT/proxy")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as e:
+        raise UsageError(f"--connect {url}: no viewer answers ({(e.strerror or str(e)).lower()})") from None
+
+
 class Stream:
     """A RecordingStream plus the temporary file it writes, renamed into place by `close`.
 
@@ -39,6 +58,8 @@ class Stream:
         # a stream keeps its threads (about 2-4) until it is dropped AND the SDK sweeps the dropped
         # ones (which rr.init does; not dropping them, `detect --record` of 500 images held 2000)
         rerun_bindings.flush_and_cleanup_orphaned_recordings()
+        if grpc_url:
+            check_viewer_url(grpc_url)
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
         self.save = Path(save) if save else None
         self.tmp = None
@@ -158,6 +179,8 @@ class Sinks:
                 url = self.viewer.grpc_url
                 print(f"viewer: {self.viewer.url}", file=sys.stderr)
             else:
+                if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                    raise UsageError("--spawn opens the native viewer, which needs a display: use --serve")
                 port = webview.free_ports("127.0.0.1", 1)[0]
                 rr.spawn(port=port, connect=False)  # the native viewer, listening on loopback
                 url = f"rerun+http://127.0.0.1:{port}/proxy"

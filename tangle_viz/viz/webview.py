@@ -92,6 +92,19 @@ def free_ports(bind: str, count: int) -> list[int]:
             s.close()
 
 
+def _address(bind: str) -> str:
+    """`bind` as an IP address (rerun's --bind takes no host name): a name is looked up."""
+    try:
+        ipaddress.ip_address(bind)
+        return bind
+    except ValueError:
+        pass
+    try:
+        return socket.getaddrinfo(bind, 0, type=socket.SOCK_STREAM)[0][4][0]
+    except (OSError, UnicodeError) as e:
+        raise ValueError(f"--bind {bind}: no such address ({e})") from None
+
+
 def viewer_url(host: str, web_port: int, grpc_port: int) -> str:
     """The page to open: the web viewer, told to stream the recording from the gRPC proxy."""
     source = f"rerun+http://{host}:{grpc_port}/proxy"
@@ -254,6 +267,7 @@ def serve_recording(
         raise FileNotFoundError(f"no such recording: {rrd}")
     if not is_loopback(bind):
         print(f"warning: the web viewer binds {bind}, so the recording is reachable from the network", file=sys.stderr)
+    bind = _address(bind)
     if port is None or web_port is None:
         picked = free_ports(bind, 2)
         port = picked[0] if port is None else port
