@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 import detector
-from tangle_viz import memory, progress
+from tangle_viz import memory, progress, testhook
 from tangle_viz.annotate import PICTURE_SUFFIXES, draw_result, summary_line, write_picture
 from tangle_viz.errors import InputError, UsageError
 from tangle_viz.imageio import atomic_path, read_image
@@ -198,6 +198,7 @@ def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures
                 out.write(dumps(record) + "\n")
                 out.flush()
                 bar.update(index + 1)
+                testhook.pause_point(index + 1)
         bar.close()
         sinks.close()  # the shared recording appears under its name here
     except BaseException:

@@ -32,6 +32,58 @@ def logger_for(method: str) -> type[TraceLogger]:
     return LOGGERS[method]
 
 
+class _UnnamedFile:
+    """A file with no name in `folder` (Linux O_TMPFILE) until it is complete (`name_as`): a
+    process killed while writing it, even by SIGKILL, leaves nothing behind."""
+
+    def __init__(self, fd: int, folder: Path):
+        self.fd, self.folder, self.path = fd, folder, f"/proc/self/fd/{fd}"
+
+    @classmethod
+    def new(cls, folder: Path):
+        """None where the system or file system has no unnamed files."""
+        try:
+            return cls(os.open(folder, os.O_TMPFILE | os.O_WRONLY, 0o600), folder)
+        except (AttributeError, OSError):
+            return None
+
+    def name_as(self, final: Path) -> None:
+        os.fchmod(self.fd, 0o666 & ~current_umask())
+        tmp = self.folder / f".{final.name}.{os.getpid()}.{self.fd}.tmp"  # a name for a moment: then replaced
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)  # os.link cannot follow /proc/self/fd/N (linkat AT_SYMLINK_FOLLOW)
+        try:
+            if libc.linkat(-100, os.fsencode(self.path), -100, os.fsencode(tmp), 0x400) != 0:
+                err = ctypes.get_errno()
+                raise OSError(err, os.strerror(err), str(final))
+            try:
+                os.replace(tmp, final)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+        finally:
+            os.close(self.fd)
+
+    def drop(self) -> None:
+        os.close(self.fd)
+
+
+class _NamedTemp:
+    """Where there are no unnamed files: `.NAME.*.tmp` beside the output, renamed when complete."""
+
+    def __init__(self, final: Path):
+        fd, self.path = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+        os.close(fd)
+
+    def name_as(self, final: Path) -> None:
+        os.chmod(self.path, 0o666 & ~current_umask())
+        os.replace(self.path, final)
+
+    def drop(self) -> None:
+        Path(self.path).unlink(missing_ok=True)
+
+
 def check_viewer_url(url: str, timeout_s: float = 5.0) -> None:
     """A UsageError unless a viewer answers at `url` (rerun+http://HOST:PORT/proxy): else the
     recording would be streamed nowhere, and its flush would wait for the viewer forever."""
@@ -70,10 +122,8 @@ class Stream:
         sinks = []
         if self.save:
             self.save.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.save.name}.", suffix=".tmp", dir=self.save.parent)
-            os.close(fd)
-            self.tmp = Path(tmp)
-            sinks.append(rr.FileSink(str(self.tmp)))
+            self.tmp = _UnnamedFile.new(self.save.parent) or _NamedTemp(self.save)
+            sinks.append(rr.FileSink(self.tmp.path))
         try:
             if grpc_url:
                 sinks.append(rr.GrpcSink(grpc_url))
@@ -110,11 +160,10 @@ class Stream:
         if self.tmp is None:
             return None
         if keep:
-            os.chmod(self.tmp, 0o666 & ~current_umask())
-            os.replace(self.tmp, self.save)
+            self.tmp.name_as(self.save)
             self.written = self.save
             return self.save
-        self.tmp.unlink(missing_ok=True)
+        self.tmp.drop()
         return None
 
     def discard(self) -> None:

@@ -16,6 +16,7 @@ import cv2
 import pytest
 
 from helpers import REPO, repo_env, rrd_verify
+from tangle_viz import testhook
 
 
 def cli(*args) -> list[str]:
@@ -63,31 +64,26 @@ def test_per_image_recordings_skip_bad_images(images, tmp_path):
 
 
 def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, Path]:
-    """Start a long recording run; once the recording has data, send `sig`. 120 images (some
-    ten seconds; the run is stopped long before) so that the signal lands mid-run even when
-    the recorder flushes late and the detector is fast."""
+    """Start a recording run of three images; once the first is done and recorded, send `sig`.
+    No race with the run's speed: the run waits for the signal at that point
+    (`tangle_viz.testhook`: it writes its pid to a file and waits there)."""
     _, demo = images
     out = tmp_path / "final" / "run.rrd"
     js = tmp_path / "final" / "run.jsonl"
+    ready = tmp_path / "ready"
     proc = subprocess.Popen(
-        cli("detect", *[demo] * 120, "--save", out, "--json", js),
+        cli("detect", *[demo] * 3, "--save", out, "--json", js),
         cwd=REPO,
-        env=repo_env(),
+        env={**repo_env(), testhook.ENV: f"1:{ready}"},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        partial = list(out.parent.glob(".run.rrd.*.tmp")) if out.parent.exists() else []
-        if partial and partial[0].stat().st_size > 20_000:  # the first image is being recorded
-            break
-        assert proc.poll() is None, "the run ended before it could be interrupted"
-        time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("the recording never started")
-    assert proc.poll() is None, "the run ended before it could be interrupted"
+    deadline = time.monotonic() + 120
+    while not ready.exists():
+        assert proc.poll() is None, "the run ended before it reached its pause"
+        assert time.monotonic() < deadline, "the run never reached its pause"
+        time.sleep(0.02)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     return proc, err, out
@@ -103,14 +99,15 @@ def test_interrupt_leaves_nothing(images, tmp_path, sig, code):
     assert list(out.parent.iterdir()) == []
 
 
-def test_sigkill_leaves_no_file_under_the_final_name(images, tmp_path):
-    """SIGKILL cannot be caught, so the temporary files stay behind; but they are hidden
-    dot-files and nothing truncated carries the final names."""
+def test_sigkill_leaves_nothing(images, tmp_path):
+    """SIGKILL cannot be caught, and still nothing is left: the recording is written to a file
+    with no name (O_TMPFILE), named only when complete; the JSON lines file, a hidden
+    `.run.jsonl.*` temporary, is the only thing that may stay, never under the final name."""
     proc, _, out = _start_and_interrupt(images, tmp_path, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     names = sorted(p.name for p in out.parent.iterdir())
     assert "run.rrd" not in names and "run.jsonl" not in names
-    assert names and all(n.startswith(".run.") and n.endswith(".tmp") for n in names), names
+    assert all(n.startswith(".run.jsonl") for n in names), names
 
 
 # --- servers stay local ----------------------------------------------------------------------
