@@ -25,7 +25,7 @@ from pathlib import Path
 import cv2
 
 import detector
-from tangle_viz import memory
+from tangle_viz import memory, testhook
 from tangle_viz.errors import InputError, UsageError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import workers
@@ -251,6 +251,7 @@ def evaluate(
         for done, (row, score) in enumerate(running, 1):
             results[row["index"]] = (row, score)
             bar.update(done, Path(row["image"]).name)
+            testhook.pause_point(done)
     finally:
         running.close()  # now, not when the traceback lets go: stops the pool, cancels the tasks
         bar.close()

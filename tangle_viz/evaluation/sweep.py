@@ -24,16 +24,16 @@ import csv
 import io
 import itertools
 import math
-import multiprocessing as mp
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from detector import Params
+from tangle_viz import testhook
 from tangle_viz.config import parse_value, to_toml
 from tangle_viz.errors import UsageError
 from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
-from tangle_viz.memory import keep_freed_memory
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
 ALIASES = {
@@ -249,9 +249,11 @@ class ProcessRunner:
     terminated at once instead of finishing their trials first."""
 
     def __init__(self, jobs: int):
+        from tangle_viz.evaluation import workers
+
         self.capacity = jobs
-        # "spawn": a forked child would inherit rerun's threads and their locks half-held
-        self.pool = mp.get_context("spawn").Pool(jobs, initializer=keep_freed_memory)
+        # born ignoring Ctrl-C (the parent stops them), ended with the parent however it ends
+        self.pool = workers.spawn_pool(jobs, workers.init_trial_worker, (os.getpid(),))
 
     def submit(self, fn, *args):
         fut = cf.Future()
@@ -545,6 +547,7 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
                 proposer.tell(number, (row["metrics"] or {}).get(objective))
                 rows.append(row)
                 on_row(row, rows)
+                testhook.pause_point(len(rows))
     except KeyboardInterrupt as e:  # Ctrl-C or kill
         runner.close(cancel=True)
         return sorted(rows, key=lambda r: r["trial"]), e

@@ -12,6 +12,7 @@ time, never the list.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import signal
@@ -22,6 +23,8 @@ from dataclasses import dataclass
 # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
 # oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_QUIET_TRACKER = "ignore::UserWarning:multiprocessing.resource_tracker"
 
 
 @dataclass
@@ -41,8 +44,19 @@ class Workers:
 
 def start(count: int) -> Workers:
     """`count` fresh worker processes, each waiting on an empty job queue."""
-    ctx = mp.get_context("spawn")  # a forked child would inherit rerun's threads, locks half-held
+    ctx = mp.get_context("spawn")
+    _quiet_tracker()  # before the queues: they start the resource tracker
     tasks, results = ctx.Queue(), ctx.Queue()
+    pool = spawn_pool(count, _init, (os.getpid(), tasks, results))
+    return Workers(count, tasks, results, pool, [pool.apply_async(_work_through) for _ in range(count)])
+
+
+def spawn_pool(count: int, initializer, initargs=()):
+    """A multiprocessing Pool of `count` fresh processes ("spawn": a forked child would inherit
+    rerun's threads, locks half-held), one BLAS thread each, born ignoring Ctrl-C. Its
+    `initializer` should call `die_with_parent` first."""
+    ctx = mp.get_context("spawn")
+    _quiet_tracker()
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
     # Ctrl-C is the parent's to handle: a worker born with SIGINT ignored keeps it ignored
@@ -50,14 +64,42 @@ def start(count: int) -> Workers:
     main_thread = threading.current_thread() is threading.main_thread()
     sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
     try:
-        pool = ctx.Pool(count, initializer=_init, initargs=(tasks, results))
+        return ctx.Pool(count, initializer=initializer, initargs=initargs)
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, sigint)
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
-    return Workers(count, tasks, results, pool, [pool.apply_async(_work_through) for _ in range(count)])
+
+
+def _quiet_tracker() -> None:
+    """Children get this process's -W options: after a `kill -9` of this process, its resource
+    tracker cleans up the semaphores it left, and need not warn about them on stderr."""
+    if _QUIET_TRACKER not in sys.warnoptions:
+        sys.warnoptions.append(_QUIET_TRACKER)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """In a worker: end (SIGTERM) when the parent process ends, however it ends, even by SIGKILL:
+    an orphan would hold the job queue's pipe, the resource tracker and its memory (after
+    `kill -9` of eval, one was alive 12 minutes later). Linux prctl(PR_SET_PDEATHSIG); elsewhere nothing."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+            return
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # the parent ended before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def init_trial_worker(parent_pid: int) -> None:
+    """The initializer of `sweep --jobs N`'s workers."""
+    from tangle_viz.memory import keep_freed_memory
+
+    die_with_parent(parent_pid)
+    keep_freed_memory()
 
 
 def cores() -> int:
@@ -132,11 +174,12 @@ _busy = False  # a worker is running a job
 _shared = None  # a worker's (queue of the jobs, queue for the results)
 
 
-def _init(tasks, results):
+def _init(parent_pid, tasks, results):
     """One thread for OpenCV too. Ctrl-C is the parent's to handle. The parent's `terminate`
-    (SIGTERM) unwinds a busy worker like an interrupt, so a review recording it was writing is
-    discarded, not left behind; an idle worker just exits."""
+    (SIGTERM), or its end, unwinds a busy worker like an interrupt, so a review recording it was
+    writing is discarded, not left behind; an idle worker just exits."""
     global _shared
+    die_with_parent(parent_pid)  # first: an orphan still importing ends too
     import cv2  # the heavy imports, here in the worker: this is the start they overlap
 
     from tangle_viz.evaluation import evaluate  # noqa: F401  (numpy, OpenCV, the detector: ready for the first job)

@@ -298,3 +298,19 @@ def test_interrupted_sweep_keeps_the_finished_trials(tmp_path, dataset, capsys, 
     points = read_entities(out / "sweep.rrd")["/sweep/detection/f1"]
     assert [r["trial"] for r in points if "Scalars:scalars" in r] == [0]
     assert sorted(p.name for p in out.iterdir()) == ["best.toml", "sweep.csv", "sweep.json", "sweep.rrd"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_trial_workers_ignore_ctrl_c_from_their_start():
+    """Ctrl-C is the parent's to handle (it stops the pool): a worker born with SIGINT ignored
+    prints no KeyboardInterrupt traceback (12 of 30 Ctrl-Cs on `sweep --jobs 2` did)."""
+    import signal
+
+    runner = sweep.ProcessRunner(1)
+    try:
+        pid = runner.pool._pool[0].pid
+        status = Path(f"/proc/{pid}/status").read_text().splitlines()
+        ignored = next(line for line in status if line.startswith("SigIgn:"))
+        assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
+    finally:
+        runner.close(cancel=True)

@@ -1,0 +1,80 @@
+"""`kill -9` of `eval --jobs 2 --review DIR` or `sweep --jobs 2`: the workers and the
+multiprocessing resource tracker end with it, no temporary file is left and nothing is printed
+(issue 20 item 4). The kill comes at a fixed point (`tangle_viz.testhook`), not after a delay."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from helpers import REPO, repo_env, write_labelled_set, x_crossing
+from tangle_viz import testhook
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the workers in /proc")
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for p in Path("/proc").iterdir():
+        try:
+            if p.name.isdigit() and int((p / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(p.name))
+        except (OSError, IndexError, ValueError):
+            pass  # ended meanwhile
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("orphans") / "set"
+    write_labelled_set(folder, [x_crossing((320, 240), length=200, angles=(10.0 + 9 * i, 80.0)) for i in range(8)])
+    return folder
+
+
+@pytest.mark.parametrize(
+    "command, processes",
+    [
+        (["eval", "{set}", "--jobs", "2", "--review", "{out}", "--match-radius", "0", "--method", "paper"], 2),
+        (["sweep", "{set}", "--jobs", "2", "--grid", "sigma=1,1.5,2,2.5", "--out", "{out}", "--method", "paper"], 3),
+    ],
+    ids=["eval", "sweep"],
+)
+def test_kill_9_takes_the_workers_along(dataset, tmp_path, command, processes):
+    """`processes`: eval's one worker (this process is the other) or sweep's two, and the tracker."""
+    ready = tmp_path / "ready"
+    argv = [str(a).replace("{set}", str(dataset)).replace("{out}", str(tmp_path / "out")) for a in command]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tangle_viz.cli", *argv, "--no-progress"],
+        cwd=REPO,
+        env={**repo_env(), testhook.ENV: f"1:{ready}"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not ready.exists():  # the first image (trial) is done: the workers are running
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the run never reached its pause"
+        time.sleep(0.02)
+    workers = _children(proc.pid)
+    assert len(workers) == processes, workers
+    proc.send_signal(signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    deadline = time.monotonic() + 60
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(map(_alive, workers)), [w for w in workers if _alive(w)]
+    assert err == ""
+    assert [p.name for p in tmp_path.rglob("*") if p.name.endswith(".tmp")] == []
