@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from tangle_viz.commands.args import Parser, port_number
-from tangle_viz.errors import InputError, UsageError
+from tangle_viz.errors import InputError, Terminated, UsageError
 
 
 def main(argv) -> int:
@@ -31,6 +31,14 @@ def main(argv) -> int:
     if not rrd.is_file():
         raise UsageError(f"{rrd}: no such recording")
     from tangle_viz.viz import webview
+    from tangle_viz.viz.rrdio import recording_problem
+
+    try:
+        problem = recording_problem(rrd)
+    except OSError as e:
+        problem = f"cannot read ({(e.strerror or str(e)).lower()})"
+    if problem:  # the viewer would serve it and say so only in its own log
+        raise InputError(f"{rrd}: {problem}")
 
     if args.native or (not args.web and os.environ.get("DISPLAY")):
         return subprocess.call([str(webview.rerun_executable()), str(rrd)])
@@ -46,6 +54,8 @@ def main(argv) -> int:
         try:
             while viewer.process.poll() is None:
                 time.sleep(0.5)
+        except Terminated:
+            raise  # SIGTERM: the exit code says so (143), as for every command
         except KeyboardInterrupt:
-            pass
+            pass  # Ctrl-C is how a served viewer is stopped
     return 0

@@ -1,4 +1,5 @@
-"""Read a saved recording back into plain Python (used by tests and tools).
+"""Read a saved recording back into plain Python (used by tests and tools); say what is wrong with a file that
+is no readable recording (`recording_problem`, for `tangle-viz view`).
 
 `read_entities(path)` -> {entity_path: [row, ...]}, each row a dict of column name -> value
 (timeline columns by name, e.g. "step"; components as "Archetype:field"; every component
@@ -7,6 +8,7 @@ value is a list). Wall-clock `log_time` is left out.
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 
 import rerun.chunk as rc
@@ -30,3 +32,24 @@ def read_entities(path, content: str | None = None) -> dict[str, list[dict]]:
 
 def has_blueprint(path) -> bool:
     return bool(rc.RrdReader(str(path)).blueprints())
+
+
+RRD_MAGIC = (b"RRF2", b"RRF1", b"RRF0")  # the first bytes of a Rerun recording file
+
+
+def recording_problem(path) -> str | None:
+    """What makes `path` no readable recording, in a few words (None: it reads): empty, not a
+    recording (another kind of file), truncated or damaged, or holding no recording."""
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not head:
+        return "empty file, not a recording"
+    if head not in RRD_MAGIC:
+        return "not a Rerun recording (.rrd)"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a file with no footer: "legacy format", scanned whole
+        try:
+            recordings = rc.RrdReader(path).recordings()
+        except (RuntimeError, OSError, ValueError) as e:
+            return f"truncated or damaged recording ({' '.join(str(e).split())})"
+    return None if recordings else "holds no recording"

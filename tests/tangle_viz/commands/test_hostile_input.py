@@ -147,3 +147,53 @@ def test_view_bad_ports(files, args, words):
 def test_detect_viewer_that_is_not_there(files, args, words):
     env = {k: v for k, v in repo_env().items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     one_line_error(run_cli("detect", files / "x.png", *args, env=env), words, code=2)
+
+
+# --- view: only recordings, and SIGTERM is an interruption ---------------------------------------
+
+
+@pytest.fixture(scope="module")
+def recording(files):
+    proc = run_cli("detect", files / "x.png", "--save", files / "ok.rrd", "--json", "/dev/null")
+    assert proc.returncode == 0, proc.stderr
+    return files / "ok.rrd"
+
+
+@pytest.mark.parametrize(
+    "content, words",
+    [
+        (b"", "empty file"),
+        (b"hello, not a recording\n", "not a Rerun recording"),
+        (None, "truncated or damaged"),
+    ],
+    ids=["empty", "text", "truncated"],
+)
+def test_view_refuses_what_is_no_recording(recording, tmp_path, content, words):
+    """Before: served with a URL; only the viewer's own log said "Not an RRD file"."""
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(recording.read_bytes()[: recording.stat().st_size // 2] if content is None else content)
+    one_line_error(run_cli("view", bad, "--web"), str(bad), words, code=1)
+
+
+def test_view_on_localhost_serves_and_sigterm_exits_143(recording):
+    """`--bind localhost` (rerun takes only addresses) serves; SIGTERM stops it with 143, as
+    every command (it exited 0). The test waits for the URL line, not for a time."""
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tangle_viz.cli", "view", str(recording), "--web", "--bind", "localhost"],
+        cwd=REPO,
+        env=repo_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()  # printed once the viewer answers
+        assert line.startswith(f"serving {recording} at http://"), (line, proc.stderr.read() if not line else "")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "tangle-viz view: interrupted (SIGTERM)"
