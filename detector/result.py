@@ -39,6 +39,8 @@ class Tangle:
         d["passes"] = list(self.passes)
         for k in ("x", "y", "over_angle_deg", "under_angle_deg"):
             d[k] = round(float(d[k]), 2)
+        for k in ("over_angle_deg", "under_angle_deg"):  # in [0, 180): 179.999 rounds to 180.0, which is 0
+            d[k] = d[k] % 180.0
         d["confidence"] = round(float(d["confidence"]), 4)
         if d["crossing_confidence"] is not None:
             d["crossing_confidence"] = round(float(d["crossing_confidence"]), 4)

@@ -388,18 +388,15 @@ def _ms(v) -> str:
 
 
 def rank_key(row: dict, objective: str):
-    """Best first: the objective, then over/under accuracy, then less time per image."""
+    """Best first: the objective, then over/under accuracy, then the earlier trial. Never the
+    time per image: it is measured, so equal trials would rank differently from run to run
+    (three runs picked three best.toml)."""
     m = row["metrics"] or {}
 
-    def num(v, missing=-math.inf):
-        return missing if v is None else float(v)
+    def num(v):
+        return -math.inf if v is None else float(v)
 
-    return (
-        -num(m.get(objective)),
-        -num(m.get("over_under_accuracy")),
-        num(m.get("time_ms_per_image"), math.inf),
-        row["trial"],
-    )
+    return (-num(m.get(objective)), -num(m.get("over_under_accuracy")), row["trial"])
 
 
 def best_row(rows: list[dict], objective: str) -> dict | None:

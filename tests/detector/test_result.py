@@ -53,3 +53,13 @@ def test_rgb_input_with_channel_order(demo_scene):
     assert detector.detect(rgb, colors, channel_order="RGB").tangles == want
     with pytest.raises(ValueError, match="channel_order must be 'bgr' or 'rgb'"):
         detector.detect(bgr, channel_order="bgra")
+
+
+def test_json_angles_stay_below_180_after_rounding():
+    """179.99999999999997 rounded is 180.0, outside the contract's [0, 180): it is 0."""
+    from detector.result import Tangle
+
+    t = Tangle(1.0, 2.0, 0.9, 179.99999999999997, 179.996, "strands", -1, ("strands",), 1, 0.8)
+    d = t.to_json()
+    assert (d["over_angle_deg"], d["under_angle_deg"]) == (0.0, 0.0)
+    assert Tangle(1.0, 2.0, 0.9, 179.994, 0.004, "N", 0).to_json()["over_angle_deg"] == 179.99

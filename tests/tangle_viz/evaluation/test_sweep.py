@@ -314,3 +314,12 @@ def test_trial_workers_ignore_ctrl_c_from_their_start():
         assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
     finally:
         runner.close(cancel=True)
+
+
+def test_ties_are_broken_by_trial_order_never_by_time():
+    from tangle_viz.evaluation.sweep import best_row
+
+    same = {"f1": 0.5, "over_under_accuracy": 0.75}
+    rows = [{"trial": k, "metrics": {**same, "time_ms_per_image": ms}} for k, ms in ((0, 30.0), (1, 10.0), (2, 20.0))]
+    assert best_row(rows, "f1")["trial"] == 0
+    assert best_row(rows[::-1], "f1")["trial"] == 0
