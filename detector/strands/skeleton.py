@@ -237,7 +237,14 @@ def distance_to_background(mask: np.ndarray) -> np.ndarray:
         return out
     h, w = mask.shape
     x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + bw + 2, w), min(y + bh + 2, h)
-    out[y0:y1, x0:x1] = cv2.distanceTransform(np.ascontiguousarray(m[y0:y1, x0:x1]), cv2.DIST_L2, 5)
+    crop = np.ascontiguousarray(m[y0:y1, x0:x1])
+    if (x0, y0, x1, y1) == (0, 0, w, h) and crop.all():
+        # no background pixel at all (a mask of all ones): OpenCV's distances would be 3.4e38
+        # ("none"), which overflow the medians taken of them; the image's edge is the background
+        crop = cv2.copyMakeBorder(crop, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+        out[:] = cv2.distanceTransform(crop, cv2.DIST_L2, 5)[1:-1, 1:-1]
+        return out
+    out[y0:y1, x0:x1] = cv2.distanceTransform(crop, cv2.DIST_L2, 5)
     return out
 
 

@@ -197,3 +197,15 @@ def test_view_on_localhost_serves_and_sigterm_exits_143(recording):
         proc.kill()
     assert proc.returncode == 143, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "tangle-viz view: interrupted (SIGTERM)"
+
+
+@pytest.mark.parametrize("method", ["strands", "paper"])
+def test_all_ones_mask_warns_nothing_from_numpy(files, tmp_path, method):
+    """A mask of all 255 has no background: the distances to it were OpenCV's 3.4e38, whose
+    median overflowed (a numpy RuntimeWarning, 2 lines on stderr)."""
+    import numpy as np
+
+    cv2.imwrite(str(tmp_path / "ones.png"), np.full((120, 160), 255, np.uint8))
+    proc = run_cli("detect", files / "x.png", "--mask", tmp_path / "ones.png", "--method", method)
+    assert proc.returncode == 0, proc.stderr
+    assert "RuntimeWarning" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
