@@ -7,18 +7,22 @@ of your own (`tangle_viz.viz.api`); `tangle_viz.draw_result(image, result)` draw
 
 from __future__ import annotations
 
-from importlib import metadata
-
-try:
-    __version__ = metadata.version("tangle-viz")
-except metadata.PackageNotFoundError:  # a source tree on the path, not installed
-    __version__ = "0.0.0+unknown"
-
-
 _LAZY = {"log_detection": "tangle_viz.viz.api", "draw_result": "tangle_viz.annotate"}
 
 
+def _version() -> str:
+    from importlib import metadata  # not at import: the command line starts with as little as it can
+
+    try:
+        return metadata.version("tangle-viz")
+    except metadata.PackageNotFoundError:  # a source tree on the path, not installed
+        return "0.0.0+unknown"
+
+
 def __getattr__(name: str):
+    if name == "__version__":
+        globals()["__version__"] = version = _version()
+        return version
     if name in _LAZY:
         import importlib
 

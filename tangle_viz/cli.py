@@ -2,17 +2,42 @@
 
 from __future__ import annotations
 
-import contextlib
-import errno
-import importlib
 import os
 import signal
 import sys
-import threading
 
-from tangle_viz.errors import InputError, Terminated, UsageError
-from tangle_viz.evaluation import workers
-from tangle_viz.memory import keep_freed_memory
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _early_interrupt(signum, frame):
+    """Ctrl-C before `main` runs (while the modules import): nothing is started yet, so one
+    line and exit 130, not a KeyboardInterrupt traceback from inside an import."""
+    os.write(2, f"tangle-viz: interrupted ({signal.Signals(signum).name})\n".encode())
+    os._exit(128 + signum)
+
+
+def _started_as_program() -> bool:
+    """`tangle-viz ...`, `python -m tangle_viz` or `python -m tangle_viz.cli`: not an import by a caller."""
+    first = os.path.abspath(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    return os.path.basename(first) == "tangle-viz" or first in (
+        os.path.join(_HERE, "__main__.py"),
+        os.path.join(_HERE, "cli.py"),
+    )
+
+
+if _started_as_program():  # as early as can be: before the imports below and the command's
+    signal.signal(signal.SIGINT, _early_interrupt)
+    if os.environ.get("TANGLE_VIZ_TEST_EARLY_SIGINT"):  # tests: Ctrl-C at this point (tangle_viz.testhook)
+        os.kill(os.getpid(), signal.SIGINT)
+
+import contextlib  # noqa: E402
+import errno  # noqa: E402
+import importlib  # noqa: E402
+import threading  # noqa: E402
+
+from tangle_viz.errors import InputError, Terminated, UsageError  # noqa: E402
+from tangle_viz.evaluation import workers  # noqa: E402
+from tangle_viz.memory import keep_freed_memory  # noqa: E402
 
 # name -> (module, function, one-line help). Modules are imported only when used.
 COMMANDS = {
@@ -84,6 +109,8 @@ def main(argv=None) -> int:
     keep_freed_memory()
     try:
         with _signals_as_interrupts():
+            if program and signal.getsignal(signal.SIGINT) is _early_interrupt:
+                signal.signal(signal.SIGINT, signal.default_int_handler)  # from here, Ctrl-C cleans up
             if name == "eval":  # its workers import while this process does (tangle_viz.evaluation.workers)
                 workers.start_early(rest)
             return int(getattr(importlib.import_module(module), func)(rest) or 0)

@@ -2,7 +2,8 @@
 
 `TANGLE_VIZ_TEST_PAUSE_AFTER=N:PATH` (never set in normal use): once the Nth image (`detect`,
 `eval`) or trial (`sweep`) is done, the command writes its pid to PATH and waits there (up to a
-minute) for the test's signal."""
+minute) for the test's signal. `TANGLE_VIZ_TEST_EARLY_SIGINT=1`: the command line sends itself
+Ctrl-C before its own imports (`tangle_viz.cli`, which cannot import this module that early)."""
 
 from __future__ import annotations
 

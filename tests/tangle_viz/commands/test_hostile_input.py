@@ -209,3 +209,30 @@ def test_all_ones_mask_warns_nothing_from_numpy(files, tmp_path, method):
     proc = run_cli("detect", files / "x.png", "--mask", tmp_path / "ones.png", "--method", method)
     assert proc.returncode == 0, proc.stderr
     assert "RuntimeWarning" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("entry", [["-m", "tangle_viz"], ["-m", "tangle_viz.cli"]])
+def test_ctrl_c_before_the_imports_is_one_line(files, entry):
+    """Ctrl-C in a command's first ~50 ms (its imports) printed a KeyboardInterrupt traceback;
+    the run sends itself SIGINT at that point (TANGLE_VIZ_TEST_EARLY_SIGINT), no timing."""
+    proc = subprocess.run(
+        [sys.executable, *entry, "detect", str(files / "x.png")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+        env={**repo_env(), "TANGLE_VIZ_TEST_EARLY_SIGINT": "1"},
+    )
+    assert proc.returncode == 130 and proc.stdout == "", proc.stderr
+    assert proc.stderr == "tangle-viz: interrupted (SIGINT)\n"
+
+
+def test_ctrl_c_while_the_command_imports_is_one_line(files, monkeypatch):
+    """After the early handler, Ctrl-C raises as usual and the command line reports it."""
+    from tangle_viz import cli
+
+    def interrupted(name):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli.importlib, "import_module", interrupted)
+    assert cli.main(["detect", str(files / "x.png")]) == 130
