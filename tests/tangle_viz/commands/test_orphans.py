@@ -4,6 +4,7 @@ multiprocessing resource tracker end with it, no temporary file is left and noth
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -78,3 +79,29 @@ def test_kill_9_takes_the_workers_along(dataset, tmp_path, command, processes):
     assert not any(map(_alive, workers)), [w for w in workers if _alive(w)]
     assert err == ""
     assert [p.name for p in tmp_path.rglob("*") if p.name.endswith(".tmp")] == []
+
+
+def test_ctrl_c_on_sweep_with_workers_is_one_line(dataset, tmp_path):
+    """Ctrl-C reaches the whole process group (the terminal sends it to every process): the
+    workers ignore it and the parent stops them; the trials finished so far are kept."""
+    ready = tmp_path / "ready"
+    argv = ["sweep", str(dataset), "--jobs", "2", "--grid", "sigma=1,1.5,2,2.5", "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tangle_viz.cli", *argv, "--method", "paper", "--no-progress"],
+        cwd=REPO,
+        env={**repo_env(), testhook.ENV: f"1:{ready}"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's job
+    )
+    deadline = time.monotonic() + 120
+    while not ready.exists():
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the run never reached its pause"
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().splitlines()[-1] == "tangle-viz sweep: interrupted (SIGINT)"
