@@ -390,15 +390,26 @@ def output_target(path) -> tuple[Path, bool]:
 
 class Output:
     """One output being written (see `output_target`): write to `path`, then `commit()` renames
-    it into place, or `discard()` removes it (both do nothing for a direct output)."""
+    it into place, or `discard()` removes it (both do nothing for a direct output).
 
-    def __init__(self, name):
+    `unnamed`: where the system allows (Linux O_TMPFILE), a regular file is written with no name
+    (`path` is /proc/self/fd/N) and linked into place by `commit`: a process killed while writing
+    it, even by SIGKILL, leaves nothing behind (a long recording); elsewhere a `.NAME.*.tmp`."""
+
+    def __init__(self, name, unnamed: bool = False):
         self.name = name
         self.target, self.direct = output_target(name)
-        self.path = self.target
+        self.path, self.fd, self.unnamed = self.target, None, False
         if self.direct:
             return
         self.target.parent.mkdir(parents=True, exist_ok=True)
+        if unnamed:
+            try:
+                self.fd = os.open(self.target.parent, os.O_TMPFILE | os.O_WRONLY | os.O_CLOEXEC, 0o600)
+                self.path, self.unnamed = Path(f"/proc/self/fd/{self.fd}"), True
+                return
+            except (AttributeError, OSError):
+                self.fd = None  # no unnamed files here: a named temporary one
         fd, tmp = tempfile.mkstemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent)
         os.close(fd)
         self.path = Path(tmp)
@@ -409,13 +420,39 @@ class Output:
             raise
 
     def commit(self) -> None:
-        if not self.direct:
+        if self.direct:
+            return
+        if not self.unnamed:
             os.replace(self.path, self.target)
+            return
+        os.fchmod(self.fd, 0o666 & ~current_umask())
+        tmp = self.target.parent / f".{self.target.name}.{os.getpid()}.{self.fd}.tmp"  # named for a moment
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)  # os.link cannot follow /proc/self/fd/N: linkat(AT_SYMLINK_FOLLOW)
+        if libc.linkat(-100, os.fsencode(str(self.path)), -100, os.fsencode(str(tmp)), 0x400) != 0:
+            err = ctypes.get_errno()
+            raise OSError(err, os.strerror(err), str(self.name))
+        try:
+            os.replace(tmp, self.target)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._close()
 
     def discard(self) -> None:
-        if not self.direct:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self.path)
+        if self.direct:
+            return
+        if self.unnamed:
+            self._close()
+            return
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+
+    def _close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 @contextlib.contextmanager

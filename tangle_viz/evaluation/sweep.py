@@ -24,16 +24,16 @@ import csv
 import io
 import itertools
 import math
-import multiprocessing as mp
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from detector import Params
+from tangle_viz import testhook
 from tangle_viz.config import parse_value, to_toml
 from tangle_viz.errors import UsageError, shown
 from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
-from tangle_viz.memory import keep_freed_memory
 
 # short names for the knobs tuned most; "window" sets the square window's width and height
 ALIASES = {
@@ -140,9 +140,10 @@ def parse_axis(item: str, base: Params, optimize: bool) -> Axis:
         step = parts[2]
         if step <= 0:
             raise UsageError(f"--grid {item}: the step must be > 0")
-        n = int(math.floor((hi - lo) / step + 1e-9)) + 1
-        if n > MAX_TRIALS:
-            raise UsageError(f"--grid {item}: {n} values, more than {MAX_TRIALS}")
+        steps = (hi - lo) / step  # inf when the step is tiny enough
+        if not steps + 1 <= MAX_TRIALS:
+            raise UsageError(f"--grid {item}: {steps + 1:.3g} values, more than {MAX_TRIALS}")
+        n = int(math.floor(steps + 1e-9)) + 1
         raw = [round(lo + i * step, 10) for i in range(n)]
         values = [int(v) if integer else v for v in raw]
         if integer and any(not float(v).is_integer() for v in raw):
@@ -248,9 +249,11 @@ class ProcessRunner:
     terminated at once instead of finishing their trials first."""
 
     def __init__(self, jobs: int):
+        from tangle_viz.evaluation import workers
+
         self.capacity = jobs
-        # "spawn": a forked child would inherit rerun's threads and their locks half-held
-        self.pool = mp.get_context("spawn").Pool(jobs, initializer=keep_freed_memory)
+        # born ignoring Ctrl-C (the parent stops them), ended with the parent however it ends
+        self.pool = workers.spawn_pool(jobs, workers.init_trial_worker, (os.getpid(),))
 
     def submit(self, fn, *args):
         fut = cf.Future()
@@ -385,18 +388,15 @@ def _ms(v) -> str:
 
 
 def rank_key(row: dict, objective: str):
-    """Best first: the objective, then over/under accuracy, then less time per image."""
+    """Best first: the objective, then over/under accuracy, then the earlier trial. Never the
+    time per image: it is measured, so equal trials would rank differently from run to run
+    (three runs picked three best.toml)."""
     m = row["metrics"] or {}
 
-    def num(v, missing=-math.inf):
-        return missing if v is None else float(v)
+    def num(v):
+        return -math.inf if v is None else float(v)
 
-    return (
-        -num(m.get(objective)),
-        -num(m.get("over_under_accuracy")),
-        num(m.get("time_ms_per_image"), math.inf),
-        row["trial"],
-    )
+    return (-num(m.get(objective)), -num(m.get("over_under_accuracy")), row["trial"])
 
 
 def best_row(rows: list[dict], objective: str) -> dict | None:
@@ -546,6 +546,7 @@ def run_trials(proposer, runner, make_params, samples, method: str, radius: floa
                 proposer.tell(number, (row["metrics"] or {}).get(objective))
                 rows.append(row)
                 on_row(row, rows)
+                testhook.pause_point(len(rows))
     except KeyboardInterrupt as e:  # Ctrl-C or kill
         runner.close(cancel=True)
         return sorted(rows, key=lambda r: r["trial"]), e

@@ -7,12 +7,16 @@ from __future__ import annotations
 
 import os
 import select
+import socket
 import sys
 import threading
+import urllib.parse
 from pathlib import Path
 
 import rerun as rr
+import rerun_bindings
 
+from tangle_viz.errors import UsageError
 from tangle_viz.imageio import Output
 from tangle_viz.viz.blueprint import blueprint_for, detector_blueprint
 from tangle_viz.viz.log import TraceLogger, log_static_styling
@@ -82,6 +86,22 @@ class _SinkPipe:
             raise OSError(self.error.errno, self.error.strerror, str(self.out.name))
 
 
+def check_viewer_url(url: str, timeout_s: float = 5.0) -> None:
+    """A UsageError unless a viewer answers at `url` (rerun+http://HOST:PORT/proxy): else the
+    recording would be streamed nowhere, and its flush would wait for the viewer forever."""
+    parts = urllib.parse.urlsplit(url)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:  # a port out of range
+        host = port = None
+    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not host or not port:
+        raise UsageError(f"--connect {url}: expected rerun+http://HOST:PORT/proxy")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as e:
+        raise UsageError(f"--connect {url}: no viewer answers ({(e.strerror or str(e)).lower()})") from None
+
+
 class Stream:
     """A RecordingStream plus the output it writes (`imageio.Output`: a temporary file renamed
     into place by `close`, or a device or FIFO written directly).
@@ -90,6 +110,11 @@ class Stream:
     Ctrl-C, SIGTERM), so no recording is left half-written; `written` is then the file."""
 
     def __init__(self, save: Path | None = None, grpc_url: str | None = None, blueprint=None, styling: bool = True):
+        # a stream keeps its threads (about 2-4) until it is dropped AND the SDK sweeps the dropped
+        # ones (which rr.init does; not dropping them, `detect --record` of 500 images held 2000)
+        rerun_bindings.flush_and_cleanup_orphaned_recordings()
+        if grpc_url:
+            check_viewer_url(grpc_url)
         self.rec = rr.RecordingStream(APP_ID, send_properties=False)
         self.save = Path(save) if save else None
         self.out = self.pipe = None
@@ -100,13 +125,13 @@ class Stream:
         sinks = []
         try:
             if self.save:
-                self.out = Output(self.save)
+                self.out = Output(self.save, unnamed=True)
                 self.pipe = _SinkPipe(self.out)
                 sinks.append(rr.FileSink(self.pipe.sink_path))
             if grpc_url:
                 sinks.append(rr.GrpcSink(grpc_url))
             bp = blueprint if blueprint is not None else detector_blueprint()
-            self.rec.set_sinks(*sinks, default_blueprint=bp)
+            rerun_bindings.set_sinks(sinks, default_blueprint=_blueprint_storage(bp), recording=self.rec.to_native())
             if styling:  # the detector's annotation contexts and series styles; not for sweep plots
                 log_static_styling(self.rec)
         except BaseException:  # e.g. Ctrl-C while starting: the caller never gets a Stream to discard
@@ -167,6 +192,25 @@ class Stream:
         self.close(keep=False)
 
 
+_blueprints = None  # the one stream this process logs blueprints to (see _blueprint_storage)
+
+
+def _blueprint_storage(blueprint):
+    """`blueprint` logged into a fresh memory sink, for `set_sinks(default_blueprint=...)`.
+
+    `rr.RecordingStream.set_sinks(default_blueprint=bp)` makes a new blueprint stream each time,
+    whose threads the SDK (0.41) never ends, even once dropped: `detect --record` of 500 images
+    held 2000 threads. Here one blueprint stream serves every recording, a new sink each time."""
+    global _blueprints
+    if _blueprints is None:
+        native = rerun_bindings.new_blueprint(APP_ID, make_default=False, make_thread_default=False)
+        _blueprints = rr.RecordingStream._from_native(native)
+        _blueprints.set_time("blueprint", sequence=0)
+    memory = _blueprints.memory_recording()
+    blueprint.to_blueprint()._log_to_stream(_blueprints)
+    return memory.storage
+
+
 class ImageRecording:
     """What `detect` holds while one image runs: the trace, then the final result."""
 
@@ -206,6 +250,8 @@ class Sinks:
                 url = self.viewer.grpc_url
                 print(f"viewer: {self.viewer.url}", file=sys.stderr)
             else:
+                if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                    raise UsageError("--spawn opens the native viewer, which needs a display: use --serve")
                 port = webview.free_ports("127.0.0.1", 1)[0]
                 rr.spawn(port=port, connect=False)  # the native viewer, listening on loopback
                 url = f"rerun+http://127.0.0.1:{port}/proxy"

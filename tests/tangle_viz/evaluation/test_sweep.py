@@ -15,9 +15,10 @@ from helpers import curved_wire, demo_scene, rrd_verify, write_labelled_set, x_c
 from tangle_viz import cli
 from tangle_viz.config import build_params
 from tangle_viz.errors import UsageError
+from tangle_viz.evaluation import sweep
 from tangle_viz.evaluation.datasets import load_dataset
 from tangle_viz.evaluation.evaluate import evaluate
-from tangle_viz.evaluation.sweep import apply_setting, grid_settings, metrics_of, parse_grid, rank_key
+from tangle_viz.evaluation.sweep import InlineRunner, apply_setting, grid_settings, metrics_of, parse_grid, rank_key
 from tangle_viz.viz.rrdio import has_blueprint, read_entities
 
 SIGMAS = (1.5, 3.0)
@@ -223,6 +224,16 @@ def test_bad_options(tmp_path, dataset, capsys, argv, words):
     assert code == 2 and all(w in err for w in words) and not (tmp_path / "o").exists()
 
 
+def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path, dataset, capsys, monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    asked = []
+    monkeypatch.setattr(sweep, "make_runner", lambda cluster, jobs, samples: asked.append(jobs) or InlineRunner())
+    assert run_sweep(tmp_path / "o", dataset, "--jobs", "4") == 0
+    assert asked == [1] and "--jobs 4 capped at 1, the cores" in capsys.readouterr().err
+
+
 def test_missing_dataset(tmp_path, capsys):
     code = cli.main(["sweep", str(tmp_path / "nothing"), "--grid", "sigma=1", "--out", str(tmp_path / "o")])
     assert code == 2 and "nothing" in capsys.readouterr().err and not (tmp_path / "o").exists()  # bad usage
@@ -287,3 +298,28 @@ def test_interrupted_sweep_keeps_the_finished_trials(tmp_path, dataset, capsys, 
     points = read_entities(out / "sweep.rrd")["/sweep/detection/f1"]
     assert [r["trial"] for r in points if "Scalars:scalars" in r] == [0]
     assert sorted(p.name for p in out.iterdir()) == ["best.toml", "sweep.csv", "sweep.json", "sweep.rrd"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_trial_workers_ignore_ctrl_c_from_their_start():
+    """Ctrl-C is the parent's to handle (it stops the pool): a worker born with SIGINT ignored
+    prints no KeyboardInterrupt traceback (12 of 30 Ctrl-Cs on `sweep --jobs 2` did)."""
+    import signal
+
+    runner = sweep.ProcessRunner(1)
+    try:
+        pid = runner.pool._pool[0].pid
+        status = Path(f"/proc/{pid}/status").read_text().splitlines()
+        ignored = next(line for line in status if line.startswith("SigIgn:"))
+        assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
+    finally:
+        runner.close(cancel=True)
+
+
+def test_ties_are_broken_by_trial_order_never_by_time():
+    from tangle_viz.evaluation.sweep import best_row
+
+    same = {"f1": 0.5, "over_under_accuracy": 0.75}
+    rows = [{"trial": k, "metrics": {**same, "time_ms_per_image": ms}} for k, ms in ((0, 30.0), (1, 10.0), (2, 20.0))]
+    assert best_row(rows, "f1")["trial"] == 0
+    assert best_row(rows[::-1], "f1")["trial"] == 0
