@@ -115,7 +115,8 @@ class Params:
     strands_min_width_px: int = _knob(
         5,
         "px",
-        "strands: wire-mask parts narrower than this (grout lines, grain, scratches) are opened away",
+        "strands: Otsu or --color wire-mask parts narrower than this (grout lines, grain, scratches) are "
+        "opened away (not the network's mask: it tells grain from thin wires itself)",
         lo=0,
         hi=100,
     )
@@ -128,6 +129,32 @@ class Params:
     )
     strands_min_area_px: int = _knob(
         300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
+    )
+    strands_wire_mask: str = _knob(
+        "net",
+        "-",
+        "strands, without --mask or --color: 'net' (P(wire) per pixel from a small convolutional network, "
+        "detector/strands/net.py, where Otsu's mask does not look like wires) or 'otsu' (Otsu's threshold on "
+        "the colour difference to the background, always)",
+        choices=("net", "otsu"),
+    )
+    strands_net_threshold: float = _knob(
+        0.5, "0..1", "strands, 'net' wire mask: pixels with P(wire) at least this are wire", lo=0.01, hi=0.99
+    )
+    strands_net_support: float = _knob(
+        0.2,
+        "0..1",
+        "strands, 'net' wire mask: Otsu's pixels within 3 working pixels of P(wire) at least this agree with the network",
+        lo=0.01,
+        hi=1.0,
+    )
+    strands_net_agreement: float = _knob(
+        0.6,
+        "0..1",
+        "strands, 'net' wire mask: Otsu's mask is used where at least this share of it agrees with the network "
+        "(a plain floor), the network's otherwise (a busy one)",
+        lo=0.0,
+        hi=1.0,
     )
     strands_min_wire_probability: float = _knob(
         0.3,

@@ -22,8 +22,11 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
 
 - `strand_mask` mask (bool HxW, the wire pixels), score (uint8 HxW colour difference to the
                 estimated background, which Otsu's threshold split; None with an external mask),
-                threshold (float, nan with an external mask), source ("otsu", "color": Otsu's
-                pixels of the `--color` colours, or "mask")
+                threshold (float, nan with an external mask), source ("otsu", "net": the wire
+                network's mask, where Otsu's did not look like wires, "color": Otsu's pixels of
+                the `--color` colours, or "mask"), probability (float32 HxW P(wire) from the
+                wire network, or None), agreement (the share of Otsu's mask near the network's
+                wires, or None)
 - `skeleton`    skeleton (bool HxW, after spur pruning), junctions ((J, 2) int: pixels with 3+
                 skeleton neighbours), endpoints ((E, 2) float: free line ends), width (px, the
                 median tube width), bridges (list of (x0, y0, x1, y1): gaps in the mask that

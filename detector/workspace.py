@@ -22,6 +22,7 @@ collected. At most two image sizes are kept.
 from __future__ import annotations
 
 import os
+import threading
 import weakref
 
 import numpy as np
@@ -56,6 +57,7 @@ class Workspace:
         self.keep_buffers = bool(keep_buffers)
         self.lib = COMPILED if self.native else None
         self._pool: dict = {}
+        self._models = threading.local()  # a model's state is per thread (one OpenCV net runs one input at a time)
 
     def __repr__(self) -> str:
         return f"Workspace(native={self.native}, keep_buffers={self.keep_buffers})"
@@ -73,6 +75,14 @@ class Workspace:
                 a.fill(0.0)  # every page touched now, once: no creep later
         weakref.finalize(owner, _give_back, self._pool, key, arrays)
         return arrays
+
+
+    def model(self, path: str, load):
+        """The model `load(path)` returns, loaded once per workspace and thread."""
+        models = self._models.__dict__
+        if path not in models:
+            models[path] = load(path)
+        return models[path]
 
 
 def _give_back(pool: dict, key, arrays) -> None:

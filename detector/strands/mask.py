@@ -22,6 +22,7 @@ from detector.common.color import color_mask, lab_table
 from detector.common.contour import enclosed_pixels
 from detector.common.otsu import otsu_threshold
 from detector.common.preprocess import external_mask
+from detector.strands.net import wire_probability, working_scale
 from detector.workspace import DEFAULT
 
 
@@ -29,10 +30,12 @@ from detector.workspace import DEFAULT
 class StrandMask:
     mask: np.ndarray  # bool HxW: wire pixels
     score: np.ndarray | None  # uint8 HxW foreground score (None with an external mask)
-    threshold: float  # Otsu threshold on the score (nan with an external mask)
-    source: str  # "otsu", "color" or "mask"
+    threshold: float  # Otsu's threshold on the score (nan with an external mask)
+    source: str  # "net", "otsu", "color" or "mask"
     color_coverage: float | None = None  # share of the image the colour filter alone passed
     colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
+    probability: np.ndarray | None = None  # float32 HxW: P(wire) from the network (strands_wire_mask "net")
+    agreement: float | None = None  # share of Otsu's mask near the network's wires (strands_wire_mask "net")
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -87,7 +90,17 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     lab = lab_table(image, ws)  # for the score and the colour filter (None without the C code)
     score = foreground_score(image, lab, ws)
     t = float(otsu_threshold(score))
-    raw, source, coverage, colored = score >= t, "otsu", None, None
+    raw, source, coverage, colored, prob = score >= t, "otsu", None, None, None
+    agreement = None
+    if params.strands_wire_mask == "net" and not params.colors:
+        # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
+        # wires unlike its training scenes, the mBEST tubes: P 0.2-0.5); the network's where
+        # much of Otsu's mask is far from anything the network takes for wire (a busy floor)
+        prob = wire_probability(image, ws)
+        near = _near(prob >= params.strands_net_support, image.shape)
+        agreement = np.count_nonzero(raw & near) / max(np.count_nonzero(raw), 1)
+        if agreement < params.strands_net_agreement:
+            raw, source = prob >= params.strands_net_threshold, "net"
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
@@ -97,11 +110,18 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     cleaned = clean(
         raw,
         params.strands_close_px,
-        params.strands_min_width_px,
+        0 if source == "net" else params.strands_min_width_px,  # the network tells grain from thin wires
         params.strands_min_area_px,
         params.strands_max_hole_px,
     )
-    return StrandMask(cleaned, score, t, source, coverage, colored)
+    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement)
+
+
+def _near(support: np.ndarray, shape) -> np.ndarray:
+    """`support` grown by 3 pixels of the network's working size (`net.working_scale`)."""
+    r = max(1, round(3 / working_scale(shape)))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(support.view(np.uint8), k).view(bool)
 
 
 def clean(raw: np.ndarray, close_px: int, min_width_px: int, min_area_px: int, max_hole_px: int) -> np.ndarray:

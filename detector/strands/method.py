@@ -143,18 +143,32 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
     sm = strand_mask(img, params, mask, ws)
     clock.lap("mask")
     if trace is not None:
-        trace("strand_mask", mask=sm.mask, score=sm.score, threshold=sm.threshold, source=sm.source)
+        trace(
+            "strand_mask",
+            mask=sm.mask,
+            score=sm.score,
+            threshold=sm.threshold,
+            source=sm.source,
+            probability=sm.probability,
+            agreement=sm.agreement,
+        )
     warnings = []
     if sm.color_coverage is not None and sm.color_coverage > 0.5:
         # the floor has the wires' colour: only its contrast to the floor tells a wire, and
         # texture can pass for one
         warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
+    if sm.source == "net":
+        warnings.append(
+            f"the background is busy: only {sm.agreement:.0%} of what stands out from it looks like wire to the wire "
+            "network, whose mask is used: check it, or give --mask or --color"
+        )
     coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
     raw = wire = sm.mask
     radius_map = distance_to_background(wire)
-    judged = sm.source != "mask" and params.strands_min_wire_probability > 0  # an external mask is taken as it is
+    # an external mask is taken as it is; the network's mask is judged by the network
+    judged = sm.source in ("otsu", "color") and params.strands_min_wire_probability > 0
     regions = []
     if judged:
         wire, regions = drop_wide_regions(wire, radius_map, params)
@@ -203,7 +217,9 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             bridges=bridges,
         )
     clock.lap("skeleton")
-    if prob_map is not None and bridges:  # the skeleton moved: a pixel's tolerance
+    if prob_map is None and sm.source == "net":  # the network's own P(wire), where the branches were not judged
+        prob_map = sm.probability
+    elif prob_map is not None and bridges:  # the skeleton moved: a pixel's tolerance
         prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
     cands, rejected = candidates(graph, radius_map, params)
     clock.lap("junctions")

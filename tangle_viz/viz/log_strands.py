@@ -19,16 +19,27 @@ class StrandsLogger(TraceLogger):
     # walks the crossings one by one.
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
-    def on_strand_mask(self, mask, score, threshold, source):
+    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
         if score is not None:
             self.rec.log("strands/score", rr.Image(score, color_model="L").compress(jpeg_quality=90))
+        if probability is not None:
+            p = np.clip(probability * 255.0 + 0.5, 0, 255).astype(np.uint8)
+            self.rec.log("strands/net_probability", rr.Image(p, color_model="L").compress(jpeg_quality=90))
         otsu = f"Otsu threshold {threshold:.0f} on the colour difference to the background (strands/score)"
-        how = {"otsu": otsu, "color": otsu + ", narrowed to the --color colours", "mask": "external mask (--mask)"}.get(
-            source, source
+        agreed = (
+            ""
+            if agreement is None
+            else f"; {agreement:.0%} of Otsu's mask is near what the wire network takes for wire (strands/net_probability)"
         )
-        self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}; {mask.mean():.1%} of the image"))
+        how = {
+            "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires",
+            "otsu": otsu,
+            "color": otsu + ", narrowed to the --color colours",
+            "mask": "external mask (--mask)",
+        }.get(source, source)
+        self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}{agreed}; {mask.mean():.1%} of the image"))
 
     def on_wires(self, mask, raw, tube, probability, regions, branches, kept_fraction, blob_fraction, warnings=()):
         """The wire mask judged as wires (detector/strands/wires.py): what was kept, P(wire) and

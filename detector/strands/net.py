@@ -1,0 +1,116 @@
+"""The `strands` method, step 1 on its own: P(wire) of every pixel from a small convolutional network.
+
+Otsu's threshold on the colour difference to the background (`strands.mask`) can only pass what
+differs from a plain floor: on a print, a photograph or splatter it passes whole regions of
+background and loses the wires whose colour is close to the floor's. A wire is a band of nearly
+constant width bounded by two parallel edges and shaded as a cylinder; seven convolutions learn
+that from the synthetic scenes (`tools/train_wire_net.py`: the data, the seed, the loss).
+
+The network works at a fixed size, the image's shorter side at `WORKING_PX` (smaller images at
+their own size), in the shape of a small U-Net (Ronneberger et al., "U-Net: convolutional networks
+for biomedical image segmentation", MICCAI 2015) whose bottom is a dilated context module (Yu and
+Koltun, "Multi-scale context aggregation by dilated convolutions", ICLR 2016):
+
+- a 3x3 convolution at the working size (8 channels: edges, colours), two strided ones down to a
+  quarter of it (16 channels);
+- three 3x3 convolutions there, dilated 1, 2 and 4: a receptive field of 65 working pixels, wide
+  enough to see both edges of a wire, the floor on either side and the shading across it;
+- back up by nearest-neighbour doubling, adding the features of each size on the way (1x1
+  convolutions), to P(wire) at the working size (`GRAPH` below), then bilinear to the image's.
+
+Run by OpenCV's DNN module from `wire_net.onnx` (11 k weights, 46 KB) beside this file; loaded once
+per `Workspace` and thread.
+"""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import numpy as np
+
+from detector.workspace import DEFAULT
+
+WORKING_PX = 240
+PATH = os.path.join(os.path.dirname(__file__), "wire_net.onnx")
+# The network, op by op: ("conv", name, input, in channels, out channels, kernel, stride, dilation,
+# ReLU?), ("up", name, input): nearest, twice the size, ("add", name, a, b, ReLU?). The last op's
+# output goes through a sigmoid. Read by `onnx_model` and by tools/train_wire_net.py.
+GRAPH = (
+    ("conv", "c1", "input", 3, 16, 3, 1, 1, True),  # working size W
+    ("conv", "c2", "c1", 16, 16, 3, 2, 1, True),  # W / 2: the context
+    ("conv", "c3", "c2", 16, 16, 3, 1, 2, True),
+    ("conv", "c4", "c3", 16, 16, 3, 1, 4, True),
+    ("conv", "c5", "c4", 16, 16, 3, 1, 8, True),
+    ("conv", "p5", "c5", 16, 8, 1, 1, 1, False),
+    ("up", "u5", "p5"),  # W
+    ("conv", "p1", "c1", 16, 8, 1, 1, 1, False),
+    ("add", "a1", "u5", "p1", True),
+    ("conv", "out", "a1", 8, 1, 1, 1, 1, False),
+)
+CONVS = tuple(op for op in GRAPH if op[0] == "conv")
+MULTIPLE = 2 ** sum(op[0] == "up" for op in GRAPH)  # the working size's sides: each "up" doubles exactly
+
+
+def working_scale(shape) -> float:
+    """The factor from an image of `shape` (h, w) to the network's working size."""
+    return min(1.0, WORKING_PX / min(shape[:2]))
+
+
+def working_size(shape) -> tuple[int, int]:
+    """(w, h) of the working image: multiples of `MULTIPLE`, so that the context maps back exactly."""
+    s, m = working_scale(shape), MULTIPLE
+    h, w = shape[:2]
+    return max(m, m * round(w * s / m)), max(m, m * round(h * s / m))
+
+
+def wire_probability(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
+    """float32 HxW P(wire) of a BGR uint8 image, at its full size (bilinear from the working size)."""
+    h, w = image.shape[:2]
+    size = working_size(image.shape)
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA) if size != (w, h) else image
+    blob = cv2.dnn.blobFromImage(small, 1.0 / 255.0, mean=(127.5, 127.5, 127.5))  # x / 255 - 0.5, NCHW
+    net = ws.model(PATH, cv2.dnn.readNetFromONNX)
+    net.setInput(blob)
+    p = net.forward()[0, 0]
+    return cv2.resize(p, (w, h), interpolation=cv2.INTER_LINEAR) if size != (w, h) else p
+
+
+def onnx_model(weights: dict):
+    """The ONNX model of GRAPH with `weights` {conv name: (W, b)}, for `tools/train_wire_net.py`
+    (needs the `onnx` package: the `train` extra)."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    inits = [numpy_helper.from_array(np.array([1, 1, 2, 2], np.float32), "scales")]
+    nodes = []
+    for op in GRAPH:
+        kind, name = op[:2]
+        relu = False
+        if kind == "conv":
+            _, _, src, _, _, k, stride, dil, relu = op
+            wt, b = weights[name]
+            inits += [numpy_helper.from_array(wt.astype(np.float32), f"{name}.w")]
+            inits += [numpy_helper.from_array(b.astype(np.float32), f"{name}.b")]
+            attrs = dict(kernel_shape=[k, k], strides=[stride] * 2, pads=[dil * (k // 2)] * 4, dilations=[dil] * 2)
+            nodes.append(helper.make_node("Conv", [src, f"{name}.w", f"{name}.b"], [name + "~" * relu], **attrs))
+        elif kind == "up":
+            attrs = dict(mode="nearest", coordinate_transformation_mode="asymmetric", nearest_mode="floor")
+            nodes.append(helper.make_node("Resize", [op[2], "", "scales"], [name], **attrs))
+        else:
+            _, _, a, b, relu = op
+            nodes.append(helper.make_node("Add", [a, b], [name + "~" * relu]))
+        if relu:
+            nodes.append(helper.make_node("Relu", [name + "~"], [name]))
+    nodes.append(helper.make_node("Sigmoid", [GRAPH[-1][1]], ["probability"]))
+    graph = helper.make_graph(
+        nodes,
+        "wire_net",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, [1, 3, "h", "w"])],
+        [helper.make_tensor_value_info("probability", TensorProto.FLOAT, [1, 1, "h", "w"])],
+        inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    return model

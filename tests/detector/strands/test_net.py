@@ -1,0 +1,80 @@
+"""The wire network (detector/strands/net.py): its working size, what it says of drawn wires and of
+a printed pattern, and how it is loaded."""
+
+import threading
+
+import numpy as np
+import pytest
+
+import detector
+from detector import Params, Workspace
+from detector.strands import net
+from detector.strands.mask import strand_mask
+from tangle_viz.scenes import backgrounds
+
+
+def test_working_size_is_a_multiple_of_four_scaled_to_the_shorter_side():
+    assert net.WORKING_PX == 320 and net.MULTIPLE == 4
+    assert net.working_size((480, 640)) == (428, 320)
+    assert net.working_size((720, 1280)) == (568, 320)
+    assert net.working_size((896, 672)) == (320, 428)
+    assert net.working_size((81, 101)) == (100, 80)  # small: its own size, to a multiple of four
+
+
+def test_drawn_wires_are_wire_and_their_floor_is_not(demo_scene):
+    p = net.wire_probability(demo_scene.image)
+    assert p.shape == demo_scene.image.shape[:2] and p.dtype == np.float32
+    wire = demo_scene.owner >= 0
+    assert float(np.median(p[wire])) > 0.8
+    assert float(np.mean(p[~wire] >= 0.5)) < 0.02
+
+
+def test_a_printed_checkerboard_is_not_wire():
+    img, _ = backgrounds._checker(np.random.default_rng(7), 640, 480)
+    img = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    otsu = strand_mask(img, Params(strands_wire_mask="otsu")).mask
+    mask = strand_mask(img, Params()).mask
+    assert otsu.mean() > 0.2  # Otsu passes the squares of one colour
+    assert mask.mean() < 0.02
+
+
+def test_the_default_mask_is_the_network_and_otsu_is_a_choice(demo_scene):
+    sm = strand_mask(demo_scene.image, Params())
+    assert sm.source == "net" and sm.threshold == pytest.approx(127.5)
+    assert strand_mask(demo_scene.image, Params(strands_wire_mask="otsu")).source == "otsu"
+    assert strand_mask(demo_scene.image, Params(colors=("red",))).source == "color"  # colours: Otsu and the filter
+
+
+def test_the_network_is_loaded_once_per_workspace_and_thread(demo_scene):
+    ws = Workspace()
+    loads = []
+
+    def load(path):
+        loads.append(path)
+        return object()
+
+    first = ws.model("x", load)
+    assert ws.model("x", load) is first and len(loads) == 1
+    other = []
+    t = threading.Thread(target=lambda: other.append(ws.model("x", load)))
+    t.start()
+    t.join()
+    assert other[0] is not first and len(loads) == 2
+    assert Workspace().model("x", load) is not first
+
+
+def test_the_default_method_finds_the_demo_crossings_with_the_network(demo_scene):
+    r = detector.detect(demo_scene.image)
+    assert len(r.tangles) == len(demo_scene.crossings)
+
+
+def test_the_onnx_file_is_what_the_training_script_writes():
+    onnx = pytest.importorskip("onnx")
+    from onnx import numpy_helper
+
+    model = onnx.load(net.PATH)
+    inits = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
+    weights = {op[1]: (inits[f"{op[1]}.w"], inits[f"{op[1]}.b"]) for op in net.CONVS}
+    for _, name, _, cin, cout, k, *_ in net.CONVS:
+        assert weights[name][0].shape == (cout, cin, k, k) and weights[name][1].shape == (cout,), name
+    assert net.onnx_model(weights).graph == model.graph
