@@ -26,6 +26,13 @@ from detector.strands.net import wire_probability, working_scale
 from detector.workspace import DEFAULT
 
 
+# Otsu's mask is only replaced by the network's when it also covers more than this share of the
+# image: on a busy floor it passes whole regions (10-50% of the photo-background images), while wires
+# on a plain floor cover less (the mBEST photographs: about 6%), so that wires the network does not
+# know (a flat-coloured stroke; P(wire) near 0) keep Otsu's exact mask there
+BUSY_COVERAGE = 0.08
+
+
 @dataclass(frozen=True)
 class StrandMask:
     mask: np.ndarray  # bool HxW: wire pixels
@@ -98,8 +105,9 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         # much of Otsu's mask is far from anything the network takes for wire (a busy floor)
         prob = wire_probability(image, ws)
         near = _near(prob >= params.strands_net_support, image.shape)
-        agreement = np.count_nonzero(raw & near) / max(np.count_nonzero(raw), 1)
-        if agreement < params.strands_net_agreement:
+        otsu_px = np.count_nonzero(raw)
+        agreement = np.count_nonzero(raw & near) / max(otsu_px, 1)
+        if agreement < params.strands_net_agreement and otsu_px > BUSY_COVERAGE * raw.size:
             raw, source = prob >= params.strands_net_threshold, "net"
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background

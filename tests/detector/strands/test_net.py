@@ -13,12 +13,12 @@ from detector.strands.mask import strand_mask
 from tangle_viz.scenes import backgrounds
 
 
-def test_working_size_is_a_multiple_of_four_scaled_to_the_shorter_side():
-    assert net.WORKING_PX == 320 and net.MULTIPLE == 4
-    assert net.working_size((480, 640)) == (428, 320)
-    assert net.working_size((720, 1280)) == (568, 320)
-    assert net.working_size((896, 672)) == (320, 428)
-    assert net.working_size((81, 101)) == (100, 80)  # small: its own size, to a multiple of four
+def test_working_size_is_even_and_scaled_to_the_shorter_side():
+    assert net.WORKING_PX == 240 and net.MULTIPLE == 2
+    assert net.working_size((480, 640)) == (320, 240)
+    assert net.working_size((720, 1280)) == (426, 240)
+    assert net.working_size((896, 672)) == (240, 320)
+    assert net.working_size((81, 101)) == (100, 80)  # small: its own size, made even
 
 
 def test_drawn_wires_are_wire_and_their_floor_is_not(demo_scene):
@@ -38,11 +38,21 @@ def test_a_printed_checkerboard_is_not_wire():
     assert mask.mean() < 0.02
 
 
-def test_the_default_mask_is_the_network_and_otsu_is_a_choice(demo_scene):
-    sm = strand_mask(demo_scene.image, Params())
-    assert sm.source == "net" and sm.threshold == pytest.approx(127.5)
-    assert strand_mask(demo_scene.image, Params(strands_wire_mask="otsu")).source == "otsu"
+def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
+    plain = strand_mask(demo_scene.image, Params())
+    assert plain.source == "otsu" and plain.agreement > 0.9 and plain.probability is not None
+    busy_img = np.clip(backgrounds._checker(np.random.default_rng(7), 640, 480)[0] + 0.5, 0, 255).astype(np.uint8)
+    busy = strand_mask(busy_img, Params())
+    assert busy.source == "net" and busy.agreement < 0.6
+    otsu = strand_mask(busy_img, Params(strands_wire_mask="otsu"))
+    assert otsu.source == "otsu" and otsu.agreement is None and otsu.probability is None
     assert strand_mask(demo_scene.image, Params(colors=("red",))).source == "color"  # colours: Otsu and the filter
+
+
+def test_a_busy_floor_is_said_in_the_warnings():
+    img = np.clip(backgrounds._checker(np.random.default_rng(7), 640, 480)[0] + 0.5, 0, 255).astype(np.uint8)
+    r = detector.detect(img)
+    assert any("background is busy" in w and "give --mask or --color" in w for w in r.warnings), r.warnings
 
 
 def test_the_network_is_loaded_once_per_workspace_and_thread(demo_scene):

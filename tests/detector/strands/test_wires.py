@@ -22,19 +22,17 @@ def _checker(size=(640, 480), seed=7):
 
 def test_a_checkerboard_alone_gives_no_tangle_and_a_warning():
     img = np.clip(_checker() + 0.5, 0, 255).astype(np.uint8)
-    before = detector.detect(img, Params(strands_min_wire_probability=0.0, min_crossing_confidence=0.0))
+    before = detector.detect(
+        img, Params(strands_wire_mask="otsu", strands_min_wire_probability=0.0, min_crossing_confidence=0.0)
+    )
     after = detector.detect(img)
     assert len(before.tangles) > 0  # the Otsu mask alone finds fake crossings at the squares' corners
     assert after.tangles == ()
     assert any("give --mask or --color" in w for w in after.warnings), after.warnings
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known miss (README): the wire mask loses the tubes where they merge with "
-    "the squares; before this change the crossing was missed too, among 8 false tangles",
-)
 def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
+    # found by the wire network's mask: Otsu's loses the tubes where they merge with the squares
     scene = draw.x_crossing(background=_checker(), widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30)))
     res = detector.detect(scene.image)
     c = scene.crossings[0]
@@ -42,14 +40,12 @@ def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
     assert len(near) == 1
     assert metrics.top_correct(near[0], c)
     assert 0.0 <= near[0].crossing_confidence <= 1.0
+    otsu = detector.detect(scene.image, Params(strands_wire_mask="otsu"))
+    assert not any(np.hypot(t.x - c.x, t.y - c.y) < 20 and metrics.top_correct(t, c) for t in otsu.tangles)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known miss (README): on the coffee photograph the tubes merge with the cup's "
-    "regions in the Otsu mask and are dropped with them",
-)
 def test_a_drawn_crossing_on_a_photograph_is_found():
+    # by the wire network's mask: in Otsu's the tubes merge with the cup's regions and are dropped with them
     pytest.importorskip("skimage")
     photo = backgrounds.load_photo("coffee")
     bg = backgrounds.cv2.resize(photo, (640, 480)).astype(np.float32)
@@ -57,6 +53,8 @@ def test_a_drawn_crossing_on_a_photograph_is_found():
     res = detector.detect(scene.image)
     c = scene.crossings[0]
     assert any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in res.tangles)
+    otsu = detector.detect(scene.image, Params(strands_wire_mask="otsu"))
+    assert not any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in otsu.tangles)
 
 
 @pytest.mark.xfail(
