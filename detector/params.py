@@ -144,7 +144,8 @@ class Params:
     strands_net_support: float = _knob(
         0.2,
         "0..1",
-        "strands, 'net' wire mask: Otsu's pixels within 3 working pixels of P(wire) at least this agree with the network",
+        "strands, 'net' wire mask: Otsu's pixels within 3 working pixels of P(wire) at least this agree with "
+        "the network",
         lo=0.01,
         hi=1.0,
     )

@@ -76,7 +76,6 @@ class Workspace:
         weakref.finalize(owner, _give_back, self._pool, key, arrays)
         return arrays
 
-
     def model(self, path: str, load):
         """The model `load(path)` returns, loaded once per workspace and thread."""
         models = self._models.__dict__

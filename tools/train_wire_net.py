@@ -107,7 +107,8 @@ def main():
     ap.add_argument("--crop", type=int, default=128)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the same weights only with the same number)")
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "detector", "strands", "wire_net.onnx"))
+    here = os.path.dirname(__file__)
+    ap.add_argument("--out", default=os.path.join(here, "..", "detector", "strands", "wire_net.onnx"))
     args = ap.parse_args()
     assert args.crop % MULTIPLE == 0, f"--crop must be a multiple of {MULTIPLE}"
     import torch

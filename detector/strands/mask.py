@@ -25,11 +25,10 @@ from detector.common.preprocess import external_mask
 from detector.strands.net import wire_probability, working_scale
 from detector.workspace import DEFAULT
 
-
-# Otsu's mask is only replaced by the network's when it also covers more than this share of the
-# image: on a busy floor it passes whole regions (10-50% of the photo-background images), while wires
-# on a plain floor cover less (the mBEST photographs: about 6%), so that wires the network does not
-# know (a flat-coloured stroke; P(wire) near 0) keep Otsu's exact mask there
+# The network is asked only where Otsu's mask covers more than this share of the image: on a busy
+# floor it passes whole regions (10-50% of the photo-background images), while wires on a plain
+# floor cover less (the mBEST photographs: about 6%): there Otsu's mask is exact, wires the network
+# does not know (a flat-coloured stroke: P(wire) near 0) keep it, and the network costs nothing
 BUSY_COVERAGE = 0.08
 
 
@@ -99,15 +98,15 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     t = float(otsu_threshold(score))
     raw, source, coverage, colored, prob = score >= t, "otsu", None, None, None
     agreement = None
-    if params.strands_wire_mask == "net" and not params.colors:
+    otsu_px = np.count_nonzero(raw)
+    if params.strands_wire_mask == "net" and not params.colors and otsu_px > BUSY_COVERAGE * raw.size:
         # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
         # wires unlike its training scenes, the mBEST tubes: P 0.2-0.5); the network's where
         # much of Otsu's mask is far from anything the network takes for wire (a busy floor)
         prob = wire_probability(image, ws)
         near = _near(prob >= params.strands_net_support, image.shape)
-        otsu_px = np.count_nonzero(raw)
-        agreement = np.count_nonzero(raw & near) / max(otsu_px, 1)
-        if agreement < params.strands_net_agreement and otsu_px > BUSY_COVERAGE * raw.size:
+        agreement = np.count_nonzero(raw & near) / otsu_px
+        if agreement < params.strands_net_agreement:
             raw, source = prob >= params.strands_net_threshold, "net"
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background

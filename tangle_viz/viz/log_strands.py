@@ -31,7 +31,8 @@ class StrandsLogger(TraceLogger):
         agreed = (
             ""
             if agreement is None
-            else f"; {agreement:.0%} of Otsu's mask is near what the wire network takes for wire (strands/net_probability)"
+            else f"; {agreement:.0%} of Otsu's mask is near what the wire network takes for wire "
+            "(strands/net_probability)"
         )
         how = {
             "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires",

@@ -3,6 +3,7 @@ a printed pattern, and how it is loaded."""
 
 import threading
 
+import cv2
 import numpy as np
 import pytest
 
@@ -40,13 +41,25 @@ def test_a_printed_checkerboard_is_not_wire():
 
 def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
     plain = strand_mask(demo_scene.image, Params())
-    assert plain.source == "otsu" and plain.agreement > 0.9 and plain.probability is not None
+    assert plain.source == "otsu" and plain.agreement is None  # Otsu's mask covers little: the network is not asked
     busy_img = np.clip(backgrounds._checker(np.random.default_rng(7), 640, 480)[0] + 0.5, 0, 255).astype(np.uint8)
     busy = strand_mask(busy_img, Params())
     assert busy.source == "net" and busy.agreement < 0.6
     otsu = strand_mask(busy_img, Params(strands_wire_mask="otsu"))
     assert otsu.source == "otsu" and otsu.agreement is None and otsu.probability is None
     assert strand_mask(demo_scene.image, Params(colors=("red",))).source == "color"  # colours: Otsu and the filter
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limit (README): a flat-coloured band far wider than the training scenes' wires, covering "
+    "more than 8% of a plain floor, is no wire to the network, and its mask replaces Otsu's exact one",
+)
+def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
+    thick = np.full((240, 320, 3), 230, np.uint8)  # 12% of the image
+    cv2.line(thick, (20, 120), (300, 120), (40, 40, 200), 34)
+    asked = strand_mask(thick, Params())
+    assert asked.probability is not None and asked.source == "otsu"
 
 
 def test_a_busy_floor_is_said_in_the_warnings():
