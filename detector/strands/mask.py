@@ -3,7 +3,8 @@
 Without colour hints the background is taken to be plain or finely textured, varying only
 slowly (the mBEST photographs: tubes on black; a floor, a table): it is estimated by a wide
 median filter, a pixel's *foreground score* is its colour difference to that estimate, and
-Otsu's threshold on the score splits wire from background. With `--color` the colour filter of
+Otsu's threshold on the score splits wire from background; where that mask does not look like
+wires (a busy floor), the wire network's (`strands.net`) replaces it. With `--color` the colour filter of
 Section III (`detector.common.color.color_mask`) keeps the wires of interest among those pixels; an
 external mask wins over both.
 The clean-up closes thin dark lines (a tube's rim drawn across the tube below it), opens away

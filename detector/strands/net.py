@@ -7,19 +7,19 @@ constant width bounded by two parallel edges and shaded as a cylinder; seven con
 that from the synthetic scenes (`tools/train_wire_net.py`: the data, the seed, the loss).
 
 The network works at a fixed size, the image's shorter side at `WORKING_PX` (smaller images at
-their own size), in the shape of a small U-Net (Ronneberger et al., "U-Net: convolutional networks
-for biomedical image segmentation", MICCAI 2015) whose bottom is a dilated context module (Yu and
-Koltun, "Multi-scale context aggregation by dilated convolutions", ICLR 2016):
+their own size), in two parts (`GRAPH` below):
 
-- a 3x3 convolution at the working size (8 channels: edges, colours), two strided ones down to a
-  quarter of it (16 channels);
-- three 3x3 convolutions there, dilated 1, 2 and 4: a receptive field of 65 working pixels, wide
-  enough to see both edges of a wire, the floor on either side and the shading across it;
-- back up by nearest-neighbour doubling, adding the features of each size on the way (1x1
-  convolutions), to P(wire) at the working size (`GRAPH` below), then bilinear to the image's.
+- a 3x3 convolution at the working size (16 channels: edges, colours) and a strided one to half
+  of it, then three 3x3 convolutions there dilated 2, 4 and 8: the context module of Yu and
+  Koltun ("Multi-scale context aggregation by dilated convolutions", ICLR 2016), a receptive
+  field of 61 working pixels, wide enough to see both edges of a wire, the floor on either side
+  and the shading across it;
+- back up by nearest-neighbour doubling, added to the first features (1x1 convolutions, as the
+  skip connections of a U-Net: Ronneberger et al., MICCAI 2015), a 1x1 convolution to the logit,
+  then bilinear to the image's size.
 
-Run by OpenCV's DNN module from `wire_net.onnx` (11 k weights, 46 KB) beside this file; loaded once
-per `Workspace` and thread.
+Run by OpenCV's DNN module from `wire_net.onnx` (10 k weights, 42 KB) beside this file; loaded once
+per `Workspace` and thread. Where it is used: `strands.mask.strand_mask`.
 """
 
 from __future__ import annotations
