@@ -14,6 +14,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -26,6 +27,29 @@ DATA = REPO / "tests" / "data"  # files the tests ship (hand labels)
 MBEST = REPO.parent / "shared" / "data" / "mbest"  # the mBEST photographs, beside the repository when present
 needs_mbest = pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbest is not here")
 RERUN = Path(sys.executable).parent / "rerun"  # the venv's `rerun` (rrd verify)
+
+
+def start_paused(argv, ready: Path, after: int = 1, **popen) -> subprocess.Popen:
+    """`python -m tangle_viz.cli *argv`, returned once it waits after its `after`th image or trial
+    (`tangle_viz.testhook`: it writes `ready`, then waits), so that a test signals it at a fixed
+    point of the run, never racing its speed. stderr is a text pipe."""
+    from tangle_viz import testhook
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tangle_viz.cli", *map(str, argv)],
+        cwd=REPO,
+        env={**repo_env(), testhook.ENV: f"{after}:{ready}"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        **popen,
+    )
+    deadline = time.monotonic() + 120
+    while not ready.exists():
+        assert proc.poll() is None, f"the run ended before it reached its pause: {proc.stderr.read()}"
+        assert time.monotonic() < deadline, "the run never reached its pause"
+        time.sleep(0.02)
+    return proc
 
 
 def repo_env() -> dict:

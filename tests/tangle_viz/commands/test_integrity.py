@@ -9,14 +9,12 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import pytest
 
-from helpers import REPO, repo_env, rrd_verify
-from tangle_viz import testhook
+from helpers import REPO, repo_env, rrd_verify, start_paused
 
 
 def cli(*args) -> list[str]:
@@ -70,20 +68,7 @@ def _start_and_interrupt(images, tmp_path, sig) -> tuple[subprocess.Popen, str, 
     _, demo = images
     out = tmp_path / "final" / "run.rrd"
     js = tmp_path / "final" / "run.jsonl"
-    ready = tmp_path / "ready"
-    proc = subprocess.Popen(
-        cli("detect", *[demo] * 3, "--save", out, "--json", js),
-        cwd=REPO,
-        env={**repo_env(), testhook.ENV: f"1:{ready}"},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not ready.exists():
-        assert proc.poll() is None, "the run ended before it reached its pause"
-        assert time.monotonic() < deadline, "the run never reached its pause"
-        time.sleep(0.02)
+    proc = start_paused(["detect", *[demo] * 3, "--save", out, "--json", js], tmp_path / "ready")
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     return proc, err, out

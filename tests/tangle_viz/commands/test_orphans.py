@@ -6,15 +6,12 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from helpers import REPO, repo_env, write_labelled_set, x_crossing
-from tangle_viz import testhook
+from helpers import start_paused, write_labelled_set, x_crossing
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the workers in /proc")
 
@@ -54,21 +51,8 @@ def dataset(tmp_path_factory):
 )
 def test_kill_9_takes_the_workers_along(dataset, tmp_path, command, processes):
     """`processes`: eval's one worker (this process is the other) or sweep's two, and the tracker."""
-    ready = tmp_path / "ready"
     argv = [str(a).replace("{set}", str(dataset)).replace("{out}", str(tmp_path / "out")) for a in command]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "tangle_viz.cli", *argv, "--no-progress"],
-        cwd=REPO,
-        env={**repo_env(), testhook.ENV: f"1:{ready}"},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not ready.exists():  # the first image (trial) is done: the workers are running
-        assert proc.poll() is None, proc.stderr.read()
-        assert time.monotonic() < deadline, "the run never reached its pause"
-        time.sleep(0.02)
+    proc = start_paused([*argv, "--no-progress"], tmp_path / "ready")
     workers = _children(proc.pid)
     assert len(workers) == processes, workers
     proc.send_signal(signal.SIGKILL)
@@ -84,22 +68,9 @@ def test_kill_9_takes_the_workers_along(dataset, tmp_path, command, processes):
 def test_ctrl_c_on_sweep_with_workers_is_one_line(dataset, tmp_path):
     """Ctrl-C reaches the whole process group (the terminal sends it to every process): the
     workers ignore it and the parent stops them; the trials finished so far are kept."""
-    ready = tmp_path / "ready"
     argv = ["sweep", str(dataset), "--jobs", "2", "--grid", "sigma=1,1.5,2,2.5", "--out", str(tmp_path / "out")]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "tangle_viz.cli", *argv, "--method", "paper", "--no-progress"],
-        cwd=REPO,
-        env={**repo_env(), testhook.ENV: f"1:{ready}"},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, as a terminal's job
-    )
-    deadline = time.monotonic() + 120
-    while not ready.exists():
-        assert proc.poll() is None, proc.stderr.read()
-        assert time.monotonic() < deadline, "the run never reached its pause"
-        time.sleep(0.02)
+    argv += ["--method", "paper", "--no-progress"]
+    proc = start_paused(argv, tmp_path / "ready", start_new_session=True)  # its own process group, as a job
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
