@@ -131,7 +131,7 @@ def test_review_index_of_the_wrong_types(tmp_path, index):
     ],
 )
 def test_view_bad_ports(files, args, words):
-    proc = run_cli("detect", files / "x.png", "--save", files / "x.rrd", "--json", "/dev/null")
+    proc = run_cli("detect", files / "x.png", "--save", files / "x.rrd", "--json", files / "out.jsonl")
     assert proc.returncode == 0, proc.stderr
     one_line_error(run_cli("view", files / "x.rrd", "--web", *args), words, code=2)
 
@@ -154,7 +154,7 @@ def test_detect_viewer_that_is_not_there(files, args, words):
 
 @pytest.fixture(scope="module")
 def recording(files):
-    proc = run_cli("detect", files / "x.png", "--save", files / "ok.rrd", "--json", "/dev/null")
+    proc = run_cli("detect", files / "x.png", "--save", files / "ok.rrd", "--json", files / "out.jsonl")
     assert proc.returncode == 0, proc.stderr
     return files / "ok.rrd"
 
