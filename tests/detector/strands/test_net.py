@@ -22,6 +22,12 @@ def test_working_size_is_even_and_scaled_to_the_shorter_side():
     assert net.working_size((81, 101)) == (100, 80)  # small: its own size, made even
 
 
+def _checkerboard() -> np.ndarray:
+    """A printed colour checkerboard, 640x480 BGR uint8 (no scikit-image needed)."""
+    img, _ = backgrounds._checker(np.random.default_rng(7), 640, 480)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+
+
 def test_drawn_wires_are_wire_and_their_floor_is_not(demo_scene):
     p = net.wire_probability(demo_scene.image)
     assert p.shape == demo_scene.image.shape[:2] and p.dtype == np.float32
@@ -31,8 +37,7 @@ def test_drawn_wires_are_wire_and_their_floor_is_not(demo_scene):
 
 
 def test_a_printed_checkerboard_is_not_wire():
-    img, _ = backgrounds._checker(np.random.default_rng(7), 640, 480)
-    img = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    img = _checkerboard()
     otsu = strand_mask(img, Params(strands_wire_mask="otsu")).mask
     mask = strand_mask(img, Params()).mask
     assert otsu.mean() > 0.2  # Otsu passes the squares of one colour
@@ -42,7 +47,7 @@ def test_a_printed_checkerboard_is_not_wire():
 def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
     plain = strand_mask(demo_scene.image, Params())
     assert plain.source == "otsu" and plain.agreement is None  # Otsu's mask covers little: the network is not asked
-    busy_img = np.clip(backgrounds._checker(np.random.default_rng(7), 640, 480)[0] + 0.5, 0, 255).astype(np.uint8)
+    busy_img = _checkerboard()
     busy = strand_mask(busy_img, Params())
     assert busy.source == "net" and busy.agreement < 0.6
     otsu = strand_mask(busy_img, Params(strands_wire_mask="otsu"))
@@ -52,8 +57,8 @@ def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limit (README): a flat-coloured band far wider than the training scenes' wires, covering "
-    "more than 8% of a plain floor, is no wire to the network, and its mask replaces Otsu's exact one",
+    reason="known limit (docs/strands-method.md): a flat-coloured band far wider than the training scenes' "
+    "wires, covering more than 8% of a plain floor, is no wire to the network, and its mask replaces Otsu's exact one",
 )
 def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
     thick = np.full((240, 320, 3), 230, np.uint8)  # 12% of the image
@@ -63,8 +68,7 @@ def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
 
 
 def test_a_busy_floor_is_said_in_the_warnings():
-    img = np.clip(backgrounds._checker(np.random.default_rng(7), 640, 480)[0] + 0.5, 0, 255).astype(np.uint8)
-    r = detector.detect(img)
+    r = detector.detect(_checkerboard())
     assert any("background is busy" in w and "give --mask or --color" in w for w in r.warnings), r.warnings
 
 
@@ -86,7 +90,7 @@ def test_the_network_is_loaded_once_per_workspace_and_thread(demo_scene):
     assert Workspace().model("x", load) is not first
 
 
-def test_the_default_method_finds_the_demo_crossings_with_the_network(demo_scene):
+def test_the_default_method_still_finds_the_demo_crossings(demo_scene):
     r = detector.detect(demo_scene.image)
     assert len(r.tangles) == len(demo_scene.crossings)
 

@@ -112,12 +112,17 @@ def test_character_device_is_written_not_replaced(image, tmp_path):
     assert leftovers(tmp_path) == []
 
 
-def test_fifo_is_written_not_replaced(image, tmp_path):
-    fifo = tmp_path / "out.fifo"
+def _fifo_read_in_background(fifo):
+    """A FIFO at `fifo`, a started thread reading it whole, and the list its bytes go to."""
     os.mkfifo(fifo)
     got = []
     reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
     reader.start()
+    return fifo, reader, got
+
+
+def test_fifo_is_written_not_replaced(image, tmp_path):
+    fifo, reader, got = _fifo_read_in_background(tmp_path / "out.fifo")
     proc = run_cli("detect", image, "--json", fifo)
     assert proc.returncode == 0, proc.stderr
     reader.join(timeout=60)
@@ -126,11 +131,7 @@ def test_fifo_is_written_not_replaced(image, tmp_path):
 
 
 def test_recording_into_a_fifo(image, tmp_path):
-    fifo = tmp_path / "run.fifo"
-    os.mkfifo(fifo)
-    got = []
-    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
-    reader.start()
+    fifo, reader, got = _fifo_read_in_background(tmp_path / "run.fifo")
     proc = run_cli("detect", image, "--save", fifo)
     assert proc.returncode == 0, proc.stderr
     reader.join(timeout=60)
