@@ -139,7 +139,7 @@ class Params:
         choices=("net", "otsu"),
     )
     strands_net_threshold: float = _knob(
-        0.5, "0..1", "strands, 'net' wire mask: pixels with P(wire) at least this are wire", lo=0.01, hi=0.99
+        0.6, "0..1", "strands, 'net' wire mask: pixels with P(wire) at least this are wire", lo=0.01, hi=0.99
     )
     strands_net_support: float = _knob(
         0.2,
@@ -150,7 +150,7 @@ class Params:
         hi=1.0,
     )
     strands_net_agreement: float = _knob(
-        0.6,
+        0.75,
         "0..1",
         "strands, 'net' wire mask: Otsu's mask is used where at least this share of it agrees with the network "
         "(a plain floor), the network's otherwise (a busy one)",

@@ -10,7 +10,7 @@ network's working size (`detector.strands.net.working_scale`), random crops with
 turns and a gain. Seeds 3 and 5 are training data only: the development set is seed 1, the
 results' sets are seeds 2 (photo backgrounds) and 0 (classic), the mbest photographs are never
 seen. Fixed seed, one thread: the same data give the same weights on the same torch. The
-committed weights: these defaults (5000 steps of 8 crops of 128 px; about 17 minutes on one core),
+committed weights: these defaults (15000 steps of 8 crops of 128 px; about 63 minutes on one core),
 torch 2.13 CPU.
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
@@ -104,7 +104,7 @@ def build(torch):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+")
-    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--steps", type=int, default=15000)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--crop", type=int, default=128)
     ap.add_argument("--seed", type=int, default=0)

@@ -49,7 +49,7 @@ def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
     assert plain.source == "otsu" and plain.agreement is None  # Otsu's mask covers little: the network is not asked
     busy_img = _checkerboard()
     busy = strand_mask(busy_img, Params())
-    assert busy.source == "net" and busy.agreement < 0.6
+    assert busy.source == "net" and busy.agreement < Params().strands_net_agreement
     otsu = strand_mask(busy_img, Params(strands_wire_mask="otsu"))
     assert otsu.source == "otsu" and otsu.agreement is None and otsu.probability is None
     assert strand_mask(demo_scene.image, Params(colors=("red",))).source == "color"  # colours: Otsu and the filter
