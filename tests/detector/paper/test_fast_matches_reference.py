@@ -32,7 +32,9 @@ from tangle_viz.scenes import draw, synth
 TOL_PX = 1e-6
 TOL_DEG = 1e-6
 SYNTH_SEED = 7
-SYNTH = (0, 2, 3, 4, 6, 7, 9, 15)  # 320x240 photos of seed 7: cloth, concrete, wood, grass, gradient, tiles
+# 320x240 photos of seed 7, one of each background: concrete, wood, cloth, grass, gradient, tiles
+# (0 and 4, a second cloth and wood, added nothing the others do not reach)
+SYNTH = (2, 3, 6, 7, 9, 15)
 
 
 def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_viz.evaluation.bench.clutter_scene
@@ -316,8 +318,7 @@ def test_component_bound_never_undercounts_and_specks_change_no_patch():
 
 def test_batch_fit_equals_make_patch():
     image, params = case("clutter")
-    rec = Recorder()
-    reference.detect(image, params, rec)
+    rec = traced("clutter")[3]  # the reference's run on it
     contours = [p.contour for d in rec.of("patches") for p in d["patches"]][:800]
     assert len(contours) > 300
     length = np.array([len(c) for c in contours])
