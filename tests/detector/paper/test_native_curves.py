@@ -341,14 +341,21 @@ def test_bad_decide_buffers_raise_value_errors():
         )
 
 
+PHOTOGRAPHS = ("img23.jpg", "img42.jpg", "img47.jpg", "img58.jpg")
+
+
 @needs_native
 @needs_mbest
 def test_decisions_match_numpy_on_photographs():
-    # every window of real photographs: ties and near misses that drawn scenes do not make
+    # every window of real photographs: ties and near misses that drawn scenes do not make.
+    # These four of S3's 60 reach every line and branch of _curves.c, and every line of the
+    # numpy code, that all 60 reach (gcov and a line trace): a window with fewer than two
+    # curves through its point (img42), an angle that rounds to 180 degrees (img58)
     params = detector.Params(intersection_margin=0.0, min_crossing_angle_deg=40.0, on_curve_tolerance_px=0.7)
     decided = 0
-    for path in sorted(MBEST.glob("S3/images/*.jpg")):
-        img = cv2.imread(str(path))
+    for name in PHOTOGRAPHS:
+        img = cv2.imread(str(MBEST / "S3" / "images" / name))
+        assert img is not None, name
         b = otsu.thresholded_edge_maps(prepare(img, params).blurred)[0]
         h, w = b.shape[1:]
         boxes = np.array(window_boxes(w, h, 64, 64, 32), np.int64)
@@ -356,4 +363,4 @@ def test_decisions_match_numpy_on_photographs():
         fast, slow = _decide_both(b, boxes, cp, cw, params, (w, h))
         _same_decisions(fast, slow)
         decided += int(fast.valid.sum())
-    assert decided > 1000
+    assert decided > 400  # 458
