@@ -3,6 +3,7 @@ bit: each kernel on random and drawn inputs, and both methods end to end, C agai
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 
@@ -44,11 +45,18 @@ def numpy_only(monkeypatch):
     return off
 
 
+@functools.cache
+def _scene_images() -> tuple[np.ndarray, ...]:
+    """The demo scene, the x crossing and six synthetic photos, drawn once for the file (nine
+    tests use them); read-only, as helpers' scenes are."""
+    photos = [synth.make_image(np.random.default_rng([11, i]), (320, 240), True)[0] for i in range(6)]
+    for img in photos:
+        img.flags.writeable = False
+    return (demo_scene().image, x_crossing().image, *photos)
+
+
 def _scenes():
-    yield demo_scene().image
-    yield x_crossing().image
-    for i in range(6):
-        yield synth.make_image(np.random.default_rng([11, i]), (320, 240), True)[0]
+    yield from _scene_images()
 
 
 def _random_masks(rng, n):
