@@ -133,11 +133,12 @@ def test_images_without_crossings_have_none_drawn():
 
 
 def test_some_images_have_self_crossing_loops():
-    found = False
-    for i in range(6):
+    for i in range(6):  # the first that has one will do
         _, _, truth = synth.make_image(np.random.default_rng([9, i]), synth.SMALL, True)
-        found |= any(c["self"] for c in truth["crossings"])
-    assert found
+        if any(c["self"] for c in truth["crossings"]):
+            break
+    else:
+        pytest.fail("none of 6 images has a strand crossing itself")
 
 
 def test_cli_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
