@@ -10,6 +10,7 @@ The helpers at the top need no pytest fixture, so any recording can be checked t
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 import urllib.request
@@ -24,7 +25,7 @@ import rerun as rr
 from detector import Params
 from tangle_viz.scenes import draw
 from tangle_viz.viz.stream import write_recording
-from tangle_viz.viz.webview import CHROMIUM, _alive, _group_members, is_loopback, screenshot_recording, serve_recording
+from tangle_viz.viz.webview import CHROMIUM, _alive, _group_members, is_loopback, screenshot, serve_recording
 
 # --- fixture-free helpers --------------------------------------------------------------------------
 
@@ -38,10 +39,28 @@ def require_chromium() -> None:
     pytest.skip(f"{CHROMIUM} not installed")
 
 
+def lowest_priority(pid: int) -> None:
+    """`pid` at nice 19: every thread of it (setpriority on a pid sets its first thread only) and,
+    where the kernel groups the CPU by session (autogroup), its session too: the server runs in a
+    session of its own, which would otherwise get as much CPU as the whole test run (Linux)."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):  # a thread that ended meanwhile
+            os.setpriority(os.PRIO_PROCESS, int(task.name), 19)
+    with contextlib.suppress(OSError):  # no autogroup here
+        Path(f"/proc/{pid}/autogroup").write_text("19")
+
+
 def screenshot_or_skip(rrd_path, png_path, **screenshot_kw) -> np.ndarray:
-    """Serve `rrd_path`, screenshot it to `png_path`, return the screenshot (BGR)."""
+    """Serve `rrd_path`, screenshot it to `png_path`, return the screenshot (BGR).
+
+    As `screenshot_recording`, but the server gives the CPU to the browser: `rerun --web-viewer
+    FILE` (0.41) keeps one thread spinning at 100 % for as long as it serves: 50-70 CPU seconds
+    of a 90-second test here, beside the browser's 80-100 on two cores."""
     require_chromium()
-    screenshot_recording(rrd_path, png_path, **screenshot_kw)
+    with serve_recording(rrd_path) as viewer:
+        for pid in _group_members(viewer.process.pid):
+            lowest_priority(pid)
+        screenshot(viewer.url, png_path, **screenshot_kw)
     shot = cv2.imread(str(png_path), cv2.IMREAD_COLOR)
     assert shot is not None, f"no screenshot written to {png_path}"
     return shot
@@ -146,14 +165,22 @@ def test_web_viewer_shows_the_input_of_a_detector_recording(tmp_path, demo_scene
     # "filtered colour" view is a copy too, so only large scales count
     large = np.geomspace(0.5, 3.0, 40)
 
-    def input_drawn_large(shot):  # stop polling as soon as the main view shows the input
-        return (
-            tube_colour_mask(shot, RED).sum() >= 0.5 * red_in_input
-            and find_image(shot, scene.image, large).score >= 0.8
-        )
+    def input_drawn_large(shot):  # stop polling as soon as the check below holds
+        if tube_colour_mask(shot, RED).sum() < 0.25 * red_in_input:  # cheap: no red tube on screen yet
+            return False
+        try:
+            assert_shows_image(shot, scene.image, [RED, BLUE], scales=large)
+        except AssertionError:
+            return False
+        return True
 
+    # a window of 1120x700, not the README screenshots' 1600x1000: software rendering takes the
+    # longer the more pixels it fills (here some 20 % longer at 1600x1000); the main view shows
+    # the input at 0.82x there, found with a score of 0.85
     t0 = time.monotonic()
-    shot = screenshot_or_skip(rrd, tmp_path / "viewer.png", wait_s=400, ready=input_drawn_large)
+    shot = screenshot_or_skip(
+        rrd, tmp_path / "viewer.png", wait_s=400, size=(1120, 700), poll_s=0.25, ready=input_drawn_large
+    )
     print(f"screenshot took {time.monotonic() - t0:.1f} s")
 
     match = assert_shows_image(shot, scene.image, [RED, BLUE], scales=large)
