@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -148,8 +147,9 @@ def test_record_of_many_images_keeps_the_threads_bounded(tmp_path, monkeypatch, 
     def threads():
         return len(list(Path("/proc/self/task").iterdir()))
 
-    assert main(["detect", *paths[:3], "--record", "--json", os.devnull]) == 0
+    out = tmp_path / "tangles.json"  # a file of its own, not the machine's /dev/null
+    assert main(["detect", *paths[:3], "--record", "--json", str(out)]) == 0
     after_three = threads()
-    assert main(["detect", *paths, "--record", "--json", os.devnull]) == 0
+    assert main(["detect", *paths, "--record", "--json", str(out)]) == 0
     assert threads() <= after_three + 2
     assert all(has_blueprint(tmp_path / "recordings" / f"i{i}.rrd") for i in (0, 29))
