@@ -130,10 +130,8 @@ def test_review_index_of_the_wrong_types(tmp_path, index):
         (["--port", "45123", "--web-port", "45123"], "both 45123"),
     ],
 )
-def test_view_bad_ports(files, args, words):
-    proc = run_cli("detect", files / "x.png", "--save", files / "x.rrd", "--json", files / "out.jsonl")
-    assert proc.returncode == 0, proc.stderr
-    one_line_error(run_cli("view", files / "x.rrd", "--web", *args), words, code=2)
+def test_view_bad_ports(recording, args, words):
+    one_line_error(run_cli("view", recording, "--web", *args), words, code=2)
 
 
 @pytest.mark.parametrize(
