@@ -32,9 +32,10 @@ from tangle_viz.scenes import draw, synth
 TOL_PX = 1e-6
 TOL_DEG = 1e-6
 SYNTH_SEED = 7
-# 320x240 photos of seed 7, one of each background: concrete, wood, cloth, grass, gradient, tiles
-# (0 and 4, a second cloth and wood, added nothing the others do not reach)
-SYNTH = (2, 3, 6, 7, 9, 15)
+# 320x240 photos of seed 7: wood (JPEG) and grass. With the other cases they reach every line
+# and branch of the C code and every Python line, of detector/ and the oracle, that eight photos
+# (also cloth, concrete, gradient, tiles: seeds 0, 2, 4, 6, 9, 15) reached (gcov, a line trace)
+SYNTH = (3, 7)
 
 
 def clutter_image(size=(256, 192), seed=3, floor_share=1.0):  # see also tangle_viz.evaluation.bench.clutter_scene
