@@ -7,9 +7,9 @@
 
 The data: every image of the folders (their `*_label.png`: wire pixels are labelled > 0) at the
 network's working size (`detector.strands.net.working_scale`), random crops with flips, quarter
-turns and a gain. Seeds 3 and 5 are training data only: the development set is seed 1, the
-results' sets are seeds 2 (photo backgrounds) and 0 (classic), the mbest photographs are never
-seen. Fixed seed, one thread: the same data give the same weights on the same torch. The
+turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
+backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
+the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights on the same torch. The
 committed weights: these defaults (15000 steps of 8 crops of 128 px; about 63 minutes on one core),
 torch 2.13 CPU.
 
