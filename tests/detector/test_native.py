@@ -46,17 +46,13 @@ def numpy_only(monkeypatch):
 
 
 @functools.cache
-def _scene_images() -> tuple[np.ndarray, ...]:
+def _scenes() -> tuple[np.ndarray, ...]:
     """The demo scene, the x crossing and six synthetic photos, drawn once for the file (nine
     tests use them); read-only, as helpers' scenes are."""
     photos = [synth.make_image(np.random.default_rng([11, i]), (320, 240), True)[0] for i in range(6)]
     for img in photos:
         img.flags.writeable = False
     return (demo_scene().image, x_crossing().image, *photos)
-
-
-def _scenes():
-    yield from _scene_images()
 
 
 def _random_masks(rng, n):
