@@ -141,7 +141,7 @@ class NoRecording:
     def discard(self):
         pass
 
-    def close(self):
+    def close(self, anything=True):
         pass
 
 
@@ -205,7 +205,7 @@ def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures
                 bar.update(index + 1)
                 testhook.pause_point(index + 1)
         bar.close()
-        sinks.close()  # the shared recording appears under its name here
+        sinks.close(anything=failed < len(images))  # the shared recording appears under its name here
     except BaseException:
         # interrupted (Ctrl-C, SIGTERM) or failed: no recording may appear half-written
         if rec:

@@ -274,11 +274,15 @@ class Sinks:
         if self.viewer:
             self.viewer.stop()
 
-    def close(self) -> None:
+    def close(self, anything: bool = True) -> None:
+        """Finish the shared recording and wait on any viewer; `anything`: whether an image got
+        into it (when every image failed, no file is written: it would hold only the layout)."""
         if self.shared:
-            path = self.shared.close()
+            path = self.shared.close(keep=anything)
             if path:
                 print(f"recording written: {path}", file=sys.stderr)
+            elif not anything and self.shared.save:
+                print(f"no recording written to {self.shared.save}: every image failed", file=sys.stderr)
         if self.viewer:
             print(f"serving at {self.viewer.url} — press Ctrl-C to stop", file=sys.stderr)
             try:

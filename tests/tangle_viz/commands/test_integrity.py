@@ -45,6 +45,17 @@ def test_saved_recording_and_json_are_complete(images, tmp_path):
     assert proc.stdout == ""  # the JSON went to the file
 
 
+def test_no_recording_when_every_image_failed(tmp_path):
+    """--save with nothing readable: exit 1, one line on stderr per image, and no file (it would hold
+    only the layout); the JSON Lines still say what failed."""
+    out, js = tmp_path / "run.rrd", tmp_path / "run.jsonl"
+    proc = run_cli("detect", tmp_path / "missing.jpg", "--save", out, "--json", js)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "no recording written" in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.jsonl"]
+    assert "error" in json.loads(js.read_text())
+
+
 def test_per_image_recordings_skip_bad_images(images, tmp_path):
     """--record writes recordings/<name>.rrd per image; a bad image gets none, and no temp file stays."""
     small, _ = images
