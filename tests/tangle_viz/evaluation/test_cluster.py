@@ -93,12 +93,17 @@ def test_progress_bar_counts_the_cluster_results(tmp_path, dataset, local_cluste
 
 
 def _slow_square(x):
-    """A task that takes a while and counts how many run at once (the workers are threads here)."""
-    with _lock:
+    """A task that counts how many run at once (the workers are threads here). It waits until
+    `_want` have run at once (so two overlap for sure when two may), or 0.3 s with `_want` 1."""
+    with _changed:
         _running[0] += 1
         _running[1] = max(_running[1], _running[0])
         _started.append(x)
-    time.sleep(0.3)
+        _changed.notify_all()
+        if _want[0] > 1:
+            assert _changed.wait_for(lambda: _running[1] >= _want[0], 60), "the tasks never overlapped"
+    if _want[0] == 1:
+        time.sleep(0.3)  # long enough for a second task to start, were the limit not kept
     with _lock:
         _running[0] -= 1
     if x < 0:
@@ -107,18 +112,21 @@ def _slow_square(x):
 
 
 _lock = threading.Lock()
+_changed = threading.Condition(_lock)
 _running = [0, 0]  # now, most at once
+_want = [1]
 _started: list = []
 
 
-def _reset():
+def _reset(want=1):
     _running[:] = [0, 0]
+    _want[0] = want
     _started.clear()
 
 
 @pytest.mark.parametrize("limit, most", [(1, 1), (None, 2)])
 def test_limit_bounds_the_tasks_in_flight(local_cluster, limit, most):
-    _reset()
+    _reset(want=most)
     with tv_cluster.Cluster(local_cluster.scheduler_address) as cl:
         assert cl.threads() == 2
         got = list(cl.map_unordered(_slow_square, [1, 2, -3, 4], limit))
@@ -128,15 +136,42 @@ def test_limit_bounds_the_tasks_in_flight(local_cluster, limit, most):
     assert _running[1] == most
 
 
+def _gated_square(x):
+    """A task that waits at the gate (the test opens it), unless one of `_free` lets it through."""
+    with _lock:
+        _started.append(x)
+        free = _free[0] > 0
+        _free[0] -= free
+    if not free:
+        assert _gate.wait(60), "the test never opened the gate"
+    return x * x
+
+
+_gate = threading.Event()
+_free = [0]
+
+
+def until(condition, what, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.02)
+
+
 def test_stopping_early_cancels_the_pending_tasks(local_cluster):
     _reset()
+    _gate.clear()
+    _free[0] = 1
+    workers = list(local_cluster.workers.values())
     with tv_cluster.Cluster(local_cluster.scheduler_address) as cl:
-        results = cl.map_unordered(_slow_square, range(8))
-        next(results)
+        results = cl.map_unordered(_gated_square, range(8))
+        next(results)  # the one task let through; both workers then wait at the gate
         results.close()  # what Ctrl-C in the loop does (evaluate closes its iterator)
-        time.sleep(1.5)  # time for all eight to run (four rounds of two) had they not been cancelled
+        until(lambda: not local_cluster.scheduler.tasks, "the scheduler kept the tasks")
+        until(lambda: not any(w.state.ready for w in workers), "a worker kept tasks queued")
+        _gate.set()  # the two that had started finish; nothing else may start
         wait_idle(local_cluster)
-        assert len(_started) <= 4
+        assert len(_started) <= 3, _started
         assert not local_cluster.scheduler.tasks  # still connected, and nothing left on the scheduler
 
 
@@ -221,11 +256,14 @@ def test_a_cancelled_task_is_one_error(local_cluster):
     """What losing the scheduler looks like to the client: its tasks are cancelled."""
     distributed = pytest.importorskip("distributed")
     _reset()
+    _gate.clear()
+    _free[0] = 1
     with tv_cluster.Cluster(local_cluster.scheduler_address) as cl:
-        results = cl.map_unordered(_slow_square, range(6))
-        next(results)
+        results = cl.map_unordered(_gated_square, range(6))
+        next(results)  # the one let through: the others wait at the gate, unfinished
         others = [distributed.Future(key, cl.client) for key in list(cl.client.futures)]
         cl.client.cancel(others, reason="scheduler-connection-lost")
         with pytest.raises(InputError, match=r"tcp://.*: a task was cancelled \(scheduler-connection-lost\)"):
             list(results)
+        _gate.set()
         wait_idle(local_cluster)
