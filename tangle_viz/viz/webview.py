@@ -1,9 +1,9 @@
 """Serve a Rerun recording to the web viewer and photograph it with headless Chromium.
 
 Used for README screenshots and for the browser test, which checks that a recording really
-shows up in the viewer. The viewer is the `rerun` CLI's own web viewer (`--web-viewer`): it
-hosts the viewer page over HTTP on one port and the recording over gRPC on another; the page
-is told where the recording is by its `?url=` parameter.
+shows up in the viewer. The viewer is the `rerun` CLI's own web viewer (`--serve-web`): it
+hosts the viewer page over HTTP on one port and a live gRPC proxy on another, which a saved
+recording is streamed into; the page is told where the recording is by its `?url=` parameter.
 
     python -m tangle_viz.viz.webview RECORDING.rrd OUT.png     # screenshot
     python -m tangle_viz.viz.webview RECORDING.rrd --serve     # print the URL, serve until Ctrl-C
@@ -136,7 +136,7 @@ def _private_rerun_config(root: Path) -> dict[str, str]:
 
 @dataclass(eq=False)  # identity semantics: one object per running server
 class ServedViewer:
-    """A running `rerun --web-viewer` serving one recording. Stop it with `.stop()` or `with`."""
+    """A running `rerun --serve-web` serving one recording. Stop it with `.stop()` or `with`."""
 
     url: str  # open this in a browser
     grpc_url: str  # where the recording is streamed from (also usable by `rerun --connect`)
@@ -277,9 +277,12 @@ def serve_recording(
     workdir = Path(tempfile.mkdtemp(prefix="tangle-viz-webview-"))
     env = dict(os.environ, **_private_rerun_config(workdir))
     env["BROWSER"] = shutil.which("true") or "/bin/true"  # the CLI would open a browser window
-    # a file: the viewer serves it; no file: a live gRPC proxy that the SDK streams into
-    source = ["--web-viewer", str(rrd)] if rrd is not None else ["--serve-web"]
-    cmd = [str(rerun_executable()), *source, "--bind", bind, "--port", str(port), "--web-viewer-port", str(web_port)]
+    # a live gRPC proxy; a file is streamed into it below (`rerun --web-viewer FILE` would serve
+    # the file itself, but in 0.41 one of its threads then spins at 100% of a core while it runs)
+    cmd = [str(rerun_executable()), "--serve-web", "--bind", bind, "--port", str(port)]
+    cmd += ["--web-viewer-port", str(web_port)]
+    if rrd is not None:  # the proxy keeps what it was sent for viewers yet to come: all of it
+        cmd += ["--server-memory-limit", f"{max(1 << 30, 2 * rrd.stat().st_size)}B"]
     with open(workdir / "rerun.log", "wb") as log:
         process = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
@@ -295,10 +298,37 @@ def serve_recording(
     _running.add(viewer)
     try:
         _wait_until_serving(viewer, host, start_timeout_s)
+        if rrd is not None:
+            stream_file(rrd, viewer.grpc_url)
     except BaseException:
         viewer.stop()
         raise
     return viewer
+
+
+def stream_file(rrd: Path, grpc_url: str, timeout_s: float = 120.0) -> None:
+    """Send the saved recording `rrd` to the live proxy at `grpc_url`: each recording in it under
+    its own id, with the file's blueprint as its default blueprint, sent ahead of the data as a
+    live run sends it (so that the viewer opens with the saved layout, side panels and all)."""
+    import rerun as rr
+    import rerun_bindings
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(rrd))
+    blueprints = reader.blueprints()
+    for entry in reader.recordings():
+        layout = None
+        if blueprints:
+            native = rerun_bindings.new_blueprint(entry.application_id, make_default=False, make_thread_default=False)
+            bp = rr.RecordingStream._from_native(native)
+            memory = bp.memory_recording()
+            bp.send_chunks(reader.stream(store=blueprints[0]).to_chunks())
+            layout = memory.storage
+        rec = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
+        rerun_bindings.set_sinks([rr.GrpcSink(grpc_url)], default_blueprint=layout, recording=rec.to_native())
+        rec.send_chunks(reader.stream(store=entry).to_chunks())
+        rec.flush(timeout_sec=timeout_s)
+        rec.disconnect()
 
 
 def serve_live(bind: str = "127.0.0.1", port: int | None = None, web_port: int | None = None) -> ServedViewer:

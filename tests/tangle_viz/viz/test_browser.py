@@ -25,7 +25,14 @@ import rerun as rr
 from detector import Params
 from tangle_viz.scenes import draw
 from tangle_viz.viz.stream import write_recording
-from tangle_viz.viz.webview import CHROMIUM, _alive, _group_members, is_loopback, screenshot, serve_recording
+from tangle_viz.viz.webview import (
+    CHROMIUM,
+    _alive,
+    _group_members,
+    is_loopback,
+    screenshot_recording,
+    serve_recording,
+)
 
 # --- fixture-free helpers --------------------------------------------------------------------------
 
@@ -39,31 +46,23 @@ def require_chromium() -> None:
     pytest.skip(f"{CHROMIUM} not installed")
 
 
-def lowest_priority(pid: int) -> None:
-    """`pid` at nice 19: every thread of it (setpriority on a pid sets its first thread only) and,
-    where the kernel groups the CPU by session (autogroup), its session too: the server runs in a
-    session of its own, which would otherwise get as much CPU as the whole test run (Linux)."""
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        with contextlib.suppress(OSError):  # a thread that ended meanwhile
-            os.setpriority(os.PRIO_PROCESS, int(task.name), 19)
-    with contextlib.suppress(OSError):  # no autogroup here
-        Path(f"/proc/{pid}/autogroup").write_text("19")
-
-
 def screenshot_or_skip(rrd_path, png_path, **screenshot_kw) -> np.ndarray:
-    """Serve `rrd_path`, screenshot it to `png_path`, return the screenshot (BGR).
-
-    As `screenshot_recording`, but the server gives the CPU to the browser: `rerun --web-viewer
-    FILE` (0.41) keeps one thread spinning at 100 % for as long as it serves: 50-70 CPU seconds
-    of a 90-second test here, beside the browser's 80-100 on two cores."""
+    """Serve `rrd_path`, screenshot it to `png_path`, return the screenshot (BGR); skip without Chromium."""
     require_chromium()
-    with serve_recording(rrd_path) as viewer:
-        for pid in _group_members(viewer.process.pid):
-            lowest_priority(pid)
-        screenshot(viewer.url, png_path, **screenshot_kw)
+    screenshot_recording(rrd_path, png_path, **screenshot_kw)
     shot = cv2.imread(str(png_path), cv2.IMREAD_COLOR)
     assert shot is not None, f"no screenshot written to {png_path}"
     return shot
+
+
+def cpu_seconds(pids) -> float:
+    """User and system CPU time of the processes `pids` so far (Linux /proc)."""
+    ticks = 0
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            ticks += int(fields[11]) + int(fields[12])  # utime, stime: fields 14 and 15 of stat
+    return ticks / os.sysconf("SC_CLK_TCK")
 
 
 def write_image_recording(path, image_bgr: np.ndarray, entity: str = "input/image") -> None:
@@ -204,6 +203,10 @@ def test_served_viewer_answers_and_stops_completely(tmp_path):
             assert b"Rerun" in response.read()
         members = _alive(_group_members(viewer.process.pid))
         assert len(members) >= 2  # the Python wrapper and the real rerun binary
+        # serving, idle: next to no CPU (`rerun --web-viewer FILE` spun a thread at 100 %)
+        before = cpu_seconds(members)
+        time.sleep(2.0)
+        assert cpu_seconds(members) - before < 0.5
     assert viewer.process.poll() is not None
     assert _alive(members) == []
     with pytest.raises(OSError):
