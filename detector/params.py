@@ -130,15 +130,6 @@ class Params:
     strands_min_area_px: int = _knob(
         300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
     )
-    strands_otsu_low: float = _knob(
-        0.8,
-        "0..1",
-        "strands, Otsu's wire mask without --color: grown into the 8-connected pixels whose colour difference "
-        "is at least this share of Otsu's threshold (hysteresis: faint stretches of a wire that reach a clear "
-        "part); 1: not grown",
-        lo=0.0,
-        hi=1.0,
-    )
     strands_wire_mask: str = _knob(
         "net",
         "-",

@@ -3,11 +3,10 @@
 Without colour hints the background is taken to be plain or finely textured, varying only
 slowly (the mBEST photographs: tubes on black; a floor, a table): it is estimated by a wide
 median filter, a pixel's *foreground score* is its colour difference to that estimate, and
-Otsu's threshold on the score splits wire from background (grown by hysteresis into the
-fainter stretches of the same wires); where that mask does not look like wires (a busy floor),
-the wire network's (`strands.net`) replaces it. With `--color` the colour filter of Section III
-(`detector.common.color.color_mask`) keeps the wires of interest among those pixels; an external
-mask wins over both.
+Otsu's threshold on the score splits wire from background; where that mask does not look like
+wires (a busy floor), the wire network's (`strands.net`) replaces it. With `--color` the colour filter of
+Section III (`detector.common.color.color_mask`) keeps the wires of interest among those pixels; an
+external mask wins over both.
 The clean-up closes thin dark lines (a tube's rim drawn across the tube below it), opens away
 parts narrower than a wire (grout lines, wood grain), fills small holes (highlights, a rope's
 grooves) and drops specks.
@@ -44,7 +43,6 @@ class StrandMask:
     colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
     probability: np.ndarray | None = None  # float32 HxW: P(wire) from the network (strands_wire_mask "net")
     agreement: float | None = None  # share of Otsu's mask near the network's wires (strands_wire_mask "net")
-    low_threshold: float | None = None  # Otsu's mask grown into the score's pixels at least this (hysteresis)
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -111,12 +109,6 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         agreement = np.count_nonzero(raw & near) / otsu_px
         if agreement < params.strands_net_agreement:
             raw, source = prob >= params.strands_net_threshold, "net"
-    low = None
-    if source == "otsu" and not params.colors and params.strands_otsu_low < 1:
-        # a wire close to the floor's colour passes Otsu's threshold only in stretches: where they
-        # run on a little below it, they are the same wire (Canny's hysteresis, as for edges)
-        low = params.strands_otsu_low * t
-        raw = hysteresis(raw, score >= low)
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
@@ -130,17 +122,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         params.strands_min_area_px,
         params.strands_max_hole_px,
     )
-    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, low)
-
-
-def hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
-    """The 8-connected components of `weak` (bool, holding `strong`) that hold a pixel of `strong`
-    (Canny, "A computational approach to edge detection", IEEE PAMI 1986: edge linking)."""
-    n, labels = cv2.connectedComponents(weak.view(np.uint8), connectivity=8)
-    keep = np.zeros(n, bool)
-    keep[labels[strong]] = True
-    keep[0] = False
-    return keep[labels]
+    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement)
 
 
 def _near(support: np.ndarray, shape) -> np.ndarray:

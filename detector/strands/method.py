@@ -151,7 +151,6 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             source=sm.source,
             probability=sm.probability,
             agreement=sm.agreement,
-            low_threshold=sm.low_threshold,
         )
     warnings = []
     if sm.color_coverage is not None and sm.color_coverage > 0.5:

@@ -19,7 +19,7 @@ class StrandsLogger(TraceLogger):
     # walks the crossings one by one.
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
-    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None, low_threshold=None):
+    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
         if score is not None:
@@ -28,8 +28,6 @@ class StrandsLogger(TraceLogger):
             p = np.clip(probability * 255.0 + 0.5, 0, 255).astype(np.uint8)
             self.rec.log("strands/net_probability", rr.Image(p, color_model="L").compress(jpeg_quality=90))
         otsu = f"Otsu threshold {threshold:.0f} on the colour difference to the background (strands/score)"
-        if low_threshold is not None:
-            otsu += f", grown into the pixels at least {low_threshold:.0f} that touch it"
         agreed = (
             ""
             if agreement is None

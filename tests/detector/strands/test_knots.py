@@ -125,7 +125,7 @@ def test_on_drawn_tubes_the_plan_lifts_the_tube_on_top():
     (g,) = r.groups
     (m,) = g.plan
     assert m.strand == r.tangles[0].over_strand and m.over and m.crossing == 0
-    assert tuple(round(v, 6) for v in m.at) in [tuple(round(v, 6) for v in e) for e in r.strands[m.strand].ends]
+    assert tuple(m.at) in [tuple(round(v, 6) for v in e) for e in r.strands[m.strand].ends]
 
 
 @pytest.mark.parametrize("name, moves", [("ring_and_line", 2), ("rings_linked", 0), ("curl", 1)])

@@ -25,7 +25,7 @@ from detector.strands.cues import (
     shadow_cue,
 )
 from detector.strands.junctions import _least_squares_poly, candidates
-from detector.strands.mask import hysteresis, strand_mask
+from detector.strands.mask import strand_mask
 from detector.strands.skeleton import (
     POPCOUNT,
     RING,
@@ -196,31 +196,6 @@ def test_trace_events_come_in_order_and_agree_with_the_result():
     p = cue["probability"]
     assert result.tangles[0].confidence == pytest.approx(max(p, 1 - p))
     assert rec.of("tangles")[0]["tangles"] == result.tangles
-
-
-def test_hysteresis_keeps_the_weak_parts_that_touch_a_strong_one():
-    weak = np.zeros((20, 30), bool)
-    weak[2:5, 2:28] = True  # a band, strong at its left end only
-    weak[10:13, 2:28] = True  # a band with nothing strong in it
-    weak[16, 2] = weak[17, 3] = True  # diagonal neighbours: 8-connected
-    strong = np.zeros_like(weak)
-    strong[3, 3] = strong[16, 2] = True
-    grown = hysteresis(strong, weak)
-    assert grown[2:5, 2:28].all() and not grown[10:13].any()
-    assert grown[17, 3] and grown.sum() == 3 * 26 + 2
-
-
-def test_otsus_mask_grows_into_the_faint_stretch_of_a_wire():
-    """A wire that fades towards one end: the stretch just under Otsu's threshold that runs on
-    from the clear part joins the mask; `strands_otsu_low` 1 turns that off."""
-    img = np.full((120, 200, 3), 128, np.uint8)
-    for x in range(20, 180):
-        img[50:62, x] = 128 - int(90 * (1.0 - (x - 20) / 200.0))  # contrast falling from 90 to 18
-    off = strand_mask(img, Params(strands_otsu_low=1.0))
-    on = strand_mask(img, Params())
-    assert off.low_threshold is None and on.low_threshold == pytest.approx(0.8 * on.threshold)
-    assert (on.mask >= off.mask).all() and on.mask[50:62].sum() > off.mask[50:62].sum()
-    assert not on.mask[:40].any() and not on.mask[72:].any()  # the floor stays out
 
 
 def test_colour_hint_replaces_otsu():
