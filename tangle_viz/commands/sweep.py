@@ -15,7 +15,7 @@ from tangle_viz.errors import UsageError
 from tangle_viz.evaluation import metrics as M
 from tangle_viz.evaluation import sweep as S
 from tangle_viz.evaluation.cluster import check as check_cluster
-from tangle_viz.evaluation.evaluate import Progress
+from tangle_viz.evaluation.evaluate import Progress, load_samples
 from tangle_viz.evaluation.workers import capped
 
 
@@ -93,7 +93,7 @@ def main(argv) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
-    samples = S.load_samples(args.dataset, args.limit, base.max_megapixels)
+    samples = load_samples(args.dataset, args.limit, base.max_megapixels)
     plan = S.Plan(str(args.dataset), samples, method, radius, axes, base, proposer, args.objective)
 
     # nothing is written before the data set loaded and the cluster answered

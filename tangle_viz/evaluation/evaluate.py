@@ -186,7 +186,7 @@ def load_samples(dataset, limit: int | None = None, max_megapixels: float | None
         msg = str(e)
         raise UsageError(msg if str(dataset) in msg else f"{dataset}: {msg}") from None
     except (OSError, KeyError, TypeError) as e:
-        raise UsageError(f"{shown(dataset)}: cannot load data set ({e})") from None
+        raise UsageError(f"{shown(dataset)}: cannot load data set ({' '.join(str(e).split())})") from None
     samples = list(samples)[:limit] if limit else list(samples)
     if not samples:
         raise UsageError(f"{shown(dataset)}: no images")

@@ -31,7 +31,7 @@ from pathlib import Path
 from detector import Params
 from tangle_viz import testhook
 from tangle_viz.config import parse_value, to_toml
-from tangle_viz.errors import UsageError, shown
+from tangle_viz.errors import UsageError
 from tangle_viz.evaluation.cluster import Cluster
 from tangle_viz.imageio import write_json_atomic, write_text_atomic
 
@@ -485,24 +485,6 @@ def _csv(v):
 
 
 # --- a sweep ------------------------------------------------------------------------------------------
-
-
-def load_samples(dataset: str, limit, max_megapixels: float | None = None):
-    """The data set's samples (the first `limit`, labels within `max_megapixels`); UsageError (exit 2, as in
-    eval) when unreadable or empty."""
-    from tangle_viz.evaluation.datasets import load_dataset
-
-    try:
-        # the limit applies per label set there
-        samples = list(load_dataset(dataset, limit=limit, max_megapixels=max_megapixels))
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-    except (OSError, KeyError, TypeError) as e:
-        raise UsageError(f"{shown(dataset)}: cannot load data set ({' '.join(str(e).split())})") from None
-    samples = samples[:limit] if limit else samples
-    if not samples:
-        raise UsageError(f"{shown(dataset)}: no images")
-    return samples
 
 
 def make_runner(cluster: str | None, jobs: int | None, samples):
