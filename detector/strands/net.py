@@ -6,8 +6,10 @@ background and loses the wires whose colour is close to the floor's. A wire is a
 constant width bounded by two parallel edges and shaded as a cylinder; seven convolutions learn
 that from the synthetic scenes (`tools/train_wire_net.py`: the data, the seed, the loss).
 
-The network works at a fixed size, the image's shorter side at `WORKING_PX` (smaller images at
-their own size), in two parts (`GRAPH` below):
+The network was trained at a fixed size, the image's shorter side at `WORKING_PX` (smaller images
+at their own size); P(wire) is the larger of its outputs at that size and at `SCALES` times it
+(1.5: thin wires, two or three working pixels wide, resolve there; wide tubes at the training
+size; measured in docs/evaluation.md, issue 16 round 5). The network, in two parts (`GRAPH`):
 
 - a 3x3 convolution at the working size (16 channels: edges, colours) and a strided one to half
   of it, then three 3x3 convolutions there dilated 2, 4 and 8: the context module of Yu and
@@ -19,7 +21,8 @@ their own size), in two parts (`GRAPH` below):
   then bilinear to the image's size.
 
 Run by OpenCV's DNN module from `wire_net.onnx` (10 k weights, 42 KB) beside this file; loaded once
-per `Workspace` and thread. Where it is used: `strands.mask.strand_mask`.
+per `Workspace` and thread (OpenCV fits a read network to each input size). Where it is used:
+`strands.mask.strand_mask`.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ import numpy as np
 
 from detector.workspace import DEFAULT
 
-WORKING_PX = 240
+WORKING_PX = 240  # the training size (tools/train_wire_net.py)
+SCALES = (1.0, 1.5)  # where it runs, times WORKING_PX: P(wire) is the larger
 PATH = os.path.join(os.path.dirname(__file__), "wire_net.onnx")
 # The network, op by op: ("conv", name, input, in channels, out channels, kernel, stride, dilation,
 # ReLU?), ("up", name, input): nearest, twice the size, ("add", name, a, b, ReLU?). The last op's
@@ -52,28 +56,31 @@ CONVS = tuple(op for op in GRAPH if op[0] == "conv")
 MULTIPLE = 2 ** sum(op[0] == "up" for op in GRAPH)  # the working size's sides: each "up" doubles exactly
 
 
-def working_scale(shape) -> float:
-    """The factor from an image of `shape` (h, w) to the network's working size."""
-    return min(1.0, WORKING_PX / min(shape[:2]))
+def working_scale(shape, scale: float = 1.0) -> float:
+    """The factor from an image of `shape` (h, w) to the network's working size (times `scale`)."""
+    return min(1.0, scale * WORKING_PX / min(shape[:2]))
 
 
-def working_size(shape) -> tuple[int, int]:
+def working_size(shape, scale: float = 1.0) -> tuple[int, int]:
     """(w, h) of the working image: multiples of `MULTIPLE`, so that the context maps back exactly."""
-    s, m = working_scale(shape), MULTIPLE
+    s, m = working_scale(shape, scale), MULTIPLE
     h, w = shape[:2]
     return max(m, m * round(w * s / m)), max(m, m * round(h * s / m))
 
 
 def wire_probability(image: np.ndarray, ws=DEFAULT) -> np.ndarray:
-    """float32 HxW P(wire) of a BGR uint8 image, at its full size (bilinear from the working size)."""
+    """float32 HxW P(wire) of a BGR uint8 image, at its full size: the larger of the network's
+    outputs at the working sizes of `SCALES` (each bilinear to the full size)."""
     h, w = image.shape[:2]
-    size = working_size(image.shape)
-    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA) if size != (w, h) else image
-    blob = cv2.dnn.blobFromImage(small, 1.0 / 255.0, mean=(127.5, 127.5, 127.5))  # x / 255 - 0.5, NCHW
     net = ws.model(PATH, cv2.dnn.readNetFromONNX)
-    net.setInput(blob)
-    p = net.forward()[0, 0]
-    return cv2.resize(p, (w, h), interpolation=cv2.INTER_LINEAR) if size != (w, h) else p
+    out = None
+    for size in dict.fromkeys(working_size(image.shape, s) for s in SCALES):  # the same size once
+        small = cv2.resize(image, size, interpolation=cv2.INTER_AREA) if size != (w, h) else image
+        net.setInput(cv2.dnn.blobFromImage(small, 1.0 / 255.0, mean=(127.5, 127.5, 127.5)))  # x / 255 - 0.5
+        p = net.forward()[0, 0]
+        p = cv2.resize(p, (w, h), interpolation=cv2.INTER_LINEAR) if size != (w, h) else p
+        out = p if out is None else np.maximum(out, p, out=out)
+    return out
 
 
 def onnx_model(weights: dict):

@@ -22,6 +22,19 @@ def test_working_size_is_even_and_scaled_to_the_shorter_side():
     assert net.working_size((81, 101)) == (100, 80)  # small: its own size, made even
 
 
+def test_p_wire_is_the_larger_of_the_two_working_sizes(monkeypatch):
+    img = np.full((720, 960, 3), 170, np.uint8)
+    cv2.polylines(img, [np.array([[40, 600], [300, 200], [620, 520], [920, 120]], np.int32)], False, (60, 60, 60), 5)
+    both = net.wire_probability(img)
+    alone = []
+    for scale in net.SCALES:
+        monkeypatch.setattr(net, "SCALES", (scale,))
+        alone.append(net.wire_probability(img))
+    assert net.working_size(img.shape) == (320, 240) and net.working_size(img.shape, 1.5) == (480, 360)
+    np.testing.assert_allclose(both, np.maximum(*alone), atol=1e-6)
+    assert not np.allclose(alone[0], alone[1], atol=0.05)  # the two sizes do see it differently
+
+
 def _checkerboard() -> np.ndarray:
     """A printed colour checkerboard, 640x480 BGR uint8 (no scikit-image needed)."""
     img, _ = backgrounds._checker(np.random.default_rng(7), 640, 480)
