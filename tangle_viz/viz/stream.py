@@ -192,22 +192,26 @@ class Stream:
         self.close(keep=False)
 
 
-_blueprints = None  # the one stream this process logs blueprints to (see _blueprint_storage)
+_blueprints: dict = {}  # application id -> the one stream this process logs its blueprints to
+
+
+def blueprint_stream(app_id: str = APP_ID) -> rr.RecordingStream:
+    """The process's blueprint stream for `app_id`: give it a fresh sink (`memory_recording`)
+    for each layout. `rr.RecordingStream.set_sinks(default_blueprint=bp)` makes a new blueprint
+    stream each time, whose threads the SDK (0.41) never ends, even once dropped: `detect
+    --record` of 500 images held 2000 threads."""
+    if app_id not in _blueprints:
+        native = rerun_bindings.new_blueprint(app_id, make_default=False, make_thread_default=False)
+        _blueprints[app_id] = rr.RecordingStream._from_native(native)
+        _blueprints[app_id].set_time("blueprint", sequence=0)
+    return _blueprints[app_id]
 
 
 def _blueprint_storage(blueprint):
-    """`blueprint` logged into a fresh memory sink, for `set_sinks(default_blueprint=...)`.
-
-    `rr.RecordingStream.set_sinks(default_blueprint=bp)` makes a new blueprint stream each time,
-    whose threads the SDK (0.41) never ends, even once dropped: `detect --record` of 500 images
-    held 2000 threads. Here one blueprint stream serves every recording, a new sink each time."""
-    global _blueprints
-    if _blueprints is None:
-        native = rerun_bindings.new_blueprint(APP_ID, make_default=False, make_thread_default=False)
-        _blueprints = rr.RecordingStream._from_native(native)
-        _blueprints.set_time("blueprint", sequence=0)
-    memory = _blueprints.memory_recording()
-    blueprint.to_blueprint()._log_to_stream(_blueprints)
+    """`blueprint` logged into a fresh memory sink, for `set_sinks(default_blueprint=...)`."""
+    stream = blueprint_stream()
+    memory = stream.memory_recording()
+    blueprint.to_blueprint()._log_to_stream(stream)
     return memory.storage
 
 

@@ -306,9 +306,6 @@ def serve_recording(
     return viewer
 
 
-_layouts: dict = {}  # application id -> the blueprint stream `stream_file` sends layouts with
-
-
 def stream_file(rrd: Path, grpc_url: str, timeout_s: float = 120.0) -> None:
     """Send the saved recording `rrd` to the live proxy at `grpc_url`: each recording in it under
     its own id, with the file's blueprint as its default blueprint, sent ahead of the data as a
@@ -317,19 +314,14 @@ def stream_file(rrd: Path, grpc_url: str, timeout_s: float = 120.0) -> None:
     import rerun_bindings
     from rerun.chunk import RrdReader
 
+    from tangle_viz.viz.stream import blueprint_stream
+
     reader = RrdReader(str(rrd))
     blueprints = reader.blueprints()
     for entry in reader.recordings():
         layout = None
         if blueprints:
-            # one blueprint stream per application, a new memory sink each time (as
-            # `stream._blueprint_storage`: the SDK never ends a blueprint stream's threads)
-            if entry.application_id not in _layouts:
-                native = rerun_bindings.new_blueprint(
-                    entry.application_id, make_default=False, make_thread_default=False
-                )
-                _layouts[entry.application_id] = rr.RecordingStream._from_native(native)
-            bp = _layouts[entry.application_id]
+            bp = blueprint_stream(entry.application_id)
             memory = bp.memory_recording()
             bp.send_chunks(reader.stream(store=blueprints[0]).to_chunks())
             layout = memory.storage
