@@ -157,6 +157,14 @@ class Params:
         lo=0.0,
         hi=1.0,
     )
+    strands_net_keep: float = _knob(
+        0.5,
+        "0..1",
+        "strands: a skeleton branch of Otsu's mask is kept, whatever its shape, where the wire network was asked "
+        "and its median P(wire) along the branch is at least this",
+        lo=0.05,
+        hi=1.0,
+    )
     strands_min_wire_probability: float = _knob(
         0.3,
         "0..1",

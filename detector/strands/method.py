@@ -180,7 +180,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
     if judged:
         # the skeleton judged branch by branch as wire; what is dropped leaves the mask and the
         # skeleton, and the rest of the skeleton is pruned afresh
-        wm = wire_mask(img, raw, wire, whole, radius_map, params, regions)
+        wm = wire_mask(img, raw, wire, whole, radius_map, params, regions, net=sm.probability)
         prob_map = wm.probability
         said = wire_warnings(wm, coverage, sm.source == "color")
         warnings += said

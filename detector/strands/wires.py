@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from detector.strands.net import working_scale
+
 
 @dataclass(frozen=True)
 class BranchVerdict:
@@ -179,10 +181,11 @@ def drop_wide_regions(mask: np.ndarray, dist: np.ndarray, params):
     return out, regions
 
 
-def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None) -> WireMask:
+def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None, net=None) -> WireMask:
     """Judge the skeleton `graph` (`skeleton.build_graph`'s of `mask`, the raw Otsu mask `raw` less
     its wide `regions`) branch by branch (see the module's doc); `dist`: `mask`'s distance to
-    background; `gray`: the image's `luminance`, if made already. The kept mask drops the pixels
+    background; `gray`: the image's `luminance`, if made already; `net`: the wire network's P(wire)
+    (`strands.net`), where it was asked. The kept mask drops the pixels
     whose nearest skeleton pixel is on a dropped branch (or at a junction none of whose branches
     was kept); `WireMask.skeleton` is the skeleton less those."""
     h, w = raw.shape
@@ -193,7 +196,7 @@ def wire_mask(image, raw, mask, graph, dist, params, regions=(), gray=None) -> W
     region_px = raw_count - int(np.count_nonzero(mask))
     scale = float(np.hypot(w, h)) / 800.0  # the knobs are set at 640x480
     g = luminance(image) if gray is None else gray
-    verdicts, blob_px = _judge(graph, dist, g, params, scale)
+    verdicts, blob_px = _judge(graph, dist, g, params, scale, net)
     # P(wire) on the skeleton: each branch's on its pixels, 1 on the junctions (judged by their
     # branches), 0 off the skeleton
     prob = np.zeros((h, w), np.float32)
@@ -290,9 +293,11 @@ def segment_quantiles(values: np.ndarray, seg: np.ndarray, n_seg: int, qs) -> li
     return out
 
 
-def _judge(graph, dist, gray, params, scale):
+def _judge(graph, dist, gray, params, scale, net=None):
     """Verdicts of every branch (measured over all their pixels at once), and the pixel count
-    dropped as blobs."""
+    dropped as blobs. With `net` (P(wire) of the wire network), a branch the network sees as wire
+    (its median, within a working pixel of the branch, at least `strands_net_keep`) is kept
+    whatever its shape says: a thin wire whose mask holds its shadow too looks flat."""
     branches = graph.branches
     if not branches:
         return [], 0
@@ -365,6 +370,10 @@ def _judge(graph, dist, gray, params, scale):
         "free_ends": free,
     }
     p, weakest = wire_probabilities(feats)
+    if net is not None:
+        feats["wire_network"] = segment_quantiles(_grown(net)[pts[:, 1], pts[:, 0]], owner, nb, [0.5])[0]
+        rescued = feats["wire_network"] >= params.strands_net_keep
+        p = np.where(rescued, np.maximum(p, feats["wire_network"]), p)
     min_p = params.strands_min_wire_probability
     verdicts = []
     blob_px = 0
@@ -373,7 +382,7 @@ def _judge(graph, dist, gray, params, scale):
     for bi, b in enumerate(branches):
         f = dict(zip(names, rows[bi]))
         pb = float(p[bi])
-        if pb >= min_p:
+        if pb >= min_p or (net is not None and rescued[bi]):
             why = ""
         elif free[bi] == 2 and f["elongation"] < 2.0:
             why = f"short and wide: a blob ({f['elongation']:.1f} widths long); P(wire) {pb:.2f}"
@@ -395,6 +404,13 @@ def _judge(graph, dist, gray, params, scale):
         )
     verdicts = _keep_bridges(branches, verdicts, params)
     return verdicts, blob_px
+
+
+def _grown(prob: np.ndarray) -> np.ndarray:
+    """P(wire) at its largest within one working pixel of the network (`net.working_scale`): the
+    skeleton of a mask that holds a shadow runs beside the wire's axis."""
+    r = max(1, round(1 / working_scale(prob.shape)))
+    return cv2.dilate(prob, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
 
 
 def _keep_bridges(branches, verdicts, params):

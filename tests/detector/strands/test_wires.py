@@ -245,3 +245,28 @@ def test_a_small_image_keeps_its_wires(size):
     result = detector.detect(draw.x_crossing(size, length=min(size) - 10).image)
     assert len(result.tangles) == 1
     assert not result.warnings
+
+
+def test_a_branch_the_wire_network_sees_as_wire_is_kept_whatever_its_shape():
+    """The blotch's branch, dropped by its shape, is kept where the network's P(wire) along it is at
+    least `strands_net_keep`, and not where it is below; no network map: dropped."""
+    from detector.strands import skeleton
+
+    scene = _blotched_crossing()
+    mask = detector.strands.mask.strand_mask(scene.image, Params()).mask
+    dist = skeleton.distance_to_background(mask)
+    graph = skeleton.build_graph(skeleton.thin(mask))
+    near_blotch = np.zeros(mask.shape, np.float32)
+    near_blotch[360:440, 40:140] = 0.7
+
+    def blotch(net, **kw):
+        wm = wires.wire_mask(scene.image, mask, mask, graph, dist, Params(**kw), net=net)
+        return [b for b in wm.branches if np.hypot(*(b.path.mean(axis=0) - (90, 400))) < 30], wm
+
+    dropped, wm = blotch(None)
+    assert dropped and not any(b.kept for b in dropped) and not wm.mask[400, 90]
+    kept, wm = blotch(near_blotch)
+    assert kept and all(b.kept and b.features["wire_network"] == pytest.approx(0.7) for b in kept)
+    assert wm.mask[400, 90]
+    still, _ = blotch(near_blotch, strands_net_keep=0.8)
+    assert not any(b.kept for b in still)
