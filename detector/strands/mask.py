@@ -43,6 +43,7 @@ class StrandMask:
     colored: np.ndarray | None = None  # bool HxW: what the colour filter alone passed (with --color)
     probability: np.ndarray | None = None  # float32 HxW: P(wire) from the network (strands_wire_mask "net")
     agreement: float | None = None  # share of Otsu's mask near the network's wires (strands_wire_mask "net")
+    added: np.ndarray | None = None  # bool HxW: the network's wires joined to Otsu's mask (`missing_wires`)
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -98,7 +99,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     score = foreground_score(image, lab, ws)
     t = float(otsu_threshold(score))
     raw, source, coverage, colored, prob = score >= t, "otsu", None, None, None
-    agreement = None
+    agreement = added = None
     otsu_px = np.count_nonzero(raw)
     if params.strands_wire_mask == "net" and not params.colors and otsu_px > BUSY_COVERAGE * raw.size:
         # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
@@ -109,6 +110,9 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         agreement = np.count_nonzero(raw & near) / otsu_px
         if agreement < params.strands_net_agreement:
             raw, source = prob >= params.strands_net_threshold, "net"
+        else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
+            added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)
+            raw = raw | added
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
@@ -122,7 +126,24 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         params.strands_min_area_px,
         params.strands_max_hole_px,
     )
-    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement)
+    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added)
+
+
+def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.ndarray:
+    """The network's wires that Otsu's mask misses: the pieces of `net` (bool HxW) more than two
+    working pixels from `otsu` with at least `min_area_px` pixels (a wire of its own, not the
+    network's rim along one of Otsu's wires), grown back within `net` by three working pixels so
+    that they meet the wires they cross (issue 16, round 6: a pale rope on a woven floor)."""
+    r = max(1, round(1 / working_scale(net.shape)))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * r + 1, 4 * r + 1))
+    far = net.view(np.uint8) & ~cv2.dilate(otsu.view(np.uint8), k) & 1
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(far, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_area_px
+    keep[0] = False
+    if not keep.any():
+        return np.zeros_like(otsu)
+    grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (6 * r + 1, 6 * r + 1))
+    return cv2.dilate(keep[lab].view(np.uint8), grow).view(bool) & net
 
 
 def _near(support: np.ndarray, shape) -> np.ndarray:

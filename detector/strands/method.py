@@ -151,6 +151,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             source=sm.source,
             probability=sm.probability,
             agreement=sm.agreement,
+            added=sm.added,
         )
     warnings = []
     if sm.color_coverage is not None and sm.color_coverage > 0.5:

@@ -119,7 +119,9 @@ def strands_blueprint() -> rrb.Blueprint:
                     ),
                     rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
-                    rrb.Spatial2DView(name="wire network", origin="/", contents=["/strands/net_probability"]),
+                    rrb.Spatial2DView(
+                        name="wire network", origin="/", contents=["/strands/net_probability", "/strands/net_added"]
+                    ),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
                     rrb.Spatial2DView(
                         name="strands, crossings and plan",

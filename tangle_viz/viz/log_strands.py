@@ -4,6 +4,7 @@ of each crossing candidate, one step each."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -19,7 +20,7 @@ class StrandsLogger(TraceLogger):
     # walks the crossings one by one.
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
-    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None):
+    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None, added=None):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
         if score is not None:
@@ -34,6 +35,22 @@ class StrandsLogger(TraceLogger):
             else f"; {agreement:.0%} of Otsu's mask is near what the wire network takes for wire "
             "(strands/net_probability)"
         )
+        if added is not None and added.any():
+            contours, _ = cv2.findContours(added.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            self.rec.log(
+                "strands/net_added",
+                rr.LineStrips2D(
+                    [np.vstack([c[:, 0], c[:1, 0]]).astype(np.float32) + 0.5 for c in contours],
+                    colors=[(60, 255, 60)],
+                    radii=rr.Radius.ui_points(1.5),
+                ),
+            )
+            agreed += (
+                f"; {np.count_nonzero(added) / added.size:.1%} of the image joined to it: wires the network sees that "
+                "Otsu's mask misses (strands/net_added, outlined in green)"
+            )
+        else:
+            self.rec.log("strands/net_added", rr.Clear(recursive=False))
         how = {
             "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires",
             "otsu": otsu,

@@ -118,3 +118,48 @@ def test_the_onnx_file_is_what_the_training_script_writes():
     for _, name, _, cin, cout, k, *_ in net.CONVS:
         assert weights[name][0].shape == (cout, cin, k, k) and weights[name][1].shape == (cout,), name
     assert net.onnx_model(weights).graph == model.graph
+
+
+def test_missing_wires_are_the_networks_wires_apart_from_otsus_not_its_rims():
+    """Otsu's mask has one wire; the network sees it a little wider and a second wire crossing it:
+    the second is added, up to the first, and the network's rim along the first is not."""
+    from detector.strands.mask import missing_wires
+
+    otsu = np.zeros((480, 640), np.uint8)
+    cv2.line(otsu, (20, 240), (620, 240), 1, 12)
+    net_map = np.zeros_like(otsu)
+    cv2.line(net_map, (20, 240), (620, 240), 1, 18)  # 3 px of rim on either side
+    cv2.line(net_map, (320, 20), (320, 460), 1, 10)  # a wire Otsu misses
+    added = missing_wires(net_map.view(bool), otsu.view(bool), 300)
+    assert added[100, 320] and added[380, 320]  # the missed wire, on both sides of the first
+    assert added[240 - 7, 320] and added[240 + 7, 320]  # grown back to the first one's edge
+    assert not added[240 - 8, 100] and not added[240 + 8, 100]  # the rim along Otsu's wire stays out
+    small = np.zeros_like(otsu)
+    cv2.circle(small, (100, 100), 6, 1, -1)  # a speck of the network's: under the area
+    assert not missing_wires(small.view(bool), otsu.view(bool), 300).any()
+
+
+def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
+    """The classic development set's image 14 (`synth --n 60 --seed 7`): a pale rope on a woven floor,
+    missing from Otsu's mask, crosses three wires. The network's wire is joined to Otsu's mask, its
+    crossings are found, and the recording outlines what was joined."""
+    from tangle_viz.scenes import synth
+    from tangle_viz.viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
+
+    size, crossing = synth.plan_images(60, 7)[14]
+    image, _, truth = synth.make_image(np.random.default_rng([7, 14]), size, crossing)
+    sm = strand_mask(image, Params())
+    assert sm.source == "otsu" and sm.added is not None and sm.added.mean() > 0.01
+
+    def found(res):
+        return sum(any(np.hypot(t.x - c["x"], t.y - c["y"]) < 20 for t in res.tangles) for c in truth["crossings"])
+
+    assert len(truth["crossings"]) == 5
+    assert found(detector.detect(image, Params(strands_wire_mask="otsu"))) == 2
+    path = tmp_path / "pale.rrd"
+    res = write_recording(path, image, Params(), method="strands")
+    assert found(res) == 5
+    ents = read_entities(path)
+    assert "/strands/net_added" in ents
+    assert "joined to it" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
