@@ -165,6 +165,14 @@ class Params:
         lo=0.05,
         hi=1.0,
     )
+    strands_band_swap: float = _knob(
+        0.3,
+        "-2..2",
+        "strands: a 3-way junction whose widest arm holds two wires is a crossing where their colours swap sides "
+        "through it by at least this (detector/strands/bands.py; above 2: never)",
+        lo=-2.0,
+        hi=2.01,
+    )
     strands_min_wire_probability: float = _knob(
         0.3,
         "0..1",

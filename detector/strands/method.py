@@ -32,6 +32,7 @@ from detector.common.convert import as_bgr8
 from detector.common.small_arrays import median
 from detector.common.timing import Clock
 from detector.result import Result, Tangle
+from detector.strands.bands import BAND_CROSSING_CONFIDENCE, shared_bands
 from detector.strands.combine import features, probability
 from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
@@ -50,7 +51,7 @@ STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracin
 class WireGraph:
     """What `wire_graph` found: the wire mask's stage, the skeleton graph, the crossing candidates,
     each pixel's distance to background, the median tube width, P(wire) on the skeleton (None
-    with an external mask) and the warnings so far."""
+    with an external mask), the warnings so far and the shared bands judged."""
 
     strand_mask: object
     graph: object
@@ -59,6 +60,7 @@ class WireGraph:
     width: float
     prob_map: np.ndarray | None
     warnings: list
+    bands: list = ()  # `strands.bands.SharedBand`: the 3-way junctions whose widest arm holds two wires
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -124,10 +126,28 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
                 )
             )
             kept.append((i, over))
+    for band in g.bands:  # crossings inside a band two wires share (`strands.bands`): no candidate, no cues
+        if band.kept and BAND_CROSSING_CONFIDENCE >= params.min_crossing_confidence:
+            tangles.append(
+                Tangle(
+                    band.x,
+                    band.y,
+                    band.confidence,
+                    band.over_angle_deg,
+                    band.under_angle_deg,
+                    NAME,
+                    -1,
+                    (NAME,),
+                    1,
+                    crossing_confidence=BAND_CROSSING_CONFIDENCE,
+                )
+            )
+            kept.append((None, None))
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)
     clock.lap("cues")
-    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}  # candidate -> (tangle, strand on top)
+    # candidate -> (tangle, strand on top); a band's tangle has no candidate and is not traced
+    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order) if kept[j][0] is not None}
     tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace)
     clock.lap("tracing")
     if trace is not None:
@@ -223,6 +243,8 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
     elif prob_map is not None and bridges:  # the skeleton moved: a pixel's tolerance
         prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
     cands, rejected = candidates(graph, radius_map, params)
+    used = {c for cand in cands for c in cand.clusters}
+    bands = shared_bands(img, graph, radius_map, width, used, params, sm.probability)
     clock.lap("junctions")
     if trace is not None:
         trace(
@@ -231,8 +253,9 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
             candidates=cands,
             rejected=rejected,
+            bands=bands,
         )
-    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings)
+    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands)
 
 
 def _skeleton(wire, radius_map, params, ws, skel=None):

@@ -155,7 +155,7 @@ class StrandsLogger(TraceLogger):
         )
         self.rec.log("strands/skeleton/width", rr.TextDocument(f"median tube width {width:.1f} px"))
 
-    def on_junctions(self, clusters, degrees, candidates, rejected):
+    def on_junctions(self, clusters, degrees, candidates, rejected, bands=()):
         self._at_image_start()
         self.rec.log(
             "strands/junctions/clusters",
@@ -202,6 +202,24 @@ class StrandsLogger(TraceLogger):
             )
         else:
             self.rec.log("strands/junctions/rejected", rr.Clear(recursive=False))
+        if bands:  # 3-way junctions whose widest arm holds two wires (detector/strands/bands.py)
+            self.rec.log(
+                "strands/junctions/bands",
+                rr.Points2D(
+                    [[b.x + 0.5, b.y + 0.5] for b in bands],
+                    colors=[(60, 255, 60) if b.kept else (150, 150, 150) for b in bands],
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=[
+                        f"shared band: a crossing (colours swap sides: {b.swap:.2f})"
+                        if b.kept
+                        else f"shared band: {b.why}"
+                        for b in bands
+                    ],
+                    show_labels=False,
+                ),
+            )
+        else:
+            self.rec.log("strands/junctions/bands", rr.Clear(recursive=False))
 
     def on_cues(
         self,

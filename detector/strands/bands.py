@@ -1,0 +1,142 @@
+"""The `strands` method, step 3b: crossings inside a shared band, where the junctions find none.
+
+Two wires that cross at a shallow angle, or cross and then run on side by side, merge into one
+band of the mask; where the floor between them is filled (shadows, the mask's closing), their
+skeleton meets in a single 3-way junction: two arms, one wire each, and a third, wider one that
+holds both. No pairing of four arms exists there (`strands.junctions`), yet it is a crossing
+when the two wires swap sides: seen along the shared arm, the wire on its left is the one whose
+own arm leaves on the right. When they keep their sides, the two wires only touch.
+
+So, at every 3-way junction no candidate used, whose widest arm is at least `WIDE` tube widths
+across (measured 1 to 2.5 widths from the junction): the colours a quarter of that arm's width
+to either side of its centre line, against the colours along the two single arms. `swap`, the
+cost of pairing them side for side less the cost of pairing them crosswise, over the distance
+between the two single arms' colours (CIE L*a*b*), is in [-2, 2]; at least `strands_band_swap`
+is a crossing. Two wires of one colour cannot be told apart: under `MIN_CONTRAST` nothing is
+said. On top: the wire whose colour the junction's middle has (the top wire hides the other
+there). Measured on the development sets (docs/evaluation.md, issue 16 round 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+WIDE = 1.3  # tube widths: the shared arm holds two wires
+MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
+FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
+# P(real crossing) of a kept band: on the development sets 13 of 16 kept were real crossings
+BAND_CROSSING_CONFIDENCE = 0.81
+
+
+@dataclass(frozen=True)
+class SharedBand:
+    """A 3-way junction whose widest arm holds two wires, and whether they cross there."""
+
+    x: float
+    y: float
+    swap: float  # > 0: the colours swap sides through the junction (a crossing)
+    contrast: float  # L*a*b* distance between the two single arms' colours
+    kept: bool
+    why: str  # "" when kept
+    over_angle_deg: float  # direction of the wire on top, [0, 180)
+    under_angle_deg: float
+    confidence: float  # P(the wire named on top is on top): the junction's colour against the two
+
+
+def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> list[SharedBand]:
+    """Every 3-way junction of `graph` not among the clusters in `used` whose widest arm is
+    `WIDE` tube widths across, judged; `image` BGR uint8, `width` the median tube width, `prob`
+    the wire network's P(wire) where it was asked: there both halves of the shared arm must be
+    wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor."""
+    if params.strands_band_swap > 2.0 or width <= 0:
+        return []
+    h, w = radius_map.shape
+    lo, hi = int(FROM_TO[0] * width), int(FROM_TO[1] * width) + 1
+    ends = {}
+    for b in graph.branches:
+        for c, rev in ((b.start, False), (b.end, True)):
+            if c >= 0:
+                ends.setdefault(c, []).append((b, rev))
+    lab = None
+    out = []
+    for c, at in ends.items():
+        if c in used or len(at) != 3 or any(b.start == b.end for b, _ in at):
+            continue
+        arms = []
+        for b, rev in at:
+            path = (b.path[::-1] if rev else b.path).astype(np.float32)
+            if len(path) < lo + 3:
+                break
+            seg = path[lo:hi]
+            wide = 2.0 * float(np.median(radius_map[seg[:, 1].astype(int), seg[:, 0].astype(int)]))
+            d = seg[-1] - path[0]
+            arms.append((wide, seg, d / max(float(np.hypot(*d)), 1e-6)))
+        if len(arms) != 3:
+            continue
+        arms.sort(key=lambda a: -a[0])
+        (ws, shared, ds), (_, sa, da), (_, sb, db) = arms
+        if ws < WIDE * width:
+            continue
+        if lab is None:
+            lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB).astype(np.float32)
+        n = np.array([-ds[1], ds[0]], np.float32)  # the shared arm's left
+        if float(np.dot(da, n)) < float(np.dot(db, n)):  # a: the single arm on that side
+            sa, sb, da, db = sb, sa, db, da
+        left, right = _colour(lab, shared + n * ws / 4), _colour(lab, shared - n * ws / 4)
+        ca, cb = _colour(lab, sa), _colour(lab, sb)
+        contrast = float(np.linalg.norm(ca - cb))
+        kept_sides = np.linalg.norm(left - ca) + np.linalg.norm(right - cb)
+        crossed = np.linalg.norm(left - cb) + np.linalg.norm(right - ca)
+        swap = float(kept_sides - crossed) / max(contrast, 1.0)
+        x, y = (float(v) for v in graph.cluster_centres[c])
+        grid = np.mgrid[-3:4, -3:4].reshape(2, -1).T[:, ::-1] * (width / 9.0)
+        mid = _colour(lab, grid + (x, y))
+        to_a, to_b = float(np.linalg.norm(mid - ca)), float(np.linalg.norm(mid - cb))
+        over, under = (da, db) if to_a <= to_b else (db, da)
+        net = None if prob is None else min(_median(prob, shared + n * ws / 4), _median(prob, shared - n * ws / 4))
+        if contrast < MIN_CONTRAST:
+            why = f"the two wires' colours are alike (L*a*b* distance {contrast:.0f} < {MIN_CONTRAST:g}): cannot tell"
+        elif swap < params.strands_band_swap:
+            why = f"the colours keep their sides through the junction (swap {swap:.2f}): the wires touch, not cross"
+        elif net is not None and net < params.strands_net_threshold:
+            why = f"half of the shared arm is no wire to the wire network (P {net:.2f}): a wire beside the floor"
+        else:
+            why = ""
+        out.append(
+            SharedBand(
+                x,
+                y,
+                round(swap, 3),
+                round(contrast, 1),
+                not why,
+                why,
+                _angle(over),
+                _angle(under),
+                0.5 + 0.5 * abs(to_b - to_a) / max(to_a + to_b, 1e-6),
+            )
+        )
+    return out
+
+
+def _colour(lab: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The mean L*a*b* colour at the points (x, y) inside the image."""
+    h, w = lab.shape[:2]
+    p = np.round(pts).astype(np.int64)
+    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    p = p[ok]
+    return lab[p[:, 1], p[:, 0]].mean(axis=0) if len(p) else np.zeros(3, np.float32)
+
+
+def _median(img: np.ndarray, pts: np.ndarray) -> float:
+    """The median of a one-channel image at the points (x, y) inside it (0 where none is)."""
+    h, w = img.shape[:2]
+    p = np.round(pts).astype(np.int64)
+    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    return float(np.median(img[p[ok, 1], p[ok, 0]])) if ok.any() else 0.0
+
+
+def _angle(d: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(d[1], d[0])) % 180.0)

@@ -1,0 +1,51 @@
+"""Crossings inside a band two wires share (detector/strands/bands.py)."""
+
+import cv2
+import numpy as np
+
+import detector
+from detector import Params
+from detector.strands.bands import BAND_CROSSING_CONFIDENCE
+from detector.trace import Recorder
+
+RED, BLUE = (40, 40, 200), (200, 90, 30)
+
+
+def _shared_band(swapped: bool) -> np.ndarray:
+    """A red and a blue wire side by side from the bottom up to (320, 240), where they part: the
+    red one to the upper right (they cross: swap sides) or to the upper left (they only touch)."""
+    img = np.full((480, 640, 3), 235, np.uint8)
+    cv2.line(img, (312, 470), (312, 240), RED, 16)
+    cv2.line(img, (328, 470), (328, 240), BLUE, 16)
+    left, right = (BLUE, RED) if swapped else (RED, BLUE)
+    cv2.line(img, (314, 240), (180, 20), left, 16)
+    cv2.line(img, (326, 240), (460, 20), right, 16)
+    return img
+
+
+def test_wires_that_swap_sides_in_a_shared_band_cross_and_those_that_keep_them_touch():
+    rec = Recorder()
+    crossed = detector.detect(_shared_band(True), trace=rec)
+    (band,) = rec.of("junctions")[0]["bands"]
+    assert band.kept and band.swap > Params().strands_band_swap
+    assert len(crossed.tangles) == 1
+    t = crossed.tangles[0]
+    assert np.hypot(t.x - 320, t.y - 240) < 20
+    assert t.crossing_confidence == BAND_CROSSING_CONFIDENCE and 0.5 <= t.confidence <= 1.0
+    rec = Recorder()
+    touching = detector.detect(_shared_band(False), trace=rec)
+    (band,) = rec.of("junctions")[0]["bands"]
+    assert not band.kept and "touch" in band.why and band.swap < 0
+    assert touching.tangles == ()
+    assert detector.detect(_shared_band(True), Params(strands_band_swap=2.01)).tangles == ()  # turned off
+
+
+def test_the_recording_shows_each_shared_band_and_its_verdict(tmp_path):
+    from tangle_viz.viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
+
+    path = tmp_path / "band.rrd"
+    write_recording(path, _shared_band(False), Params(), method="strands")
+    ents = read_entities(path)
+    labels = ents["/strands/junctions/bands"][0]["Points2D:labels"]
+    assert any("touch, not cross" in label for label in labels)
