@@ -27,8 +27,9 @@ import numpy as np
 WIDE = 1.3  # tube widths: the shared arm holds two wires
 MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
 FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
-# P(real crossing) of a kept band: on the development sets 13 of 16 kept were real crossings
-BAND_CROSSING_CONFIDENCE = 0.81
+# P(real crossing) of a kept band: `python tools/fit_bands.py` on the wire network's training
+# scenes (synth seeds 3 and 5): 15 of 19 kept bands real, (15 + 1) / (19 + 2)
+BAND_CROSSING_CONFIDENCE = 0.76
 
 
 @dataclass(frozen=True)
