@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from detector.strands.junctions import branch_ends
+
 WIDE = 1.3  # tube widths: the shared arm holds two wires
 MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
 FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
@@ -54,20 +56,15 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
     wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor."""
     if params.strands_band_swap > 2.0 or width <= 0:
         return []
-    h, w = radius_map.shape
     lo, hi = int(FROM_TO[0] * width), int(FROM_TO[1] * width) + 1
-    ends = {}
-    for b in graph.branches:
-        for c, rev in ((b.start, False), (b.end, True)):
-            if c >= 0:
-                ends.setdefault(c, []).append((b, rev))
     lab = None
     out = []
-    for c, at in ends.items():
-        if c in used or len(at) != 3 or any(b.start == b.end for b, _ in at):
+    for c, at in enumerate(branch_ends(graph)):
+        branches = [(graph.branches[bi], rev) for bi, rev in at]
+        if c in used or len(at) != 3 or any(b.start == b.end for b, _ in branches):
             continue
         arms = []
-        for b, rev in at:
+        for b, rev in branches:
             path = (b.path[::-1] if rev else b.path).astype(np.float32)
             if len(path) < lo + 3:
                 break
@@ -86,7 +83,8 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
         n = np.array([-ds[1], ds[0]], np.float32)  # the shared arm's left
         if float(np.dot(da, n)) < float(np.dot(db, n)):  # a: the single arm on that side
             sa, sb, da, db = sb, sa, db, da
-        left, right = _colour(lab, shared + n * ws / 4), _colour(lab, shared - n * ws / 4)
+        halves = shared + n * ws / 4, shared - n * ws / 4
+        left, right = (_colour(lab, half) for half in halves)
         ca, cb = _colour(lab, sa), _colour(lab, sb)
         contrast = float(np.linalg.norm(ca - cb))
         kept_sides = np.linalg.norm(left - ca) + np.linalg.norm(right - cb)
@@ -97,7 +95,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
         mid = _colour(lab, grid + (x, y))
         to_a, to_b = float(np.linalg.norm(mid - ca)), float(np.linalg.norm(mid - cb))
         over, under = (da, db) if to_a <= to_b else (db, da)
-        net = None if prob is None else min(_median(prob, shared + n * ws / 4), _median(prob, shared - n * ws / 4))
+        net = None if prob is None else min(_median(prob, half) for half in halves)
         if contrast < MIN_CONTRAST:
             why = f"the two wires' colours are alike (L*a*b* distance {contrast:.0f} < {MIN_CONTRAST:g}): cannot tell"
         elif swap < params.strands_band_swap:
@@ -122,21 +120,24 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
     return out
 
 
-def _colour(lab: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """The mean L*a*b* colour at the points (x, y) inside the image."""
-    h, w = lab.shape[:2]
+def _at(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The image's values at the points (x, y), rounded, that lie inside it."""
+    h, w = img.shape[:2]
     p = np.round(pts).astype(np.int64)
-    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
-    p = p[ok]
-    return lab[p[:, 1], p[:, 0]].mean(axis=0) if len(p) else np.zeros(3, np.float32)
+    p = p[(p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)]
+    return img[p[:, 1], p[:, 0]]
+
+
+def _colour(lab: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The mean L*a*b* colour at the points inside the image (0 where none is)."""
+    v = _at(lab, pts)
+    return v.mean(axis=0) if len(v) else np.zeros(3, np.float32)
 
 
 def _median(img: np.ndarray, pts: np.ndarray) -> float:
-    """The median of a one-channel image at the points (x, y) inside it (0 where none is)."""
-    h, w = img.shape[:2]
-    p = np.round(pts).astype(np.int64)
-    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
-    return float(np.median(img[p[ok, 1], p[ok, 0]])) if ok.any() else 0.0
+    """The median of a one-channel image at the points inside it (0 where none is)."""
+    v = _at(img, pts)
+    return float(np.median(v)) if len(v) else 0.0
 
 
 def _angle(d: np.ndarray) -> float:

@@ -240,6 +240,18 @@ def meet(sa: StrandAxis, sb: StrandAxis, limit: float) -> tuple[float, float] | 
     return ua, ub
 
 
+def branch_ends(graph: Graph) -> list[list[tuple[int, bool]]]:
+    """Per junction cluster, the branches that end there: (branch index, True where its path
+    ends at the cluster, False where it starts there)."""
+    ends_at: list[list[tuple[int, bool]]] = [[] for _ in range(len(graph.cluster_centres))]
+    for bi, b in enumerate(graph.branches):
+        if b.start >= 0:
+            ends_at[b.start].append((bi, False))
+        if b.end >= 0:
+            ends_at[b.end].append((bi, True))
+    return ends_at
+
+
 def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candidate], list[dict]]:
     """Crossing candidates of a skeleton graph, and the rejected ones (with why) for the trace.
 
@@ -247,12 +259,7 @@ def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candi
     n = len(graph.cluster_centres)
     on_skel = radius_map[graph.skeleton]
     width = 2.0 * float(median(on_skel)) if on_skel.size else 10.0
-    ends_at: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
-    for bi, b in enumerate(graph.branches):
-        if b.start >= 0:
-            ends_at[b.start].append((bi, False))
-        if b.end >= 0:
-            ends_at[b.end].append((bi, True))
+    ends_at = branch_ends(graph)
     groups: list[tuple[tuple[int, ...], list[tuple[int, bool]], float]] = []
     used = set()
     # two 3-way junctions joined by a short bridge: one crossing, shortest bridges first

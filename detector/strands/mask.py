@@ -23,7 +23,7 @@ from detector.common.color import color_mask, lab_table
 from detector.common.contour import enclosed_pixels
 from detector.common.otsu import otsu_threshold
 from detector.common.preprocess import external_mask
-from detector.strands.net import wire_probability, working_scale
+from detector.strands.net import wire_probability, working_pixel, working_scale
 from detector.workspace import DEFAULT
 
 # The network is asked only where Otsu's mask covers more than this share of the image: on a busy
@@ -134,7 +134,7 @@ def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.nda
     working pixels from `otsu` with at least `min_area_px` pixels (a wire of its own, not the
     network's rim along one of Otsu's wires), grown back within `net` by three working pixels so
     that they meet the wires they cross (issue 16, round 6: a pale rope on a woven floor)."""
-    r = max(1, round(1 / working_scale(net.shape)))
+    r = working_pixel(net.shape)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * r + 1, 4 * r + 1))
     far = net.view(np.uint8) & ~cv2.dilate(otsu.view(np.uint8), k) & 1
     n, lab, stats, _ = cv2.connectedComponentsWithStats(far, connectivity=8)

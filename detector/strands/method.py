@@ -111,36 +111,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             if pc < params.min_crossing_confidence:
                 continue
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
-            tangles.append(
-                Tangle(
-                    cand.x,
-                    cand.y,
-                    max(p_a, 1.0 - p_a),
-                    angles[over],
-                    angles[1 - over],
-                    NAME,
-                    -1,
-                    (NAME,),
-                    1,
-                    crossing_confidence=pc,
-                )
-            )
+            tangles.append(_tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], pc))
             kept.append((i, over))
     for band in g.bands:  # crossings inside a band two wires share (`strands.bands`): no candidate, no cues
         if band.kept and BAND_CROSSING_CONFIDENCE >= params.min_crossing_confidence:
+            b = band
             tangles.append(
-                Tangle(
-                    band.x,
-                    band.y,
-                    band.confidence,
-                    band.over_angle_deg,
-                    band.under_angle_deg,
-                    NAME,
-                    -1,
-                    (NAME,),
-                    1,
-                    crossing_confidence=BAND_CROSSING_CONFIDENCE,
-                )
+                _tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, BAND_CROSSING_CONFIDENCE)
             )
             kept.append((None, None))
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
@@ -153,6 +130,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings), strands=strands, groups=groups)
+
+
+def _tangle(x, y, confidence, over_angle_deg, under_angle_deg, crossing_confidence) -> Tangle:
+    """A tangle of this method: no compass pass, window or votes of its own."""
+    return Tangle(
+        x, y, confidence, over_angle_deg, under_angle_deg, NAME, -1, (NAME,), 1, crossing_confidence=crossing_confidence
+    )
 
 
 def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:

@@ -61,6 +61,11 @@ def working_scale(shape, scale: float = 1.0) -> float:
     return min(1.0, scale * WORKING_PX / min(shape[:2]))
 
 
+def working_pixel(shape) -> int:
+    """One pixel of the network's working size, in whole pixels of an image of `shape` (at least 1)."""
+    return max(1, round(1 / working_scale(shape)))
+
+
 def working_size(shape, scale: float = 1.0) -> tuple[int, int]:
     """(w, h) of the working image: multiples of `MULTIPLE`, so that the context maps back exactly."""
     s, m = working_scale(shape, scale), MULTIPLE

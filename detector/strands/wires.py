@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from detector.strands.net import working_scale
+from detector.strands.net import working_pixel
 
 
 @dataclass(frozen=True)
@@ -370,6 +370,7 @@ def _judge(graph, dist, gray, params, scale, net=None):
         "free_ends": free,
     }
     p, weakest = wire_probabilities(feats)
+    rescued = np.zeros(nb, bool)
     if net is not None:
         feats["wire_network"] = segment_quantiles(_grown(net)[pts[:, 1], pts[:, 0]], owner, nb, [0.5])[0]
         rescued = feats["wire_network"] >= params.strands_net_keep
@@ -382,7 +383,7 @@ def _judge(graph, dist, gray, params, scale, net=None):
     for bi, b in enumerate(branches):
         f = dict(zip(names, rows[bi]))
         pb = float(p[bi])
-        if pb >= min_p or (net is not None and rescued[bi]):
+        if pb >= min_p or rescued[bi]:
             why = ""
         elif free[bi] == 2 and f["elongation"] < 2.0:
             why = f"short and wide: a blob ({f['elongation']:.1f} widths long); P(wire) {pb:.2f}"
@@ -407,9 +408,9 @@ def _judge(graph, dist, gray, params, scale, net=None):
 
 
 def _grown(prob: np.ndarray) -> np.ndarray:
-    """P(wire) at its largest within one working pixel of the network (`net.working_scale`): the
+    """P(wire) at its largest within one working pixel of the network (`net.working_pixel`): the
     skeleton of a mask that holds a shadow runs beside the wire's axis."""
-    r = max(1, round(1 / working_scale(prob.shape)))
+    r = working_pixel(prob.shape)
     return cv2.dilate(prob, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
 
 
