@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from detector.strands import knots
-from detector.strands.junctions import make_arms
+from detector.strands.junctions import branch_ends, make_arms
 
 STEP_PX = 5.0  # spacing of a strand's points in the JSON
 GAP_WIDTHS = 4.0  # strand ends at most this many tube widths apart may be joined across a gap
@@ -138,15 +138,11 @@ def links(graph, cands, kept: dict, radius_map, width: float, params):
             pi = (cand.arms[i].branch, int(cand.arms[i].from_end))
             pj = (cand.arms[j].branch, int(cand.arms[j].from_end))
             join(pi, pj, (ci, s) if ci in kept else None)
-    ends_at: dict[int, list] = {}
-    for bi, br in enumerate(graph.branches):
-        if bi in inside:
-            continue
-        for e, c in ((0, br.start), (1, br.end)):
-            if c >= 0 and c not in in_cand:
-                ends_at.setdefault(c, []).append((bi, e))
     d0, d1 = params.strands_arm_from_widths * width, params.strands_arm_to_widths * width
-    for c, ports in sorted(ends_at.items()):
+    for c, at in enumerate(branch_ends(graph)):
+        ports = [(bi, int(from_end)) for bi, from_end in at if bi not in inside]
+        if c in in_cand or not ports:
+            continue
         centre = graph.cluster_centres[c]
         arms = make_arms(graph, [(bi, bool(e)) for bi, e in ports], centre, radius_map, d0, d1, d1)
         for i, j in _pair_greedy([a.direction for a in arms], params.strands_max_bend_deg):
