@@ -3,13 +3,15 @@
 Every kept shared band of each image of `tangle-viz synth` folders is a real crossing when a true
 crossing lies within the evaluation's matching radius (20 px at 640x480, scaled by the diagonal).
 Their share of real crossings, with one real and one false added (Laplace's rule: a handful of
-bands moves it little), is printed as `BAND_CROSSING_CONFIDENCE`; the counts where the wire
-network was asked (a busy floor) and where it was not are printed too.
+bands moves it little), is printed for the images where the wire network was not asked (a plain
+floor) and for those where it was (a busy floor).
 
-The committed values came from the training scenes of the wire network (never the measured sets):
+The committed values (`BAND_CROSSING_CONFIDENCE` where the network was not asked,
+`BAND_CROSSING_CONFIDENCE_BUSY` where it was) came from scenes of the wire network's training
+seeds, more of them than it was trained on (never the measured sets):
 
-    tangle-viz synth /tmp/train_photo --n 160 --seed 3 --backgrounds photo
-    tangle-viz synth /tmp/train_classic --n 60 --seed 5
+    tangle-viz synth /tmp/train_photo --n 640 --seed 3 --backgrounds photo
+    tangle-viz synth /tmp/train_classic --n 300 --seed 5
     python tools/fit_bands.py /tmp/train_photo /tmp/train_classic
 """
 
@@ -52,10 +54,9 @@ def main() -> int:
                     counts[asked][0] += int(real)
                     counts[asked][1] += 1
     for asked, (real, kept) in counts.items():
+        name = "BAND_CROSSING_CONFIDENCE" + ("_BUSY" if asked else "")
         where = "the network asked" if asked else "the network not asked"
-        print(f"{where}: {real} of {kept} kept bands real")
-    real, kept = (sum(c[i] for c in counts.values()) for i in (0, 1))
-    print(f"BAND_CROSSING_CONFIDENCE = {(real + 1) / (kept + 2):.2f}  # {real} of {kept} kept bands real")
+        print(f"{name} = {(real + 1) / (kept + 2):.2f}  # {where}: {real} of {kept} kept bands real")
     return 0
 
 

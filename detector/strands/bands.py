@@ -29,9 +29,15 @@ from detector.strands.junctions import branch_ends
 WIDE = 1.3  # tube widths: the shared arm holds two wires
 MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
 FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
-# P(real crossing) of a kept band: `python tools/fit_bands.py` on the wire network's training
-# scenes (synth seeds 3 and 5): 15 of 19 kept bands real, (15 + 1) / (19 + 2)
-BAND_CROSSING_CONFIDENCE = 0.76
+# P(real crossing) of a kept band, by the floor: `python tools/fit_bands.py` on synthetic scenes
+# of the wire network's training seeds (3: 640 on photo backgrounds, 5: 300 classic; never the
+# measured sets), Laplace's rule. Where the network was not asked (Otsu's mask looked like wires:
+# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2); where it was (a busy floor) 44 of
+# 110, (44 + 1) / (110 + 2): below the default `min_crossing_confidence`, so there a band is
+# recorded but not reported. No feature of the band tells them apart much better (swap >= 1.3:
+# 17 of 31).
+BAND_CROSSING_CONFIDENCE = 0.77
+BAND_CROSSING_CONFIDENCE_BUSY = 0.40
 
 
 @dataclass(frozen=True)
@@ -47,13 +53,15 @@ class SharedBand:
     over_angle_deg: float  # direction of the wire on top, [0, 180)
     under_angle_deg: float
     confidence: float  # P(the wire named on top is on top): the junction's colour against the two
+    crossing_confidence: float = BAND_CROSSING_CONFIDENCE  # P(a real crossing): by the floor, plain or busy
 
 
 def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> list[SharedBand]:
     """Every 3-way junction of `graph` not among the clusters in `used` whose widest arm is
     `WIDE` tube widths across, judged; `image` BGR uint8, `width` the median tube width, `prob`
     the wire network's P(wire) where it was asked: there both halves of the shared arm must be
-    wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor."""
+    wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor, and a
+    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`)."""
     if params.strands_band_swap > 2.0 or width <= 0:
         return []
     lo, hi = int(FROM_TO[0] * width), int(FROM_TO[1] * width) + 1
@@ -115,6 +123,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
                 _angle(over),
                 _angle(under),
                 0.5 + 0.5 * abs(to_b - to_a) / max(to_a + to_b, 1e-6),
+                BAND_CROSSING_CONFIDENCE if prob is None else BAND_CROSSING_CONFIDENCE_BUSY,
             )
         )
     return out

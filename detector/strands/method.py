@@ -32,7 +32,7 @@ from detector.common.convert import as_bgr8
 from detector.common.small_arrays import median
 from detector.common.timing import Clock
 from detector.result import Result, Tangle
-from detector.strands.bands import BAND_CROSSING_CONFIDENCE, shared_bands
+from detector.strands.bands import shared_bands
 from detector.strands.combine import features, probability
 from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
@@ -113,12 +113,9 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
             tangles.append(_tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], pc))
             kept.append((i, over))
-    for band in g.bands:  # crossings inside a band two wires share (`strands.bands`): no candidate, no cues
-        if band.kept and BAND_CROSSING_CONFIDENCE >= params.min_crossing_confidence:
-            b = band
-            tangles.append(
-                _tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, BAND_CROSSING_CONFIDENCE)
-            )
+    for b in g.bands:  # crossings inside a band two wires share (`strands.bands`): no candidate, no cues
+        if b.kept and b.crossing_confidence >= params.min_crossing_confidence:
+            tangles.append(_tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, b.crossing_confidence))
             kept.append((None, None))
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)

@@ -210,7 +210,8 @@ class StrandsLogger(TraceLogger):
                     colors=[(60, 255, 60) if b.kept else (150, 150, 150) for b in bands],
                     radii=rr.Radius.ui_points(5.0),
                     labels=[
-                        f"shared band: a crossing (colours swap sides: {b.swap:.2f})"
+                        f"shared band: a crossing (colours swap sides: {b.swap:.2f}; "
+                        f"crossing_confidence {b.crossing_confidence:.2f})"
                         if b.kept
                         else f"shared band: {b.why}"
                         for b in bands

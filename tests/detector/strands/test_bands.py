@@ -5,8 +5,10 @@ import numpy as np
 
 import detector
 from detector import Params
-from detector.strands.bands import BAND_CROSSING_CONFIDENCE
+from detector.strands.bands import BAND_CROSSING_CONFIDENCE, BAND_CROSSING_CONFIDENCE_BUSY, shared_bands
+from detector.strands.method import wire_graph
 from detector.trace import Recorder
+from detector.workspace import DEFAULT
 
 RED, BLUE = (40, 40, 200), (200, 90, 30)
 
@@ -38,6 +40,18 @@ def test_wires_that_swap_sides_in_a_shared_band_cross_and_those_that_keep_them_t
     assert not band.kept and "touch" in band.why and band.swap < 0
     assert touching.tangles == ()
     assert detector.detect(_shared_band(True), Params(strands_band_swap=2.01)).tangles == ()  # turned off
+
+
+def test_a_band_on_a_busy_floor_is_less_likely_a_crossing_and_not_reported_by_default():
+    img = _shared_band(True)
+    g = wire_graph(img, Params(), None, DEFAULT)
+    used = {c for cand in g.candidates for c in cand.clusters}
+    (plain,) = shared_bands(img, g.graph, g.radius_map, g.width, used, Params())
+    # the wire network asked (a busy floor), and sure of both wires: the same verdict, a lower P
+    (busy,) = shared_bands(img, g.graph, g.radius_map, g.width, used, Params(), np.ones(img.shape[:2], np.float32))
+    assert plain.kept and busy.kept and (busy.x, busy.y, busy.swap) == (plain.x, plain.y, plain.swap)
+    assert plain.crossing_confidence == BAND_CROSSING_CONFIDENCE >= Params().min_crossing_confidence
+    assert busy.crossing_confidence == BAND_CROSSING_CONFIDENCE_BUSY < Params().min_crossing_confidence
 
 
 def test_the_recording_shows_each_shared_band_and_its_verdict(tmp_path):
