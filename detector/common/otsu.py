@@ -38,6 +38,26 @@ def otsu_thresholds(hists: np.ndarray) -> np.ndarray:
     return np.where(empty, 1, np.argmax(between, axis=1) + 1)
 
 
+def separability(hist: np.ndarray, t: int) -> float:
+    """Otsu's measure of how well the threshold `t` splits the levels of `hist` into two classes:
+    the between-class variance over the total variance, in [0, 1] (1: two levels only; Otsu,
+    "A threshold selection method from gray-level histograms", IEEE SMC 1979, eta). 0 for a flat
+    histogram."""
+    p = np.asarray(hist, np.float64)
+    total = p.sum()
+    if total <= 0:
+        return 0.0
+    p = p / total
+    levels = np.arange(len(p), dtype=np.float64)
+    mu = float(p @ levels)
+    var = float(p @ (levels - mu) ** 2)
+    w = float(p[:t].sum())
+    if var <= 0 or w <= 0 or w >= 1:
+        return 0.0
+    m = float(p[:t] @ levels[:t])
+    return (mu * w - m) ** 2 / (w * (1.0 - w)) / var
+
+
 def otsu_threshold(image: np.ndarray) -> int:
     """Otsu's T for a uint8 image (pixels >= T are edges)."""
     return otsu_threshold_from_histogram(histogram(image))

@@ -21,7 +21,7 @@ import numpy as np
 
 from detector.common.color import color_mask, lab_table
 from detector.common.contour import enclosed_pixels
-from detector.common.otsu import otsu_threshold
+from detector.common.otsu import histogram, otsu_threshold_from_histogram, separability
 from detector.common.preprocess import external_mask
 from detector.strands.net import wire_probability, working_pixel, working_scale
 from detector.workspace import DEFAULT
@@ -44,6 +44,7 @@ class StrandMask:
     probability: np.ndarray | None = None  # float32 HxW: P(wire) from the network (strands_wire_mask "net")
     agreement: float | None = None  # share of Otsu's mask near the network's wires (strands_wire_mask "net")
     added: np.ndarray | None = None  # bool HxW: the network's wires joined to Otsu's mask (`missing_wires`)
+    separability: float | None = None  # how cleanly Otsu's threshold splits the score (`otsu.separability`)
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -97,18 +98,21 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
     lab = lab_table(image, ws)  # for the score and the colour filter (None without the C code)
     score = foreground_score(image, lab, ws)
-    t = float(otsu_threshold(score))
+    hist = histogram(score)
+    t = float(otsu_threshold_from_histogram(hist))
+    split = separability(hist, int(t))
     raw, source, coverage, colored, prob = score >= t, "otsu", None, None, None
     agreement = added = None
     otsu_px = np.count_nonzero(raw)
     if params.strands_wire_mask == "net" and not params.colors and otsu_px > BUSY_COVERAGE * raw.size:
         # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
         # wires unlike its training scenes, the mBEST tubes: P 0.2-0.5); the network's where
-        # much of Otsu's mask is far from anything the network takes for wire (a busy floor)
+        # much of Otsu's mask is far from anything the network takes for wire, or where Otsu's
+        # threshold splits the colour difference poorly (a busy floor)
         prob = wire_probability(image, ws)
         near = _near(prob >= params.strands_net_support, image.shape)
         agreement = np.count_nonzero(raw & near) / otsu_px
-        if agreement < params.strands_net_agreement:
+        if agreement < params.strands_net_agreement or split < params.strands_otsu_separability:
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
             added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)
@@ -126,7 +130,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         params.strands_min_area_px,
         params.strands_max_hole_px,
     )
-    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added)
+    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added, split)
 
 
 def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.ndarray:

@@ -153,6 +153,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             probability=sm.probability,
             agreement=sm.agreement,
             added=sm.added,
+            separability=sm.separability,
         )
     warnings = []
     if sm.color_coverage is not None and sm.color_coverage > 0.5:
@@ -160,9 +161,14 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
         # texture can pass for one
         warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
     if sm.source == "net":
+        why = (
+            f"only {sm.agreement:.0%} of what stands out from it looks like wire to the wire network"
+            if sm.agreement < params.strands_net_agreement
+            else f"Otsu's threshold splits the wires from it poorly (separability {sm.separability:.2f}, below "
+            f"{params.strands_otsu_separability:.2f})"
+        )
         warnings.append(
-            f"the background is busy: only {sm.agreement:.0%} of what stands out from it looks like wire to the wire "
-            "network, whose mask is used: check it, or give --mask or --color"
+            f"the background is busy: {why}; the network's mask is used: check it, or give --mask or --color"
         )
     coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
     if coverage > 0.5:

@@ -20,7 +20,9 @@ class StrandsLogger(TraceLogger):
     # walks the crossings one by one.
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
-    def on_strand_mask(self, mask, score, threshold, source, probability=None, agreement=None, added=None):
+    def on_strand_mask(
+        self, mask, score, threshold, source, probability=None, agreement=None, added=None, separability=None
+    ):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
         if score is not None:
@@ -28,7 +30,8 @@ class StrandsLogger(TraceLogger):
         if probability is not None:
             p = np.clip(probability * 255.0 + 0.5, 0, 255).astype(np.uint8)
             self.rec.log("strands/net_probability", rr.Image(p, color_model="L").compress(jpeg_quality=90))
-        otsu = f"Otsu threshold {threshold:.0f} on the colour difference to the background (strands/score)"
+        split = "" if separability is None else f", separability {separability:.2f}"
+        otsu = f"Otsu threshold {threshold:.0f}{split} on the colour difference to the background (strands/score)"
         agreed = (
             ""
             if agreement is None
@@ -52,7 +55,8 @@ class StrandsLogger(TraceLogger):
         else:
             self.rec.log("strands/net_added", rr.Clear(recursive=False))
         how = {
-            "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires",
+            "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires "
+            f"(threshold {threshold:.0f}{split})",
             "otsu": otsu,
             "color": otsu + ", narrowed to the --color colours",
             "mask": "external mask (--mask)",

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from detector.common.otsu import otsu_threshold, otsu_threshold_from_histogram, threshold
+from detector.common.otsu import otsu_threshold, otsu_threshold_from_histogram, separability, threshold
 
 
 def _between_by_the_papers_steps(levels: np.ndarray, t: int) -> float:
@@ -99,3 +99,25 @@ def test_flat_nonzero_map_gives_no_pixels(value):
 
 def test_empty_histogram_does_not_crash():
     assert 1 <= otsu_threshold_from_histogram(np.zeros(256)) <= 255
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_separability_is_the_between_class_over_the_total_variance(seed):
+    rng = np.random.default_rng(seed)
+    levels = np.concatenate([rng.normal(60, 15, 3000), rng.normal(170, 25, 1000)]).clip(0, 255).astype(np.uint8)
+    hist = np.bincount(levels, minlength=256)
+    t = otsu_threshold_from_histogram(hist)
+    want = _between_by_the_papers_steps(levels.astype(float), t) / len(levels) ** 2 / levels.astype(float).var()
+    assert separability(hist, t) == pytest.approx(want, rel=1e-9)
+
+
+def test_separability_of_two_spikes_a_uniform_histogram_and_a_flat_one():
+    spikes = np.zeros(256)
+    spikes[10], spikes[200] = 100, 50
+    assert separability(spikes, otsu_threshold_from_histogram(spikes)) == pytest.approx(1.0)
+    uniform = np.ones(256)  # split in the middle: (128^2 / 4) / ((256^2 - 1) / 12)
+    assert separability(uniform, otsu_threshold_from_histogram(uniform)) == pytest.approx(0.75, abs=0.01)
+    flat = np.zeros(256)
+    flat[90] = 10
+    assert separability(flat, otsu_threshold_from_histogram(flat)) == 0.0
+    assert separability(np.zeros(256), 1) == 0.0

@@ -68,6 +68,40 @@ def test_otsu_where_it_looks_like_wires_the_network_on_a_busy_floor(demo_scene):
     assert strand_mask(demo_scene.image, Params(colors=("red",))).source == "color"  # colours: Otsu and the filter
 
 
+def _blotched(image: np.ndarray, amplitude: float = 20.0) -> np.ndarray:
+    """`image` on a floor of soft colour blotches (an eighth of its size, blurred)."""
+    h, w = image.shape[:2]
+    rng = np.random.default_rng(0)
+    b = cv2.GaussianBlur(rng.normal(0, 1, (h // 8, w // 8, 3)).astype(np.float32), (0, 0), 1.5)
+    b = cv2.resize(b, (w, h))
+    return np.clip(image.astype(np.float32) + amplitude * b / b.std(), 0, 255).astype(np.uint8)
+
+
+def test_the_network_where_otsus_threshold_splits_poorly_though_its_mask_agrees(demo_scene):
+    p = Params()
+    img = _blotched(demo_scene.image, 30.0)
+    sm = strand_mask(img, p)
+    assert np.count_nonzero(sm.score >= sm.threshold) > 0.08 * sm.score.size  # the network is asked
+    assert sm.agreement >= p.strands_net_agreement  # and agrees: Otsu's mask would be kept for that
+    assert sm.separability < p.strands_otsu_separability and sm.source == "net"
+    assert strand_mask(demo_scene.image, p).separability > 0.9  # the plain floor: split cleanly
+    off = strand_mask(img, Params(strands_otsu_separability=0.0))
+    assert off.source == "otsu" and off.agreement == sm.agreement
+    r = detector.detect(img)
+    assert any("splits the wires from it poorly" in w and "give --mask or --color" in w for w in r.warnings)
+    # the demo scene's crossings, found on the network's mask
+    assert len(r.tangles) == len(demo_scene.crossings) == 2
+    for t, c in zip(sorted(r.tangles, key=lambda t: t.x), sorted(demo_scene.crossings, key=lambda c: c.x)):
+        assert np.hypot(t.x - c.x, t.y - c.y) < 8
+
+
+def test_a_poor_split_alone_does_not_ask_the_network_where_otsus_mask_is_small(demo_scene):
+    sm = strand_mask(_blotched(demo_scene.image, 20.0), Params())
+    assert np.count_nonzero(sm.score >= sm.threshold) < 0.08 * sm.score.size
+    assert sm.separability < Params().strands_otsu_separability
+    assert sm.source == "otsu" and sm.probability is None
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="known limit (docs/strands-method.md): a flat-coloured band far wider than the training scenes' "
