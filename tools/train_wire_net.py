@@ -1,7 +1,7 @@
 """Train the strands method's wire network (`detector/strands/wire_net.onnx`) on synthetic scenes.
 
     pip install -e '.[train]'          # torch and onnx: for training only
-    tangle-viz synth data/train_photo --n 160 --seed 3 --backgrounds photo
+    tangle-viz synth data/train_photo --n 400 --seed 3 --backgrounds photo
     tangle-viz synth data/train_classic --n 60 --seed 5
     python tools/train_wire_net.py data/train_photo data/train_classic
 
@@ -10,8 +10,8 @@ network's working size (`detector.strands.net.working_scale`), random crops with
 turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
 backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
 the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights on the same torch. The
-committed weights: these defaults (15000 steps of 8 crops of 128 px; about 63 minutes on one core),
-torch 2.13 CPU.
+committed weights: these defaults (15000 steps of 8 crops of 128 px; 77 minutes on one core of a
+machine shared with another training), torch 2.13 CPU; loss 0.21 at the end.
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
 needed) and checked against torch's own output before it is saved.

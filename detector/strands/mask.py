@@ -31,6 +31,12 @@ from detector.workspace import DEFAULT
 # floor cover less (the mBEST photographs: about 6%): there Otsu's mask is exact, wires the network
 # does not know (a flat-coloured stroke: P(wire) near 0) keep it, and the network costs nothing
 BUSY_COVERAGE = 0.08
+# Otsu's threshold splitting the score at least this cleanly (`otsu.separability`) is wires on a
+# plain floor, whatever the network says: where the network disagreed (agreement under
+# `strands_net_agreement`), the synthetic scenes' floors split at most 0.90 (212 images with Otsu's
+# mask over 8%: issue 16, round 8), the mBEST photographs at least 0.91, where the network is
+# unsure of wide matte tubes (S3 img43: agreement 0.66, split 0.92)
+CLEAN_SPLIT = 0.91
 
 
 @dataclass(frozen=True)
@@ -112,7 +118,9 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         prob = wire_probability(image, ws)
         near = _near(prob >= params.strands_net_support, image.shape)
         agreement = np.count_nonzero(raw & near) / otsu_px
-        if agreement < params.strands_net_agreement or split < params.strands_otsu_separability:
+        if split < params.strands_otsu_separability or (
+            agreement < params.strands_net_agreement and split < CLEAN_SPLIT
+        ):
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
             added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)

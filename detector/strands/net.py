@@ -12,7 +12,7 @@ at their own size); P(wire) is the larger of its outputs at that size and at `SC
 size; measured in docs/evaluation.md, issue 16 round 5). The network, in two parts (`GRAPH`):
 
 - a 3x3 convolution at the working size (16 channels: edges, colours) and a strided one to half
-  of it, then three 3x3 convolutions there dilated 2, 4 and 8: the context module of Yu and
+  of it (32 channels), then three 3x3 convolutions there dilated 2, 4 and 8: the context module of Yu and
   Koltun ("Multi-scale context aggregation by dilated convolutions", ICLR 2016), a receptive
   field of 61 working pixels, wide enough to see both edges of a wire, the floor on either side
   and the shading across it;
@@ -20,7 +20,7 @@ size; measured in docs/evaluation.md, issue 16 round 5). The network, in two par
   skip connections of a U-Net: Ronneberger et al., MICCAI 2015), a 1x1 convolution to the logit,
   then bilinear to the image's size.
 
-Run by OpenCV's DNN module from `wire_net.onnx` (10 k weights, 42 KB) beside this file; loaded once
+Run by OpenCV's DNN module from `wire_net.onnx` (33 k weights, 131 KB) beside this file; loaded once
 per `Workspace` and thread (OpenCV fits a read network to each input size). Where it is used:
 `strands.mask.strand_mask`.
 """
@@ -42,11 +42,11 @@ PATH = os.path.join(os.path.dirname(__file__), "wire_net.onnx")
 # output goes through a sigmoid. Read by `onnx_model` and by tools/train_wire_net.py.
 GRAPH = (
     ("conv", "c1", "input", 3, 16, 3, 1, 1, True),  # working size W
-    ("conv", "c2", "c1", 16, 16, 3, 2, 1, True),  # W / 2: the context
-    ("conv", "c3", "c2", 16, 16, 3, 1, 2, True),
-    ("conv", "c4", "c3", 16, 16, 3, 1, 4, True),
-    ("conv", "c5", "c4", 16, 16, 3, 1, 8, True),
-    ("conv", "p5", "c5", 16, 8, 1, 1, 1, False),
+    ("conv", "c2", "c1", 16, 32, 3, 2, 1, True),  # W / 2: the context
+    ("conv", "c3", "c2", 32, 32, 3, 1, 2, True),
+    ("conv", "c4", "c3", 32, 32, 3, 1, 4, True),
+    ("conv", "c5", "c4", 32, 32, 3, 1, 8, True),
+    ("conv", "p5", "c5", 32, 8, 1, 1, 1, False),
     ("up", "u5", "p5"),  # W
     ("conv", "p1", "c1", 16, 8, 1, 1, 1, False),
     ("add", "a1", "u5", "p1", True),

@@ -10,7 +10,7 @@ import pytest
 import detector
 from detector import Params, Workspace
 from detector.strands import net
-from detector.strands.mask import strand_mask
+from detector.strands.mask import CLEAN_SPLIT, strand_mask
 from tangle_viz.scenes import backgrounds
 
 
@@ -102,16 +102,13 @@ def test_a_poor_split_alone_does_not_ask_the_network_where_otsus_mask_is_small(d
     assert sm.source == "otsu" and sm.probability is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limit (docs/strands-method.md): a flat-coloured band far wider than the training scenes' "
-    "wires, covering more than 8% of a plain floor, is no wire to the network, and its mask replaces Otsu's exact one",
-)
 def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
     thick = np.full((240, 320, 3), 230, np.uint8)  # 12% of the image
     cv2.line(thick, (20, 120), (300, 120), (40, 40, 200), 34)
     asked = strand_mask(thick, Params())
-    assert asked.probability is not None and asked.source == "otsu"
+    # no wire to the network (far wider than its training scenes' wires), but split cleanly
+    assert asked.probability is not None and asked.agreement < Params().strands_net_agreement
+    assert asked.separability >= CLEAN_SPLIT and asked.source == "otsu"
 
 
 def test_a_busy_floor_is_said_in_the_warnings():
