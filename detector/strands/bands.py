@@ -32,12 +32,11 @@ FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
 # P(real crossing) of a kept band, by the floor: `python tools/fit_bands.py` on synthetic scenes
 # of the wire network's training seeds (3: 640 on photo backgrounds, 5: 300 classic; never the
 # measured sets), Laplace's rule. Where the network was not asked (Otsu's mask looked like wires:
-# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2); where it was (a busy floor) 44 of
-# 110, (44 + 1) / (110 + 2): below the default `min_crossing_confidence`, so there a band is
-# recorded but not reported. No feature of the band tells them apart much better (swap >= 1.3:
-# 17 of 31).
+# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2); where it was (a busy floor), with
+# round 8's network, 34 of 51, (34 + 1) / (51 + 2) (round 7's network: 44 of 110, 0.40, below the
+# default `min_crossing_confidence`).
 BAND_CROSSING_CONFIDENCE = 0.77
-BAND_CROSSING_CONFIDENCE_BUSY = 0.40
+BAND_CROSSING_CONFIDENCE_BUSY = 0.66
 
 
 @dataclass(frozen=True)

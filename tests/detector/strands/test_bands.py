@@ -42,7 +42,7 @@ def test_wires_that_swap_sides_in_a_shared_band_cross_and_those_that_keep_them_t
     assert detector.detect(_shared_band(True), Params(strands_band_swap=2.01)).tangles == ()  # turned off
 
 
-def test_a_band_on_a_busy_floor_is_less_likely_a_crossing_and_not_reported_by_default():
+def test_a_band_on_a_busy_floor_is_less_likely_a_crossing():
     img = _shared_band(True)
     g = wire_graph(img, Params(), None, DEFAULT)
     used = {c for cand in g.candidates for c in cand.clusters}
@@ -51,7 +51,11 @@ def test_a_band_on_a_busy_floor_is_less_likely_a_crossing_and_not_reported_by_de
     (busy,) = shared_bands(img, g.graph, g.radius_map, g.width, used, Params(), np.ones(img.shape[:2], np.float32))
     assert plain.kept and busy.kept and (busy.x, busy.y, busy.swap) == (plain.x, plain.y, plain.swap)
     assert plain.crossing_confidence == BAND_CROSSING_CONFIDENCE >= Params().min_crossing_confidence
-    assert busy.crossing_confidence == BAND_CROSSING_CONFIDENCE_BUSY < Params().min_crossing_confidence
+    assert busy.crossing_confidence == BAND_CROSSING_CONFIDENCE_BUSY < BAND_CROSSING_CONFIDENCE
+    # the method reports a band where its crossing_confidence reaches min_crossing_confidence
+    between = (BAND_CROSSING_CONFIDENCE_BUSY + BAND_CROSSING_CONFIDENCE) / 2
+    assert len(detector.detect(img, Params(min_crossing_confidence=between)).tangles) == 1  # the plain floor's
+    assert detector.detect(img, Params(min_crossing_confidence=BAND_CROSSING_CONFIDENCE + 0.01)).tangles == ()
 
 
 def test_the_recording_shows_each_shared_band_and_its_verdict(tmp_path):
