@@ -52,7 +52,7 @@ class SharedBand:
     over_angle_deg: float  # direction of the wire on top, [0, 180)
     under_angle_deg: float
     confidence: float  # P(the wire named on top is on top): the junction's colour against the two
-    crossing_confidence: float = BAND_CROSSING_CONFIDENCE  # P(a real crossing): by the floor, plain or busy
+    crossing_confidence: float  # P(a real crossing): by the floor, plain or busy
 
 
 def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> list[SharedBand]:
