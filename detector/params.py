@@ -123,7 +123,8 @@ class Params:
     strands_max_hole_px: int = _knob(
         300,
         "px",
-        "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled",
+        "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled (in the wire "
+        "network's mask: half this; its holes are mostly floor between wires crossing close together)",
         lo=0,
         hi=10**7,
     )

@@ -37,6 +37,11 @@ BUSY_COVERAGE = 0.08
 # mask over 8%: issue 16, round 8), the mBEST photographs at least 0.91, where the network is
 # unsure of wide matte tubes (S3 img43: agreement 0.66, split 0.92)
 CLEAN_SPLIT = 0.91
+# The network's mask has holes where it sees floor: most often the gap between wires that cross
+# close together (three wires' triangle), which filling would turn into a blob with no crossing;
+# there only holes under this share of `strands_max_hole_px` are filled (a speck of doubt inside
+# a wire). Photo development set F1 86.6% filling up to 300 px, 88.4% up to 150 (issue 16, round 9)
+NET_HOLE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -136,7 +141,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         params.strands_close_px,
         0 if source == "net" else params.strands_min_width_px,  # the network tells grain from thin wires
         params.strands_min_area_px,
-        params.strands_max_hole_px,
+        int(params.strands_max_hole_px * (NET_HOLE_SHARE if source == "net" else 1.0)),
     )
     return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added, split)
 

@@ -10,6 +10,7 @@ import pytest
 import detector
 from detector import Params, Workspace
 from detector.strands import net
+from detector.strands import mask as mask_module
 from detector.strands.mask import CLEAN_SPLIT, strand_mask
 from tangle_viz.scenes import backgrounds
 
@@ -194,3 +195,23 @@ def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
     ents = read_entities(path)
     assert "/strands/net_added" in ents
     assert "joined to it" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
+
+
+def test_the_floor_between_three_close_crossings_stays_open_in_the_networks_mask(monkeypatch):
+    """Three wires crossing close together enclose a small triangle of floor (about 230 px here):
+    Otsu's mask fills such a hole (a highlight, a rope's groove); the network's keeps it, since
+    filled it is a blob and the three crossings are lost."""
+    img = _checkerboard()
+    prob = np.zeros(img.shape[:2], np.float32)
+    for (x0, y0), (x1, y1) in (((150, 285), (490, 285)), ((220, 440), (370, 150)), ((420, 440), (270, 150))):
+        cv2.line(prob, (x0, y0), (x1, y1), 1.0, 9)
+    monkeypatch.setattr(mask_module, "wire_probability", lambda image, ws=None: prob)
+    sm = strand_mask(img, Params())
+    assert sm.source == "net"
+    _, floor = cv2.connectedComponents((prob < 0.5).astype(np.uint8), connectivity=4)
+    enclosed = floor == floor[275, 320]  # the triangle's floor
+    knob = Params().strands_max_hole_px
+    assert 0.5 * knob < np.count_nonzero(enclosed) < knob  # Otsu's mask would fill it
+    assert sm.mask[enclosed].mean() < 0.5  # kept open (but for its corners, which the closing fills)
+    filled = strand_mask(img, Params(strands_max_hole_px=2 * np.count_nonzero(enclosed) + 2))
+    assert filled.source == "net" and filled.mask[enclosed].all()  # under half the knob: filled
