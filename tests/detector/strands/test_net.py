@@ -96,11 +96,19 @@ def test_the_network_where_otsus_threshold_splits_poorly_though_its_mask_agrees(
         assert np.hypot(t.x - c.x, t.y - c.y) < 8
 
 
-def test_a_poor_split_alone_does_not_ask_the_network_where_otsus_mask_is_small(demo_scene):
-    sm = strand_mask(_blotched(demo_scene.image, 20.0), Params())
+def test_a_poor_split_where_otsus_mask_is_small_asks_the_network_only_to_add_wires(demo_scene):
+    img = _blotched(demo_scene.image, 20.0)
+    sm = strand_mask(img, Params())
     assert np.count_nonzero(sm.score >= sm.threshold) < 0.08 * sm.score.size
     assert sm.separability < Params().strands_otsu_separability
-    assert sm.source == "otsu" and sm.probability is None
+    assert sm.source == "otsu" and sm.probability is not None  # asked, but Otsu's mask stays
+    otsu = strand_mask(img, Params(strands_wire_mask="otsu"))
+    assert otsu.probability is None and not (otsu.mask & ~sm.mask).any()
+
+
+def test_a_clean_split_where_otsus_mask_is_small_does_not_ask_the_network(demo_scene):
+    sm = strand_mask(demo_scene.image, Params())
+    assert sm.separability >= CLEAN_SPLIT and sm.probability is None and sm.source == "otsu"
 
 
 def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
