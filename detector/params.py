@@ -216,7 +216,7 @@ class Params:
         hi=20,
     )
     strands_gap_widths: float = _knob(
-        0.75,
+        2.0,
         "tube widths",
         "strands: a free skeleton end facing wire across a smaller gap is joined to it "
         "(the shadow line a top tube draws across the one below)",

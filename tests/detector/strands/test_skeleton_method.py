@@ -169,6 +169,24 @@ def test_finds_the_x_crossing_with_the_right_strand_on_top(first_on_top, same_co
     assert 0.9 < t.confidence <= 1.0
 
 
+def test_a_shadow_gap_in_the_lower_tube_of_one_and_a_half_widths_is_bridged():
+    """The lower tube is cut off 1.5 tube widths either side of the upper one (a deep shadow, a
+    dark rim): bridged by default (`strands_gap_widths` 2), the crossing is found; at 0.75 it is not."""
+    scene = crossing_scene(angles=(0.0, 90.0), first_on_top=True)  # the horizontal red tube on top
+    img = scene.image.copy()
+    top_half_width, gap = 8, 24  # tubes 16 px wide
+    cy = int(round(scene.crossings[0].y))
+    band = np.zeros(img.shape[:2], bool)
+    band[cy - top_half_width - gap : cy + top_half_width + gap + 1] = True
+    img[band & (scene.owner == 1)] = (25, 25, 25)  # the floor, where the lower tube was
+    found = detector.detect(img, Params(), method="strands")
+    assert len(found.tangles) == 1
+    t, truth = found.tangles[0], scene.crossings[0]
+    assert math.hypot(t.x - truth.x, t.y - truth.y) < 4.0
+    assert angle_diff(t.over_angle_deg, truth.over_angle_deg) < 5.0
+    assert detector.detect(img, Params(strands_gap_widths=0.75), method="strands").tangles == ()
+
+
 def test_a_wire_crossing_itself():
     # a figure of eight, open at one end: the second pass through the middle lies on top
     t = np.linspace(-0.7, math.pi + 0.7, 400)
