@@ -248,7 +248,7 @@ class Params:
         hi=40,
     )
     strands_max_bend_deg: float = _knob(
-        80.0, "deg", "strands: a strand's two arms may turn at most this much through a crossing", lo=0, hi=180
+        95.0, "deg", "strands: a strand's two arms may turn at most this much through a crossing", lo=0, hi=180
     )
     strands_min_angle_deg: float = _knob(
         12.0, "deg", "strands: strands meeting at a smaller angle are not reported as a crossing", lo=0, hi=90
