@@ -152,20 +152,35 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
 
 
 def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.ndarray:
-    """The network's wires that Otsu's mask misses: the pieces of `net` (bool HxW) more than two
-    working pixels from `otsu` with at least `min_area_px` pixels (a wire of its own, not the
-    network's rim along one of Otsu's wires), grown back within `net` by three working pixels so
-    that they meet the wires they cross (issue 16, round 6: a pale rope on a woven floor)."""
+    """The network's wires that Otsu's mask misses, grown back within `net` (bool HxW) by three
+    working pixels so that they meet the wires they cross or continue: the pieces of `net` more
+    than two working pixels from `otsu` with at least `min_area_px` pixels (a wire of its own:
+    issue 16, round 6, a pale rope on a woven floor), and the pieces of `net` outside `otsu`, at
+    least a working pixel and one more thick, that meet it with a quarter of that (where Otsu's
+    mask breaks a faint thin wire into dashes: round 9). The network's rim along one of Otsu's wires, up to a
+    working pixel wide, is neither."""
     r = working_pixel(net.shape)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * r + 1, 4 * r + 1))
     far = net.view(np.uint8) & ~cv2.dilate(otsu.view(np.uint8), k) & 1
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(far, connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_area_px
-    keep[0] = False
-    if not keep.any():
+    thick = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (r + 1, r + 1))
+    outside = cv2.morphologyEx(net.view(np.uint8) & ~otsu.view(np.uint8) & 1, cv2.MORPH_OPEN, thick)
+    touch = cv2.dilate(otsu.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    seeds = _pieces(far, min_area_px) | _pieces(outside, min_area_px // 4, touch)
+    if not seeds.any():
         return np.zeros_like(otsu)
     grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (6 * r + 1, 6 * r + 1))
-    return cv2.dilate(keep[lab].view(np.uint8), grow).view(bool) & net
+    return cv2.dilate(seeds, grow).view(bool) & net
+
+
+def _pieces(m: np.ndarray, min_area_px: int, touch: np.ndarray | None = None) -> np.ndarray:
+    """uint8 0/1: the 8-connected pieces of `m` (uint8 0/1) with at least `min_area_px` pixels
+    (and, with `touch`, a pixel where it is set)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_area_px
+    if touch is not None:
+        keep &= np.bincount(lab[touch.view(bool)], minlength=n) > 0
+    keep[0] = False
+    return keep.view(np.uint8)[lab]
 
 
 def _near(support: np.ndarray, shape) -> np.ndarray:

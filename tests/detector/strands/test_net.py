@@ -9,8 +9,8 @@ import pytest
 
 import detector
 from detector import Params, Workspace
-from detector.strands import net
 from detector.strands import mask as mask_module
+from detector.strands import net
 from detector.strands.mask import CLEAN_SPLIT, strand_mask
 from tangle_viz.scenes import backgrounds
 
@@ -162,21 +162,40 @@ def test_the_onnx_file_is_what_the_training_script_writes():
 
 def test_missing_wires_are_the_networks_wires_apart_from_otsus_not_its_rims():
     """Otsu's mask has one wire; the network sees it a little wider and a second wire crossing it:
-    the second is added, up to the first, and the network's rim along the first is not."""
+    the second is added, up to the first, and the network's rim along the first (a working pixel,
+    2 px here) is not."""
     from detector.strands.mask import missing_wires
 
     otsu = np.zeros((480, 640), np.uint8)
     cv2.line(otsu, (20, 240), (620, 240), 1, 12)
     net_map = np.zeros_like(otsu)
-    cv2.line(net_map, (20, 240), (620, 240), 1, 18)  # 3 px of rim on either side
+    cv2.line(net_map, (20, 240), (620, 240), 1, 16)  # 2 px of rim on either side
     cv2.line(net_map, (320, 20), (320, 460), 1, 10)  # a wire Otsu misses
     added = missing_wires(net_map.view(bool), otsu.view(bool), 300)
     assert added[100, 320] and added[380, 320]  # the missed wire, on both sides of the first
     assert added[240 - 7, 320] and added[240 + 7, 320]  # grown back to the first one's edge
-    assert not added[240 - 8, 100] and not added[240 + 8, 100]  # the rim along Otsu's wire stays out
+    assert not added[240 - 7, 100] and not added[240 + 7, 100]  # the rim along Otsu's wire stays out
     small = np.zeros_like(otsu)
     cv2.circle(small, (100, 100), 6, 1, -1)  # a speck of the network's: under the area
     assert not missing_wires(small.view(bool), otsu.view(bool), 300).any()
+
+
+def test_a_faint_thin_wire_otsus_mask_breaks_into_dashes_is_joined_from_the_network():
+    """Otsu's mask has a thin faint wire (4 px) only in dashes of 10 px every 35 px, which the
+    network sees whole: the gaps between the dashes are added (none of them two working pixels
+    from Otsu's mask over a whole `min_area_px`), so the wire is one piece again."""
+    from detector.strands.mask import missing_wires
+
+    net_map = np.zeros((480, 640), np.uint8)
+    cv2.line(net_map, (320, 20), (320, 460), 1, 4)
+    otsu = np.zeros_like(net_map)
+    for y in range(20, 460, 35):
+        otsu[y : y + 10] = net_map[y : y + 10]
+    added = missing_wires(net_map.view(bool), otsu.view(bool), 300)
+    gaps = [y + 22 for y in range(20, 420, 35)]
+    assert all(added[y, 320] for y in gaps)
+    n, _ = cv2.connectedComponents((added | otsu.view(bool)).view(np.uint8))
+    assert n == 2  # the floor and one wire
 
 
 def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
