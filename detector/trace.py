@@ -28,7 +28,8 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
                 wire network, or None), agreement (the share of Otsu's mask near the network's
                 wires, or None), added (bool HxW: the network's wires joined to Otsu's mask, or
                 None), separability (how cleanly Otsu's threshold splits the score: between-class
-                over total variance, or None with an external mask)
+                over total variance, or None with an external mask), shadow (bool HxW: Otsu's
+                pixels dropped as a wire's shadow where the network was asked, or None)
 - `skeleton`    skeleton (bool HxW, after spur pruning), junctions ((J, 2) int: pixels with 3+
                 skeleton neighbours), endpoints ((E, 2) float: free line ends), width (px, the
                 median tube width), bridges (list of (x0, y0, x1, y1): gaps in the mask that

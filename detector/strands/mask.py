@@ -45,6 +45,13 @@ CLEAN_SPLIT = 0.91
 # there only holes under this share of `strands_max_hole_px` are filled (a speck of doubt inside
 # a wire). Photo development set F1 86.6% filling up to 300 px, 88.4% up to 150 (issue 16, round 9)
 NET_HOLE_SHARE = 0.5
+# Where the network was asked and Otsu's mask is kept, Otsu's pixels darker than the background
+# estimate by more than SHADOW_DARKER (OpenCV's 8-bit Lab lightness, 0-255) with its colour (a and b
+# within SHADOW_CHROMA together) where P(wire) is under SHADOW_P are a wire's shadow, which Otsu's
+# threshold passes (a dark difference to the floor) and which joins the wire's band to the floor
+# beside it: they leave the mask. Classic development F1 93.7 -> 94.3%, held-out 92.7 -> 94.8%
+# (eight false tangles fewer); photo sets and mBEST unchanged (issue 16, round 9)
+SHADOW_DARKER, SHADOW_CHROMA, SHADOW_P = 8, 8, 0.1
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,7 @@ class StrandMask:
     agreement: float | None = None  # share of Otsu's mask near the network's wires (strands_wire_mask "net")
     added: np.ndarray | None = None  # bool HxW: the network's wires joined to Otsu's mask (`missing_wires`)
     separability: float | None = None  # how cleanly Otsu's threshold splits the score (`otsu.separability`)
+    shadow: np.ndarray | None = None  # bool HxW: Otsu's pixels dropped as a wire's shadow (`shadows`)
 
 
 def background(image: np.ndarray) -> np.ndarray:
@@ -116,7 +124,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     t = float(otsu_threshold_from_histogram(hist))
     split = separability(hist, int(t))
     raw, source, coverage, colored, prob = score >= t, "otsu", None, None, None
-    agreement = added = None
+    agreement = added = shadow = None
     otsu_px = np.count_nonzero(raw)
     large = otsu_px > BUSY_COVERAGE * raw.size
     if params.strands_wire_mask == "net" and not params.colors and (large or split < CLEAN_SPLIT):
@@ -134,7 +142,8 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
             added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)
-            raw = raw | added
+            shadow = raw & shadows(image, prob)
+            raw = (raw & ~shadow) | added
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
         # (so that a floor of the same hue does not pass); a wire's highlight, too pale for
@@ -148,7 +157,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         params.strands_min_area_px,
         int(params.strands_max_hole_px * (NET_HOLE_SHARE if source == "net" else 1.0)),
     )
-    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added, split)
+    return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added, split, shadow)
 
 
 def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.ndarray:
@@ -170,6 +179,16 @@ def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.nda
         return np.zeros_like(otsu)
     grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (6 * r + 1, 6 * r + 1))
     return cv2.dilate(seeds, grow).view(bool) & net
+
+
+def shadows(image: np.ndarray, probability: np.ndarray) -> np.ndarray:
+    """bool HxW: where `image` (BGR uint8) is darker than its background estimate in the same
+    colour (`SHADOW_DARKER`, `SHADOW_CHROMA`) and the network's P(wire) is under `SHADOW_P`."""
+    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
+    floor = cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB)
+    d = [cv2.subtract(p, q, dtype=cv2.CV_16S) for p, q in zip(cv2.split(lab), cv2.split(floor))]
+    chroma = np.abs(d[1]) + np.abs(d[2])
+    return (d[0] < -SHADOW_DARKER) & (chroma < SHADOW_CHROMA) & (probability < SHADOW_P)
 
 
 def _pieces(m: np.ndarray, min_area_px: int, touch: np.ndarray | None = None) -> np.ndarray:

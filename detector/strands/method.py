@@ -154,6 +154,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             agreement=sm.agreement,
             added=sm.added,
             separability=sm.separability,
+            shadow=sm.shadow,
         )
     warnings = []
     if sm.color_coverage is not None and sm.color_coverage > 0.5:

@@ -120,7 +120,9 @@ def strands_blueprint() -> rrb.Blueprint:
                     rrb.TextDocumentView(name="wires: why dropped", origin="/strands/wires/summary"),
                     rrb.Spatial2DView(name="colour difference", origin="/", contents=["/strands/score"]),
                     rrb.Spatial2DView(
-                        name="wire network", origin="/", contents=["/strands/net_probability", "/strands/net_added"]
+                        name="wire network",
+                        origin="/",
+                        contents=["/strands/net_probability", "/strands/net_added", "/strands/net_shadow"],
                     ),
                     rrb.Spatial2DView(name="skeleton", origin="/", contents=["/strands/skeleton"]),
                     rrb.Spatial2DView(

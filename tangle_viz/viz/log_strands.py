@@ -21,7 +21,16 @@ class StrandsLogger(TraceLogger):
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
     def on_strand_mask(
-        self, mask, score, threshold, source, probability=None, agreement=None, added=None, separability=None
+        self,
+        mask,
+        score,
+        threshold,
+        source,
+        probability=None,
+        agreement=None,
+        added=None,
+        separability=None,
+        shadow=None,
     ):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
@@ -38,22 +47,17 @@ class StrandsLogger(TraceLogger):
             else f"; {agreement:.0%} of Otsu's mask is near what the wire network takes for wire "
             "(strands/net_probability)"
         )
-        if added is not None and added.any():
-            contours, _ = cv2.findContours(added.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            self.rec.log(
-                "strands/net_added",
-                rr.LineStrips2D(
-                    [np.vstack([c[:, 0], c[:1, 0]]).astype(np.float32) + 0.5 for c in contours],
-                    colors=[(60, 255, 60)],
-                    radii=rr.Radius.ui_points(1.5),
-                ),
-            )
+        if self._outline("strands/net_added", added, (60, 255, 60)):
             agreed += (
                 f"; {np.count_nonzero(added) / added.size:.1%} of the image joined to it: wires the network sees that "
                 "Otsu's mask misses (strands/net_added, outlined in green)"
             )
-        else:
-            self.rec.log("strands/net_added", rr.Clear(recursive=False))
+        if self._outline("strands/net_shadow", shadow, (190, 90, 255)):
+            agreed += (
+                f"; {np.count_nonzero(shadow) / shadow.size:.1%} of the image dropped from it: darker than the "
+                "background in its colour where the network sees no wire, a wire's shadow (strands/net_shadow, "
+                "outlined in violet)"
+            )
         how = {
             "net": "the wire network's P(wire) (strands/net_probability): Otsu's mask did not look like wires "
             f"(threshold {threshold:.0f}{split})",
@@ -62,6 +66,22 @@ class StrandsLogger(TraceLogger):
             "mask": "external mask (--mask)",
         }.get(source, source)
         self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}{agreed}; {mask.mean():.1%} of the image"))
+
+    def _outline(self, entity, m, color) -> bool:
+        """Outline the regions of `m` (bool HxW or None) at `entity`, or clear it: were there any?"""
+        if m is None or not m.any():
+            self.rec.log(entity, rr.Clear(recursive=False))
+            return False
+        contours, _ = cv2.findContours(m.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        self.rec.log(
+            entity,
+            rr.LineStrips2D(
+                [np.vstack([c[:, 0], c[:1, 0]]).astype(np.float32) + 0.5 for c in contours],
+                colors=[color],
+                radii=rr.Radius.ui_points(1.5),
+            ),
+        )
+        return True
 
     def on_wires(self, mask, raw, tube, probability, regions, branches, kept_fraction, blob_fraction, warnings=()):
         """The wire mask judged as wires (detector/strands/wires.py): what was kept, P(wire) and

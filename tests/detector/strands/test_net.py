@@ -224,6 +224,51 @@ def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
     assert "joined to it" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
 
 
+def test_shadows_are_darker_than_the_floor_in_its_colour_where_the_network_sees_no_wire():
+    """A brown floor with a band of its colour a third darker (a shadow), a dark blue band (a dark
+    wire the network misses) and a red wire: only the shadow band is a shadow; the red wire is not,
+    and neither is the shadow where the network sees a wire."""
+    img = np.full((240, 320, 3), (100, 120, 150), np.uint8)
+    img[60:72] = (66, 80, 100)  # the shadow: the floor's colour, darker
+    img[120:132] = (90, 40, 20)  # dark blue
+    img[180:192] = (30, 30, 200)  # red
+    prob = np.zeros(img.shape[:2], np.float32)
+    prob[180:192] = 0.9
+    prob[60:72, 250:] = 0.9  # a wire the network sees there
+    sh = mask_module.shadows(img, prob)
+    assert sh[62:70, 20:240].all() and not sh[62:70, 260:].any()
+    assert not sh[120:132].any() and not sh[180:192].any()
+    assert not sh[:50].any() and not sh[200:].any()  # the floor
+
+
+def test_a_ropes_shadow_leaves_otsus_mask_and_the_crossing_beside_it_is_found(tmp_path, monkeypatch):
+    """The classic development set's image 35 (`synth --n 60 --seed 7`): a white rope and its soft
+    shadow cross a green one on concrete; Otsu's mask (split 0.84: the network is asked) takes the
+    shadow in, which joins the crossing to the floor. Without the shadow the crossing is found, and
+    the recording outlines what was dropped and says why."""
+    from tangle_viz.scenes import synth
+    from tangle_viz.viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
+
+    size, crossing = synth.plan_images(60, 7)[35]
+    image, _, truth = synth.make_image(np.random.default_rng([7, 35]), size, crossing)
+    c = truth["crossings"][0]
+    assert (round(c["x"]), round(c["y"])) == (1226, 459)
+
+    def found(res):
+        return any(np.hypot(t.x - c["x"], t.y - c["y"]) < 20 for t in res.tangles)
+
+    sm = strand_mask(image, Params())
+    assert sm.source == "otsu" and sm.shadow is not None and sm.shadow.mean() > 0.01
+    path = tmp_path / "shadow.rrd"
+    assert found(write_recording(path, image, Params(), method="strands"))
+    ents = read_entities(path)
+    assert "/strands/net_shadow" in ents
+    assert "a wire's shadow" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
+    monkeypatch.setattr(mask_module, "SHADOW_P", 0.0)  # no shadows
+    assert not found(detector.detect(image, Params()))
+
+
 def test_the_floor_between_three_close_crossings_stays_open_in_the_networks_mask(monkeypatch):
     """Three wires crossing close together enclose a small triangle of floor (about 230 px here):
     Otsu's mask fills such a hole (a highlight, a rope's groove); the network's keeps it, since
