@@ -86,12 +86,12 @@ def quarter(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
 
 
-def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT) -> np.ndarray:
+def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT, floor=None) -> np.ndarray:
     """uint8 colour difference to the estimated background (Lab, lightness weighted 0.7, x2).
     In C where it was built (`detector.workspace`), from each image's distinct colours converted
     once (`color.lab_table`; `lab`: the image's, if made already), else plane by plane: numpy
-    is slow at sums over an axis of three."""
-    bg = background(image)
+    is slow at sums over an axis of three. `floor`: the image's `background`, if made already."""
+    bg = background(image) if floor is None else floor
     if ws.lib is not None:
         (ia, la), (ib, lb) = lab if lab is not None else lab_table(image, ws), lab_table(bg, ws)
         score = np.empty(image.shape[:2], np.float32)
@@ -119,7 +119,8 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     if mask is not None:
         return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
     lab = lab_table(image, ws)  # for the score and the colour filter (None without the C code)
-    score = foreground_score(image, lab, ws)
+    floor = background(image)
+    score = foreground_score(image, lab, ws, floor)
     hist = histogram(score)
     t = float(otsu_threshold_from_histogram(hist))
     split = separability(hist, int(t))
@@ -142,7 +143,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
             added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)
-            shadow = raw & shadows(image, prob)
+            shadow = raw & shadows(image, prob, floor)
             raw = (raw & ~shadow) | added
     if params.colors:
         # the wires of interest: their colour, where the image stands out from its background
@@ -181,11 +182,12 @@ def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.nda
     return cv2.dilate(seeds, grow).view(bool) & net
 
 
-def shadows(image: np.ndarray, probability: np.ndarray) -> np.ndarray:
-    """bool HxW: where `image` (BGR uint8) is darker than its background estimate in the same
-    colour (`SHADOW_DARKER`, `SHADOW_CHROMA`) and the network's P(wire) is under `SHADOW_P`."""
+def shadows(image: np.ndarray, probability: np.ndarray, floor=None) -> np.ndarray:
+    """bool HxW: where `image` (BGR uint8) is darker than its background estimate (`floor`, made
+    here if not given) in the same colour (`SHADOW_DARKER`, `SHADOW_CHROMA`) and the network's
+    P(wire) is under `SHADOW_P`."""
     lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
-    floor = cv2.cvtColor(background(image), cv2.COLOR_BGR2LAB)
+    floor = cv2.cvtColor(background(image) if floor is None else floor, cv2.COLOR_BGR2LAB)
     d = [cv2.subtract(p, q, dtype=cv2.CV_16S) for p, q in zip(cv2.split(lab), cv2.split(floor))]
     chroma = np.abs(d[1]) + np.abs(d[2])
     return (d[0] < -SHADOW_DARKER) & (chroma < SHADOW_CHROMA) & (probability < SHADOW_P)
