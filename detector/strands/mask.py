@@ -32,7 +32,7 @@ from detector.workspace import DEFAULT
 # and wires the network does not know (a flat-coloured stroke: P(wire) near 0) keep it. Below it
 # the network is asked only where Otsu's split is not clean (`CLEAN_SPLIT`), and only to add the
 # wires Otsu's mask misses (low contrast to the floor); the mBEST photographs split cleanly, and
-# there the network costs nothing
+# where their Otsu mask is small the network costs nothing
 BUSY_COVERAGE = 0.08
 # Otsu's threshold splitting the score at least this cleanly (`otsu.separability`) is wires on a
 # plain floor, whatever the network says: where the network disagreed (agreement under
@@ -166,9 +166,9 @@ def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.nda
     working pixels so that they meet the wires they cross or continue: the pieces of `net` more
     than two working pixels from `otsu` with at least `min_area_px` pixels (a wire of its own:
     issue 16, round 6, a pale rope on a woven floor), and the pieces of `net` outside `otsu`, at
-    least a working pixel and one more thick, that meet it with a quarter of that (where Otsu's
-    mask breaks a faint thin wire into dashes: round 9). The network's rim along one of Otsu's wires, up to a
-    working pixel wide, is neither."""
+    least a working pixel and one more thick, that come within a working pixel of it with a
+    quarter of that (where Otsu's mask breaks a faint thin wire into dashes: round 9). The
+    network's rim along one of Otsu's wires, up to a working pixel wide, is neither."""
     r = working_pixel(net.shape)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * r + 1, 4 * r + 1))
     far = net.view(np.uint8) & ~cv2.dilate(otsu.view(np.uint8), k) & 1
