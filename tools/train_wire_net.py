@@ -9,9 +9,12 @@ The data: every image of the folders (their `*_label.png`: wire pixels are label
 network's working size (`detector.strands.net.working_scale`), random crops with flips, quarter
 turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
 backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
-the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights on the same torch. The
-committed weights: these defaults (15000 steps of 8 crops of 128 px; 77 minutes on one core of a
-machine shared with another training), torch 2.13 CPU; loss 0.21 at the end.
+the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights
+on the same torch and machine (checked: two runs, the same ONNX bytes). The committed weights: these
+defaults (15000 steps of 8 crops of 128 px; 77 minutes on one core of a machine shared with another
+training), torch 2.13 CPU; loss 0.21 at the end. Run again on another machine (issue 16, round 9)
+the script gave the same final loss but other weights, and a photo development F1 of 88.7% against
+the committed 91.9%: training runs spread that much (docs/evaluation.md, round 9).
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
 needed) and checked against torch's own output before it is saved.
