@@ -43,6 +43,9 @@ from detector.strands.tracing import strands_of
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
+# Two tangles closer than this many tube widths are one crossing found twice (`one_per_crossing`)
+ONE_CROSSING_WIDTHS = 0.5
+
 NAME = "strands"
 STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
 
@@ -117,6 +120,8 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         if b.kept and b.crossing_confidence >= params.min_crossing_confidence:
             tangles.append(_tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, b.crossing_confidence))
             kept.append((None, None))
+    one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
+    tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)
     clock.lap("cues")
@@ -127,6 +132,18 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings), strands=strands, groups=groups)
+
+
+def one_per_crossing(tangles, min_px: float) -> list[int]:
+    """The indices (ascending) of `tangles` to keep: of two closer than `min_px`, one crossing
+    found twice (two junction clusters of it, each a candidate, or a candidate and a shared band),
+    the one with the higher crossing_confidence."""
+    keep = []
+    for j in sorted(range(len(tangles)), key=lambda j: -tangles[j].crossing_confidence):
+        t = tangles[j]
+        if all(np.hypot(t.x - tangles[k].x, t.y - tangles[k].y) >= min_px for k in keep):
+            keep.append(j)
+    return sorted(keep)
 
 
 def _tangle(x, y, confidence, over_angle_deg, under_angle_deg, crossing_confidence) -> Tangle:

@@ -187,6 +187,33 @@ def test_a_shadow_gap_in_the_lower_tube_of_one_and_a_half_widths_is_bridged():
     assert detector.detect(img, Params(strands_gap_widths=0.75), method="strands").tangles == ()
 
 
+def test_one_per_crossing_keeps_the_surer_of_two_tangles_closer_than_the_limit():
+    from detector.result import Tangle
+    from detector.strands.method import one_per_crossing
+
+    def t(x, y, pc):
+        return Tangle(x, y, 0.9, 0.0, 90.0, "strands", -1, crossing_confidence=pc)
+
+    tangles = [t(100, 100, 0.7), t(400, 50, 0.6), t(103, 101, 0.9), t(112, 100, 0.8)]
+    assert one_per_crossing(tangles, 5.0) == [1, 2, 3]  # 3.2 px apart: one crossing; 9 px: two
+    assert one_per_crossing(tangles, 10.0) == [1, 2]
+    assert one_per_crossing([], 5.0) == []
+
+
+def test_a_self_crossing_seen_as_two_junction_clusters_is_one_tangle():
+    """The classic development set's image 37 (`synth --n 60 --seed 7`): two dark grey wires on
+    concrete, one crossing itself at (616, 327), which the skeleton gives as two candidates 4 px
+    apart; one tangle is reported there."""
+    from tangle_viz.scenes import synth
+
+    size, crossing = synth.plan_images(60, 7)[37]
+    image, _, truth = synth.make_image(np.random.default_rng([7, 37]), size, crossing)
+    c = truth["crossings"][8]
+    assert c["self"] and (round(c["x"]), round(c["y"])) == (616, 327)
+    res = detector.detect(image, Params())
+    assert sum(math.hypot(t.x - c["x"], t.y - c["y"]) < 10 for t in res.tangles) == 1
+
+
 def test_a_wire_crossing_itself():
     # a figure of eight, open at one end: the second pass through the middle lies on top
     t = np.linspace(-0.7, math.pi + 0.7, 400)
