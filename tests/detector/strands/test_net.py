@@ -12,6 +12,7 @@ from detector import Params, Workspace
 from detector.strands import mask as mask_module
 from detector.strands import net
 from detector.strands.mask import CLEAN_SPLIT, strand_mask
+from helpers import synth_image
 from tangle_viz.scenes import backgrounds
 
 
@@ -202,12 +203,10 @@ def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
     """The classic development set's image 14 (`synth --n 60 --seed 7`): a pale rope on a woven floor,
     missing from Otsu's mask, crosses three wires. The network's wire is joined to Otsu's mask, its
     crossings are found, and the recording outlines what was joined."""
-    from tangle_viz.scenes import synth
     from tangle_viz.viz.rrdio import read_entities
     from tangle_viz.viz.stream import write_recording
 
-    size, crossing = synth.plan_images(60, 7)[14]
-    image, _, truth = synth.make_image(np.random.default_rng([7, 14]), size, crossing)
+    image, truth = synth_image(60, 7, 14)
     sm = strand_mask(image, Params())
     assert sm.source == "otsu" and sm.added is not None and sm.added.mean() > 0.01
 
@@ -246,12 +245,10 @@ def test_a_ropes_shadow_leaves_otsus_mask_and_the_crossing_beside_it_is_found(tm
     shadow cross a green one on concrete; Otsu's mask (split 0.84: the network is asked) takes the
     shadow in, which joins the crossing to the floor. Without the shadow the crossing is found, and
     the recording outlines what was dropped and says why."""
-    from tangle_viz.scenes import synth
     from tangle_viz.viz.rrdio import read_entities
     from tangle_viz.viz.stream import write_recording
 
-    size, crossing = synth.plan_images(60, 7)[35]
-    image, _, truth = synth.make_image(np.random.default_rng([7, 35]), size, crossing)
+    image, truth = synth_image(60, 7, 35)
     c = truth["crossings"][0]
     assert (round(c["x"]), round(c["y"])) == (1226, 459)
 

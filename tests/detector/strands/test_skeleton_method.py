@@ -36,7 +36,7 @@ from detector.strands.skeleton import (
     thin,
 )
 from detector.trace import Recorder
-from helpers import DATA, MBEST, curved_wire, demo_scene, needs_mbest, x_crossing
+from helpers import DATA, MBEST, curved_wire, demo_scene, needs_mbest, synth_image, x_crossing
 from tangle_viz.scenes import draw
 
 SIZE = (320, 240)
@@ -204,10 +204,8 @@ def test_a_self_crossing_seen_as_two_junction_clusters_is_one_tangle():
     """The classic development set's image 37 (`synth --n 60 --seed 7`): two dark grey wires on
     concrete, one crossing itself at (616, 327), which the skeleton gives as two candidates 4 px
     apart; one tangle is reported there."""
-    from tangle_viz.scenes import synth
 
-    size, crossing = synth.plan_images(60, 7)[37]
-    image, _, truth = synth.make_image(np.random.default_rng([7, 37]), size, crossing)
+    image, truth = synth_image(60, 7, 37)
     c = truth["crossings"][8]
     assert c["self"] and (round(c["x"]), round(c["y"])) == (616, 327)
     res = detector.detect(image, Params())
