@@ -161,9 +161,9 @@ class Params:
     strands_otsu_separability: float = _knob(
         0.8,
         "0..1",
-        "strands, 'net' wire mask: where the network is asked (Otsu's mask over 8% of the image), Otsu's mask is "
-        "kept only where it splits the colour difference cleanly, its between-class variance at least this share "
-        "of the total (wires on a plain floor: 0.9 and more); below it the network's mask is used",
+        "strands, 'net' wire mask: Otsu's mask is kept only where it splits the colour difference cleanly, its "
+        "between-class variance at least this share of the total (wires on a plain floor: 0.9 and more); below it "
+        "the network's mask is used",
         lo=0.0,
         hi=1.0,
     )

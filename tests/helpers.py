@@ -99,15 +99,16 @@ def straight_wire(size=(640, 480), **strand) -> draw.Scene:
     return frozen(draw.render([draw.Strand(draw.line((w / 2, h / 2), 20.0, 420.0), **strand)], size))
 
 
-def synth_image(n: int, seed: int, i: int):
-    """(BGR image, truth dict) of image `i` of `tangle-viz synth OUT --n n --seed seed` (classic
-    backgrounds), made in memory as `synth.write_dataset` makes it, before its PNG or JPEG."""
+def synth_image(n: int, seed: int, i: int, backgrounds: str = "classic"):
+    """(BGR image, truth dict) of image `i` of `tangle-viz synth OUT --n n --seed seed
+    --backgrounds backgrounds`, made in memory as `synth.write_dataset` makes it, before its PNG
+    or JPEG."""
     import numpy as np
 
     from tangle_viz.scenes import synth
 
     size, crossing = synth.plan_images(n, seed)[i]
-    image, _, truth = synth.make_image(np.random.default_rng([seed, i]), size, crossing)
+    image, _, truth = synth.make_image(np.random.default_rng([seed, i]), size, crossing, backgrounds=backgrounds)
     return image, truth
 
 

@@ -26,13 +26,16 @@ from detector.common.preprocess import external_mask
 from detector.strands.net import wire_probability, working_pixel, working_scale
 from detector.workspace import DEFAULT
 
-# The network's mask may replace Otsu's only where Otsu's mask covers more than this share of the
-# image: on a busy floor it passes whole regions (10-50% of the photo-background images), while
-# wires on a plain floor cover less (the mBEST photographs: about 6%): there Otsu's mask is exact,
-# and wires the network does not know (a flat-coloured stroke: P(wire) near 0) keep it. Below it
-# the network is asked only where Otsu's split is not clean (`CLEAN_SPLIT`), and only to add the
-# wires Otsu's mask misses (low contrast to the floor); the mBEST photographs split cleanly, and
-# where their Otsu mask is small the network costs nothing
+# Where Otsu's split is poor (under `strands_otsu_separability`) the network's mask replaces Otsu's
+# whatever its size (a checkerboard print breaking thin wires into dashes: photo development F1
+# 91.9 -> 92.3%, held-out synthetic 94.8 -> 95.0%, issue 16 round 10). Otherwise it may replace
+# Otsu's, for disagreeing with it, only where Otsu's mask covers more than this share of the image:
+# on a busy floor it passes whole regions (10-50% of the photo-background images), while wires on a
+# plain floor cover less (the mBEST photographs: about 6%): there Otsu's mask is exact, and wires
+# the network does not know (a flat-coloured stroke: P(wire) near 0) keep it. Below it the network
+# is asked only where Otsu's split is not clean (`CLEAN_SPLIT`), and only to add the wires Otsu's
+# mask misses (low contrast to the floor); the mBEST photographs split cleanly, and where their
+# Otsu mask is small the network costs nothing
 BUSY_COVERAGE = 0.08
 # Otsu's threshold splitting the score at least this cleanly (`otsu.separability`) is wires on a
 # plain floor, whatever the network says: where the network disagreed (agreement under
@@ -131,14 +134,13 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     if params.strands_wire_mask == "net" and not params.colors and (large or split < CLEAN_SPLIT):
         # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
         # wires unlike its training scenes, the mBEST tubes: P 0.2-0.5); the network's where
-        # much of a large Otsu mask is far from anything the network takes for wire, or where
-        # Otsu's threshold splits the colour difference poorly (a busy floor)
+        # Otsu's threshold splits the colour difference poorly (a busy floor), or where much of
+        # a large Otsu mask is far from anything the network takes for wire
         prob = wire_probability(image, ws)
         near = _near(prob >= params.strands_net_support, image.shape)
         agreement = np.count_nonzero(raw & near) / max(otsu_px, 1)
-        if large and (
-            split < params.strands_otsu_separability
-            or (agreement < params.strands_net_agreement and split < CLEAN_SPLIT)
+        if split < params.strands_otsu_separability or (
+            large and agreement < params.strands_net_agreement and split < CLEAN_SPLIT
         ):
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)

@@ -97,14 +97,36 @@ def test_the_network_where_otsus_threshold_splits_poorly_though_its_mask_agrees(
         assert np.hypot(t.x - c.x, t.y - c.y) < 8
 
 
-def test_a_poor_split_where_otsus_mask_is_small_asks_the_network_only_to_add_wires(demo_scene):
-    img = _blotched(demo_scene.image, 20.0)
+def test_a_split_not_quite_clean_where_otsus_mask_is_small_asks_the_network_only_to_add_wires(demo_scene):
+    img = _blotched(demo_scene.image, 12.0)
     sm = strand_mask(img, Params())
     assert np.count_nonzero(sm.score >= sm.threshold) < 0.08 * sm.score.size
-    assert sm.separability < Params().strands_otsu_separability
+    assert Params().strands_otsu_separability <= sm.separability < CLEAN_SPLIT
     assert sm.source == "otsu" and sm.probability is not None  # asked, but Otsu's mask stays
     otsu = strand_mask(img, Params(strands_wire_mask="otsu"))
     assert otsu.probability is None and not (otsu.mask & ~sm.mask).any()
+
+
+def test_a_poor_split_uses_the_networks_mask_even_where_otsus_mask_is_small(demo_scene):
+    img = _blotched(demo_scene.image, 20.0)
+    sm = strand_mask(img, Params())
+    assert np.count_nonzero(sm.score >= sm.threshold) < 0.08 * sm.score.size
+    assert sm.separability < Params().strands_otsu_separability and sm.source == "net"
+    assert len(detector.detect(img).tangles) == len(demo_scene.crossings) == 2
+
+
+def test_thin_wires_on_a_checkerboard_print_are_found_by_the_networks_mask():
+    # photo development image 27: Otsu's mask is small (6%) but splits the print poorly (0.64) and
+    # breaks the thin orange and green wires; with it and the network's additions 9 of the 17
+    # crossings were found (issue 16, round 10)
+    pytest.importorskip("skimage")  # `synth --backgrounds photo` draws from its photographs too
+    img, truth = synth_image(60, 1, 27, backgrounds="photo")
+    sm = strand_mask(img, Params())
+    assert np.count_nonzero(sm.score >= sm.threshold) < 0.08 * sm.score.size
+    assert sm.separability < Params().strands_otsu_separability and sm.source == "net"
+    tangles = detector.detect(img).tangles
+    found = sum(any(np.hypot(t.x - c["x"], t.y - c["y"]) < 30 for t in tangles) for c in truth["crossings"])
+    assert len(truth["crossings"]) == 17 and found >= 11
 
 
 def test_a_clean_split_where_otsus_mask_is_small_does_not_ask_the_network(demo_scene):
