@@ -10,11 +10,13 @@ network's working size (`detector.strands.net.working_scale`), random crops with
 turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
 backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
 the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights
-on the same torch and machine (checked: two runs, the same ONNX bytes). The committed weights: these
-defaults (15000 steps of 8 crops of 128 px; 77 minutes on one core of a machine shared with another
-training), torch 2.13 CPU; loss 0.21 at the end. Run again on another machine (issue 16, round 9)
-the script gave the same final loss but other weights, and a photo development F1 of 88.7% against
-the committed 91.9%: training runs spread that much (docs/evaluation.md, round 9).
+on the same torch and machine. The committed weights: these defaults (15000 steps of 8 crops of
+128 px; 17 minutes on one core of an AMD EPYC shared with another training), torch 2.13 CPU, the
+scenes of the two `synth` commands above; loss 0.199 at the end. This script run again there gave
+the same ONNX bytes (issue 16, round 10). Another machine sums floats in another order inside
+torch's kernels and gives other weights: round 9's network, trained elsewhere, could not be
+reproduced (docs/evaluation.md, rounds 9 and 10), and training runs spread over several points of
+development F1.
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
 needed) and checked against torch's own output before it is saved.

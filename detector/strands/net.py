@@ -3,7 +3,7 @@
 Otsu's threshold on the colour difference to the background (`strands.mask`) can only pass what
 differs from a plain floor: on a print, a photograph or splatter it passes whole regions of
 background and loses the wires whose colour is close to the floor's. A wire is a band of nearly
-constant width bounded by two parallel edges and shaded as a cylinder; seven convolutions learn
+constant width bounded by two parallel edges and shaded as a cylinder; a few convolutions learn
 that from the synthetic scenes (`tools/train_wire_net.py`: the data, the seed, the loss).
 
 The network was trained at a fixed size, the image's shorter side at `WORKING_PX` (smaller images
@@ -12,15 +12,16 @@ at their own size); P(wire) is the larger of its outputs at that size and at `SC
 size; measured in docs/evaluation.md, issue 16 round 5). The network, in two parts (`GRAPH`):
 
 - a 3x3 convolution at the working size (16 channels: edges, colours) and a strided one to half
-  of it (32 channels), then three 3x3 convolutions there dilated 2, 4 and 8: the context module of Yu and
-  Koltun ("Multi-scale context aggregation by dilated convolutions", ICLR 2016), a receptive
-  field of 61 working pixels, wide enough to see both edges of a wire, the floor on either side
-  and the shading across it;
+  of it (32 channels), then four 3x3 convolutions there dilated 2, 4, 8 and 16: the context module
+  of Yu and Koltun ("Multi-scale context aggregation by dilated convolutions", ICLR 2016), a
+  receptive field of 125 working pixels, wide enough to see both edges of a wire, the floor on
+  either side, the shading across it and the wire going on beyond the one crossing it (issue 16
+  round 10: the fourth, dilated 16, added; 61 working pixels before);
 - back up by nearest-neighbour doubling, added to the first features (1x1 convolutions, as the
   skip connections of a U-Net: Ronneberger et al., MICCAI 2015), a 1x1 convolution to the logit,
   then bilinear to the image's size.
 
-Run by OpenCV's DNN module from `wire_net.onnx` (33 k weights, 131 KB) beside this file; loaded once
+Run by OpenCV's DNN module from `wire_net.onnx` (42 k weights, 168 KB) beside this file; loaded once
 per `Workspace` and thread (OpenCV fits a read network to each input size). Where it is used:
 `strands.mask.strand_mask`.
 """
@@ -46,7 +47,8 @@ GRAPH = (
     ("conv", "c3", "c2", 32, 32, 3, 1, 2, True),
     ("conv", "c4", "c3", 32, 32, 3, 1, 4, True),
     ("conv", "c5", "c4", 32, 32, 3, 1, 8, True),
-    ("conv", "p5", "c5", 32, 8, 1, 1, 1, False),
+    ("conv", "c6", "c5", 32, 32, 3, 1, 16, True),
+    ("conv", "p5", "c6", 32, 8, 1, 1, 1, False),
     ("up", "u5", "p5"),  # W
     ("conv", "p1", "c1", 16, 8, 1, 1, 1, False),
     ("add", "a1", "u5", "p1", True),
