@@ -15,7 +15,9 @@ skeleton and the wire mask say about it:
   crossing of two tubes, and are split on a fake junction.
 
 CROSSING_MODEL was fitted by `python tools/fit_crossings.py` (see there) on synthetic scenes
-kept apart from the measured sets. The existing `confidence` is unchanged: the probability that
+kept apart from the measured sets: 2817 candidates of 940 scenes of the wire network's training
+seeds, with round 10's network (held-out third: ROC AUC 0.904). The default
+`min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10). The existing `confidence` is unchanged: the probability that
 the strand named on top is on top.
 """
 
@@ -26,14 +28,14 @@ import math
 import numpy as np
 
 # (feature, clip low, clip high, weight)
-CROSSING_INTERCEPT = 0.9238
+CROSSING_INTERCEPT = -1.6367
 CROSSING_MODEL = (
-    ("arm_wire", 0.0, 1.0, 1.8150),
-    ("arm_width_ratio", 0.0, 2.0, -1.3386),
-    ("strand_width_ratio", 0.0, 2.0, -2.4043),
-    ("bend", 0.0, 90.0, -0.0035),
-    ("angle", 0.0, 90.0, -0.0108),
-    ("top_margin", 0.0, 1.0, 1.6688),
+    ("arm_wire", 0.0, 1.0, 2.3464),
+    ("arm_width_ratio", 0.0, 2.0, -0.8606),
+    ("strand_width_ratio", 0.0, 2.0, -2.6333),
+    ("bend", 0.0, 90.0, -0.0273),
+    ("angle", 0.0, 90.0, 0.0127),
+    ("top_margin", 0.0, 1.0, 3.2342),
 )
 
 
