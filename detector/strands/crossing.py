@@ -17,8 +17,8 @@ skeleton and the wire mask say about it:
 CROSSING_MODEL was fitted by `python tools/fit_crossings.py` (see there) on synthetic scenes
 kept apart from the measured sets: 2817 candidates of 940 scenes of the wire network's training
 seeds, with round 10's network (held-out third: ROC AUC 0.904). The default
-`min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10). The existing `confidence` is unchanged: the probability that
-the strand named on top is on top.
+`min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10). The
+existing `confidence` is unchanged: the probability that the strand named on top is on top.
 """
 
 from __future__ import annotations
