@@ -131,7 +131,10 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     agreement = added = shadow = None
     otsu_px = np.count_nonzero(raw)
     large = otsu_px > BUSY_COVERAGE * raw.size
-    if params.strands_wire_mask == "net" and not params.colors and (large or split < CLEAN_SPLIT):
+    # asked where the rule below could replace Otsu's mask (a split under `strands_otsu_separability`,
+    # whatever its size) or where it could add to it (a large mask, or a split under CLEAN_SPLIT)
+    poor = split < max(CLEAN_SPLIT, params.strands_otsu_separability)
+    if params.strands_wire_mask == "net" and not params.colors and (large or poor):
         # Otsu's mask where it is wires (a plain floor: exact there, and the network is unsure on
         # wires unlike its training scenes, the mBEST tubes: P 0.2-0.5); the network's where
         # Otsu's threshold splits the colour difference poorly (a busy floor), or where much of

@@ -139,6 +139,14 @@ def test_a_clean_split_where_otsus_mask_is_small_does_not_ask_the_network(demo_s
     assert sm.separability >= CLEAN_SPLIT and sm.probability is None and sm.source == "otsu"
 
 
+def test_a_split_under_strands_otsu_separability_uses_the_network_even_above_clean_split(demo_scene):
+    # the knob's meaning holds where it is set above CLEAN_SPLIT: Otsu's mask is kept only where
+    # it splits at least that cleanly
+    p = Params(strands_otsu_separability=0.99)
+    sm = strand_mask(demo_scene.image, p)
+    assert CLEAN_SPLIT <= sm.separability < 0.99 and sm.source == "net"
+
+
 def test_a_thick_flat_band_on_a_plain_floor_keeps_otsus_mask():
     thick = np.full((240, 320, 3), 230, np.uint8)  # 12% of the image
     cv2.line(thick, (20, 120), (300, 120), (40, 40, 200), 34)
