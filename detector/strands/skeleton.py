@@ -10,6 +10,9 @@ middle of a line has exactly two neighbours and junctions are where three or mor
 The graph: *junction clusters* (junction pixels with their skeleton neighbours, 8-connected)
 and *branches* (the rest of the skeleton, 8-connected paths), each branch an ordered pixel
 path with the cluster (or free end) at either end; one border-following call orders them all.
+A cluster where only two branch ends meet is no junction (the fork's third line is a stub inside
+the cluster): its two branches are joined into one through it (on a shallow crossing's bridge it
+hid the crossing: photo development F1 88.1 -> 89.2%, issue 16 round 11).
 Short spurs, the thinning's answer to a bump on a tube's outline, are pruned.
 """
 
@@ -321,9 +324,131 @@ def build_graph(skel: np.ndarray) -> Graph:
     starts, ends = (
         np.where((v >= 0) & (degree[np.maximum(v, 0)] == 1), -1, v) if len(degree) else v for v in (starts, ends)
     )
-    branches = [Branch(path, a, b) for path, a, b in zip(paths, starts.tolist(), ends.tolist())]
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
+    starts, ends = starts.tolist(), ends.tolist()
+    through = _pass_through(starts, ends, n_cl - 1)
+    if through:
+        return _dissolved(skel, cl, centres.reshape(-1, 2), jp, paths, starts, ends, through, lab, rx, ry)
+    branches = [Branch(path, a, b) for path, a, b in zip(paths, starts, ends)]
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
+
+
+def _pass_through(starts: list[int], ends: list[int], n_clusters: int) -> dict[int, list[tuple[int, int]]]:
+    """The clusters where exactly two branch ends meet, of two branches: {cluster: [(branch,
+    side), (branch, side)]} (side 0: the branch's start, 1: its end). Such a cluster is no
+    junction but a fork whose third line is shorter than the cluster (the thinning's stub at a
+    bump or at the corner of a crossing's band): the two branches are one line through it."""
+    at: dict[int, list[tuple[int, int]]] = {}
+    counts = np.bincount([c for c in starts + ends if c >= 0], minlength=n_clusters)
+    if not (counts == 2).any():
+        return at
+    two = set(np.flatnonzero(counts == 2).tolist())
+    for bi, (a, b) in enumerate(zip(starts, ends)):
+        if a in two:
+            at.setdefault(a, []).append((bi, 0))
+        if b in two:
+            at.setdefault(b, []).append((bi, 1))
+    return {c: e for c, e in at.items() if e[0][0] != e[1][0]}  # not a loop from the cluster back to it
+
+
+def _dissolved(skel, cl, centres, jp, paths, starts, ends, through, lab, rx, ry) -> Graph:
+    """The graph with the pass-through clusters `through` (`_pass_through`) dissolved: the
+    branches on either side of each joined into one, through the cluster's pixels by the
+    shortest 8-connected step, the rest of its pixels (the stub) off the skeleton, and the
+    other clusters numbered afresh."""
+    pix: dict[int, set[tuple[int, int]]] = {c: set() for c in through}
+    for k in np.flatnonzero(np.isin(lab, np.fromiter(through, np.int64) + 1)).tolist():
+        pix[int(lab[k]) - 1].add((int(rx[k]), int(ry[k])))
+    skel = skel.copy()
+    done: set[int] = set()
+    merged: dict[int, tuple[np.ndarray, int, int]] = {}  # first branch of a chain -> its path and ends
+    gone: set[int] = set()
+    for c0 in through:
+        if c0 in done:
+            continue
+        # the chain of branches through pass-through clusters, grown from c0 both ways
+        (b0, s0), (b1, s1) = through[c0]
+        chain = [(b0, s0 == 1)]  # (branch, forward): forward = it runs from its start to its end
+        done.add(c0)
+        joints = [c0]
+        for grow_back in (False, True):
+            cur, fwd = (b1, s1 == 0) if not grow_back else (b0, s0 == 1)
+            if not grow_back:
+                chain.append((cur, fwd))
+            while True:
+                tip = ends[cur] if fwd else starts[cur]  # the far end of `cur`, going outward
+                if grow_back:
+                    tip = starts[cur] if fwd else ends[cur]
+                if tip not in through or tip in done:
+                    break
+                done.add(tip)
+                (x0, y0), (x1, y1) = through[tip]
+                nxt, side = (x1, y1) if x0 == cur else (x0, y0)
+                if any(nxt == b for b, _ in chain):  # a ring through pass-through clusters only
+                    break
+                cur = nxt
+                if grow_back:
+                    fwd = side == 1  # runs towards the chain: its end is at the joint
+                    chain.insert(0, (cur, fwd))
+                    joints.insert(0, tip)
+                else:
+                    fwd = side == 0
+                    chain.append((cur, fwd))
+                    joints.append(tip)
+        parts = []
+        for k, (bi, fwd) in enumerate(chain):
+            path = paths[bi] if fwd else paths[bi][::-1]
+            if k:
+                step = _step_through(parts[-1][-1], path[0], pix[joints[k - 1]])
+                for x, y in pix[joints[k - 1]] - {tuple(p) for p in step.tolist()}:
+                    skel[y, x] = False
+                parts.append(step)
+            parts.append(path)
+        (hb, hf), (tb, tf) = chain[0], chain[-1]
+        head = starts[hb] if hf else ends[hb]
+        tail = ends[tb] if tf else starts[tb]
+        merged[chain[0][0]] = (np.concatenate(parts), head, tail)
+        gone.update(b for b, _ in chain[1:])
+    keep = np.ones(len(centres) + 1, bool)
+    keep[np.fromiter(done, np.int64) + 1] = False
+    lut = np.where(keep, np.cumsum(keep) - 1, 0).astype(np.int32)  # old label -> new label, 0: none
+    cl[ry, rx] = lut[lab]  # build_graph's own image: relabelled in place
+    new_id = lambda c: int(lut[c + 1]) - 1 if c >= 0 else -1  # noqa: E731
+    branches = []
+    for bi, path in enumerate(paths):
+        if bi in gone:
+            continue
+        path, a, b = merged.get(bi, (path, starts[bi], ends[bi]))
+        branches.append(Branch(path, new_id(a), new_id(b)))
+    jp = jp[cl[jp[:, 1], jp[:, 0]] > 0] if len(jp) else jp
+    return Graph(skel, jp, cl, centres[keep[1:]], branches)
+
+
+_STEPS = RING[0::2] + RING[1::2]  # the straight steps first: of two shortest ways, the one along the line
+
+
+def _step_through(p: np.ndarray, q: np.ndarray, cluster: set[tuple[int, int]]) -> np.ndarray:
+    """The pixels of `cluster` on a shortest 8-connected way from pixel `p` to pixel `q` (both
+    outside it, each next to it), as (K, 2) int (x, y); breadth first: a cluster is a few pixels."""
+    start, goal = (int(p[0]), int(p[1])), (int(q[0]), int(q[1]))
+    prev: dict[tuple[int, int], tuple[int, int] | None] = {start: None}
+    frontier = [start]
+    while frontier and goal not in prev:
+        nxt = []
+        for x, y in frontier:
+            for dy, dx in _STEPS:
+                v = (x + dx, y + dy)
+                if v not in prev and (v in cluster or v == goal):
+                    prev[v] = (x, y)
+                    nxt.append(v)
+        frontier = nxt
+    if goal not in prev:  # not joined through the cluster (cannot happen on a thinned skeleton)
+        return np.zeros((0, 2), np.int64)
+    way, v = [], prev[goal]
+    while v is not None and v != start:
+        way.append(v)
+        v = prev[v]
+    return np.array(way[::-1], np.int64).reshape(-1, 2)
 
 
 def cluster_labels(region: np.ndarray, x: np.ndarray, y: np.ndarray, offsets, width: int) -> np.ndarray:

@@ -11,6 +11,7 @@ import pytest
 
 import detector
 from detector import Params
+from detector.strands import skeleton
 from detector.strands.combine import WEIGHTS, probability
 from detector.strands.cues import (
     CUE_NAMES,
@@ -458,9 +459,11 @@ def test_distance_over_the_bounding_box_is_the_whole_images():
         assert np.array_equal(distance_to_background(m), want)
 
 
-def test_branches_come_in_the_order_opencv_labels_them():
+def test_branches_come_in_the_order_opencv_labels_them(monkeypatch):
     """build_graph orders branches by their first 2x2 block in raster order, which is the order
-    of OpenCV's 8-connected labels (the order earlier versions took from a labelling)."""
+    of OpenCV's 8-connected labels (the order earlier versions took from a labelling), before
+    it joins the branches through pass-through clusters (tested on its own below)."""
+    monkeypatch.setattr(skeleton, "_pass_through", lambda starts, ends, n: {})
     rng = np.random.default_rng(12)
     for _ in range(60):
         mask = cv2.GaussianBlur((rng.random((60, 70)) < 0.5).astype(np.float32), (0, 0), 2.0) > 0.5
@@ -538,3 +541,51 @@ def test_kept_cue_arrays_are_lent_and_never_read_stale():
         for name in ("gray", "gx", "gy", "lab"):
             assert np.array_equal(third.sample(name, pts), whole.sample(name, pts)), name
     assert Images(b_img)._arrays["gray"] is not Images(b_img)._arrays["gray"]  # not kept: fresh each time
+
+
+def _shallow_crossing_skeleton(stub: bool) -> np.ndarray:
+    """Two lines crossing at a shallow angle as thinning draws them: two three-way junctions
+    joined by a short bridge; `stub`: a one-pixel bump on the bridge (the thinning's answer to
+    a corner of the crossing's band)."""
+    img = np.zeros((100, 120), np.uint8)
+    for a, b in (((4, 30), (44, 50)), ((4, 70), (44, 50)), ((62, 50), (116, 30)), ((62, 50), (116, 70))):
+        cv2.line(img, a, b, 1, 1)
+    cv2.line(img, (44, 50), (62, 50), 1, 1)
+    skel = thin(img.astype(bool))
+    if stub:
+        skel[49, 53] = True
+    return skel
+
+
+def test_a_cluster_two_branches_pass_through_is_no_junction():
+    """A fork whose third line lies inside the junction cluster leaves two branch ends there: the
+    two branches are joined into one through it, the stub leaves the skeleton, and the other
+    clusters keep their ids in order."""
+    line = np.zeros((30, 40), bool)
+    line[15, 3:37] = True
+    line[14, 20] = True  # a one-pixel bump
+    g = build_graph(line)
+    assert len(g.cluster_centres) == 0 and len(g.junction_pixels) == 0
+    assert len(g.branches) == 1
+    b = g.branches[0]
+    assert (b.start, b.end) == (-1, -1) and len(b.path) == 34
+    assert np.abs(np.diff(b.path, axis=0)).max() == 1  # 8-connected, no jump
+    assert set(b.path[:, 1].tolist()) == {15}  # straight through, not over the bump
+    assert not g.skeleton[14, 20] and line[14, 20]  # the stub is off the skeleton, the input untouched
+
+    plain, bumped = (build_graph(_shallow_crossing_skeleton(s)) for s in (False, True))
+    assert sorted(plain.degree(c) for c in range(len(plain.cluster_centres))) == [3, 3]
+    assert sorted(bumped.degree(c) for c in range(len(bumped.cluster_centres))) == [3, 3]
+    np.testing.assert_allclose(bumped.cluster_centres, plain.cluster_centres, atol=0.5)
+    for b in bumped.branches:  # every end's cluster id is a real cluster
+        assert all(-1 <= c < len(bumped.cluster_centres) for c in (b.start, b.end))
+
+
+def test_a_stub_on_a_crossings_bridge_leaves_the_crossing_found():
+    """The bridge of a shallow crossing with a stub on it was two branches through a cluster of
+    two ends, and the crossing was not found (photo development set: 0089#1, 0040#2)."""
+    for stub in (False, True):
+        skel = _shallow_crossing_skeleton(stub)
+        found, rejected = candidates(build_graph(skel), np.full(skel.shape, 3.0, np.float32), Params())
+        assert len(found) == 1, (stub, rejected)
+        assert abs(found[0].x - 53) < 3 and abs(found[0].y - 50) < 3
