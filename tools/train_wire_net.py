@@ -10,10 +10,11 @@ network's working size (`detector.strands.net.working_scale`), random crops with
 turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
 backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
 the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights
-on the same torch and machine. The committed weights: these defaults (15000 steps of 8 crops of
-128 px; 17 minutes on one core of an AMD EPYC shared with another training), torch 2.13 CPU, the
-scenes of the two `synth` commands above; loss 0.199 at the end. This script run again there gave
-the same ONNX bytes (issue 16, round 10). Another machine sums floats in another order inside
+on the same torch and machine. The committed weights: these defaults (45000 steps of 8 crops of
+128 px; 55 minutes on one core of an AMD EPYC shared with another training), torch 2.13 CPU, the
+scenes of the two `synth` commands above; loss 0.169 at the end (issue 16, round 11: 15000 steps
+before, loss 0.199; the network underfitted, its pixel F1 on its own training scenes 0.916). In
+round 10 this script run twice gave the same ONNX bytes. Another machine sums floats in another order inside
 torch's kernels and gives other weights: round 9's network, trained elsewhere, could not be
 reproduced (docs/evaluation.md, rounds 9 and 10), and training runs spread over several points of
 development F1.
@@ -109,7 +110,7 @@ def build(torch):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+")
-    ap.add_argument("--steps", type=int, default=15000)
+    ap.add_argument("--steps", type=int, default=45000)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--crop", type=int, default=128)
     ap.add_argument("--seed", type=int, default=0)

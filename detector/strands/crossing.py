@@ -28,14 +28,14 @@ import math
 import numpy as np
 
 # (feature, clip low, clip high, weight)
-CROSSING_INTERCEPT = -1.6367
+CROSSING_INTERCEPT = -1.8436
 CROSSING_MODEL = (
-    ("arm_wire", 0.0, 1.0, 2.3464),
-    ("arm_width_ratio", 0.0, 2.0, -0.8606),
-    ("strand_width_ratio", 0.0, 2.0, -2.6333),
-    ("bend", 0.0, 90.0, -0.0273),
-    ("angle", 0.0, 90.0, 0.0127),
-    ("top_margin", 0.0, 1.0, 3.2342),
+    ("arm_wire", 0.0, 1.0, 2.4835),
+    ("arm_width_ratio", 0.0, 2.0, -1.1953),
+    ("strand_width_ratio", 0.0, 2.0, -2.2230),
+    ("bend", 0.0, 90.0, -0.0232),
+    ("angle", 0.0, 90.0, 0.0117),
+    ("top_margin", 0.0, 1.0, 3.4787),
 )
 
 
