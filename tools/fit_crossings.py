@@ -7,7 +7,7 @@ diagonal) pairs it with a true crossing. A logistic regression on
 `crossing.feature_vector` is fitted on two thirds of the images and scored on the held-out
 third (ROC AUC, and how many real and false candidates a threshold keeps), then refitted on
 all and printed as `CROSSING_INTERCEPT` / `CROSSING_MODEL` to paste into
-`detector/strands/crossing.py`. The committed weights (issue 16, round 10) came from the same
+`detector/strands/crossing.py`. The committed weights (issue 16, round 11) came from the same
 scenes as `tools/fit_bands.py`'s, of the wire network's training seeds (never the measured sets):
 
     tangle-viz synth /tmp/train_photo --n 640 --seed 3 --backgrounds photo

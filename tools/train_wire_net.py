@@ -7,17 +7,17 @@
 
 The data: every image of the folders (their `*_label.png`: wire pixels are labelled > 0) at the
 network's working size (`detector.strands.net.working_scale`), random crops with flips, quarter
-turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 (photo
-backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0 (classic),
-the mbest photographs are never seen. Fixed seed, one thread: the same data give the same weights
-on the same torch and machine. The committed weights: these defaults (45000 steps of 8 crops of
-128 px; 55 minutes on one core of an AMD EPYC shared with another training), torch 2.13 CPU, the
-scenes of the two `synth` commands above; loss 0.169 at the end (issue 16, round 11: 15000 steps
-before, loss 0.199; the network underfitted, its pixel F1 on its own training scenes 0.916). In
-round 10 this script run twice gave the same ONNX bytes. Another machine sums floats in another order inside
-torch's kernels and gives other weights: round 9's network, trained elsewhere, could not be
-reproduced (docs/evaluation.md, rounds 9 and 10), and training runs spread over several points of
-development F1.
+turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 and 11
+(photo backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0
+(classic), the mbest photographs are never seen. Fixed seed, one thread: the same data give the
+same weights on the same torch and machine. The committed weights: these defaults (45000 steps of
+8 crops of 128 px; 55 minutes on one core of an AMD EPYC shared with another training), torch 2.13
+CPU, the scenes of the two `synth` commands above; loss 0.169 at the end. Issue 16, round 11: 15000
+steps before (loss 0.199), where the network underfitted: its pixel F1 at P 0.5 on its 400
+photo-background training scenes was 0.916, now 0.938. In round 10 this script run twice gave the
+same ONNX bytes. Another machine sums floats in another order inside torch's kernels and gives
+other weights: round 9's network, trained elsewhere, could not be reproduced (docs/evaluation.md,
+rounds 9 and 10), and training runs spread over several points of development F1.
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
 needed) and checked against torch's own output before it is saved.

@@ -15,9 +15,10 @@ skeleton and the wire mask say about it:
   crossing of two tubes, and are split on a fake junction.
 
 CROSSING_MODEL was fitted by `python tools/fit_crossings.py` (see there) on synthetic scenes
-kept apart from the measured sets: 2817 candidates of 940 scenes of the wire network's training
-seeds, with round 10's network (held-out third: ROC AUC 0.904). The default
-`min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10). The
+kept apart from the measured sets: 2829 candidates of 940 scenes of the wire network's training
+seeds, with round 11's network (held-out third: ROC AUC 0.921). The default
+`min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10; round 11:
+0.25 and 0.4 the same there). The
 existing `confidence` is unchanged: the probability that the strand named on top is on top.
 """
 
