@@ -34,11 +34,32 @@ class StrandsLogger(TraceLogger):
     ):
         self._at_image_start()
         self.rec.log("strands/mask", binary_png(mask))
+        # what this image does not compute is cleared: in a recording of several images the
+        # previous image's would show on the `image` timeline
         if score is not None:
             self.rec.log("strands/score", rr.Image(score, color_model="L").compress(jpeg_quality=90))
+        else:
+            self.rec.log("strands/score", rr.Clear(recursive=False))
         if probability is not None:
             p = np.clip(probability * 255.0 + 0.5, 0, 255).astype(np.uint8)
             self.rec.log("strands/net_probability", rr.Image(p, color_model="L").compress(jpeg_quality=90))
+        else:
+            self.rec.log("strands/net_probability", rr.Clear(recursive=False))
+        # the wire stage (`on_wires`, later at the same time) judges Otsu's and the colour filter's
+        # masks only; until it logs, its tabs say why they are empty
+        self.rec.log("strands/wires", rr.Clear(recursive=True))
+        unjudged = {
+            "net": "the wire network's mask is used as it is (its P(wire): the *wire network* tab)",
+            "mask": "an external mask (`--mask`) is taken as it is",
+        }.get(source, "the wire stage is off (`strands_min_wire_probability` 0)")
+        self.rec.log(
+            "strands/wires/summary",
+            rr.TextDocument(
+                f"### wire mask judged as wires\n\nnot on this image: {unjudged}. The wire stage judges "
+                "Otsu's mask and the colour filter's, branch by branch.",
+                media_type=rr.MediaType.MARKDOWN,
+            ),
+        )
         split = "" if separability is None else f", separability {separability:.2f}"
         otsu = f"Otsu threshold {threshold:.0f}{split} on the colour difference to the background (strands/score)"
         agreed = (

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import detector
@@ -153,3 +154,47 @@ def test_record_of_many_images_keeps_the_threads_bounded(tmp_path, monkeypatch, 
     assert main(["detect", *paths, "--record", "--json", str(out)]) == 0
     assert threads() <= after_three + 2
     assert all(has_blueprint(tmp_path / "recordings" / f"i{i}.rrd") for i in (0, 29))
+
+
+class _Logged:
+    """A stand-in for a RecordingStream: what was logged where, in order."""
+
+    def __init__(self):
+        self.rows = []
+
+    def log(self, path, obj, **_):
+        self.rows.append((path.strip("/"), obj))
+
+    def reset_time(self):
+        pass
+
+    def set_time(self, *_, **__):
+        pass
+
+    def last(self, path):
+        return next((o for p, o in reversed(self.rows) if p == path), None)
+
+
+def test_an_image_clears_what_it_does_not_compute():
+    """In a recording of several images an image's missing maps would show the previous
+    image's on the `image` timeline: the network's P(wire) where it was not asked, the wire
+    stage's entities where the network's or an external mask is not judged. Those tabs say why."""
+    import rerun as rr
+
+    from tangle_viz.viz.log_strands import StrandsLogger
+
+    mask = np.zeros((40, 60), bool)
+    mask[10:20, 5:50] = True
+    score = np.zeros((40, 60), np.uint8)
+    for source, prob in (("otsu", None), ("net", np.full((40, 60), 0.7, np.float32)), ("mask", None)):
+        rec = _Logged()
+        StrandsLogger(rec, 0, 0).on_strand_mask(mask, None if source == "mask" else score, 12.0, source, prob)
+        net = rec.last("strands/net_probability")
+        assert isinstance(net, rr.Clear if prob is None else rr.EncodedImage), source
+        assert isinstance(rec.last("strands/score"), rr.Clear if source == "mask" else rr.EncodedImage), source
+        assert any(p == "strands/wires" and isinstance(o, rr.Clear) for p, o in rec.rows), source
+        summary = rec.last("strands/wires/summary")
+        assert isinstance(summary, rr.TextDocument), source
+        text = str(summary.text.as_arrow_array()[0])
+        assert "not on this image" in text
+        assert ("wire network" in text) == (source == "net") and ("--mask" in text) == (source == "mask")
