@@ -14,8 +14,8 @@ same weights on the same torch and machine. The committed weights: these default
 8 crops of 128 px; 55 minutes on one core of an AMD EPYC shared with another training), torch 2.13
 CPU, the scenes of the two `synth` commands above; loss 0.169 at the end. Issue 16, round 11: 15000
 steps before (loss 0.199), where the network underfitted: its pixel F1 at P 0.5 on its 400
-photo-background training scenes was 0.916, now 0.938. In round 10 this script run twice gave the
-same ONNX bytes. Another machine sums floats in another order inside torch's kernels and gives
+photo-background training scenes was 0.916, now 0.938. Run again in round 11 it gave the committed
+ONNX bytes (as it did twice in round 10). Another machine sums floats in another order inside torch's kernels and gives
 other weights: round 9's network, trained elsewhere, could not be reproduced (docs/evaluation.md,
 rounds 9 and 10), and training runs spread over several points of development F1.
 
