@@ -18,8 +18,8 @@ CROSSING_MODEL was fitted by `python tools/fit_crossings.py` (see there) on synt
 kept apart from the measured sets: 2829 candidates of 940 scenes of the wire network's training
 seeds, with round 11's network (held-out third: ROC AUC 0.921). The default
 `min_crossing_confidence`, 0.25, was chosen on the development sets (issue 16, round 10; round 11:
-0.25 and 0.4 the same there). The
-existing `confidence` is unchanged: the probability that the strand named on top is on top.
+0.25 and 0.4 the same there). The existing `confidence` is unchanged: the probability that the
+strand named on top is on top.
 """
 
 from __future__ import annotations

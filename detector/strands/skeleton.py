@@ -325,29 +325,28 @@ def build_graph(skel: np.ndarray) -> Graph:
         np.where((v >= 0) & (degree[np.maximum(v, 0)] == 1), -1, v) if len(degree) else v for v in (starts, ends)
     )
     jp = np.stack([junction % stride - 1, junction // stride - 1], axis=1).astype(int).reshape(-1, 2)
+    through = _pass_through(starts, ends, degree)
     starts, ends = starts.tolist(), ends.tolist()
-    through = _pass_through(starts, ends, n_cl - 1)
     if through:
         return _dissolved(skel, cl, centres.reshape(-1, 2), jp, paths, starts, ends, through, lab, rx, ry)
     branches = [Branch(path, a, b) for path, a, b in zip(paths, starts, ends)]
     return Graph(skel, jp, cl, centres.reshape(-1, 2), branches)
 
 
-def _pass_through(starts: list[int], ends: list[int], n_clusters: int) -> dict[int, list[tuple[int, int]]]:
-    """The clusters where exactly two branch ends meet, of two branches: {cluster: [(branch,
-    side), (branch, side)]} (side 0: the branch's start, 1: its end). Such a cluster is no
-    junction but a fork whose third line is shorter than the cluster (the thinning's stub at a
-    bump or at the corner of a crossing's band): the two branches are one line through it."""
+def _pass_through(starts: np.ndarray, ends: np.ndarray, degree: np.ndarray) -> dict[int, list[tuple[int, int]]]:
+    """The clusters where exactly two branch ends meet (`degree`: branch ends per cluster), of two
+    branches: {cluster: [(branch, side), (branch, side)]} (side 0: the branch's start, 1: its end).
+    Such a cluster is no junction but a fork whose third line is shorter than the cluster (the
+    thinning's stub at a bump or at the corner of a crossing's band): the two branches are one line
+    through it. Only the branches at such clusters are looked at, in Python."""
+    if not len(degree) or not (degree == 2).any():
+        return {}
+    two = np.flatnonzero(degree == 2)
     at: dict[int, list[tuple[int, int]]] = {}
-    counts = np.bincount([c for c in starts + ends if c >= 0], minlength=n_clusters)
-    if not (counts == 2).any():
-        return at
-    two = set(np.flatnonzero(counts == 2).tolist())
-    for bi, (a, b) in enumerate(zip(starts, ends)):
-        if a in two:
-            at.setdefault(a, []).append((bi, 0))
-        if b in two:
-            at.setdefault(b, []).append((bi, 1))
+    for bi in np.flatnonzero(np.isin(starts, two) | np.isin(ends, two)).tolist():
+        for side, c in enumerate((int(starts[bi]), int(ends[bi]))):
+            if c >= 0 and degree[c] == 2:
+                at.setdefault(c, []).append((bi, side))
     return {c: e for c, e in at.items() if e[0][0] != e[1][0]}  # not a loop from the cluster back to it
 
 
@@ -363,38 +362,37 @@ def _dissolved(skel, cl, centres, jp, paths, starts, ends, through, lab, rx, ry)
     done: set[int] = set()
     merged: dict[int, tuple[np.ndarray, int, int]] = {}  # first branch of a chain -> its path and ends
     gone: set[int] = set()
+
+    def far(link):  # the end of a chain's branch (branch, forward) away from the chain's first branch
+        return ends[link[0]] if link[1] else starts[link[0]]
+
+    def near(link):
+        return starts[link[0]] if link[1] else ends[link[0]]
+
+    def beyond(tip, link, chain):
+        """The other (branch, side) at pass-through cluster `tip` past `link`'s branch, marking
+        `tip` done; None where `tip` is no such cluster, is done, or closes a ring of them."""
+        if tip not in through or tip in done:
+            return None
+        done.add(tip)
+        (x0, y0), (x1, y1) = through[tip]
+        nxt = (x1, y1) if x0 == link[0] else (x0, y0)
+        return None if any(nxt[0] == b for b, _ in chain) else nxt
+
     for c0 in through:
         if c0 in done:
             continue
-        # the chain of branches through pass-through clusters, grown from c0 both ways
-        (b0, s0), (b1, s1) = through[c0]
-        chain = [(b0, s0 == 1)]  # (branch, forward): forward = it runs from its start to its end
+        # the chain of branches through pass-through clusters, grown from c0 both ways; a
+        # branch's `forward`: it runs from its start to its end along the chain
         done.add(c0)
-        joints = [c0]
-        for grow_back in (False, True):
-            cur, fwd = (b1, s1 == 0) if not grow_back else (b0, s0 == 1)
-            if not grow_back:
-                chain.append((cur, fwd))
-            while True:
-                tip = ends[cur] if fwd else starts[cur]  # the far end of `cur`, going outward
-                if grow_back:
-                    tip = starts[cur] if fwd else ends[cur]
-                if tip not in through or tip in done:
-                    break
-                done.add(tip)
-                (x0, y0), (x1, y1) = through[tip]
-                nxt, side = (x1, y1) if x0 == cur else (x0, y0)
-                if any(nxt == b for b, _ in chain):  # a ring through pass-through clusters only
-                    break
-                cur = nxt
-                if grow_back:
-                    fwd = side == 1  # runs towards the chain: its end is at the joint
-                    chain.insert(0, (cur, fwd))
-                    joints.insert(0, tip)
-                else:
-                    fwd = side == 0
-                    chain.append((cur, fwd))
-                    joints.append(tip)
+        (b0, s0), (b1, s1) = through[c0]
+        chain, joints = [(b0, s0 == 1), (b1, s1 == 0)], [c0]
+        while (nxt := beyond(tip := far(chain[-1]), chain[-1], chain)) is not None:
+            joints.append(tip)
+            chain.append((nxt[0], nxt[1] == 0))  # its start at the joint
+        while (nxt := beyond(tip := near(chain[0]), chain[0], chain)) is not None:
+            joints.insert(0, tip)
+            chain.insert(0, (nxt[0], nxt[1] == 1))  # its end at the joint
         parts = []
         for k, (bi, fwd) in enumerate(chain):
             path = paths[bi] if fwd else paths[bi][::-1]
