@@ -1,9 +1,11 @@
 """A fixed point for tests to signal a run at, so that no test races a process's timing.
 
 `TANGLE_VIZ_TEST_PAUSE_AFTER=N:PATH` (never set in normal use): once the Nth image (`detect`,
-`eval`) or trial (`sweep`) is done, the command writes its pid to PATH and waits there (up to a
-minute) for the test's signal. `TANGLE_VIZ_TEST_EARLY_SIGINT=1`: the command line sends itself
-Ctrl-C before its own imports (`tangle_viz.cli`, which cannot import this module that early)."""
+`eval`) or trial (`sweep`) is done, the command writes its pid to PATH and waits there for the
+test's signal, or until the test removes PATH (at most a minute). `eval`'s workers do the same
+before their Nth image with `TANGLE_VIZ_TEST_WORKER_PAUSE`. `TANGLE_VIZ_TEST_EARLY_SIGINT=1`: the
+command line sends itself Ctrl-C before its own imports (`tangle_viz.cli`, which cannot import this
+module that early)."""
 
 from __future__ import annotations
 
@@ -12,10 +14,11 @@ import time
 from pathlib import Path
 
 ENV = "TANGLE_VIZ_TEST_PAUSE_AFTER"
+WORKER_ENV = "TANGLE_VIZ_TEST_WORKER_PAUSE"
 
 
-def pause_point(done: int) -> None:
-    spec = os.environ.get(ENV)
+def pause_point(done: int, env: str = ENV) -> None:
+    spec = os.environ.get(env)
     if not spec:
         return
     count, _, ready = spec.partition(":")
@@ -23,5 +26,5 @@ def pause_point(done: int) -> None:
         return
     Path(ready).write_text(str(os.getpid()))
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # a signal's handler runs here (Ctrl-C, SIGTERM raise)
+    while time.monotonic() < deadline and os.path.exists(ready):  # signal handlers run here
         time.sleep(0.01)

@@ -29,7 +29,7 @@ needs_mbest = pytest.mark.skipif(not MBEST.exists(), reason="../shared/data/mbes
 RERUN = Path(sys.executable).parent / "rerun"  # the venv's `rerun` (rrd verify)
 
 
-def start_paused(argv, ready: Path, after: int = 1, **popen) -> subprocess.Popen:
+def start_paused(argv, ready: Path, after: int = 1, env: dict | None = None, **popen) -> subprocess.Popen:
     """`python -m tangle_viz.cli *argv`, returned once it waits after its `after`th image or trial
     (`tangle_viz.testhook`: it writes `ready`, then waits), so that a test signals it at a fixed
     point of the run, never racing its speed. stderr is a text pipe."""
@@ -38,7 +38,7 @@ def start_paused(argv, ready: Path, after: int = 1, **popen) -> subprocess.Popen
     proc = subprocess.Popen(
         [sys.executable, "-m", "tangle_viz.cli", *map(str, argv)],
         cwd=REPO,
-        env={**repo_env(), testhook.ENV: f"{after}:{ready}"},
+        env={**repo_env(), testhook.ENV: f"{after}:{ready}", **(env or {})},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

@@ -16,9 +16,9 @@ recording with `tangle_viz.viz.eval_view`.
 from __future__ import annotations
 
 import os
-import queue
 import statistics
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -300,10 +300,12 @@ def _dataset_meta(samples) -> dict:
 
 def _map(work, jobs):
     """Results as they come: in this process for one job; for N jobs, in this process and in
-    N-1 fresh worker processes (`tangle_viz.evaluation.workers`), each taking the next image from one
-    queue. This process works too because a fresh worker takes about 0.25 s of a core to
-    start: with N workers and an idle parent, `--jobs 2` of 100 images lost that on both
-    cores. The command line starts the workers before its own imports (`workers.start_early`)."""
+    N-1 fresh worker processes (`tangle_viz.evaluation.workers`), each kept `workers.AHEAD` jobs
+    ahead, this process taking the next image itself whenever none has a result ready. This
+    process works too because a fresh worker takes about 0.25 s of a core to start: with N
+    workers and an idle parent, `--jobs 2` of 100 images lost that on both cores. The command
+    line starts the workers before its own imports (`workers.start_early`). An image whose
+    worker died is that image's error row; the run goes on without the worker."""
     threads = cv2.getNumThreads()
     if jobs == 1 or len(work) <= 1:
         workers.discard()
@@ -315,35 +317,40 @@ def _map(work, jobs):
         return
     count = min(jobs, len(work)) - 1
     pool = workers.claim(count) or workers.start(count)
-    tasks, results = pool.tasks, pool.results
     # the largest images first: the run then ends on small ones, and no process is left with a
     # large last image while the others wait (the rows keep the samples' order)
-    for job in sorted(work, key=_pixels, reverse=True):
-        tasks.put(job)
-    for _ in range(count + 1):
-        tasks.put(None)  # one stop for each process taking from the queue
+    pending = deque(sorted(work, key=_pixels, reverse=True))
     cv2.setNumThreads(1)  # as in the workers: N processes on N cores
     try:
-        received = 0
-        for job in iter(tasks.get, None):
-            yield _run_one(job)
-            received += 1
-            while not results.empty():
-                yield results.get()
-                received += 1
-        while received < len(work):
-            try:
-                yield results.get(timeout=0.5)
-                received += 1
-            except queue.Empty:
-                for loop in pool.loops:  # a worker's unexpected error is this run's
-                    if loop.ready() and not loop.successful():
-                        loop.get()
+        for _ in range(workers.AHEAD):
+            for w in pool.workers:
+                _give(w, pending)
+        while pending or pool.busy():
+            for w, job, result in pool.results(timeout=0 if pending else None):
+                if w is None:  # held by a worker that died, not started: to be run again
+                    pending.appendleft(job)
+                    continue
+                yield result if result is not None else _lost(job, w.ended())
+                if result is not None:
+                    _give(w, pending)
+            if pending:
+                yield _run_one(pending.popleft())
     finally:
         cv2.setNumThreads(threads)
-        # done or not, the workers end at once: idle ones exit (a closing pool's took 30 ms),
-        # busy ones are interrupted, unsent jobs are dropped
+        # done or not, the workers end at once: idle ones exit, busy ones are interrupted
         pool.stop()
+
+
+def _give(worker, pending: deque) -> None:
+    """The next job to the worker, if there is one and it can take it (else it stays next)."""
+    if pending and worker.give(pending[0]):
+        pending.popleft()
+
+
+def _lost(job: _Job, how: str):
+    """The row of an image whose worker process died on it."""
+    row = {"index": job.index, "image": job.image_path}
+    return {**row, "error": f"{job.image_path}: its worker process died ({how})"}, None
 
 
 def _pixels(job: _Job) -> int:
@@ -436,8 +443,8 @@ def format_table(report: dict, dataset: str = "") -> str:
         ]
     if t["failed_images"]:
         lines.append(
-            f"{t['failed_images']} image(s) left out: unreadable, or not the size of their truth "
-            "(see 'error' in the rows)"
+            f"{t['failed_images']} image(s) left out: unreadable, not the size of their truth, "
+            "or their worker process died (see 'error' in the rows)"
         )
     if "review" in report:
         lines.append(

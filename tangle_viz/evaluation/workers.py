@@ -5,9 +5,13 @@ and the detector. The command line (`tangle_viz.cli`) starts them first thing (`
 so that they import while this process imports the same and loads the data set, rather than
 after; `evaluate._map` then takes them (`claim`). This module imports nothing heavy itself.
 
-A worker takes jobs from one queue until its stop (None) and puts each result on another;
-the parent process takes jobs from the same queue too. A worker holds one image's job at a
-time, never the list.
+Each worker has a pipe of its own to this process: jobs go one way, results come back the
+other, and nothing is shared between workers. The parent keeps each worker two jobs ahead
+(`AHEAD`), so that none waits while the parent runs an image of its own, and knows which jobs a
+worker holds: a worker that dies (killed, out of memory, a crash in native code) closes its
+pipe, the parent sees it at once, and the image it was on becomes that image's error row
+while the others it held go back to the rest. With one queue shared by all, a worker killed
+while it waited on the queue held the queue's lock for ever, and the run hung.
 """
 
 from __future__ import annotations
@@ -18,7 +22,10 @@ import os
 import signal
 import sys
 import threading
-from dataclasses import dataclass
+from collections import deque
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from multiprocessing import connection as mp_connection
 
 # One thread per worker: N workers that each start a BLAS and an OpenCV thread per core
 # oversubscribe the machine, and spinning BLAS threads then slow everything down many-fold.
@@ -27,28 +34,84 @@ _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _QUIET_TRACKER = "ignore::UserWarning:multiprocessing.resource_tracker"
 
 
+AHEAD = 2  # jobs a worker holds: the one it runs and the next, sent while it runs
+
+
+@dataclass
+class Worker:
+    process: object  # multiprocessing Process
+    conn: object  # this end of the worker's pipe
+    held: deque = field(default_factory=deque)  # the jobs sent to it, oldest (the one it runs) first
+
+    def give(self, job) -> bool:
+        """Send the worker a job; False if it could not take it (it died)."""
+        try:
+            self.conn.send(job)
+        except OSError:
+            return False
+        self.held.append(job)
+        return True
+
+    def ended(self) -> str:
+        """How the process ended, in words ("killed by signal 9 (SIGKILL)", "exit code 1")."""
+        self.process.join(5)
+        code = self.process.exitcode
+        if code is None:
+            return "no answer"
+        if code < 0:
+            return f"killed by signal {-code} ({signal.Signals(-code).name})"
+        return f"exit code {code}"
+
+
 @dataclass
 class Workers:
     count: int
-    tasks: object  # multiprocessing Queue of jobs, then one None per process taking from it
-    results: object  # multiprocessing Queue of (row, score)
-    pool: object  # multiprocessing Pool
-    loops: list  # AsyncResult of each worker's `_work_through`
+    workers: list  # Worker
+
+    def results(self, timeout: float | None):
+        """(worker, job, result) for each result ready within `timeout` seconds (None: until one
+        is). A worker that died gives (worker, job, None) for the job it was running, and its
+        later jobs come back as (None, job, None) to be run again; it is then left out."""
+        alive = {w.conn: w for w in self.workers if w.held}
+        for conn in mp_connection.wait(list(alive), timeout):
+            w = alive[conn]
+            try:
+                result = conn.recv()
+            except (EOFError, OSError):
+                self.workers.remove(w)
+                lost, *rest = w.held
+                yield w, lost, None
+                for job in rest:
+                    yield None, job, None
+                continue
+            yield w, w.held.popleft(), result
+
+    def busy(self) -> bool:
+        return any(w.held for w in self.workers)
 
     def stop(self) -> None:
-        """End the workers at once (unsent jobs are not flushed)."""
-        self.tasks.cancel_join_thread()
-        self.pool.terminate()
-        self.pool.join()
+        """End the workers at once: idle ones exit, busy ones are interrupted."""
+        for w in self.workers:
+            if w.process.is_alive():
+                w.process.terminate()
+        for w in self.workers:
+            w.process.join()
+            w.conn.close()
 
 
 def start(count: int) -> Workers:
-    """`count` fresh worker processes, each waiting on an empty job queue."""
+    """`count` fresh worker processes, each waiting on its own pipe."""
     ctx = mp.get_context("spawn")
-    _quiet_tracker()  # before the queues: they start the resource tracker
-    tasks, results = ctx.Queue(), ctx.Queue()
-    pool = spawn_pool(count, _init, (os.getpid(), tasks, results))
-    return Workers(count, tasks, results, pool, [pool.apply_async(_work_through) for _ in range(count)])
+    _quiet_tracker()
+    started = []
+    with _born_quiet():
+        for _ in range(count):
+            here, there = ctx.Pipe()
+            process = ctx.Process(target=_serve, args=(os.getpid(), there), daemon=True)
+            process.start()
+            there.close()  # the worker's end lives in the worker: its death closes the pipe
+            started.append(Worker(process, here))
+    return Workers(count, started)
 
 
 def spawn_pool(count: int, initializer, initargs=()):
@@ -57,14 +120,21 @@ def spawn_pool(count: int, initializer, initargs=()):
     `initializer` should call `die_with_parent` first."""
     ctx = mp.get_context("spawn")
     _quiet_tracker()
+    with _born_quiet():
+        return ctx.Pool(count, initializer=initializer, initargs=initargs)
+
+
+@contextmanager
+def _born_quiet():
+    """Processes started inside are born with one BLAS thread and ignoring Ctrl-C: Ctrl-C is
+    the parent's to handle, and a worker born with SIGINT ignored keeps it ignored (Python then
+    installs no handler), so one still importing prints no traceback."""
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
-    # Ctrl-C is the parent's to handle: a worker born with SIGINT ignored keeps it ignored
-    # (Python then installs no handler), so one still importing prints no traceback
     main_thread = threading.current_thread() is threading.main_thread()
     sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
     try:
-        return ctx.Pool(count, initializer=initializer, initargs=initargs)
+        yield
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, sigint)
@@ -171,48 +241,46 @@ def discard() -> None:
 # --- in a worker ---------------------------------------------------------------------------------
 
 _busy = False  # a worker is running a job
-_shared = None  # a worker's (queue of the jobs, queue for the results)
 
 
-def _init(parent_pid, tasks, results):
-    """One thread for OpenCV too. Ctrl-C is the parent's to handle. The parent's `terminate`
-    (SIGTERM), or its end, unwinds a busy worker like an interrupt, so a review recording it was
-    writing is discarded, not left behind; an idle worker just exits."""
-    global _shared
+def _serve(parent_pid, conn):
+    """A worker's whole life: the next job from its pipe, its result back, until the pipe
+    closes or a stop (None) comes. One thread for OpenCV too. Ctrl-C is the parent's to handle.
+    The parent's `terminate` (SIGTERM), or its end, unwinds a busy worker like an interrupt, so
+    a review recording it was writing is discarded, not left behind; an idle worker just exits."""
+    global _busy
     die_with_parent(parent_pid)  # first: an orphan still importing ends too
     import cv2  # the heavy imports, here in the worker: this is the start they overlap
 
-    from tangle_viz.evaluation import evaluate  # noqa: F401  (numpy, OpenCV, the detector: ready for the first job)
+    from tangle_viz import testhook
+    from tangle_viz.evaluation.evaluate import _run_one  # numpy, OpenCV, the detector: ready for the first job
     from tangle_viz.memory import keep_freed_memory
 
-    _shared = tasks, results
     cv2.setNumThreads(1)
     keep_freed_memory()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_terminate)
+    taken = 0
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        taken += 1
+        testhook.pause_point(taken, testhook.WORKER_ENV)  # tests only
+        _busy = True
+        try:
+            result = _run_one(job)
+        except KeyboardInterrupt:
+            os._exit(1)  # cleaned up on the way here; the parent is stopping the workers
+        finally:
+            _busy = False
+        conn.send(result)
 
 
 def _on_terminate(signum, frame):
     if _busy:
         raise KeyboardInterrupt
     os._exit(1)
-
-
-def _work_through():
-    """A worker's whole share: the next job from the queue, until its stop."""
-    from tangle_viz.evaluation.evaluate import _run_one
-
-    tasks, results = _shared
-    for job in iter(tasks.get, None):
-        results.put(_run(_run_one, job))
-
-
-def _run(run_one, job):
-    global _busy
-    _busy = True
-    try:
-        return run_one(job)
-    except KeyboardInterrupt:
-        os._exit(1)  # cleaned up on the way here; the parent is stopping the pool
-    finally:
-        _busy = False

@@ -76,3 +76,35 @@ def test_ctrl_c_on_sweep_with_workers_is_one_line(dataset, tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert err.strip().splitlines()[-1] == "tangle-viz sweep: interrupted (SIGINT)"
+
+
+def test_a_worker_killed_on_an_image_is_that_images_error_row(dataset, tmp_path):
+    """`eval --jobs 2` whose worker is killed while it holds an image: that image is an error row
+    saying so, the image it held next is run by the parent, every other row is whole, and the run
+    ends (exit 1, images failed) rather than waiting on the dead worker. The worker waits
+    before its first image (`testhook.WORKER_ENV`) and the parent after its first, so the kill
+    comes while the worker holds two jobs."""
+    from tangle_viz import testhook
+
+    worker_ready = tmp_path / "worker_ready"
+    argv = ["eval", dataset, "--jobs", "2", "--method", "paper", "--json", tmp_path / "out.json", "--no-progress"]
+    proc = start_paused(argv, tmp_path / "ready", env={testhook.WORKER_ENV: f"1:{worker_ready}"})
+    deadline = time.monotonic() + 120
+    while not worker_ready.exists():
+        assert time.monotonic() < deadline, "the worker never took a job"
+        time.sleep(0.02)
+    worker = int(worker_ready.read_text())
+    assert worker in _children(proc.pid)
+    os.kill(worker, signal.SIGKILL)
+    (tmp_path / "ready").unlink()  # the parent goes on
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err
+    import json
+
+    rows = json.loads((tmp_path / "out.json").read_text())["rows"]
+    assert [r["index"] for r in rows] == list(range(8))
+    failed = [r for r in rows if "error" in r]
+    assert len(failed) == 1, failed
+    assert failed[0]["error"].endswith("its worker process died (killed by signal 9 (SIGKILL))")
+    assert all(r["n_truth"] == 1 and "tp" in r for r in rows if "error" not in r), rows

@@ -262,7 +262,7 @@ def test_workers_ignore_ctrl_c_from_their_start():
     before = signal.getsignal(signal.SIGINT)
     w = workers.start(1)
     try:
-        pid = w.pool._pool[0].pid
+        pid = w.workers[0].process.pid
         ignored = next(
             line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("SigIgn:")
         )
