@@ -326,12 +326,15 @@ def _map(work, jobs):
             for w in pool.workers:
                 _give(w, pending)
         while pending or pool.busy():
-            for w, job, result in pool.results(timeout=0 if pending else None):
+            for w, job, result, error in pool.results(timeout=0 if pending else None):
                 if w is None:  # held by a worker that died, not started: to be run again
                     pending.appendleft(job)
-                    continue
-                yield result if result is not None else _lost(job, w.ended())
-                if result is not None:
+                elif isinstance(error, workers.WorkerDied):
+                    yield _lost(job, error)
+                elif error is not None:
+                    raise error  # as it would have been in this process
+                else:
+                    yield result
                     _give(w, pending)
             if pending:
                 yield _run_one(pending.popleft())
@@ -343,14 +346,19 @@ def _map(work, jobs):
 
 def _give(worker, pending: deque) -> None:
     """The next job to the worker, if there is one and it can take it (else it stays next)."""
-    if pending and worker.give(pending[0]):
+    if pending and worker.give(pending[0], _run_in_worker, pending[0]):
         pending.popleft()
 
 
-def _lost(job: _Job, how: str):
+def _run_in_worker(job: _Job):
+    """`_run_one` as the worker's own module has it (sent by name: what this process has under
+    that name may be another function, as in a test)."""
+    return _run_one(job)
+
+
+def _lost(job: _Job, died: Exception):
     """The row of an image whose worker process died on it."""
-    row = {"index": job.index, "image": job.image_path}
-    return {**row, "error": f"{job.image_path}: its worker process died ({how})"}, None
+    return {"index": job.index, "image": job.image_path, "error": f"{job.image_path}: {died}"}, None
 
 
 def _pixels(job: _Job) -> int:

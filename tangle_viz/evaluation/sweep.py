@@ -24,7 +24,6 @@ import csv
 import io
 import itertools
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -244,31 +243,42 @@ class InlineRunner:
 
 
 class ProcessRunner:
-    """N trials at a time in fresh worker processes on this machine (--jobs N). A
-    multiprocessing Pool rather than concurrent.futures: on Ctrl-C or kill its workers can be
-    terminated at once instead of finishing their trials first."""
+    """N trials at a time in fresh worker processes on this machine (--jobs N), each with a
+    pipe of its own (`tangle_viz.evaluation.workers`): on Ctrl-C or kill they are terminated at
+    once instead of finishing their trials first, and a worker that dies fails its trial
+    (`workers.WorkerDied`, that trial's error row) and is replaced."""
 
     def __init__(self, jobs: int):
         from tangle_viz.evaluation import workers
 
         self.capacity = jobs
         # born ignoring Ctrl-C (the parent stops them), ended with the parent however it ends
-        self.pool = workers.spawn_pool(jobs, workers.init_trial_worker, (os.getpid(),))
+        self.pool = workers.start(jobs, workers.init_trial_worker)
 
     def submit(self, fn, *args):
         fut = cf.Future()
-        self.pool.apply_async(fn, args, callback=fut.set_result, error_callback=fut.set_exception)
+        idle = [w for w in self.pool.workers if not w.held]
+        worker = idle[0] if idle else self.pool.add()
+        while not worker.give(fut, fn, *args):  # it died since its last trial
+            self.pool.workers.remove(worker)
+            worker = self.pool.add()
         return fut
 
     def wait_first(self, futures):
-        return cf.wait(futures, return_when=cf.FIRST_COMPLETED).done
+        done = set()
+        while not done:
+            for w, fut, value, error in self.pool.results(None):
+                if w is None:  # cannot be: a worker holds one trial at a time
+                    fut.set_exception(RuntimeError("the trial's worker process died before it started"))
+                elif error is not None:
+                    fut.set_exception(error)
+                else:
+                    fut.set_result(value)
+                done.add(fut)
+        return done
 
     def close(self, cancel=False):
-        if cancel:
-            self.pool.terminate()
-        else:
-            self.pool.close()
-        self.pool.join()
+        self.pool.stop()  # the trials are all done unless cancelled
 
 
 class DaskRunner:

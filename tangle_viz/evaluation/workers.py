@@ -34,22 +34,27 @@ _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _QUIET_TRACKER = "ignore::UserWarning:multiprocessing.resource_tracker"
 
 
-AHEAD = 2  # jobs a worker holds: the one it runs and the next, sent while it runs
+AHEAD = 2  # eval's jobs a worker holds: the one it runs and the next, sent while it runs
+
+
+class WorkerDied(RuntimeError):
+    """A worker process ended while it ran a task."""
 
 
 @dataclass
 class Worker:
     process: object  # multiprocessing Process
     conn: object  # this end of the worker's pipe
-    held: deque = field(default_factory=deque)  # the jobs sent to it, oldest (the one it runs) first
+    held: deque = field(default_factory=deque)  # the tags of the tasks sent, the one it runs first
 
-    def give(self, job) -> bool:
-        """Send the worker a job; False if it could not take it (it died)."""
+    def give(self, tag, fn, *args) -> bool:
+        """Send the worker `fn(*args)` to run, known here by `tag`; False if it could not take it
+        (it died)."""
         try:
-            self.conn.send(job)
+            self.conn.send((fn, args))
         except OSError:
             return False
-        self.held.append(job)
+        self.held.append(tag)
         return True
 
     def ended(self) -> str:
@@ -65,26 +70,38 @@ class Worker:
 
 @dataclass
 class Workers:
-    count: int
     workers: list  # Worker
+    initializer: object  # what each runs before its first task (a module-level function)
+
+    @property
+    def count(self) -> int:
+        return len(self.workers)
+
+    def add(self) -> Worker:
+        """One more fresh worker (sweep replaces one that died with it)."""
+        w = _spawn(self.initializer)
+        self.workers.append(w)
+        return w
 
     def results(self, timeout: float | None):
-        """(worker, job, result) for each result ready within `timeout` seconds (None: until one
-        is). A worker that died gives (worker, job, None) for the job it was running, and its
-        later jobs come back as (None, job, None) to be run again; it is then left out."""
-        alive = {w.conn: w for w in self.workers if w.held}
-        for conn in mp_connection.wait(list(alive), timeout):
-            w = alive[conn]
+        """(worker, tag, value, error) for each task done within `timeout` seconds (None: until
+        one is): error is the task's exception, or `WorkerDied` for the task a worker was running
+        when it died. The tasks a dead worker held but had not started come back as (None, tag,
+        None, None), to be given again; the worker is left out from then on."""
+        busy = {w.conn: w for w in self.workers if w.held}
+        for conn in mp_connection.wait(list(busy), timeout):
+            w = busy[conn]
             try:
-                result = conn.recv()
+                ok, value = conn.recv()
             except (EOFError, OSError):
                 self.workers.remove(w)
+                w.conn.close()
                 lost, *rest = w.held
-                yield w, lost, None
-                for job in rest:
-                    yield None, job, None
+                yield w, lost, None, WorkerDied(f"its worker process died ({w.ended()})")
+                for tag in rest:
+                    yield None, tag, None, None
                 continue
-            yield w, w.held.popleft(), result
+            yield (w, w.held.popleft(), value, None) if ok else (w, w.held.popleft(), None, value)
 
     def busy(self) -> bool:
         return any(w.held for w in self.workers)
@@ -99,29 +116,23 @@ class Workers:
             w.conn.close()
 
 
-def start(count: int) -> Workers:
-    """`count` fresh worker processes, each waiting on its own pipe."""
-    ctx = mp.get_context("spawn")
-    _quiet_tracker()
-    started = []
-    with _born_quiet():
-        for _ in range(count):
-            here, there = ctx.Pipe()
-            process = ctx.Process(target=_serve, args=(os.getpid(), there), daemon=True)
-            process.start()
-            there.close()  # the worker's end lives in the worker: its death closes the pipe
-            started.append(Worker(process, here))
-    return Workers(count, started)
+def start(count: int, initializer=None) -> Workers:
+    """`count` fresh worker processes, each waiting on its own pipe for tasks; `initializer`
+    (default: eval's, which imports the detector) runs in each first."""
+    init = _init_eval if initializer is None else initializer
+    return Workers([_spawn(init) for _ in range(count)], init)
 
 
-def spawn_pool(count: int, initializer, initargs=()):
-    """A multiprocessing Pool of `count` fresh processes ("spawn": a forked child would inherit
-    rerun's threads, locks half-held), one BLAS thread each, born ignoring Ctrl-C. Its
-    `initializer` should call `die_with_parent` first."""
+def _spawn(initializer) -> Worker:
+    """A fresh process ("spawn": a forked child would inherit rerun's threads, locks half-held)."""
     ctx = mp.get_context("spawn")
-    _quiet_tracker()
+    _quiet_tracker()  # before the pipes: the tracker starts with the first process
+    here, there = ctx.Pipe()
     with _born_quiet():
-        return ctx.Pool(count, initializer=initializer, initargs=initargs)
+        process = ctx.Process(target=_serve, args=(os.getpid(), there, initializer), daemon=True)
+        process.start()
+    there.close()  # the worker's end lives in the worker: its death closes the pipe
+    return Worker(process, here)
 
 
 @contextmanager
@@ -164,11 +175,10 @@ def die_with_parent(parent_pid: int) -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
-def init_trial_worker(parent_pid: int) -> None:
+def init_trial_worker() -> None:
     """The initializer of `sweep --jobs N`'s workers."""
     from tangle_viz.memory import keep_freed_memory
 
-    die_with_parent(parent_pid)
     keep_freed_memory()
 
 
@@ -243,41 +253,51 @@ def discard() -> None:
 _busy = False  # a worker is running a job
 
 
-def _serve(parent_pid, conn):
-    """A worker's whole life: the next job from its pipe, its result back, until the pipe
-    closes or a stop (None) comes. One thread for OpenCV too. Ctrl-C is the parent's to handle.
-    The parent's `terminate` (SIGTERM), or its end, unwinds a busy worker like an interrupt, so
-    a review recording it was writing is discarded, not left behind; an idle worker just exits."""
+def _serve(parent_pid, conn, initializer):
+    """A worker's whole life: the next task from its pipe, (True, its value) or (False, its
+    exception) back, until the pipe closes. Ctrl-C is the parent's to handle. The parent's
+    `terminate` (SIGTERM), or its end, unwinds a busy worker like an interrupt, so a review
+    recording it was writing is discarded, not left behind; an idle worker just exits."""
     global _busy
     die_with_parent(parent_pid)  # first: an orphan still importing ends too
-    import cv2  # the heavy imports, here in the worker: this is the start they overlap
-
     from tangle_viz import testhook
-    from tangle_viz.evaluation.evaluate import _run_one  # numpy, OpenCV, the detector: ready for the first job
-    from tangle_viz.memory import keep_freed_memory
 
-    cv2.setNumThreads(1)
-    keep_freed_memory()
+    initializer()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_terminate)
     taken = 0
     while True:
         try:
-            job = conn.recv()
+            fn, args = conn.recv()
         except (EOFError, OSError):
-            return
-        if job is None:
             return
         taken += 1
         testhook.pause_point(taken, testhook.WORKER_ENV)  # tests only
         _busy = True
         try:
-            result = _run_one(job)
+            answer = True, fn(*args)
         except KeyboardInterrupt:
             os._exit(1)  # cleaned up on the way here; the parent is stopping the workers
+        except Exception as e:
+            answer = False, e
         finally:
             _busy = False
-        conn.send(result)
+        try:
+            conn.send(answer)
+        except Exception as e:  # a value that does not pickle
+            conn.send((False, RuntimeError(f"the worker could not send its answer back ({type(e).__name__}: {e})")))
+
+
+def _init_eval():
+    """eval's workers: the heavy imports, here in the worker (this is the start they overlap);
+    one thread for OpenCV."""
+    import cv2
+
+    from tangle_viz.evaluation import evaluate  # noqa: F401  (numpy, OpenCV, the detector: ready for the first job)
+    from tangle_viz.memory import keep_freed_memory
+
+    cv2.setNumThreads(1)
+    keep_freed_memory()
 
 
 def _on_terminate(signum, frame):

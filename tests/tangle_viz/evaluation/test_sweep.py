@@ -308,10 +308,37 @@ def test_trial_workers_ignore_ctrl_c_from_their_start():
 
     runner = sweep.ProcessRunner(1)
     try:
-        pid = runner.pool._pool[0].pid
+        pid = runner.pool.workers[0].process.pid
         status = Path(f"/proc/{pid}/status").read_text().splitlines()
         ignored = next(line for line in status if line.startswith("SigIgn:"))
         assert int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1))
+    finally:
+        runner.close(cancel=True)
+
+
+def test_a_trial_whose_worker_dies_fails_and_the_worker_is_replaced():
+    """A trial that kills its worker process (here by SIGKILL) is that trial's error, at once,
+    not a wait for ever; the next trial runs on a fresh worker."""
+    import math
+    import os
+    import signal
+
+    from tangle_viz.evaluation.workers import WorkerDied
+
+    runner = sweep.ProcessRunner(1)
+    try:
+        first = runner.pool.workers[0].process
+        died = runner.submit(os.kill, first.pid, signal.SIGKILL)
+        assert runner.wait_first([died]) == {died}
+        with pytest.raises(WorkerDied, match=r"its worker process died \(killed by signal 9 \(SIGKILL\)\)"):
+            died.result()
+        works = runner.submit(math.sqrt, 4.0)
+        assert runner.wait_first([works]) == {works} and works.result() == 2.0
+        assert runner.pool.workers[0].process is not first
+        failing = runner.submit(math.sqrt, -1.0)  # an exception in the trial is the trial's, as before
+        runner.wait_first([failing])
+        with pytest.raises(ValueError):
+            failing.result()
     finally:
         runner.close(cancel=True)
 
