@@ -181,6 +181,7 @@ class StrandsLogger(TraceLogger):
                     colors=[(255, 0, 255)],
                     radii=rr.Radius.ui_points(2.0),
                     labels=["gap bridged"] * len(bridges),
+                    show_labels=False,  # on hover: drawn, it covered the tangles' labels beside it
                 ),
             )
         else:
@@ -475,6 +476,7 @@ def log_knots(logger, strands, groups, tangles, gaps) -> None:
                 colors=[(255, 255, 255)],
                 radii=rr.Radius.ui_points(1.0),
                 labels=["gap jumped"] * len(gaps),
+                show_labels=False,
             ),
         )
     plan = [(gi, m) for gi, g in enumerate(groups) for m in g.plan]

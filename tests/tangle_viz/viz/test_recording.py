@@ -198,3 +198,20 @@ def test_an_image_clears_what_it_does_not_compute():
         text = str(summary.text.as_arrow_array()[0])
         assert "not on this image" in text
         assert ("wire network" in text) == (source == "net") and ("--mask" in text) == (source == "mask")
+
+
+def test_the_bridges_labels_show_on_hover_only():
+    """A bridged gap lies at a crossing's arm: its drawn label covered the tangle's label there.
+    Its words are kept for the hover, its label is not drawn."""
+    import rerun as rr
+
+    from tangle_viz.viz.log_strands import StrandsLogger
+
+    rec = _Logged()
+    skeleton = np.zeros((40, 60), bool)
+    skeleton[20, 5:50] = True
+    StrandsLogger(rec, 0, 0).on_skeleton(skeleton, [], [(5, 20), (49, 20)], 6.0, [(20.0, 20.0, 30.0, 20.0)])
+    bridges = rec.last("strands/skeleton/bridges")
+    assert isinstance(bridges, rr.LineStrips2D)
+    assert [str(s) for s in bridges.labels.as_arrow_array()] == ["gap bridged"]
+    assert bridges.show_labels.as_arrow_array().to_pylist() == [False]
