@@ -10,7 +10,7 @@ The network was trained at a fixed size, the image's shorter side at `WORKING_PX
 at their own size); P(wire) is the larger of its outputs at that size and at `SCALES` times it
 (1.5: thin wires, two or three working pixels wide, resolve there; wide tubes at the training
 size; measured in docs/evaluation.md, issue 16 round 5; networks trained at 360 and 480 px
-found fewer wires, round 12). The network, in two parts (`GRAPH`):
+were no better, round 12). The network, in two parts (`GRAPH`):
 
 - a 3x3 convolution at the working size (16 channels: edges, colours) and a strided one to half
   of it (32 channels), then four 3x3 convolutions there dilated 2, 4, 8 and 16: the context module

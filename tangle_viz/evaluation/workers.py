@@ -1,17 +1,20 @@
-"""The worker processes of `eval --jobs N`, and starting them before this process's imports.
+"""The worker processes of `eval --jobs N` and `sweep --jobs N`, and starting eval's before this
+process's imports.
 
 A fresh worker takes about 0.25 s of a core to start: an interpreter importing numpy, OpenCV
 and the detector. The command line (`tangle_viz.cli`) starts them first thing (`start_early`),
 so that they import while this process imports the same and loads the data set, rather than
 after; `evaluate._map` then takes them (`claim`). This module imports nothing heavy itself.
 
-Each worker has a pipe of its own to this process: jobs go one way, results come back the
-other, and nothing is shared between workers. The parent keeps each worker two jobs ahead
-(`AHEAD`), so that none waits while the parent runs an image of its own, and knows which jobs a
+Each worker has a pipe of its own to this process: tasks (a function and its arguments) go one
+way, (True, value) or (False, exception) come back the other, and nothing is shared between
+workers. eval keeps each worker two images ahead (`AHEAD`), so that none waits while the parent
+runs an image of its own; sweep gives each one trial at a time. The parent knows which tasks a
 worker holds: a worker that dies (killed, out of memory, a crash in native code) closes its
-pipe, the parent sees it at once, and the image it was on becomes that image's error row
-while the others it held go back to the rest. With one queue shared by all, a worker killed
-while it waited on the queue held the queue's lock for ever, and the run hung.
+pipe, the parent sees it at once, and the task it was on fails (`WorkerDied`: eval's image or
+sweep's trial is an error row) while the others it held go back to be run. With one queue
+shared by all, a worker killed while it waited on the queue held the queue's lock for ever,
+and eval hung; with multiprocessing's Pool, a dead worker's task never ended, and sweep hung.
 """
 
 from __future__ import annotations
