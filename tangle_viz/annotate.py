@@ -118,7 +118,7 @@ def place_labels(
     return out
 
 
-def _marks(tangles, half) -> np.ndarray:
+def strand_marks(tangles, half) -> np.ndarray:
     """Points along every strand mark, for labels to stay off."""
     s = np.linspace(-1, 1, 9)
     pts = []
@@ -190,7 +190,7 @@ def draw_tangles(img, tangles, k: float, numbered: bool = True, confidence_name:
         (tw, th), base = cv2.getTextSize(text, FONT, scale, weight)
         sizes.append((tw + 8 * k, th + base + 6 * k))
     anchors = [(t.x, t.y) for t in tangles]
-    boxes = place_labels(anchors, sizes, img.shape, _marks(tangles, half), 0.7 * half, reserved)
+    boxes = place_labels(anchors, sizes, img.shape, strand_marks(tangles, half), 0.7 * half, reserved)
     for t, box in zip(tangles, boxes):
         cx, cy = min(max(t.x, box[0]), box[2]), min(max(t.y, box[1]), box[3])  # leader to the box's nearest point
         cv2.line(img, _pt((t.x, t.y)), _pt((cx, cy)), palette.bgr(palette.CROSSHAIR), 1, cv2.LINE_AA)

@@ -16,6 +16,7 @@ import numpy as np
 import rerun as rr
 
 from detector.common.compass import DIRECTIONS
+from tangle_viz.annotate import place_labels, strand_marks
 from tangle_viz.viz import style
 
 
@@ -30,52 +31,35 @@ def crosshair(x: float, y: float, r: float) -> list[list[list[float]]]:
     return [[[x - r, y], [x + r, y]], [[x, y - r], [x, y + r]]]
 
 
-# a drawn label's box in image px at the viewer's first zoom (about one screen px per image px)
+# a drawn label's size in image px at the viewer's first zoom (about one screen px per image px)
 LABEL_CHAR_PX, LABEL_HEIGHT_PX = 7.0, 16.0
-LABEL_RINGS_PX = (34.0, 56.0, 84.0)  # how far from its crossing a label may go, nearest first
 LABEL_BELOW_PX = 10.0  # the viewer draws a point's label this far below the point
+MARK_HALF_PX = 30.0  # half the length of a tangle's over and under lines
 
 
-def leader(point, box_centre, text) -> list[tuple[float, float]]:
-    """The line from a crossing to where it meets its label's box (`label_places`)."""
-    (x, y), (cx, cy) = point, box_centre
-    hw, hh = 0.5 * LABEL_CHAR_PX * len(text), 0.5 * LABEL_HEIGHT_PX
+def label_boxes(tangles, size) -> list[tuple[int, int, int, int]]:
+    """Where each tangle's drawn label goes, as `--draw` places them (`annotate.place_labels`):
+    beside its crossing, clear of the others and of the strand lines, inside the image of
+    `size` (w, h; zeros: unknown), so that a knot's tangles a few tube widths apart stay readable."""
+    texts = [_label(i, t) for i, t in enumerate(tangles)]
+    sizes = [(LABEL_CHAR_PX * len(s), LABEL_HEIGHT_PX) for s in texts]
+    w, h = size if size[0] and size[1] else (1 << 20, 1 << 20)
+    centres = [(t.x + 0.5, t.y + 0.5) for t in tangles]
+    return place_labels(centres, sizes, (h, w), strand_marks(tangles, MARK_HALF_PX), 0.7 * MARK_HALF_PX)
+
+
+def _label(i, t) -> str:
+    return f"tangle {i + 1}: {t.confidence:.2f}" + (f" ({t.pass_name})" if t.pass_name in DIRECTIONS else "")
+
+
+def leader(point, box) -> list[tuple[float, float]]:
+    """The line from a crossing to where it meets its label's box (x0, y0, x1, y1)."""
+    (x, y), (x0, y0, x1, y1) = point, box
+    cx, cy, hw, hh = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
     dx, dy = cx - x, cy - y
     # the fraction of the way at which the line enters the box
     t = 1.0 - min(hw / abs(dx) if dx else 1.0, hh / abs(dy) if dy else 1.0, 1.0)
     return [(x, y), (x + t * dx, y + t * dy)]
-
-
-def label_places(points, texts, size) -> list[tuple[float, float]]:
-    """Where to draw each crossing's label (its box's centre): beside the crossing (`points`,
-    (x, y) px, in order), clear of the labels placed before it, of every crossing's crosshair and
-    of the image's edges where it can. Greedy: the first of 24 places (8 directions, 3 rings) that
-    covers the least of those; a knot's tangles, a few tube widths apart, stay readable."""
-    w_img, h_img = size
-    boxes, placed = [], []
-    crosses = [(x - 14.0, y - 14.0, x + 14.0, y + 14.0) for x, y in points]
-
-    def overlap(a, b):
-        return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-
-    for (x, y), text in zip(points, texts):
-        hw, hh = 0.5 * LABEL_CHAR_PX * len(text), 0.5 * LABEL_HEIGHT_PX
-        best = None
-        for ring, r in enumerate(LABEL_RINGS_PX):
-            for k in range(8):
-                a = np.radians(-45.0 + 45.0 * k)  # up-right first: the least covered side in a plain picture
-                # moved sideways by up to half its width, so that its near side is about r away
-                cx, cy = x + np.cos(a) * (r + hw * abs(np.cos(a))), y + r * np.sin(a)
-                box = (cx - hw, cy - hh, cx + hw, cy + hh)
-                area = (box[2] - box[0]) * (box[3] - box[1])
-                inside = overlap(box, (0.0, 0.0, float(w_img), float(h_img))) if w_img and h_img else area
-                cost = 4.0 * sum(overlap(box, b) for b in boxes) + sum(overlap(box, c) for c in crosses)
-                cost += 2.0 * (area - inside) + ring
-                if best is None or cost < best[0]:
-                    best = (cost, (float(cx), float(cy)), box)
-        boxes.append(best[2])
-        placed.append(best[1])
-    return placed
 
 
 def _direction_segment(x, y, angle_deg, half_len):
@@ -186,7 +170,7 @@ class TraceLogger:
         self.rec.log(
             f"{base}/over",
             rr.LineStrips2D(
-                [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, 30) for t in tangles],
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, MARK_HALF_PX) for t in tangles],
                 colors=[color],
                 radii=rr.Radius.ui_points(5.0),
                 labels=[f"tangle {i + 1}: {t.confidence:.2f} ({t.pass_name})" for i, t in enumerate(tangles)],
@@ -194,17 +178,12 @@ class TraceLogger:
             ),
         )
         # the drawn labels, each placed beside its crossing clear of the others, with a leader line
-        centres = [(t.x + 0.5, t.y + 0.5) for t in tangles]
-        texts = [
-            f"tangle {i + 1}: {t.confidence:.2f}" + (f" ({t.pass_name})" if t.pass_name in DIRECTIONS else "")
-            for i, t in enumerate(tangles)
-        ]
-        places = label_places(centres, texts, self.image_size)
+        boxes = label_boxes(tangles, self.image_size)
         self.rec.log(
             f"{base}/labels",
             rr.Points2D(
-                [(x, y - LABEL_BELOW_PX) for x, y in places],
-                labels=texts,
+                [(0.5 * (x0 + x1), 0.5 * (y0 + y1) - LABEL_BELOW_PX) for x0, y0, x1, y1 in boxes],
+                labels=[_label(i, t) for i, t in enumerate(tangles)],
                 colors=[color],
                 radii=rr.Radius.ui_points(0.1),
                 show_labels=True,
@@ -213,7 +192,7 @@ class TraceLogger:
         self.rec.log(
             f"{base}/leaders",
             rr.LineStrips2D(
-                [leader(c, p, s) for c, p, s in zip(centres, places, texts)],
+                [leader((t.x + 0.5, t.y + 0.5), b) for t, b in zip(tangles, boxes)],
                 colors=[color],
                 radii=rr.Radius.ui_points(0.75),
             ),
@@ -221,7 +200,7 @@ class TraceLogger:
         self.rec.log(
             f"{base}/under",
             rr.LineStrips2D(
-                [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, 30) for t in tangles],
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, MARK_HALF_PX) for t in tangles],
                 colors=[under_color],
                 radii=rr.Radius.ui_points(1.5),
             ),

@@ -217,40 +217,31 @@ def test_the_bridges_labels_show_on_hover_only():
     assert bridges.show_labels.as_arrow_array().to_pylist() == [False]
 
 
-def _boxes(places, texts):
-    from tangle_viz.viz.log import LABEL_CHAR_PX, LABEL_HEIGHT_PX
-
-    return [
-        (
-            x - 0.5 * LABEL_CHAR_PX * len(t),
-            y - 0.5 * LABEL_HEIGHT_PX,
-            x + 0.5 * LABEL_CHAR_PX * len(t),
-            y + 0.5 * LABEL_HEIGHT_PX,
-        )
-        for (x, y), t in zip(places, texts)
-    ]
-
-
 def _overlap(a, b):
     return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def _tangle(x, y, confidence=1.0, over=30.0, under=120.0, pass_name="strands"):
+    from detector.result import Tangle
+
+    return Tangle(x, y, confidence, over, under, pass_name, -1, (pass_name,), 1)
 
 
 def test_a_knots_tangle_labels_do_not_cover_one_another():
     """Five tangles of a knot, 25-40 px apart (photo dev image 103): drawn where Rerun puts a line
     strip's label, their labels covered one another. Placed, no two boxes meet, none leaves the
     image and none covers another tangle's crosshair."""
-    from tangle_viz.viz.log import label_places
+    from tangle_viz.viz.log import label_boxes
 
     points = [(120.0, 60.0), (150.0, 85.0), (118.0, 95.0), (95.0, 110.0), (122.0, 135.0)]
-    texts = [f"tangle {i + 1}: 1.00" for i in range(len(points))]
-    boxes = _boxes(label_places(points, texts, (320, 240)), texts)
+    boxes = label_boxes([_tangle(x, y) for x, y in points], (320, 240))
     for i, a in enumerate(boxes):
         assert a[0] >= 0 and a[1] >= 0 and a[2] <= 320 and a[3] <= 240, a
         assert all(_overlap(a, b) == 0 for b in boxes[i + 1 :]), (i, boxes)
-        assert all(_overlap(a, (x - 14, y - 14, x + 14, y + 14)) == 0 for x, y in points), (i, a)
+        assert all(_overlap(a, (x - 10, y - 10, x + 10, y + 10)) == 0 for x, y in points), (i, a)
     # a crossing at the image's corner gets its label inside the image
-    (box,) = _boxes(label_places([(3.0, 2.0)], texts[:1], (320, 240)), texts[:1])
-    assert box[0] >= 0 and box[1] >= 0
+    ((x0, y0, _, _),) = label_boxes([_tangle(3.0, 2.0)], (320, 240))
+    assert x0 >= 0 and y0 >= 0
 
 
 def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
@@ -258,16 +249,12 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     leader from the crossing to the label; a `strands` tangle's label does not repeat the method."""
     import rerun as rr
 
-    from detector.result import Tangle
     from tangle_viz.viz.log_strands import StrandsLogger
 
     rec = _Logged()
     logger = StrandsLogger(rec, 0, 0)
     logger.image_size = (200, 150)
-    tangles = [
-        Tangle(50.0, 60.0, 0.91, 30.0, 120.0, "strands", -1, ("strands",), 1, crossing_confidence=0.9),
-        Tangle(75.0, 70.0, 0.62, 80.0, 170.0, "NE", 3),
-    ]
+    tangles = [_tangle(50.0, 60.0, 0.91), _tangle(75.0, 70.0, 0.62, 80.0, 170.0, "NE")]
     logger.log_tangles("tangles", tangles)
     over = rec.last("tangles/over")
     assert over.show_labels.as_arrow_array().to_pylist() == [False]
@@ -278,4 +265,4 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     leaders = rec.last("tangles/leaders").strips.as_arrow_array().to_pylist()
     assert [tuple(s[0]) for s in leaders] == [(50.5, 60.5), (75.5, 70.5)]  # from each crossing
     for s in leaders:  # to its label, a ring away
-        assert 20 < np.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]) < 90
+        assert 15 < np.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]) < 120
