@@ -23,6 +23,7 @@ the seconds spent per stage (STAGES).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -179,15 +180,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
         # texture can pass for one
         warnings.append(f"the colour filter passed {sm.color_coverage:.0%} of the image")
     if sm.source == "net":
-        why = (
-            f"only {sm.agreement:.0%} of what stands out from it looks like wire to the wire network"
-            if sm.agreement < params.strands_net_agreement
-            else f"Otsu's threshold splits the wires from it poorly (separability {sm.separability:.2f}, below "
-            f"{params.strands_otsu_separability:.2f})"
-        )
-        warnings.append(
-            f"the background is busy: {why}; the network's mask is used: check it, or give --mask or --color"
-        )
+        warnings.append(busy_warning(sm, params))
     coverage = np.count_nonzero(sm.mask) / sm.mask.size  # = mask.mean(), without a float per pixel
     if coverage > 0.5:
         warnings.append(f"the wire mask covers {coverage:.0%} of the image: is the background plain? try --color")
@@ -261,6 +254,19 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             bands=bands,
         )
     return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands)
+
+
+def busy_warning(sm, params) -> str:
+    """The warning where the network's mask replaced Otsu's (`strands.mask`), and why."""
+    if sm.agreement < params.strands_net_agreement:
+        why = f"only {sm.agreement:.0%} of what stands out from it looks like wire to the wire network"
+    else:  # rounded down: 0.797 is not "0.80, below 0.80"
+        shown = math.floor(sm.separability * 100) / 100
+        why = (
+            f"Otsu's threshold splits the wires from it poorly (separability {shown:.2f}, below "
+            f"{params.strands_otsu_separability:.2f})"
+        )
+    return f"the background is busy: {why}; the network's mask is used: check it, or give --mask or --color"
 
 
 def _skeleton(wire, radius_map, params, ws, skel=None):

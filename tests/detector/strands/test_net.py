@@ -319,3 +319,18 @@ def test_the_floor_between_three_close_crossings_stays_open_in_the_networks_mask
     assert sm.mask[enclosed].mean() < 0.5  # kept open (but for its corners, which the closing fills)
     filled = strand_mask(img, Params(strands_max_hole_px=2 * np.count_nonzero(enclosed) + 2))
     assert filled.source == "net" and filled.mask[enclosed].all()  # under half the knob: filled
+
+
+def test_the_busy_warning_never_shows_the_separability_equal_to_its_threshold():
+    """0.797 against 0.80 read "separability 0.80, below 0.80" (seen on photo dev image 103)."""
+    from types import SimpleNamespace
+
+    from detector.strands.method import busy_warning
+
+    p = Params()
+    for sep in (0.797, 0.7999, 0.42):
+        sm = SimpleNamespace(agreement=1.0, separability=sep)
+        w = busy_warning(sm, Params(strands_otsu_separability=0.8))
+        shown = float(w.split("separability ")[1].split(",")[0])
+        assert shown < 0.8 and shown <= sep < shown + 0.01, w
+    assert "looks like wire" in busy_warning(SimpleNamespace(agreement=0.1, separability=0.9), p)
