@@ -37,15 +37,28 @@ LABEL_BELOW_PX = 10.0  # the viewer draws a point's label this far below the poi
 MARK_HALF_PX = 30.0  # half the length of a tangle's over and under lines
 
 
-def label_boxes(tangles, size) -> list[tuple[int, int, int, int]]:
-    """Where each tangle's drawn label goes, as `--draw` places them (`annotate.place_labels`):
-    beside its crossing, clear of the others and of the strand lines, inside the image of
-    `size` (w, h; zeros: unknown), so that a knot's tangles a few tube widths apart stay readable."""
-    texts = [_label(i, t) for i, t in enumerate(tangles)]
+def log_labels(rec, base, points, texts, color, size, obstacles=()) -> None:
+    """`texts` drawn beside their `points` (x, y) as `base/labels`, each with a leader line from
+    its point (`base/leaders`), placed as `--draw` places them (`annotate.place_labels`): clear of
+    one another and of the `obstacles` points, inside the image of `size` (w, h; zeros: unknown),
+    so that a knot's crossings a few tube widths apart stay readable."""
     sizes = [(LABEL_CHAR_PX * len(s), LABEL_HEIGHT_PX) for s in texts]
     w, h = size if size[0] and size[1] else (1 << 20, 1 << 20)
-    centres = [(t.x + 0.5, t.y + 0.5) for t in tangles]
-    return place_labels(centres, sizes, (h, w), strand_marks(tangles, MARK_HALF_PX), 0.7 * MARK_HALF_PX)
+    boxes = place_labels(points, sizes, (h, w), obstacles, 0.7 * MARK_HALF_PX)
+    rec.log(
+        f"{base}/labels",
+        rr.Points2D(
+            [(0.5 * (x0 + x1), 0.5 * (y0 + y1) - LABEL_BELOW_PX) for x0, y0, x1, y1 in boxes],
+            labels=texts,
+            colors=[color],
+            radii=rr.Radius.ui_points(0.1),
+            show_labels=True,
+        ),
+    )
+    rec.log(
+        f"{base}/leaders",
+        rr.LineStrips2D([leader(p, b) for p, b in zip(points, boxes)], colors=[color], radii=rr.Radius.ui_points(0.75)),
+    )
 
 
 def _label(i, t) -> str:
@@ -177,25 +190,15 @@ class TraceLogger:
                 show_labels=False,  # on hover; drawn, the labels of a knot's tangles covered one another
             ),
         )
-        # the drawn labels, each placed beside its crossing clear of the others, with a leader line
-        boxes = label_boxes(tangles, self.image_size)
-        self.rec.log(
-            f"{base}/labels",
-            rr.Points2D(
-                [(0.5 * (x0 + x1), 0.5 * (y0 + y1) - LABEL_BELOW_PX) for x0, y0, x1, y1 in boxes],
-                labels=[_label(i, t) for i, t in enumerate(tangles)],
-                colors=[color],
-                radii=rr.Radius.ui_points(0.1),
-                show_labels=True,
-            ),
-        )
-        self.rec.log(
-            f"{base}/leaders",
-            rr.LineStrips2D(
-                [leader((t.x + 0.5, t.y + 0.5), b) for t, b in zip(tangles, boxes)],
-                colors=[color],
-                radii=rr.Radius.ui_points(0.75),
-            ),
+        # the drawn labels, each beside its crossing clear of the others (the line's on hover)
+        log_labels(
+            self.rec,
+            base,
+            [(t.x + 0.5, t.y + 0.5) for t in tangles],
+            [_label(i, t) for i, t in enumerate(tangles)],
+            color,
+            self.image_size,
+            strand_marks(tangles, MARK_HALF_PX),
         )
         self.rec.log(
             f"{base}/under",

@@ -4,12 +4,13 @@
 patch and decision, as `tangle-viz detect --record` writes it) and adds the ground truth
 beside the result:
 
-- ``truth/crossings``   true crossings (style.TRUTH), labelled with the strands that cross
+- ``truth/crossings``   true crossings (style.TRUTH), their strands on hover
+- ``truth/labels``      "truth N: strand A over B", drawn beside each (``truth/leaders``: a line to it)
 - ``truth/match_radius`` the matching radius around each of them
 - ``truth/over``        the true strand on top, a bold segment along its direction
 - ``truth/under``       the strand below, a thin segment
 - ``truth/unknown_top`` both strands, thin, where the labels do not say which is on top
-- ``review/missed``     true crossings no tangle matched (red ring)
+- ``review/missed``     true crossings no tangle matched (red ring; the rings' words on hover)
 - ``review/false``      tangles that match no true crossing (orange ring)
 - ``review/wrong_top``  matched crossings with the wrong strand on top (violet ring)
 - ``review/summary``    what went wrong, as text
@@ -33,6 +34,7 @@ from tangle_viz.evaluation.review import summary_markdown
 from tangle_viz.palette import FALSE, MISSED, WRONG_TOP
 from tangle_viz.viz import style
 from tangle_viz.viz.blueprint import review_blueprint
+from tangle_viz.viz.log import log_labels
 from tangle_viz.viz.stream import ImageRecording, Stream
 
 
@@ -53,8 +55,9 @@ def _branch_angles(t) -> list[float]:
     return [float(a) for a in angles if a is not None]
 
 
-def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, scale: float = 1.0) -> None:
-    """The ground truth and the failures of one image, shown from the image's first step on."""
+def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, scale: float = 1.0, size=(0, 0)) -> None:
+    """The ground truth and the failures of one image (of `size`, w x h), shown from the image's
+    first step on."""
     rec.reset_time()
     rec.set_time("image", sequence=image_index)
     rec.set_time("step", sequence=step)
@@ -76,8 +79,19 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
                 colors=[style.TRUTH],
                 radii=rr.Radius.ui_points(4.0),
                 labels=labels,
+                show_labels=False,  # drawn apart below, as the tangles' labels
             ),
         )
+        # the labels keep off the truth's strand lines, nine points along each
+        along = np.linspace(-half, half, 9)
+        marks = [
+            (_get(t, "x") + c + math.cos(math.radians(a)) * v, _get(t, "y") + c + math.sin(math.radians(a)) * v)
+            for t in truth
+            for a in _branch_angles(t)
+            for v in along
+        ]
+        centres = [(_get(t, "x") + c, _get(t, "y") + c) for t in truth]
+        log_labels(rec, "truth", centres, labels, style.TRUTH, size, marks)
         rec.log(
             "truth/match_radius",
             rr.LineStrips2D(
@@ -127,6 +141,7 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
                     colors=[color],
                     radii=rr.Radius.ui_points(2.5),
                     labels=[text] * len(points),
+                    show_labels=False,  # on hover: the colour says it, and "what went wrong" lists them
                 ),
             )
 
@@ -163,6 +178,7 @@ def write_review_recording(path, image, name: str, params, method, truth, score,
             rec.trace.image_index,
             rec.trace.first_step,
             scale=math.hypot(*image.shape[:2][::-1]) / 800.0,
+            size=image.shape[:2][::-1],
         )
         stream.advance(rec.trace)
     return tuple(traced.tangles) == tuple(tangles)

@@ -112,6 +112,10 @@ def test_review_has_a_verified_recording_per_failure_worst_first(runs):
     x, y = ents["/truth/crossings"][0]["Points2D:positions"][0]
     assert (x, y) == pytest.approx((truth.x + 0.5, truth.y + 0.5), abs=0.01)
     assert "/truth/over" in ents and "/review/missed" in ents
+    # the truth's words drawn beside it, as the tangles' are, each with its leader
+    (labels,) = ents["/truth/labels"][-1:]
+    assert [str(t).startswith("truth ") for t in labels["Points2D:labels"]] == [True] * len(runs["scenes"][0].crossings)
+    assert len(ents["/truth/leaders"][-1]["LineStrips2D:strips"]) == len(runs["scenes"][0].crossings)
     assert "/passes/N/edges" in ents and "/input/image" in ents  # the detector's full trace
 
 

@@ -227,20 +227,39 @@ def _tangle(x, y, confidence=1.0, over=30.0, under=120.0, pass_name="strands"):
     return Tangle(x, y, confidence, over, under, pass_name, -1, (pass_name,), 1)
 
 
+def _drawn_boxes(rec, base, size):
+    from tangle_viz.viz.log import LABEL_BELOW_PX, LABEL_CHAR_PX, LABEL_HEIGHT_PX
+
+    labels = rec.last(f"{base}/labels")
+    texts = [str(t) for t in labels.labels.as_arrow_array()]
+    xy = labels.positions.as_arrow_array().to_pylist()
+    return [
+        (x - 0.5 * LABEL_CHAR_PX * len(t), y + LABEL_BELOW_PX - 0.5 * LABEL_HEIGHT_PX)
+        + (x + 0.5 * LABEL_CHAR_PX * len(t), y + LABEL_BELOW_PX + 0.5 * LABEL_HEIGHT_PX)
+        for (x, y), t in zip(xy, texts)
+    ]
+
+
 def test_a_knots_tangle_labels_do_not_cover_one_another():
     """Five tangles of a knot, 25-40 px apart (photo dev image 103): drawn where Rerun puts a line
     strip's label, their labels covered one another. Placed, no two boxes meet, none leaves the
     image and none covers another tangle's crosshair."""
-    from tangle_viz.viz.log import label_boxes
+    from tangle_viz.viz.log_strands import StrandsLogger
 
     points = [(120.0, 60.0), (150.0, 85.0), (118.0, 95.0), (95.0, 110.0), (122.0, 135.0)]
-    boxes = label_boxes([_tangle(x, y) for x, y in points], (320, 240))
+    rec = _Logged()
+    logger = StrandsLogger(rec, 0, 0)
+    logger.image_size = (320, 240)
+    logger.log_tangles("tangles", [_tangle(x, y) for x, y in points])
+    boxes = _drawn_boxes(rec, "tangles", (320, 240))
+    assert len(boxes) == 5
     for i, a in enumerate(boxes):
         assert a[0] >= 0 and a[1] >= 0 and a[2] <= 320 and a[3] <= 240, a
         assert all(_overlap(a, b) == 0 for b in boxes[i + 1 :]), (i, boxes)
         assert all(_overlap(a, (x - 10, y - 10, x + 10, y + 10)) == 0 for x, y in points), (i, a)
     # a crossing at the image's corner gets its label inside the image
-    ((x0, y0, _, _),) = label_boxes([_tangle(3.0, 2.0)], (320, 240))
+    logger.log_tangles("tangles", [_tangle(3.0, 2.0)])
+    ((x0, y0, _, _),) = _drawn_boxes(rec, "tangles", (320, 240))
     assert x0 >= 0 and y0 >= 0
 
 
