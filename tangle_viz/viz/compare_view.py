@@ -53,6 +53,7 @@ class CompareRecording(StreamOwner):
                 colors=[ONLY_COLORS[run]],
                 radii=rr.Radius.ui_points(3.0),
                 labels=[f"only {run}: tangle {i + 1} ({t.confidence:.2f})" for i, t in zip(indices, ts)],
+                show_labels=False,  # on hover: drawn, they covered the tangles' own labels
             ),
         )
 

@@ -112,6 +112,7 @@ def test_tangles_found_by_one_run_only_are_ringed(compared):
     assert len(s["matched"]) + len(s["only_b"]) == len(s["b"]["tangles"])
     rings = ents["/b/only/rings"][-1]
     assert len(rings["LineStrips2D:strips"]) == len(s["only_b"])
+    assert rings["LineStrips2D:show_labels"] == [False]  # words on hover, clear of the tangles' labels
     for strip, j in zip(rings["LineStrips2D:strips"], s["only_b"]):
         t = s["b"]["tangles"][j]
         cx = sum(p[0] for p in strip[:-1]) / (len(strip) - 1)
