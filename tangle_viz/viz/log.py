@@ -31,9 +31,10 @@ def crosshair(x: float, y: float, r: float) -> list[list[list[float]]]:
     return [[[x - r, y], [x + r, y]], [[x, y - r], [x, y + r]]]
 
 
-# a drawn label's size in image px at the viewer's first zoom (about one screen px per image px)
+# a drawn label's size in screen px, and how far below its point the viewer draws it
 LABEL_CHAR_PX, LABEL_HEIGHT_PX = 7.0, 16.0
-LABEL_BELOW_PX = 10.0  # the viewer draws a point's label this far below the point
+LABEL_BELOW_PX = 10.0
+VIEW_PX = 720.0  # about the longest side, in screen px, the viewer first shows an image at
 MARK_HALF_PX = 30.0  # half the length of a tangle's over and under lines
 
 
@@ -42,13 +43,15 @@ def log_labels(rec, base, points, texts, color, size, obstacles=()) -> None:
     its point (`base/leaders`), placed as `--draw` places them (`annotate.place_labels`): clear of
     one another and of the `obstacles` points, inside the image of `size` (w, h; zeros: unknown),
     so that a knot's crossings a few tube widths apart stay readable."""
-    sizes = [(LABEL_CHAR_PX * len(s), LABEL_HEIGHT_PX) for s in texts]
+    # image px per screen px: a large image is shown shrunk, and its labels take more of it
+    k = max(1.0, max(size) / VIEW_PX)
+    sizes = [(k * LABEL_CHAR_PX * len(s), k * LABEL_HEIGHT_PX) for s in texts]
     w, h = size if size[0] and size[1] else (1 << 20, 1 << 20)
     boxes = place_labels(points, sizes, (h, w), obstacles, 0.7 * MARK_HALF_PX)
     rec.log(
         f"{base}/labels",
         rr.Points2D(
-            [(0.5 * (x0 + x1), 0.5 * (y0 + y1) - LABEL_BELOW_PX) for x0, y0, x1, y1 in boxes],
+            [(0.5 * (x0 + x1), 0.5 * (y0 + y1) - k * LABEL_BELOW_PX) for x0, y0, x1, y1 in boxes],
             labels=texts,
             colors=[color],
             radii=rr.Radius.ui_points(0.1),
