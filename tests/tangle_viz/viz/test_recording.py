@@ -227,9 +227,11 @@ def _tangle(x, y, confidence=1.0, over=30.0, under=120.0, pass_name="strands"):
     return Tangle(x, y, confidence, over, under, pass_name, -1, (pass_name,), 1)
 
 
-def _drawn_boxes(rec, base, size):
-    from tangle_viz.viz.log import LABEL_BELOW_PX, LABEL_CHAR_PX, LABEL_HEIGHT_PX
+def _drawn_boxes(rec, base, size, k=1.0):
+    from tangle_viz.viz.log import LABEL_BELOW_PX
 
+    LABEL_CHAR_PX, LABEL_HEIGHT_PX = (k * v for v in (7.0, 16.0))  # the viewer's, in screen px
+    LABEL_BELOW_PX *= k
     labels = rec.last(f"{base}/labels")
     texts = [str(t) for t in labels.labels.as_arrow_array()]
     xy = labels.positions.as_arrow_array().to_pylist()
@@ -261,6 +263,12 @@ def test_a_knots_tangle_labels_do_not_cover_one_another():
     logger.log_tangles("tangles", [_tangle(3.0, 2.0)])
     ((x0, y0, _, _),) = _drawn_boxes(rec, "tangles", (320, 240))
     assert x0 >= 0 and y0 >= 0
+    # a 1440x1080 image is shown at about half its size: its labels take twice the image px
+    logger.image_size = (1440, 1080)
+    logger.log_tangles("tangles", [_tangle(2 * x, 2 * y) for x, y in points])
+    boxes = _drawn_boxes(rec, "tangles", (1440, 1080), k=2.0)
+    assert all(_overlap(a, b) == 0 for i, a in enumerate(boxes) for b in boxes[i + 1 :]), boxes
+    assert all(_overlap(a, (2 * x - 20, 2 * y - 20, 2 * x + 20, 2 * y + 20)) == 0 for a in boxes for x, y in points)
 
 
 def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
