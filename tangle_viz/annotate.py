@@ -118,6 +118,11 @@ def place_labels(
     return out
 
 
+def nearest_on_box(point, box) -> tuple[float, float]:
+    """The point of `box` (x0, y0, x1, y1) nearest `point`: where a label's leader line ends."""
+    return min(max(point[0], box[0]), box[2]), min(max(point[1], box[1]), box[3])
+
+
 def strand_marks(tangles, half) -> np.ndarray:
     """Points along every strand mark, for labels to stay off."""
     s = np.linspace(-1, 1, 9)
@@ -192,8 +197,9 @@ def draw_tangles(img, tangles, k: float, numbered: bool = True, confidence_name:
     anchors = [(t.x, t.y) for t in tangles]
     boxes = place_labels(anchors, sizes, img.shape, strand_marks(tangles, half), 0.7 * half, reserved)
     for t, box in zip(tangles, boxes):
-        cx, cy = min(max(t.x, box[0]), box[2]), min(max(t.y, box[1]), box[3])  # leader to the box's nearest point
-        cv2.line(img, _pt((t.x, t.y)), _pt((cx, cy)), palette.bgr(palette.CROSSHAIR), 1, cv2.LINE_AA)
+        cv2.line(
+            img, _pt((t.x, t.y)), _pt(nearest_on_box((t.x, t.y), box)), palette.bgr(palette.CROSSHAIR), 1, cv2.LINE_AA
+        )
     for box, text in zip(boxes, texts):
         _label_box(img, box, text, scale, weight, palette.bgr(palette.CROSSHAIR))
 

@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 
 from detector.common.compass import DIRECTIONS
-from tangle_viz.annotate import place_labels, strand_marks
+from tangle_viz.annotate import nearest_on_box, place_labels, strand_marks
 from tangle_viz.viz import style
 
 
@@ -60,22 +60,14 @@ def log_labels(rec, base, points, texts, color, size, obstacles=()) -> None:
     )
     rec.log(
         f"{base}/leaders",
-        rr.LineStrips2D([leader(p, b) for p, b in zip(points, boxes)], colors=[color], radii=rr.Radius.ui_points(0.75)),
+        rr.LineStrips2D(
+            [[p, nearest_on_box(p, b)] for p, b in zip(points, boxes)], colors=[color], radii=rr.Radius.ui_points(0.75)
+        ),
     )
 
 
 def _label(i, t) -> str:
     return f"tangle {i + 1}: {t.confidence:.2f}" + (f" ({t.pass_name})" if t.pass_name in DIRECTIONS else "")
-
-
-def leader(point, box) -> list[tuple[float, float]]:
-    """The line from a crossing to where it meets its label's box (x0, y0, x1, y1)."""
-    (x, y), (x0, y0, x1, y1) = point, box
-    cx, cy, hw, hh = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
-    dx, dy = cx - x, cy - y
-    # the fraction of the way at which the line enters the box
-    t = 1.0 - min(hw / abs(dx) if dx else 1.0, hh / abs(dy) if dy else 1.0, 1.0)
-    return [(x, y), (x + t * dx, y + t * dy)]
 
 
 def _direction_segment(x, y, angle_deg, half_len):

@@ -72,10 +72,11 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
                 labels.append(f"truth {i + 1}: strand {_get(t, 'over')} over itself")
             else:
                 labels.append(f"truth {i + 1}: strand {_get(t, 'over')} over {_get(t, 'under')}")
+        centres = [(_get(t, "x") + c, _get(t, "y") + c) for t in truth]
         rec.log(
             "truth/crossings",
             rr.Points2D(
-                [[_get(t, "x") + c, _get(t, "y") + c] for t in truth],
+                centres,
                 colors=[style.TRUTH],
                 radii=rr.Radius.ui_points(4.0),
                 labels=labels,
@@ -90,7 +91,6 @@ def log_truth(rec, truth, tangles, score, image_index: int = 0, step: int = 0, s
             for a in _branch_angles(t)
             for v in along
         ]
-        centres = [(_get(t, "x") + c, _get(t, "y") + c) for t in truth]
         log_labels(rec, "truth", centres, labels, style.TRUTH, size, marks)
         rec.log(
             "truth/match_radius",
