@@ -260,6 +260,16 @@ class Params:
         lo=0.1,
         hi=100,
     )
+    strands_parmar_weight: float = _knob(
+        0.0,
+        "x its fitted weight",
+        "strands: the paper's own decision (Section VI) in a window at each crossing as a sixth "
+        "over/under cue, weighed this many times its fitted weight; 0: not asked, and its compass "
+        "edge maps not made (it changed no strand on top of the development sets and mbest, and "
+        "took a fifth of the time)",
+        lo=0,
+        hi=5,
+    )
 
     # ------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:

@@ -200,7 +200,7 @@ def main(argv=None) -> int:
         saved = np.load(args.samples)
         idx, x, y = saved["scene"], saved["x"], saved["y"]
     else:
-        params = detector.Params()
+        params = detector.Params().with_updates(strands_parmar_weight=1.0)  # all six cues scored
         data = []  # (scene index, features, a_top)
         for i in range(args.scenes):
             rng = np.random.default_rng([args.seed, i])

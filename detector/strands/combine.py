@@ -33,6 +33,13 @@ WEIGHTS = {
 }
 
 
+def cue_weights(params) -> dict[str, float]:
+    """WEIGHTS as `params` asks: the Parmar cue's times `strands_parmar_weight` (0 by default:
+    the cue is not asked; the other five decided every strand on top of the development sets
+    and of mbest as the six did, docs/evaluation.md, issue 16 round 14)."""
+    return dict(WEIGHTS, parmar=WEIGHTS["parmar"] * params.strands_parmar_weight)
+
+
 def features(scores: dict[str, float]) -> dict[str, float]:
     """The clipped cue scores the model weighs."""
     return {k: max(-CLIP[k], min(CLIP[k], float(scores.get(k, 0.0)))) for k in CUE_NAMES}

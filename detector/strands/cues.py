@@ -350,7 +350,7 @@ def parmar_cues(im: Images, frames: list[Frame], params) -> list[CueResult]:
     """The paper's decision (Section VI) in a window centred on each crossing, one per pass;
     the windows of all crossings and passes are decided together (`paper.decide_windows`)."""
     if im.parmar_binaries is None:
-        return [CueResult(0.0, {"why": "no edge maps"}) for _ in frames]
+        return [CueResult(0.0, {"why": "not asked (strands_parmar_weight 0): no edge maps"}) for _ in frames]
     if not frames:
         return []
     w, h = im.size

@@ -34,7 +34,7 @@ from detector.common.small_arrays import median
 from detector.common.timing import Clock
 from detector.result import Result, Tangle
 from detector.strands.bands import shared_bands
-from detector.strands.combine import features, probability
+from detector.strands.combine import cue_weights, features, probability
 from detector.strands.crossing import crossing_confidence, crossing_features
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
@@ -89,13 +89,16 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     tangles, kept = [], []
     if cands:
         frames = [frame(c) for c in cands]
-        # the edge maps are read in the Parmar cue's windows only
-        boxes = [parmar_box(f, params, w, h) for f in frames]
-        images = Images(img, parmar_binaries(img, params, mask, boxes, sm.colored, ws), ws)
+        binaries = None
+        if params.strands_parmar_weight > 0:  # the Parmar cue's edge maps, made in its windows only
+            boxes = [parmar_box(f, params, w, h) for f in frames]
+            binaries = parmar_binaries(img, params, mask, boxes, sm.colored, ws)
+        images = Images(img, binaries, ws)
         clock.lap("edge maps")
+        weights = cue_weights(params)
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
             scores = {k: c.score for k, c in cues.items()}
-            p_a = probability(scores)
+            p_a = probability(scores, weights)
             over = 0 if p_a >= 0.5 else 1
             xf = crossing_features(cand, prob_map, width, p_a)
             pc = crossing_confidence(xf)

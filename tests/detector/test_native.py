@@ -262,49 +262,32 @@ class _Spy:
         return getattr(self._lib, name)
 
 
+STRANDS_KERNELS = {"zhang_suen", "remove_staircases", "colour_index", "foreground_distance_indexed"}
+# the paper's Section VI in a window at each crossing: its compass edge maps and decisions
+PARMAR_KERNELS = {"compass_histograms", "compass_binaries", "fit_patches", "decide_windows"}
+
+
 @needs_native
 @pytest.mark.parametrize(
-    "method, colors, kernels",
+    "method, updates, kernels",
     [
-        (
-            "strands",
-            (),
-            {
-                "zhang_suen",
-                "remove_staircases",
-                "colour_index",
-                "foreground_distance_indexed",
-                "compass_histograms",
-                "compass_binaries",
-                "fit_patches",
-                "decide_windows",
-            },
-        ),
+        ("strands", {}, STRANDS_KERNELS),  # the Parmar cue not asked: no compass edge maps made
+        ("strands", {"strands_parmar_weight": 1.0}, STRANDS_KERNELS | PARMAR_KERNELS),
         (
             "paper",
-            ("red", "blue"),
-            {
-                "colour_index",
-                "compass_histograms",
-                "compass_binaries",
-                "quad_sum_rows",
-                "fit_patches",
-                "decide_windows",
-                # the strands' tracing its tangles are attached to: the wire mask and skeleton
-                "zhang_suen",
-                "remove_staircases",
-                "foreground_distance_indexed",
-            },
+            {"colors": ("red", "blue")},
+            # the strands' tracing its tangles are attached to: the wire mask and skeleton
+            PARMAR_KERNELS | {"quad_sum_rows"} | STRANDS_KERNELS,
         ),
     ],
 )
-def test_every_kernel_is_called_through_the_callers_workspace(method, colors, kernels, monkeypatch):
+def test_every_kernel_is_called_through_the_callers_workspace(method, updates, kernels, monkeypatch):
     """The workspace a caller passes reaches every stage: each kernel the method uses is called
     through it, and none through the default workspace (which would ignore `native=False`)."""
     monkeypatch.setattr(workspace.DEFAULT, "lib", _Spy(workspace.COMPILED))
     ws = detector.Workspace()
     ws.lib = _Spy(workspace.COMPILED)
-    result = detector.detect(demo_scene().image, detector.Params(colors=colors), method=method, workspace=ws)
+    result = detector.detect(demo_scene().image, detector.Params(**updates), method=method, workspace=ws)
     assert result.tangles
     assert ws.lib.called == kernels
     assert workspace.DEFAULT.lib.called == set()

@@ -12,7 +12,7 @@ import pytest
 import detector
 from detector import Params
 from detector.strands import skeleton
-from detector.strands.combine import WEIGHTS, probability
+from detector.strands.combine import WEIGHTS, cue_weights, probability
 from detector.strands.cues import (
     CUE_NAMES,
     Images,
@@ -338,6 +338,28 @@ def test_parmar_nearest_patch_cue_votes_for_the_top():
         res = parmar_cue(im, f, params)
         assert res.detail["votes"]  # some passes decided
         assert sign * res.score > 0
+
+
+def test_the_parmar_cue_is_asked_only_when_it_has_a_weight():
+    """By default the method makes no compass edge maps: the Parmar cue scores 0 and says why,
+    and P(A on top) is the other five cues'. With `strands_parmar_weight` it votes, and its
+    score enters P(A on top) at that many times its fitted weight."""
+    scene = crossing_scene(angles=(0.0, 90.0), first_on_top=True)
+    rec = Recorder()
+    detector.detect(scene.image, Params(), method="strands", trace=rec)
+    (c,) = rec.of("cues")
+    assert c["cues"]["parmar"].score == 0.0 and "not asked" in c["cues"]["parmar"].detail["why"]
+    for weight in (1.0, 2.5):
+        params = Params(strands_parmar_weight=weight)
+        rec = Recorder()
+        detector.detect(scene.image, params, method="strands", trace=rec)
+        (c,) = rec.of("cues")
+        parmar = c["cues"]["parmar"]
+        assert parmar.detail["votes"] and parmar.score != 0.0
+        scores = {k: r.score for k, r in c["cues"].items()}
+        assert cue_weights(params)["parmar"] == pytest.approx(weight * WEIGHTS["parmar"])
+        assert c["probability"] == pytest.approx(probability(scores, cue_weights(params)))
+        assert c["probability"] != pytest.approx(probability(scores, cue_weights(Params())))
 
 
 def test_lazy_tiles_sample_what_the_whole_images_hold():
