@@ -279,8 +279,11 @@ class StrandsLogger(TraceLogger):
         crossing_features=None,
         crossing_confidence=None,
         kept=True,
+        weights=None,
     ):
         from detector.strands.combine import WEIGHTS
+
+        weights = WEIGHTS if weights is None else weights  # the weights the method used
 
         self.step += 1
         self._at()
@@ -315,7 +318,10 @@ class StrandsLogger(TraceLogger):
         rows, z = [], 0.0
         for name, cue in cues.items():
             f = features.get(name, 0.0)
-            w = WEIGHTS.get(name, 0.0)
+            w = weights.get(name, 0.0)
+            if w == 0.0 and "not asked" in str(cue.detail.get("why", "")):
+                rows.append(f"| {name} | {cue.detail['why']} | | 0 | |")  # no score to plot
+                continue
             z += w * f
             rows.append(f"| {name} | {cue.score:+.3f} | {f:+.3f} | {w:.2f} | {w * f:+.2f} |")
             self.rec.log(f"plots/strands/{name}", rr.Scalars(f))

@@ -428,7 +428,15 @@ def test_recording_shows_the_strands_cues(tmp_path):
     assert len(on_top) == 1 and f"strand **{on_top[0][0]}** on top" in text
     assert len(result.tangles) == 1
     for name in CUE_NAMES:
-        assert len(ents[f"/plots/strands/{name}"]) == 1
+        if name == "parmar":  # not asked by default: its row says so, and no score is plotted
+            assert f"/plots/strands/{name}" not in ents and "| parmar | not asked" in text
+        else:
+            assert len(ents[f"/plots/strands/{name}"]) == 1
+    asked = tmp_path / "asked.rrd"
+    write_recording(asked, scene.image, Params(strands_parmar_weight=1.0), method="strands")
+    ents = read_entities(asked)
+    assert len(ents["/plots/strands/parmar"]) == 1
+    assert "not asked" not in ents["/strands/cues/summary"][0]["TextDocument:text"][0]
 
 
 # --- real photographs: the hand labels of mBEST S1 ------------------------------------------------
