@@ -38,6 +38,7 @@ _QUIET_TRACKER = "ignore::UserWarning:multiprocessing.resource_tracker"
 
 
 AHEAD = 2  # eval's jobs a worker holds: the one it runs and the next, sent while it runs
+STOP_WAIT_S = 10.0  # s: how long `Workers.stop` waits for a worker to end before it kills it
 
 
 class WorkerDied(RuntimeError):
@@ -110,13 +111,19 @@ class Workers:
         return any(w.held for w in self.workers)
 
     def stop(self) -> None:
-        """End the workers at once: idle ones exit, busy ones are interrupted."""
+        """End the workers at once: idle ones exit, busy ones are interrupted. Each pipe is closed
+        first, so that an idle worker's read ends: SIGTERM alone does not wake it where the kernel
+        hands the signal to another of its threads (OpenCV's), and the join waited for ever (seen
+        once in a full test run). A worker still there after `STOP_WAIT_S` is killed."""
         for w in self.workers:
+            w.conn.close()
             if w.process.is_alive():
                 w.process.terminate()
         for w in self.workers:
-            w.process.join()
-            w.conn.close()
+            w.process.join(STOP_WAIT_S)
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join()
 
 
 def start(count: int, initializer=None) -> Workers:
@@ -287,6 +294,8 @@ def _serve(parent_pid, conn, initializer):
             _busy = False
         try:
             conn.send(answer)
+        except OSError:  # the parent closed the pipe: it is stopping the workers
+            return
         except Exception as e:  # a value that does not pickle
             conn.send((False, RuntimeError(f"the worker could not send its answer back ({type(e).__name__}: {e})")))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 
 import cv2
@@ -274,6 +275,41 @@ def test_workers_ignore_ctrl_c_from_their_start():
         assert signal.getsignal(signal.SIGINT) is before
     finally:
         w.stop()
+
+
+def _sigterm_to_another_thread() -> bool:
+    """A worker's task: start a thread that stays (as OpenCV's pool does), then block SIGTERM in
+    the main thread, so that the kernel must hand a SIGTERM to the other thread: what it may do
+    by its own choice with any worker that has more than one."""
+    import signal
+    import threading
+
+    threading.Thread(target=threading.Event().wait, daemon=True).start()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    return True
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signal masks")
+def test_stopping_ends_an_idle_worker_whose_sigterm_went_to_another_thread():
+    """A SIGTERM given to a thread of an idle worker other than its main thread does not wake the
+    main thread from its read of the pipe: `stop` must still end the worker (it closes the pipe
+    first), not wait for it for ever."""
+    import threading
+
+    from tangle_viz.evaluation import workers
+
+    pool = workers.start(1, workers.init_trial_worker)
+    w = pool.workers[0]
+    try:
+        assert w.give("t", _sigterm_to_another_thread)
+        assert [(value, error) for _, _, value, error in pool.results(60)] == [(True, None)]
+        done = threading.Thread(target=pool.stop, daemon=True)
+        done.start()
+        done.join(60)  # a guard against the hang, not a timing: stop returns at once
+        assert not done.is_alive() and not w.process.is_alive()
+    finally:
+        if w.process.is_alive():
+            w.process.kill()
 
 
 def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path, monkeypatch, capsys):
