@@ -105,10 +105,14 @@ class Params:
         hi=10**7,
     )
     # --- method `strands` (detector/skeleton.py): skeleton crossings and over/under cues ---------
+    # The four wire-mask knobs in px hold on images whose shorter side is 480 px or more; on
+    # smaller ones they are scaled down with the image, the areas with its square
+    # (`detector.strands.mask.pixel_scale`)
     strands_close_px: int = _knob(
         2,
         "px",
-        "strands: wire-mask closing radius; bridges dark rim lines a top tube draws across the one below",
+        "strands: wire-mask closing radius; bridges dark rim lines a top tube draws across the one below"
+        " (scaled down on images under 480 px on the shorter side)",
         lo=0,
         hi=50,
     )
@@ -116,7 +120,8 @@ class Params:
         5,
         "px",
         "strands: Otsu or --color wire-mask parts narrower than this (grout lines, grain, scratches) are "
-        "opened away (not the network's mask: it tells grain from thin wires itself)",
+        "opened away (not the network's mask: it tells grain from thin wires itself); scaled down on images "
+        "under 480 px on the shorter side",
         lo=0,
         hi=100,
     )
@@ -124,12 +129,18 @@ class Params:
         300,
         "px",
         "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled (in the wire "
-        "network's mask: half this; its holes are mostly floor between wires crossing close together)",
+        "network's mask: half this; its holes are mostly floor between wires crossing close together); both "
+        "scaled down on images under 480 px on the shorter side",
         lo=0,
         hi=10**7,
     )
     strands_min_area_px: int = _knob(
-        300, "px", "strands: wire-mask components smaller than this are specks and dropped", lo=0, hi=10**7
+        300,
+        "px",
+        "strands: wire-mask components smaller than this are specks and dropped (scaled down on images "
+        "under 480 px on the shorter side)",
+        lo=0,
+        hi=10**7,
     )
     strands_wire_mask: str = _knob(
         "net",

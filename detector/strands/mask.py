@@ -55,6 +55,20 @@ NET_HOLE_SHARE = 0.5
 # beside it: they leave the mask. Classic development F1 93.7 -> 94.3%, held-out 92.7 -> 94.8%
 # (eight false tangles fewer); photo sets and mBEST unchanged (issue 16, round 9)
 SHADOW_DARKER, SHADOW_CHROMA, SHADOW_P = 8, 8, 0.1
+# The mask's pixel knobs (`strands_close_px`, `strands_min_width_px`, `strands_max_hole_px`,
+# `strands_min_area_px`) were set on images whose shorter side is at least this (the synthetic
+# scenes, 640x480 and up; the mBEST photographs, 672x896); on smaller images they are scaled down
+# with the image, areas with its square (`pixel_scale`). Unscaled, the 5 px opening erased wires
+# 4 px wide: at half size, classic development F1 84.3% (93.5% scaled, 94.7% at full size), photo
+# 90.5% (91.6%, 95.0%); the mBEST photographs at a third of their size kept 81 of their 278
+# crossings (278 scaled) (issue 16, round 14)
+PIXEL_KNOBS_AT_PX = 480
+
+
+def pixel_scale(shape) -> float:
+    """The factor the mask's pixel knobs are scaled by on an image of `shape` (h, w): its shorter
+    side over `PIXEL_KNOBS_AT_PX`, at most 1."""
+    return min(1.0, min(shape[:2]) / PIXEL_KNOBS_AT_PX)
 
 
 @dataclass(frozen=True)
@@ -131,6 +145,8 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     agreement = added = shadow = None
     otsu_px = np.count_nonzero(raw)
     large = otsu_px > BUSY_COVERAGE * raw.size
+    s = pixel_scale(image.shape)
+    min_area_px = round(params.strands_min_area_px * s * s)
     # asked where the rule below could replace Otsu's mask (a split under `strands_otsu_separability`,
     # whatever its size) or where it could add to it (a large mask, or a split under CLEAN_SPLIT)
     poor = split < max(CLEAN_SPLIT, params.strands_otsu_separability)
@@ -147,7 +163,7 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         ):
             raw, source = prob >= params.strands_net_threshold, "net"
         else:  # Otsu's mask, with the wires it misses that the network sees (low contrast to the floor)
-            added = missing_wires(prob >= params.strands_net_threshold, raw, params.strands_min_area_px)
+            added = missing_wires(prob >= params.strands_net_threshold, raw, min_area_px)
             shadow = raw & shadows(image, prob, floor)
             raw = (raw & ~shadow) | added
     if params.colors:
@@ -158,10 +174,10 @@ def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
         raw, source, coverage = raw & colored, "color", np.count_nonzero(colored) / colored.size
     cleaned = clean(
         raw,
-        params.strands_close_px,
-        0 if source == "net" else params.strands_min_width_px,  # the network tells grain from thin wires
-        params.strands_min_area_px,
-        int(params.strands_max_hole_px * (NET_HOLE_SHARE if source == "net" else 1.0)),
+        round(params.strands_close_px * s),
+        0 if source == "net" else round(params.strands_min_width_px * s),  # the network tells grain from thin wires
+        min_area_px,
+        int(params.strands_max_hole_px * s * s * (NET_HOLE_SHARE if source == "net" else 1.0)),
     )
     return StrandMask(cleaned, score, t, source, coverage, colored, prob, agreement, added, split, shadow)
 

@@ -267,6 +267,32 @@ def test_a_floor_of_the_wires_colour_is_reported():
     assert len(plain.tangles) == 1
 
 
+@pytest.mark.parametrize("first_on_top", [False, True])
+def test_thin_tubes_of_a_small_image_keep_their_crossing(first_on_top, monkeypatch):
+    """On a 320x240 image the mask's pixel knobs are halved (`mask.pixel_scale`): two tubes 4 px
+    wide survive the opening that removes thinner parts, and their crossing is found with the
+    right strand on top. At the full knobs (5 px) the opening erases them."""
+    from detector.strands import mask as mask_module
+
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0), first_on_top=first_on_top)
+    assert mask_module.pixel_scale(scene.image.shape) == 0.5
+    result, _ = run(scene)
+    assert len(result.tangles) == 1
+    t = result.tangles[0]
+    assert math.hypot(t.x - SIZE[0] / 2, t.y - SIZE[1] / 2) < 3
+    assert angle_diff(t.over_angle_deg, 30.0 if first_on_top else 125.0) < 10
+    monkeypatch.setattr(mask_module, "PIXEL_KNOBS_AT_PX", 1)  # the knobs unscaled
+    assert run(scene)[0].tangles == ()
+
+
+def test_pixel_knobs_are_scaled_only_below_their_size():
+    from detector.strands.mask import PIXEL_KNOBS_AT_PX, pixel_scale
+
+    assert pixel_scale((480, 640)) == pixel_scale((896, 672)) == pixel_scale((720, 1280)) == 1.0
+    assert pixel_scale((240, 320)) == pytest.approx(240 / PIXEL_KNOBS_AT_PX)
+    assert pixel_scale((640, 120)) == pytest.approx(120 / PIXEL_KNOBS_AT_PX)
+
+
 def test_external_mask_wins():
     scene = crossing_scene()
     result, rec = run(scene, mask=(scene.owner >= 0).astype(np.uint8))
