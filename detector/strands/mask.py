@@ -60,8 +60,8 @@ SHADOW_DARKER, SHADOW_CHROMA, SHADOW_P = 8, 8, 0.1
 # scenes, 640x480 and up; the mBEST photographs, 672x896); on smaller images they are scaled down
 # with the image, areas with its square (`pixel_scale`). Unscaled, the 5 px opening erased wires
 # 4 px wide: at half size, classic development F1 84.3% (93.5% scaled, 94.7% at full size), photo
-# 90.5% (91.6%, 95.0%); the mBEST photographs at a third of their size kept 81 of their 278
-# crossings (278 scaled) (issue 16, round 14)
+# 90.5% (91.6%, 95.0%); the mBEST photographs at a third of their size kept 57 of their 278
+# crossings (277 scaled) (issue 16, round 14)
 PIXEL_KNOBS_AT_PX = 480
 
 
