@@ -46,6 +46,10 @@ from detector.workspace import DEFAULT
 
 # Two tangles closer than this many tube widths are one crossing found twice (`one_per_crossing`)
 ONE_CROSSING_WIDTHS = 0.5
+# Images whose shorter side is under this many px get a warning: the mBEST photographs shrunk to
+# 168 px kept all of their crossings, to 150 px 121 of 142, to 120 px 35 (every sixth photograph;
+# issue 16 round 14), and what warned there said "busy", which is not why
+SMALL_IMAGE_PX = 160
 
 NAME = "strands"
 STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
@@ -179,6 +183,9 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             shadow=sm.shadow,
         )
     warnings = []
+    if mask is None and min(img.shape[:2]) < SMALL_IMAGE_PX:
+        h, w = img.shape[:2]
+        warnings.append(f"the image is only {w}x{h} px: at this size thin wires are lost; give a larger image")
     if sm.color_coverage is not None and sm.color_coverage > 0.5:
         # the floor has the wires' colour: only its contrast to the floor tells a wire, and
         # texture can pass for one

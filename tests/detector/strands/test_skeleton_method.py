@@ -285,6 +285,21 @@ def test_thin_tubes_of_a_small_image_keep_their_crossing(first_on_top, monkeypat
     assert run(scene)[0].tangles == ()
 
 
+def test_a_small_image_is_said_to_be_small():
+    """Under `SMALL_IMAGE_PX` on the shorter side the JSON warnings say so (what else warned
+    there blamed the floor); at 320x240 they do not."""
+    from detector.strands.method import SMALL_IMAGE_PX
+
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0))
+    assert not any("the image is only" in w for w in run(scene)[0].warnings)
+    side = SMALL_IMAGE_PX - 10
+    small = cv2.resize(scene.image, (side * 4 // 3, side), interpolation=cv2.INTER_AREA)
+    result = detector.detect(small, Params(), method="strands")
+    assert f"the image is only {side * 4 // 3}x{side} px: at this size thin wires are lost; give a larger image" in (
+        result.warnings
+    )
+
+
 def test_pixel_knobs_are_scaled_only_below_their_size():
     from detector.strands.mask import PIXEL_KNOBS_AT_PX, pixel_scale
 
