@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import detector  # noqa: E402
+from tangle_viz.evaluation.metrics import angle_diff_deg  # noqa: E402
 
 
 def _jpeg(img, quality):
@@ -48,11 +49,6 @@ def changes(rng):
         "defocus (sigma 2.5)": same(lambda im: cv2.GaussianBlur(im, (0, 0), 2.5)),
         "turned a quarter": lambda im: (cv2.rotate(im, cv2.ROTATE_90_CLOCKWISE), 1.0, True),
     }
-
-
-def _angle_diff(a, b):
-    d = abs(a - b) % 180.0
-    return min(d, 180.0 - d)
 
 
 def main(argv=None) -> int:
@@ -85,7 +81,7 @@ def main(argv=None) -> int:
             for b in base[f]:
                 near = [q for q in pts if np.hypot(q[0] - b.x, q[1] - b.y) < 15]
                 found += bool(near)
-                top += bool(near) and _angle_diff(near[0][2], b.over_angle_deg) < 20
+                top += bool(near) and angle_diff_deg(near[0][2], b.over_angle_deg) < 20
             new += sum(not any(np.hypot(q[0] - b.x, q[1] - b.y) < 15 for b in base[f]) for q in pts)
         print(f"| {name} | {found} of {total} | {top} | {new} | {warned} |")
     return 0

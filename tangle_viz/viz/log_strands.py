@@ -319,8 +319,8 @@ class StrandsLogger(TraceLogger):
         for name, cue in cues.items():
             f = features.get(name, 0.0)
             w = weights.get(name, 0.0)
-            if w == 0.0 and "not asked" in str(cue.detail.get("why", "")):
-                rows.append(f"| {name} | {cue.detail['why']} | | 0 | |")  # no score to plot
+            if w == 0.0:  # a weight of 0 is a cue not asked (`combine.cue_weights`): no score to plot
+                rows.append(f"| {name} | {cue.detail.get('why', 'not asked')} | | 0 | |")
                 continue
             z += w * f
             rows.append(f"| {name} | {cue.score:+.3f} | {f:+.3f} | {w:.2f} | {w * f:+.2f} |")

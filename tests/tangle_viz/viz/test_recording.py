@@ -228,10 +228,11 @@ def _tangle(x, y, confidence=1.0, over=30.0, under=120.0, pass_name="strands"):
 
 
 def _drawn_boxes(rec, base, size, k=1.0):
-    from tangle_viz.viz.log import LABEL_BELOW_PX
+    from tangle_viz.viz import log
 
-    LABEL_CHAR_PX, LABEL_HEIGHT_PX = (k * v for v in (7.0, 16.0))  # the viewer's, in screen px
-    LABEL_BELOW_PX *= k
+    # the viewer's sizes in screen px, k image px each
+    sizes = (log.LABEL_CHAR_PX, log.LABEL_HEIGHT_PX, log.LABEL_BELOW_PX)
+    LABEL_CHAR_PX, LABEL_HEIGHT_PX, LABEL_BELOW_PX = (k * v for v in sizes)
     labels = rec.last(f"{base}/labels")
     texts = [str(t) for t in labels.labels.as_arrow_array()]
     xy = labels.positions.as_arrow_array().to_pylist()
