@@ -20,6 +20,10 @@ Events, in the order they are emitted (arrays are numpy; points are (x, y) in im
 
 Method `strands` (`detector.strands.method`) emits `input`, then these, then `tangles`:
 
+- `working_size` width, height (px): emitted where the image's shorter side is under
+                `strands.method.WORKING_MIN_PX`; the events up to `strands` are then of the image
+                enlarged to this size, and `strands` and `tangles` in the image's own pixels
+
 - `strand_mask` mask (bool HxW, the wire pixels), score (uint8 HxW colour difference to the
                 estimated background, which Otsu's threshold split; None with an external mask),
                 threshold (float, nan with an external mask), source ("otsu", "net": the wire

@@ -16,6 +16,9 @@
 6. every strand traced through its crossings (`strands.tracing`), its knot diagram and a plan
    (`strands.knots`).
 
+An image whose shorter side is under `WORKING_MIN_PX` goes through these steps enlarged to it
+(`working_size`); what it finds is mapped back to the image's pixels (`to_image_px`).
+
 Trace events (see `detector.trace`): input, strand_mask, wires, skeleton, junctions, cues (one per
 candidate), strands (`strands.tracing`, `strands.knots`), tangles. `detect(..., timings={})` adds
 the seconds spent per stage (STAGES).
@@ -24,12 +27,13 @@ the seconds spent per stage (STAGES).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from detector.common.convert import as_bgr8
+from detector.common.preprocess import external_mask
 from detector.common.small_arrays import median
 from detector.common.timing import Clock
 from detector.result import Result, Tangle
@@ -46,10 +50,17 @@ from detector.workspace import DEFAULT
 
 # Two tangles closer than this many tube widths are one crossing found twice (`one_per_crossing`)
 ONE_CROSSING_WIDTHS = 0.5
-# Images whose shorter side is under this many px get a warning: the mBEST photographs shrunk to
-# 168 px kept all of their crossings, to 150 px 121 of 142, to 120 px 35 (every sixth photograph;
-# issue 16 round 14), and what warned there said "busy", which is not why
-SMALL_IMAGE_PX = 160
+# Images whose shorter side is under this many px get a warning. Every third mBEST photograph
+# (278 crossings), shrunk and enlarged again (`WORKING_MIN_PX`): at 100x134 px 278 found, the
+# strand on top the full size's on 272; at 80x107 278 / 254; at 67x90 277 / 224 (issue 16, round 15)
+SMALL_IMAGE_PX = 100
+# The method finds the tangles of an image whose shorter side is under this many px in the image
+# enlarged to it (bicubic, `working_size`), and maps them back: a skeleton and the cues' samples
+# need a wire several px wide. Every third mBEST photograph shrunk to a third and a quarter of its
+# size: the strand on top the full size's on 246 and 200 of 278 crossings as they were, 278 and 278
+# enlarged; the development sets at half size (320x240): classic F1 93.5 -> 95.3%, photo 91.6 ->
+# 94.3% (95.0% at full size). 480 px is also where the mask's pixel knobs are set (`mask.pixel_scale`)
+WORKING_MIN_PX = 480
 
 NAME = "strands"
 STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
@@ -73,13 +84,124 @@ class WireGraph:
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
     """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it.
-    `workspace` (`detector.Workspace`): how to compute (compiled kernels or numpy, kept buffers)."""
+    `workspace` (`detector.Workspace`): how to compute (compiled kernels or numpy, kept buffers).
+    An image whose shorter side is under `WORKING_MIN_PX` is found at `working_size` and its
+    tangles, strands and plan mapped back to the image's own pixels."""
     ws = workspace or DEFAULT
     clock = Clock(timings)
     img = as_bgr8(image, params.max_megapixels)
     h, w = img.shape[:2]
     if trace is not None:
         trace("input", image=img)
+    warnings = []
+    if mask is None and min(h, w) < SMALL_IMAGE_PX:
+        warnings.append(
+            f"the image is only {w}x{h} px: at this size thin wires are lost and the strand on top is often"
+            " wrong; give a larger image"
+        )
+    size = working_size(img.shape)
+    if size == (w, h):
+        r = _detect(img, params, trace, mask, clock, ws)
+        return replace(r, warnings=tuple(warnings) + r.warnings)
+    if mask is not None:  # checked against the image the caller gave
+        mask = enlarge_mask(external_mask(mask, img.shape), size)
+    img = cv2.resize(img, size, interpolation=cv2.INTER_CUBIC)
+    params = _at_working_size(params, 0.5 * (size[0] / w + size[1] / h))
+    clock.lap("mask")
+    held = None
+    if trace is not None:
+        trace("working_size", width=size[0], height=size[1])
+        held = _Held(trace)
+    r = _detect(img, params, held, mask, clock, ws)
+    out = to_image_px(r, w, h, warnings)
+    if trace is not None:
+        gaps = held.strands.get("gaps", ())
+        sx, sy = w / size[0], h / size[1]
+        gaps = [(*_px(x0, y0, sx, sy), *_px(x1, y1, sx, sy)) for x0, y0, x1, y1 in gaps]
+        trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, gaps=gaps)
+        trace("tangles", tangles=out.tangles)
+    return out
+
+
+def working_size(shape) -> tuple[int, int]:
+    """(width, height) the method finds the tangles at in an image of `shape` (h, w, ...): its own,
+    or enlarged to a shorter side of `WORKING_MIN_PX`."""
+    h, w = shape[:2]
+    f = WORKING_MIN_PX / min(h, w)
+    return (w, h) if f <= 1 else (round(w * f), round(h * f))
+
+
+def enlarge_mask(mask: np.ndarray, size) -> np.ndarray:
+    """A bool mask enlarged to `size` (w, h) with its staircase smoothed away: interpolated, blurred
+    by one of its own pixels, and thresholded at half. Every sixth mBEST photograph shrunk to half
+    its size with its label as the mask (136 crossings found at full size): found again 121,
+    the strand on top the same on 119, enlarged without the blur (its skeleton's spurs and
+    kinks); 135 and 132 with it; 132 and 129 not enlarged. At a quarter: 135 / 131 against
+    134 / 115 (issue 16, round 15)."""
+    big = cv2.resize(mask.view(np.uint8) * np.uint8(255), size, interpolation=cv2.INTER_LINEAR)
+    cv2.GaussianBlur(big, (0, 0), size[0] / mask.shape[1], dst=big)
+    return big > 127
+
+
+def _at_working_size(params, f: float):
+    """`params` for the image enlarged `f` times: the widest wire (`strands_max_wire_width_px`, never
+    below its 640x480 value) is as wide in the caller's pixels as it would be without enlarging
+    (a 16 px tube on a 200x160 image is still a wire), the other knobs in px are the mask's, set
+    for this size (`mask.pixel_scale`)."""
+    hi = type(params).__dataclass_fields__["strands_max_wire_width_px"].metadata["hi"]
+    return params.with_updates(strands_max_wire_width_px=min(hi, params.strands_max_wire_width_px * f))
+
+
+class _Held:
+    """The trace of a run at the working size: passes its events on, but keeps `strands` (mapped
+    back to the image's pixels by `detect` before they are sent) and drops `input` and `tangles`."""
+
+    def __init__(self, trace):
+        self.trace, self.strands = trace, {}
+
+    def __call__(self, event, **data):
+        if event == "strands":
+            self.strands = data
+        elif event not in ("input", "tangles"):
+            self.trace(event, **data)
+
+
+def _px(x, y, sx, sy) -> tuple[float, float]:
+    """A point (x, y) of the working size in the image's own pixels (both in pixel-centre coordinates:
+    the working image's pixel edges are the image's scaled by 1 / `sx`, 1 / `sy`)."""
+    return (x + 0.5) * sx - 0.5, (y + 0.5) * sy - 0.5
+
+
+def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
+    """`r`, found at the working size, in the pixels of the caller's `w` x `h` image: the tangles'
+    positions, the strands' points, lengths and crossings, the plan's ends and pulls."""
+    sx, sy = w / r.width, h / r.height
+    k = 0.5 * (sx + sy)  # lengths (the two differ by the rounding of the working size only)
+    tangles = tuple(replace(t, x=_px(t.x, t.y, sx, sy)[0], y=_px(t.x, t.y, sx, sy)[1]) for t in r.tangles)
+    strands = tuple(
+        replace(
+            s,
+            points=(s.points + 0.5) * np.array([sx, sy]) - 0.5,
+            length_px=s.length_px * k,
+            crossings=tuple((t, o, a * k) for t, o, a in s.crossings),
+        )
+        for s in r.strands
+    )
+    groups = tuple(
+        replace(
+            g,
+            plan=tuple(replace(m, at=_px(*m.at, sx, sy), to=_px(*m.to, sx, sy), pull_px=m.pull_px * k) for m in g.plan),
+        )
+        for g in r.groups
+    )
+    return replace(
+        r, width=w, height=h, tangles=tangles, warnings=tuple(warnings) + r.warnings, strands=strands, groups=groups
+    )
+
+
+def _detect(img, params, trace, mask, clock, ws) -> Result:
+    """`detect` on a BGR uint8 image at the size it is found at."""
+    h, w = img.shape[:2]
     g = wire_graph(img, params, mask, ws, trace, clock)
     sm, graph, cands, radius_map, width, prob_map, warnings = (
         g.strand_mask,
@@ -183,9 +305,6 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             shadow=sm.shadow,
         )
     warnings = []
-    if mask is None and min(img.shape[:2]) < SMALL_IMAGE_PX:
-        h, w = img.shape[:2]
-        warnings.append(f"the image is only {w}x{h} px: at this size thin wires are lost; give a larger image")
     if sm.color_coverage is not None and sm.color_coverage > 0.5:
         # the floor has the wires' colour: only its contrast to the floor tells a wire, and
         # texture can pass for one

@@ -1,6 +1,7 @@
 """The `strands` method's trace (`detector.strands.method`) as Rerun entities, all under
 `strands/`: the wire mask, skeleton and junctions from the image's first step on, then the cues
-of each crossing candidate, one step each."""
+of each crossing candidate, one step each. A small image's are at its working size
+(`strands.method.working_size`): `strands` carries the scale back to the image's pixels."""
 
 from __future__ import annotations
 
@@ -20,6 +21,18 @@ class StrandsLogger(TraceLogger):
     # walks the crossings one by one.
     _STRAND_COLORS = ((255, 140, 0), (0, 190, 255))  # strand A orange, strand B sky blue
 
+    working_size = None  # (w, h) the stages ran at, where not the image's own (`on_working_size`)
+
+    def on_working_size(self, width, height):
+        """The stages run on the image enlarged to `width` x `height`: drawn shrunk back onto it."""
+        self.working_size = (width, height)
+
+    def _to_image(self, x: float, y: float) -> tuple[float, float]:
+        """A length or a position (pixel edges) of the working size in the image's pixels."""
+        if self.working_size is None:
+            return x, y
+        return x * self.image_size[0] / self.working_size[0], y * self.image_size[1] / self.working_size[1]
+
     def on_strand_mask(
         self,
         mask,
@@ -33,6 +46,8 @@ class StrandsLogger(TraceLogger):
         shadow=None,
     ):
         self._at_image_start()
+        # every stage's entity in the image's pixels (the previous image's scale must not stay)
+        self.rec.log("strands", rr.Transform3D(scale=[*self._to_image(1.0, 1.0), 1.0]))
         self.rec.log("strands/mask", binary_png(mask))
         # what this image does not compute is cleared: in a recording of several images the
         # previous image's would show on the `image` timeline
@@ -86,7 +101,12 @@ class StrandsLogger(TraceLogger):
             "color": otsu + ", narrowed to the --color colours",
             "mask": "external mask (--mask)",
         }.get(source, source)
-        self.rec.log("strands/mask_info", rr.TextDocument(f"wire mask: {how}{agreed}; {mask.mean():.1%} of the image"))
+        size = ""
+        if self.working_size is not None:
+            size = " (the image enlarged to {}x{}, as every stage here)".format(*self.working_size)
+        self.rec.log(
+            "strands/mask_info", rr.TextDocument(f"wire mask: {how}{agreed}; {mask.mean():.1%} of the image{size}")
+        )
 
     def _outline(self, entity, m, color) -> bool:
         """Outline the regions of `m` (bool HxW or None) at `entity`, or clear it: were there any?"""
@@ -329,8 +349,9 @@ class StrandsLogger(TraceLogger):
         if crossing_confidence is not None:
             self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
+        x, y = (v - 0.5 for v in self._to_image(c.x + 0.5, c.y + 0.5))  # in the image's pixels, as the JSON's
         head = (
-            f"### crossing #{index} at ({c.x:.1f}, {c.y:.1f}), {c.angle_deg:.0f} deg\n\n"
+            f"### crossing #{index} at ({x:.1f}, {y:.1f}), {c.angle_deg:.0f} deg\n\n"
             f"P(A on top) = {probability:.3f}: strand **{top}** on top "
             f"(confidence {max(probability, 1 - probability):.3f}). Score > 0 favours A.\n\n"
             "| cue | score | clipped | weight | weight x clipped |\n|---|---|---|---|---|\n"

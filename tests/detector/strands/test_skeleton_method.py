@@ -40,7 +40,7 @@ from detector.trace import Recorder
 from helpers import DATA, MBEST, curved_wire, demo_scene, needs_mbest, synth_image, x_crossing
 from tangle_viz.scenes import draw
 
-SIZE = (320, 240)
+SIZE = (640, 480)  # the working size: a smaller image is enlarged to it (`strands.method.working_size`)
 RED, BLUE = (60, 60, 200), (200, 120, 30)
 
 
@@ -49,7 +49,7 @@ def crossing_scene(
 ):
     """Two straight tubes through the middle; `first_on_top` paints strand 0 last."""
     c = (size[0] / 2, size[1] / 2)
-    strands = [draw.Strand(draw.line(c, a, 300), w, col) for a, w, col in zip(angles, widths, colors)]
+    strands = [draw.Strand(draw.line(c, a, 600), w, col) for a, w, col in zip(angles, widths, colors)]
     pieces = draw.pieces(strands)
     by = [[i for i, p in enumerate(pieces) if p[0] == s] for s in (0, 1)]
     order = by[1] + by[0] if first_on_top else by[0] + by[1]
@@ -268,21 +268,75 @@ def test_a_floor_of_the_wires_colour_is_reported():
 
 
 @pytest.mark.parametrize("first_on_top", [False, True])
-def test_thin_tubes_of_a_small_image_keep_their_crossing(first_on_top, monkeypatch):
-    """On a 320x240 image the mask's pixel knobs are halved (`mask.pixel_scale`): two tubes 4 px
-    wide survive the opening that removes thinner parts, and their crossing is found with the
-    right strand on top. At the full knobs (5 px) the opening erases them."""
+def test_a_small_image_is_found_enlarged_and_mapped_back(first_on_top):
+    """A 320x240 image is found at 640x480 (`working_size`): two tubes 4 px wide cross at its
+    centre, in its own pixels, with the right strand on top. The trace's stages are of the
+    enlarged image; its strands and tangles, like the result, of the image given."""
+    small = (320, 240)
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0), first_on_top=first_on_top, size=small)
+    result, rec = run(scene)
+    assert rec.of("working_size") == [{"width": 640, "height": 480}]
+    assert rec.of("strand_mask")[0]["mask"].shape == (480, 640)
+    assert (result.width, result.height) == small
+    (t,) = result.tangles
+    assert math.hypot(t.x - small[0] / 2, t.y - small[1] / 2) < 2
+    assert angle_diff(t.over_angle_deg, 30.0 if first_on_top else 125.0) < 10
+    assert rec.of("tangles")[0]["tangles"] == result.tangles
+    assert rec.of("strands")[0]["strands"] == result.strands
+    # the two tubes run across the image: their traced strands lie in it, chords of it
+    assert len(result.strands) == 2
+    for st in result.strands:
+        assert (st.points >= -1).all() and (st.points <= np.array(small) + 1).all()
+        assert small[1] - 20 < st.length_px < math.hypot(*small) + 5
+        assert np.hypot(*(st.points[0] - st.points[-1])) > small[1] - 20
+        chord = np.hypot(*(st.points[0] - (t.x, t.y)))
+        assert st.crossings[0][2] == pytest.approx(chord, rel=0.1)  # an arc, near its chord
+
+
+@pytest.mark.parametrize("first_on_top", [False, True])
+def test_thin_tubes_of_a_small_image_keep_their_mask(first_on_top, monkeypatch):
+    """On a 320x240 image the mask's pixel knobs are halved (`mask.pixel_scale`; `--method paper`
+    traces its tangles' strands at the image's size): two tubes 4 px wide survive the opening
+    that removes thinner parts. At the full knobs (5 px) the opening erases them."""
     from detector.strands import mask as mask_module
 
-    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0), first_on_top=first_on_top)
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0), first_on_top=first_on_top, size=(320, 240))
     assert mask_module.pixel_scale(scene.image.shape) == 0.5
-    result, _ = run(scene)
-    assert len(result.tangles) == 1
-    t = result.tangles[0]
-    assert math.hypot(t.x - SIZE[0] / 2, t.y - SIZE[1] / 2) < 3
-    assert angle_diff(t.over_angle_deg, 30.0 if first_on_top else 125.0) < 10
+    tubes = scene.owner >= 0
+    assert strand_mask(scene.image, Params()).mask[tubes].mean() > 0.85
     monkeypatch.setattr(mask_module, "PIXEL_KNOBS_AT_PX", 1)  # the knobs unscaled
+    assert strand_mask(scene.image, Params()).mask[tubes].mean() < 0.65
+
+
+def test_a_tube_wide_for_a_small_image_is_still_a_wire(monkeypatch):
+    """Enlarged, a small image keeps its widest wire as wide in its own pixels as before
+    (`strands_max_wire_width_px`, never below its 640x480 value): the 16 px tubes of a 200x150
+    image, 51 px at the working size, cross; with the limit not carried over, they are dropped."""
+    import detector.strands.method as method
+
+    scene = crossing_scene(widths=(16.0, 16.0), size=(200, 150))
+    assert len(run(scene)[0].tangles) == 1
+    monkeypatch.setattr(method, "_at_working_size", lambda params, f: params)
     assert run(scene)[0].tangles == ()
+
+
+def test_a_small_images_mask_is_enlarged_with_it():
+    """With `--mask` a small image's mask is enlarged with it, its staircase smoothed
+    (`enlarge_mask`): the tubes' crossing is found at its centre with the right strand on top;
+    a mask of the wrong size is refused in the image's own size."""
+    from detector.strands.method import enlarge_mask
+
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(6.0, 6.0), first_on_top=True, size=(240, 180))
+    result, rec = run(scene, mask=(scene.owner >= 0).astype(np.uint8))
+    assert rec.of("strand_mask")[0]["source"] == "mask" and rec.of("strand_mask")[0]["mask"].shape == (480, 640)
+    (t,) = result.tangles
+    assert math.hypot(t.x - 120, t.y - 90) < 2 and angle_diff(t.over_angle_deg, 30.0) < 10
+    with pytest.raises(ValueError, match="mask is 100x100 but the image is 240x180"):
+        detector.detect(scene.image, mask=np.ones((100, 100), np.uint8))
+    square = np.zeros((30, 40), bool)
+    square[10:20, 10:30] = True
+    big = enlarge_mask(square, (120, 90))
+    assert big.shape == (90, 120) and abs(np.count_nonzero(big) / (9 * 200) - 1) < 0.05
 
 
 def test_a_small_image_is_said_to_be_small():
@@ -290,14 +344,15 @@ def test_a_small_image_is_said_to_be_small():
     there blamed the floor); at 320x240 they do not."""
     from detector.strands.method import SMALL_IMAGE_PX
 
-    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0))
+    scene = crossing_scene(angles=(30.0, 125.0), widths=(4.0, 4.0), size=(320, 240))
     assert not any("the image is only" in w for w in run(scene)[0].warnings)
     side = SMALL_IMAGE_PX - 10
     small = cv2.resize(scene.image, (side * 4 // 3, side), interpolation=cv2.INTER_AREA)
     result = detector.detect(small, Params(), method="strands")
-    assert f"the image is only {side * 4 // 3}x{side} px: at this size thin wires are lost; give a larger image" in (
-        result.warnings
-    )
+    assert (
+        f"the image is only {side * 4 // 3}x{side} px: at this size thin wires are lost and the strand on top is"
+        " often wrong; give a larger image"
+    ) in result.warnings
 
 
 def test_pixel_knobs_are_scaled_only_below_their_size():

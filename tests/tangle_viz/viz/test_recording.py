@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -294,3 +295,27 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     assert [tuple(s[0]) for s in leaders] == [(50.5, 60.5), (75.5, 70.5)]  # from each crossing
     for s in leaders:  # to its label, a ring away
         assert 15 < np.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]) < 120
+
+
+def test_a_small_images_stages_are_drawn_on_it(tmp_path, x_crossing):
+    """A 320x240 image is found enlarged to 640x480 (`strands.method.working_size`): the
+    stages' entities are at that size, and `strands` scales them back onto the image, where
+    the tangles are drawn in its own pixels; a 640x480 image's are not scaled."""
+    for size, scale in (((320, 240), 0.5), ((640, 480), 1.0)):
+        scene = x_crossing(size, length=min(size) - 10)
+        path = tmp_path / f"{size[0]}.rrd"
+        result = write_recording(path, scene.image, detector.Params())
+        entities = read_entities(path)
+        (row,) = entities["/strands"]
+        assert row["Transform3D:scale"] == [[scale, scale, 1.0]]
+        mask = entities["/strands/mask"][0]["EncodedImage:blob"]
+        png = cv2.imdecode(np.array(mask[0], np.uint8), cv2.IMREAD_UNCHANGED)
+        assert png.shape == (480, 640)
+        (t,) = result.tangles
+        assert abs(t.x - size[0] / 2) < 2 and abs(t.y - size[1] / 2) < 2
+        (strip,) = entities["/tangles/crosshair"][0]["LineStrips2D:strips"][:1]
+        assert np.mean(strip, axis=0) == pytest.approx((t.x + 0.5, t.y + 0.5), abs=0.01)
+        info = str(entities["/strands/mask_info"][0]["TextDocument:text"])
+        assert ("enlarged to 640x480" in info) == (scale != 1.0)
+        cues = str(entities["/strands/cues/summary"][0]["TextDocument:text"])
+        assert f"crossing #0 at ({t.x:.1f}, {t.y:.1f})" in cues  # the JSON's pixels
