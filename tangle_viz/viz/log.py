@@ -11,6 +11,8 @@ that playing `step` walks the eight passes window by window.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import rerun as rr
@@ -38,16 +40,23 @@ VIEW_PX = 720.0  # about the longest side, in screen px, the viewer first shows 
 MARK_HALF_PX = 30.0  # half the length of a tangle's over and under lines
 
 
+def mark_scale(size) -> float:
+    """How much the marks and labels drawn in image px shrink on an image of `size` (w, h; zeros:
+    unknown) smaller than 640x480, which the viewer shows enlarged to fit: its diagonal over 800,
+    at most 1 (as the review's truth marks, `review_view.log_truth`)."""
+    return min(1.0, math.hypot(*size) / 800.0) if size[0] and size[1] else 1.0
+
+
 def log_labels(rec, base, points, texts, color, size, obstacles=()) -> None:
     """`texts` drawn beside their `points` (x, y) as `base/labels`, each with a leader line from
     its point (`base/leaders`), placed as `--draw` places them (`annotate.place_labels`): clear of
     one another and of the `obstacles` points, inside the image of `size` (w, h; zeros: unknown),
     so that a knot's crossings a few tube widths apart stay readable."""
     # image px per screen px: a large image is shown shrunk, and its labels take more of it
-    k = max(1.0, max(size) / VIEW_PX)
+    k = max(1.0, max(size) / VIEW_PX) * mark_scale(size)
     sizes = [(k * LABEL_CHAR_PX * len(s), k * LABEL_HEIGHT_PX) for s in texts]
     w, h = size if size[0] and size[1] else (1 << 20, 1 << 20)
-    boxes = place_labels(points, sizes, (h, w), obstacles, 0.7 * MARK_HALF_PX)
+    boxes = place_labels(points, sizes, (h, w), obstacles, 0.7 * MARK_HALF_PX * mark_scale(size))
     rec.log(
         f"{base}/labels",
         rr.Points2D(
@@ -171,14 +180,15 @@ class TraceLogger:
         if not tangles:
             self.rec.log(base, rr.Clear(recursive=True))
             return
-        cross = [seg for t in tangles for seg in crosshair(t.x + 0.5, t.y + 0.5, 14.0)]
+        half = MARK_HALF_PX * mark_scale(self.image_size)
+        cross = [seg for t in tangles for seg in crosshair(t.x + 0.5, t.y + 0.5, 14.0 * half / MARK_HALF_PX)]
         self.rec.log(
             f"{base}/crosshair", rr.LineStrips2D(cross, colors=[style.CROSSHAIR], radii=rr.Radius.ui_points(1.5))
         )
         self.rec.log(
             f"{base}/over",
             rr.LineStrips2D(
-                [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, MARK_HALF_PX) for t in tangles],
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.over_angle_deg, half) for t in tangles],
                 colors=[color],
                 radii=rr.Radius.ui_points(5.0),
                 labels=[f"tangle {i + 1}: {t.confidence:.2f} ({t.pass_name})" for i, t in enumerate(tangles)],
@@ -193,12 +203,12 @@ class TraceLogger:
             [_label(i, t) for i, t in enumerate(tangles)],
             color,
             self.image_size,
-            strand_marks(tangles, MARK_HALF_PX),
+            strand_marks(tangles, half),
         )
         self.rec.log(
             f"{base}/under",
             rr.LineStrips2D(
-                [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, MARK_HALF_PX) for t in tangles],
+                [_direction_segment(t.x + 0.5, t.y + 0.5, t.under_angle_deg, half) for t in tangles],
                 colors=[under_color],
                 radii=rr.Radius.ui_points(1.5),
             ),

@@ -247,7 +247,9 @@ def _drawn_boxes(rec, base, size, k=1.0):
 def test_a_knots_tangle_labels_do_not_cover_one_another():
     """Five tangles of a knot, 25-40 px apart (photo dev image 103): drawn where Rerun puts a line
     strip's label, their labels covered one another. Placed, no two boxes meet, none leaves the
-    image and none covers another tangle's crosshair."""
+    image and none covers another tangle's crosshair. On this 320x240 image, which the viewer
+    shows enlarged, labels and marks are drawn at half their size in image px (`log.mark_scale`)."""
+    from tangle_viz.viz.log import mark_scale
     from tangle_viz.viz.log_strands import StrandsLogger
 
     points = [(120.0, 60.0), (150.0, 85.0), (118.0, 95.0), (95.0, 110.0), (122.0, 135.0)]
@@ -255,15 +257,18 @@ def test_a_knots_tangle_labels_do_not_cover_one_another():
     logger = StrandsLogger(rec, 0, 0)
     logger.image_size = (320, 240)
     logger.log_tangles("tangles", [_tangle(x, y) for x, y in points])
-    boxes = _drawn_boxes(rec, "tangles", (320, 240))
+    assert mark_scale((320, 240)) == 0.5
+    boxes = _drawn_boxes(rec, "tangles", (320, 240), k=0.5)
     assert len(boxes) == 5
     for i, a in enumerate(boxes):
         assert a[0] >= 0 and a[1] >= 0 and a[2] <= 320 and a[3] <= 240, a
         assert all(_overlap(a, b) == 0 for b in boxes[i + 1 :]), (i, boxes)
-        assert all(_overlap(a, (x - 10, y - 10, x + 10, y + 10)) == 0 for x, y in points), (i, a)
+        assert all(_overlap(a, (x - 7, y - 7, x + 7, y + 7)) == 0 for x, y in points), (i, a)
+    (cross,) = rec.last("tangles/crosshair").strips.as_arrow_array().to_pylist()[:1]
+    assert np.hypot(*np.subtract(cross[1], cross[0])) == pytest.approx(14.0)  # 2 x 14 px, halved
     # a crossing at the image's corner gets its label inside the image
     logger.log_tangles("tangles", [_tangle(3.0, 2.0)])
-    ((x0, y0, _, _),) = _drawn_boxes(rec, "tangles", (320, 240))
+    ((x0, y0, _, _),) = _drawn_boxes(rec, "tangles", (320, 240), k=0.5)
     assert x0 >= 0 and y0 >= 0
     # a 1440x1080 image is shown at about half its size: its labels take twice the image px
     logger.image_size = (1440, 1080)
@@ -277,6 +282,8 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     """The tangle's words are on the bold line for the hover and drawn once, beside it, with a
     leader from the crossing to the label; a `strands` tangle's label does not repeat the method."""
     import rerun as rr
+
+    from tangle_viz.viz.log import mark_scale
 
     from tangle_viz.viz.log_strands import StrandsLogger
 
@@ -293,8 +300,9 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     assert labels.show_labels.as_arrow_array().to_pylist() == [True]
     leaders = rec.last("tangles/leaders").strips.as_arrow_array().to_pylist()
     assert [tuple(s[0]) for s in leaders] == [(50.5, 60.5), (75.5, 70.5)]  # from each crossing
+    ring = 15 * mark_scale(logger.image_size)  # the marks of a 200x150 image are drawn smaller
     for s in leaders:  # to its label, a ring away
-        assert 15 < np.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]) < 120
+        assert ring < np.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]) < 120
 
 
 def test_a_small_images_stages_are_drawn_on_it(tmp_path, x_crossing):
