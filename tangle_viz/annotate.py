@@ -1,9 +1,9 @@
 """Pictures of results (OpenCV only, no rerun): `tangle-viz detect --draw` and `eval --review`.
 
-`draw_result(image, result)` is the annotated result of one image: each crossing numbered, the
-strand on top bold (green) and the strand below thin (magenta), a label per crossing with its
-number and confidence placed where it overlaps no other label and no strand mark, the warnings
-written along the bottom. The photo is dimmed and every mark has a dark outline, so that it
+`draw_result(image, result)` is the annotated result of one image (a small one enlarged first):
+each crossing numbered, the strand on top bold (green) and the strand below thin (magenta), a
+label per crossing with its number and confidence placed where it overlaps no other label and
+no strand mark, the warnings written along the bottom. The photo is dimmed and every mark has a dark outline, so that it
 stays readable on a busy background.
 
 `failure_picture` is eval's review picture (truth left, detector right) from the same pieces.
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -214,12 +215,34 @@ def draw_warnings(img, warnings, k: float) -> tuple[int, int, int, int] | None:
     return _band(img, lines, None, k, palette.bgr(palette.WARNING), scale)
 
 
+# a picture of an image with a shorter diagonal is drawn on the image enlarged to this one: at a
+# 168x224 image's own size the header covered a third of it and the labels one another
+DRAW_MIN_DIAGONAL_PX = 800.0
+
+
 def draw_result(image, result, title: str | None = None) -> np.ndarray:
-    """`image` with the result drawn on it (see the module docstring); BGR uint8, same size.
+    """`image` with the result drawn on it (see the module docstring); BGR uint8, the image's
+    size, or enlarged (bicubic) to a diagonal of `DRAW_MIN_DIAGONAL_PX` where it is smaller.
     `result` is a `detector.Result` (or anything with `tangles`, `warnings` and `method`)."""
     img = dimmed(image)
-    k = scale_of(img.shape)
     tangles = tuple(_get(result, "tangles", ()))
+    h, w = img.shape[:2]
+    f = DRAW_MIN_DIAGONAL_PX / math.hypot(w, h)
+    if f > 1.0:
+        size = (round(w * f), round(h * f))
+        img = cv2.resize(img, size, interpolation=cv2.INTER_CUBIC)
+        sx, sy = size[0] / w, size[1] / h
+        tangles = tuple(
+            SimpleNamespace(
+                x=(t.x + 0.5) * sx - 0.5,
+                y=(t.y + 0.5) * sy - 0.5,
+                over_angle_deg=t.over_angle_deg,
+                under_angle_deg=t.under_angle_deg,
+                confidence=t.confidence,
+            )
+            for t in tangles
+        )
+    k = scale_of(img.shape)
     method = _get(result, "method", "")
     name = "P(top)" if method == "strands" else "confidence"
     header = title or (

@@ -64,9 +64,22 @@ def test_the_picture_shows_over_bold_under_thin_and_the_warnings():
 
 
 def test_no_tangles_still_draws_a_header_and_any_image_kind():
-    gray16 = np.full((100, 150), 30000, np.uint16)
-    pic = annotate.draw_result(gray16, Result(150, 100, "paper"))
-    assert pic.shape == (100, 150, 3) and pic[:40].std() > 0  # the header
+    gray16 = np.full((240, 320), 30000, np.uint16)
+    pic = annotate.draw_result(gray16, Result(320, 240, "paper"))
+    assert pic.shape == (480, 640, 3) and pic[:40].std() > 0  # the header, on the image enlarged
+
+
+def test_a_small_image_is_drawn_enlarged_with_its_tangles_where_they_are():
+    """A 160x120 image is drawn at 640x480 (a diagonal of `DRAW_MIN_DIAGONAL_PX`): its tangle at
+    (40, 90), drawn at four times that, with the over mark horizontal; an 800x600 one as it is."""
+    image = np.full((120, 160, 3), 120, np.uint8)
+    t = Tangle(40.0, 90.0, 0.93, 0.0, 90.0, "strands", -1)
+    pic = annotate.draw_result(image, Result(160, 120, "strands", (t,)))
+    assert pic.shape == (480, 640, 3)
+    x, y = (40.5 * 4 - 0.5, 90.5 * 4 - 0.5)
+    near = pic[int(y) - 6 : int(y) + 7, int(x) - 60 : int(x) + 61]
+    assert _count(near, palette.OVER) > 200 and _count(pic[: int(y) - 40], palette.OVER) == 0
+    assert annotate.draw_result(np.zeros((600, 800, 3), np.uint8), Result(800, 600, "strands")).shape == (600, 800, 3)
 
 
 def test_summary_line_is_one_line():

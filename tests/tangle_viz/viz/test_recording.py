@@ -284,7 +284,6 @@ def test_the_drawn_tangle_labels_are_placed_and_the_lines_hover_only():
     import rerun as rr
 
     from tangle_viz.viz.log import mark_scale
-
     from tangle_viz.viz.log_strands import StrandsLogger
 
     rec = _Logged()
