@@ -61,6 +61,7 @@ SMALL_IMAGE_PX = 100
 # enlarged; the development sets at half size (320x240): classic F1 93.5 -> 95.3%, photo 91.6 ->
 # 94.3% (95.0% at full size). 480 px is also where the mask's pixel knobs are set (`mask.pixel_scale`)
 WORKING_MIN_PX = 480
+WORKING_MAX_MEGAPIXELS, WORKING_MAX_SIDE_PX = 4.0, 8192
 
 NAME = "strands"
 STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
@@ -125,9 +126,14 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
 
 def working_size(shape) -> tuple[int, int]:
     """(width, height) the method finds the tangles at in an image of `shape` (h, w, ...): its own,
-    or enlarged to a shorter side of `WORKING_MIN_PX`."""
+    or enlarged to a shorter side of `WORKING_MIN_PX`, but to no more than `WORKING_MAX_MEGAPIXELS`
+    and `WORKING_MAX_SIDE_PX` (a long strip: 30x6000 px would have been 96000x480)."""
     h, w = shape[:2]
-    f = WORKING_MIN_PX / min(h, w)
+    f = min(
+        WORKING_MIN_PX / min(h, w),
+        math.sqrt(WORKING_MAX_MEGAPIXELS * 1e6 / (h * w)),
+        WORKING_MAX_SIDE_PX / max(h, w),
+    )
     return (w, h) if f <= 1 else (round(w * f), round(h * f))
 
 

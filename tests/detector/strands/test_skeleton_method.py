@@ -339,6 +339,22 @@ def test_a_small_images_mask_is_enlarged_with_it():
     assert big.shape == (90, 120) and abs(np.count_nonzero(big) / (9 * 200) - 1) < 0.05
 
 
+def test_the_working_size_enlarges_small_images_only_within_bounds():
+    """Enlarged to a shorter side of 480 px; a long strip no further than 4 Mpx and 8192 px a side
+    (30x6000 px would have been 96000x480); 480 px and more as it is."""
+    from detector.strands.method import WORKING_MAX_MEGAPIXELS, WORKING_MAX_SIDE_PX, working_size
+
+    assert working_size((240, 320)) == (640, 480) and working_size((224, 168)) == (480, 640)
+    assert working_size((480, 640)) == (640, 480) and working_size((896, 672)) == (672, 896)
+    w, h = working_size((30, 6000))
+    assert w == WORKING_MAX_SIDE_PX and h == round(30 * WORKING_MAX_SIDE_PX / 6000)
+    w, h = working_size((200, 4000))
+    assert w * h <= WORKING_MAX_MEGAPIXELS * 1e6 * 1.001 and w > 4000
+    strip = np.zeros((30, 6000, 3), np.uint8)
+    strip[10:20] = 200
+    assert detector.detect(strip).tangles == ()  # runs, at 8192x41
+
+
 def test_a_small_image_is_said_to_be_small():
     """Under `SMALL_IMAGE_PX` on the shorter side the JSON warnings say so (what else warned
     there blamed the floor); at 320x240 they do not."""

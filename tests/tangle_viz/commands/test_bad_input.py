@@ -109,6 +109,7 @@ def files(tmp_path_factory, scene):
     (d / "a_file").write_text("x")
     cv2.imwrite(str(d / "small.png"), img[:40, :50])
     cv2.imwrite(str(d / "row.png"), img[80:81, :])
+    cv2.imwrite(str(d / "long.png"), np.zeros((40, 40000), np.uint8))
     cv2.imwrite(str(d / "gray.png"), cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
     cv2.imwrite(str(d / "bgra.png"), cv2.cvtColor(img, cv2.COLOR_BGR2BGRA))
     cv2.imwrite(str(d / "deep.png"), img.astype(np.uint16) * 257)
@@ -131,6 +132,7 @@ BAD_IMAGES = [
     "cut_marked.jpg",
     "garbled.png",
     "row.png",
+    "long.png",
     "bomb.png",
     "bomb.jpg",
 ]
@@ -274,6 +276,12 @@ def test_image_smaller_than_one_window(files):
 
 def test_one_pixel_high_image(batch, files):
     batch_error(batch, files / "row.png", "200x1", "too thin")
+
+
+def test_image_longer_than_opencv_takes(batch, files):
+    """A strip 40000 px long (1.6 Mpx, under the pixel limit) is refused in one line: OpenCV's
+    remap takes no side of 32767 px or more (a traceback before)."""
+    batch_error(batch, files / "long.png", "40000x40", "at most 32766 px each way")
 
 
 def test_image_above_the_pixel_limit(files):
