@@ -19,7 +19,8 @@ crossing numbers are the tangles' indices in the JSON.
 
 The verdict of a group of strands that share crossings: `free` (no crossing), `unknotted` (the
 moves remove every crossing; for a single strand also when what is left has fewer than 3
-crossings, or 3 that do not alternate: no knot has such a diagram), or `knotted`. A single strand
+crossings, or 3 that do not alternate: no knot has such a diagram), or `knotted`; `unknown` for
+a group of more than `KNOT_MAX_CROSSINGS`, which is not reduced. A single strand
 left with an alternating diagram of the trefoil's shape (3 crossings, "a b c a b c") is a
 trefoil, of the figure-eight's shape ("a b c a d c b d", 4 crossings) a figure-eight (a reduced
 alternating diagram shows a knot with its fewest crossings); crossings left between two
@@ -92,7 +93,7 @@ class Group:
     strands: tuple[int, ...]
     crossings: int
     reduced_crossings: int
-    verdict: str  # "free", "unknotted", "knotted"
+    verdict: str  # "free", "unknotted", "knotted"; "unknown": too many crossings to reduce (`KNOT_MAX_CROSSINGS`)
     knot: str | None  # "trefoil", "figure-eight", "linked" or None
     gauss: dict  # strand id -> Gauss code
     reduced: dict  # strand id -> Gauss code after the moves
@@ -275,23 +276,44 @@ def _diagnose(sub: dict, closed: dict):
     return verdict, knot, reduced, moves, left
 
 
+# A group with more crossings than this lists its doubtful crossings without their flipped
+# verdicts (None), and so does every group once an image's groups have had `DOUBT_MAX_FLIPS`:
+# each flip is a whole reduction of its group. Noise images given as their own masks made groups
+# of 173 / 351 crossings whose analysis took 4 / 37 s, and 2269 crossings in groups of up to 60
+# whose 797 reductions took 24 s
+DOUBT_MAX_CROSSINGS, DOUBT_MAX_FLIPS = 60, 100
+# A group with more crossings than this is not reduced: its verdict is "unknown" (the reduction
+# grows with the square of the crossings: 2161 took 11 s, from a noise image given as its own mask)
+KNOT_MAX_CROSSINGS = 500
+
+
 def analyse(codes: dict, closed: dict, confidence: dict | None = None, doubt_below: float = 0.9) -> list[Group]:
     """One `Group` per set of strands that share crossings (strand id -> code, strand id -> closed).
 
     `confidence`: crossing -> the probability that its strand on top is right (the tangles'
     `confidence`). Each crossing below `doubt_below` is listed in the group's `doubtful` with the
     verdict the group would get were its over and under the other way round: whether the
-    verdict hangs on it."""
+    verdict hangs on it (None in a group of more than `DOUBT_MAX_CROSSINGS` crossings, and after
+    `DOUBT_MAX_FLIPS` flips)."""
     out = []
+    flips = 0
     for members in connected_groups(codes):
         sub = {s: codes[s] for s in members}
-        n = len({c for code in sub.values() for c, _ in code})
-        verdict, knot, reduced, moves, left = _diagnose(sub, closed)
+        crossings = {c for code in sub.values() for c, _ in code}
+        n = len(crossings)
+        if n > KNOT_MAX_CROSSINGS:
+            verdict, knot, reduced, moves, left = "unknown", None, sub, [], crossings
+        else:
+            verdict, knot, reduced, moves, left = _diagnose(sub, closed)
         doubtful = []
-        for c in sorted({c for code in sub.values() for c, _ in code}):
+        for c in sorted(crossings):
             p = (confidence or {}).get(c)
             if p is None or p >= doubt_below:
                 continue
+            if n > min(DOUBT_MAX_CROSSINGS, KNOT_MAX_CROSSINGS) or flips >= DOUBT_MAX_FLIPS:
+                doubtful.append((c, float(p), None, None))
+                continue
+            flips += 1
             flipped = {s: [(x, (not o) if x == c else o) for x, o in code] for s, code in sub.items()}
             v, k, *_ = _diagnose(flipped, closed)
             doubtful.append((c, float(p), v, k))

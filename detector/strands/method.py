@@ -61,7 +61,8 @@ SMALL_IMAGE_PX = 100
 # enlarged; the development sets at half size (320x240): classic F1 93.5 -> 95.3%, photo 91.6 ->
 # 94.3% (95.0% at full size). 480 px is also where the mask's pixel knobs are set (`mask.pixel_scale`)
 WORKING_MIN_PX = 480
-WORKING_MAX_MEGAPIXELS, WORKING_MAX_SIDE_PX = 4.0, 8192
+# at most: mBEST photographs at 67x90 px, enlarged 7.1 times, kept the strand on top on 224 of 278
+WORKING_MAX_FACTOR, WORKING_MAX_MEGAPIXELS, WORKING_MAX_SIDE_PX = 8.0, 4.0, 8192
 
 NAME = "strands"
 STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracing")
@@ -126,11 +127,13 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
 
 def working_size(shape) -> tuple[int, int]:
     """(width, height) the method finds the tangles at in an image of `shape` (h, w, ...): its own,
-    or enlarged to a shorter side of `WORKING_MIN_PX`, but to no more than `WORKING_MAX_MEGAPIXELS`
-    and `WORKING_MAX_SIDE_PX` (a long strip: 30x6000 px would have been 96000x480)."""
+    or enlarged to a shorter side of `WORKING_MIN_PX`, but no more than `WORKING_MAX_FACTOR` times
+    (a 3x3 image took a second at 480x480), to `WORKING_MAX_MEGAPIXELS` and `WORKING_MAX_SIDE_PX`
+    (a long strip: 30x6000 px would have been 96000x480)."""
     h, w = shape[:2]
     f = min(
         WORKING_MIN_PX / min(h, w),
+        WORKING_MAX_FACTOR,
         math.sqrt(WORKING_MAX_MEGAPIXELS * 1e6 / (h * w)),
         WORKING_MAX_SIDE_PX / max(h, w),
     )
@@ -276,9 +279,11 @@ def one_per_crossing(tangles, min_px: float) -> list[int]:
     found twice (two junction clusters of it, each a candidate, or a candidate and a shared band),
     the one with the higher crossing_confidence."""
     keep = []
+    kept = np.empty((len(tangles), 2))  # the kept tangles' positions, in the order kept
     for j in sorted(range(len(tangles)), key=lambda j: -tangles[j].crossing_confidence):
         t = tangles[j]
-        if all(np.hypot(t.x - tangles[k].x, t.y - tangles[k].y) >= min_px for k in keep):
+        if not keep or np.hypot(*(kept[: len(keep)] - (t.x, t.y)).T).min() >= min_px:
+            kept[len(keep)] = t.x, t.y
             keep.append(j)
     return sorted(keep)
 

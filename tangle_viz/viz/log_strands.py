@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import rerun as rr
 
+from detector.strands.knots import DOUBT_MAX_CROSSINGS, DOUBT_MAX_FLIPS
 from tangle_viz.viz import style
 from tangle_viz.viz.log import TraceLogger, binary_png
 
@@ -399,6 +400,7 @@ def knots_summary(strands, groups, tangles) -> str:
             "free": "it crosses nothing",
             "unknotted": "the moves below remove every crossing",
             "knotted": f"{g.reduced_crossings} crossings are left that no move removes",
+            "unknown": f"{g.crossings} crossings are too many to reduce",
         }[g.verdict]
         name = f" ({g.knot})" if g.knot else ""
         lines += [
@@ -418,6 +420,14 @@ def knots_summary(strands, groups, tangles) -> str:
         if g.doubtful:
             lines.append("")
         for c, p, v, k in g.doubtful:
+            if v is None:  # not flipped (`knots.DOUBT_MAX_CROSSINGS`, `DOUBT_MAX_FLIPS`)
+                why = (
+                    f"{g.crossings} crossings are too many to flip each"
+                    if g.crossings > DOUBT_MAX_CROSSINGS
+                    else f"the image's first {DOUBT_MAX_FLIPS} flips are spent"
+                )
+                lines.append(f"- crossing {c}: on top with confidence {p:.2f} only (not flipped: {why}).")
+                continue
             same = (v, k) == (g.verdict, g.knot)
             lines.append(
                 "- "

@@ -150,3 +150,51 @@ def test_a_doubtful_crossing_is_listed_with_the_verdict_it_would_give_flipped():
     ]
     (g,) = analyse({0: parse_gauss("O1"), 1: parse_gauss("U1")}, {0: False, 1: False}, confidence={1: 0.6})
     assert g.doubtful == ((1, 0.6, "unknotted", None),)  # two strands across: it does not matter
+
+
+def test_a_large_groups_doubtful_crossings_are_listed_without_flipping():
+    """Over `DOUBT_MAX_CROSSINGS` crossings the group's doubtful crossings are listed with no
+    flipped verdict (None): each would be a reduction of the whole group, and a noise image's
+    351 crossings took 37 s. At the limit they are flipped."""
+    from detector.strands.knots import DOUBT_MAX_CROSSINGS
+
+    for n in (DOUBT_MAX_CROSSINGS, DOUBT_MAX_CROSSINGS + 1):
+        # two closed strands, one always on top: linked n times, every crossing doubtful
+        codes = {0: [(c, True) for c in range(n)], 1: [(c, False) for c in range(n)]}
+        (g,) = analyse(codes, {0: True, 1: True}, confidence=dict.fromkeys(range(n), 0.6))
+        assert g.crossings == n and len(g.doubtful) == n
+        flipped = {v for _, _, v, _ in g.doubtful}
+        assert (flipped == {None}) == (n > DOUBT_MAX_CROSSINGS)
+        assert all(d["verdict_if_flipped"] is None for d in g.to_json()["doubtful"]) == (n > DOUBT_MAX_CROSSINGS)
+
+
+def test_an_images_flips_are_bounded():
+    """After `DOUBT_MAX_FLIPS` flipped reductions the image's remaining doubtful crossings are
+    listed unflipped, in the groups' order."""
+    from detector.strands.knots import DOUBT_MAX_FLIPS
+
+    codes, closed = {}, {}
+    for g in range(DOUBT_MAX_FLIPS // 2 + 1):  # groups of two strands crossing twice
+        codes[2 * g] = [(2 * g, True), (2 * g + 1, True)]
+        codes[2 * g + 1] = [(2 * g, False), (2 * g + 1, False)]
+        closed[2 * g] = closed[2 * g + 1] = True
+    groups = analyse(codes, closed, confidence=dict.fromkeys(range(len(codes)), 0.6))
+    verdicts = [v for g in groups for _, _, v, _ in g.doubtful]
+    assert len(verdicts) == len(codes) > DOUBT_MAX_FLIPS
+    assert None not in verdicts[:DOUBT_MAX_FLIPS] and set(verdicts[DOUBT_MAX_FLIPS:]) == {None}
+
+
+def test_a_group_too_large_to_reduce_is_unknown():
+    """Over `KNOT_MAX_CROSSINGS` a group is not reduced (the reduction grows with the square of
+    the crossings): its verdict is "unknown", with no moves and every crossing left."""
+    from detector.strands.knots import KNOT_MAX_CROSSINGS
+
+    for n in (KNOT_MAX_CROSSINGS, KNOT_MAX_CROSSINGS + 1):
+        # an open strand across a closed one n times, alternately on top: R2 pairs remove them all
+        codes = {0: [(c, c % 2 == 0) for c in range(n)], 1: [(c, c % 2 == 1) for c in range(n)]}
+        (g,) = analyse(codes, {0: False, 1: True})
+        if n > KNOT_MAX_CROSSINGS:
+            assert (g.verdict, g.knot, g.moves, g.reduced_crossings) == ("unknown", None, (), n)
+            assert g.to_json()["verdict"] == "unknown"
+        else:
+            assert g.verdict == "unknotted" and g.reduced_crossings == 0

@@ -340,12 +340,13 @@ def test_a_small_images_mask_is_enlarged_with_it():
 
 
 def test_the_working_size_enlarges_small_images_only_within_bounds():
-    """Enlarged to a shorter side of 480 px; a long strip no further than 4 Mpx and 8192 px a side
-    (30x6000 px would have been 96000x480); 480 px and more as it is."""
+    """Enlarged to a shorter side of 480 px, at most 8 times; a long strip no further than 4 Mpx
+    and 8192 px a side (30x6000 px would have been 96000x480); 480 px and more as it is."""
     from detector.strands.method import WORKING_MAX_MEGAPIXELS, WORKING_MAX_SIDE_PX, working_size
 
     assert working_size((240, 320)) == (640, 480) and working_size((224, 168)) == (480, 640)
     assert working_size((480, 640)) == (640, 480) and working_size((896, 672)) == (672, 896)
+    assert working_size((30, 40)) == (320, 240)  # at most 8 times
     w, h = working_size((30, 6000))
     assert w == WORKING_MAX_SIDE_PX and h == round(30 * WORKING_MAX_SIDE_PX / 6000)
     w, h = working_size((200, 4000))

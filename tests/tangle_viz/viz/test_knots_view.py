@@ -49,3 +49,23 @@ def test_the_reduction_has_its_own_timeline_one_step_per_move(ring_recording):
     assert sorted(int(x) for x in removed) == sorted(g.moves[0].crossings)
     summary = ents["/knots/summary"][0]["TextDocument:text"][0]
     assert "**unknotted**" in summary and g.gauss[0] in summary
+
+
+def test_the_summary_of_a_group_too_large_to_flip_says_so():
+    """A doubtful crossing of a group over `knots.DOUBT_MAX_CROSSINGS` has no flipped verdict:
+    the knot summary lists it as not flipped, and names the group's size."""
+    import numpy as np
+
+    from detector.strands.knots import DOUBT_MAX_CROSSINGS, analyse
+    from detector.strands.tracing import Strand
+    from tangle_viz.viz.log_strands import knots_summary
+
+    n = DOUBT_MAX_CROSSINGS + 1
+    codes = {0: [(c, True) for c in range(n)], 1: [(c, False) for c in range(n)]}
+    groups = analyse(codes, {0: True, 1: True}, confidence=dict.fromkeys(range(n), 0.6))
+    strands = [Strand(i, np.zeros((2, 2)), 1.0, True) for i in (0, 1)]
+    text = knots_summary(strands, groups, ())
+    assert f"crossing 0: on top with confidence 0.60 only (not flipped: {n} crossings are too many to flip each)" in (
+        text
+    )
+    assert "the other way round" not in text
