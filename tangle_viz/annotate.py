@@ -3,8 +3,8 @@
 `draw_result(image, result)` is the annotated result of one image (a small one enlarged first):
 each crossing numbered, the strand on top bold (green) and the strand below thin (magenta), a
 label per crossing with its number and confidence placed where it overlaps no other label and
-no strand mark, the warnings written along the bottom. The photo is dimmed and every mark has a dark outline, so that it
-stays readable on a busy background.
+no strand mark, the warnings written along the bottom. The photo is dimmed and every mark has a
+dark outline, so that it stays readable on a busy background.
 
 `failure_picture` is eval's review picture (truth left, detector right) from the same pieces.
 `write_picture` encodes by the file's suffix and replaces the file only when complete.
