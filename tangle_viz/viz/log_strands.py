@@ -175,8 +175,10 @@ class StrandsLogger(TraceLogger):
             )
         else:
             self.rec.log("strands/wires/regions", rr.Clear(recursive=False))
+        k = self._to_image(1.0, 1.0)[0]  # lengths in the image's pixels
         rows = "\n".join(
-            f"| {i} | {int(b.length_px)} | {b.width_px:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} | {b.why} |"
+            f"| {i} | {int(b.length_px * k)} | {b.width_px * k:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} "
+            f"| {b.why} |"
             for i, b in enumerate(dropped[:200])
         )
         text = (
@@ -184,6 +186,11 @@ class StrandsLogger(TraceLogger):
             f"{blob_fraction:.0%} of it dropped as blobs or regions wider than a wire; "
             f"{len(kept)} branches kept, {len(dropped)} dropped, {len(regions)} regions dropped.\n\n"
             + "".join(f"**warning**: {w_}\n\n" for w_ in warnings)
+            + (
+                ""
+                if self.working_size is None
+                else "Lengths and widths in the image's pixels; the reasons' at the working size (enlarged).\n\n"
+            )
             + "| dropped | length px | width px | tube contrast | P(wire) | why |\n|---|---|---|---|---|---|\n"
             + rows
         )
@@ -220,7 +227,11 @@ class StrandsLogger(TraceLogger):
                 np.asarray(endpoints, np.float32) + 0.5, colors=[(120, 255, 120)], radii=rr.Radius.ui_points(3.0)
             ),
         )
-        self.rec.log("strands/skeleton/width", rr.TextDocument(f"median tube width {width:.1f} px"))
+        at = "" if self.working_size is None else f" ({width:.1f} px at the working size)"
+        self.rec.log(
+            "strands/skeleton/width",
+            rr.TextDocument(f"median tube width {width * self._to_image(1.0, 1.0)[0]:.1f} px{at}"),
+        )
 
     def on_junctions(self, clusters, degrees, candidates, rejected, bands=()):
         self._at_image_start()
@@ -372,7 +383,7 @@ class StrandsLogger(TraceLogger):
         self.rec.log(
             "decisions",
             rr.TextLog(
-                f"strands #{index} ({c.x:.1f}, {c.y:.1f}): {top} on top, P(A)={probability:.3f}; "
+                f"strands #{index} ({x:.1f}, {y:.1f}): {top} on top, P(A)={probability:.3f}; "
                 + ", ".join(f"{k} {v:+.2f}" for k, v in features.items()),
                 level="INFO",
             ),

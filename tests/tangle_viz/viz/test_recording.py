@@ -326,3 +326,9 @@ def test_a_small_images_stages_are_drawn_on_it(tmp_path, x_crossing):
         assert ("enlarged to 640x480" in info) == (scale != 1.0)
         cues = str(entities["/strands/cues/summary"][0]["TextDocument:text"])
         assert f"crossing #0 at ({t.x:.1f}, {t.y:.1f})" in cues  # the JSON's pixels
+        assert f"strands #0 ({t.x:.1f}, {t.y:.1f}):" in str(entities["/decisions"][0]["TextLog:text"])
+        width = str(entities["/strands/skeleton/width"][0]["TextDocument:text"])
+        image_px = float(width.split()[3])
+        assert ("at the working size" in width) == (scale != 1.0)
+        if scale != 1.0:  # the working size's width, twice the image's
+            assert float(width.split("(")[1].split()[0]) == pytest.approx(2 * image_px, abs=0.11)
