@@ -310,7 +310,7 @@ def analyse(codes: dict, closed: dict, confidence: dict | None = None, doubt_bel
             p = (confidence or {}).get(c)
             if p is None or p >= doubt_below:
                 continue
-            if n > min(DOUBT_MAX_CROSSINGS, KNOT_MAX_CROSSINGS) or flips >= DOUBT_MAX_FLIPS:
+            if n > DOUBT_MAX_CROSSINGS or flips >= DOUBT_MAX_FLIPS:  # (an "unknown" group is larger still)
                 doubtful.append((c, float(p), None, None))
                 continue
             flips += 1

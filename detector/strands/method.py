@@ -186,11 +186,11 @@ def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
     positions, the strands' points, lengths and crossings, the plan's ends and pulls."""
     sx, sy = w / r.width, h / r.height
     k = 0.5 * (sx + sy)  # lengths (the two differ by the rounding of the working size only)
-    tangles = tuple(replace(t, x=_px(t.x, t.y, sx, sy)[0], y=_px(t.x, t.y, sx, sy)[1]) for t in r.tangles)
+    tangles = tuple(replace(t, **dict(zip("xy", _px(t.x, t.y, sx, sy)))) for t in r.tangles)
     strands = tuple(
         replace(
             s,
-            points=(s.points + 0.5) * np.array([sx, sy]) - 0.5,
+            points=np.stack(_px(s.points[:, 0], s.points[:, 1], sx, sy), axis=1),
             length_px=s.length_px * k,
             crossings=tuple((t, o, a * k) for t, o, a in s.crossings),
         )

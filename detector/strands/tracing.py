@@ -329,11 +329,11 @@ def analyse(strands, tangles=()) -> tuple:
     groups = []
     confidence = {i: float(t.confidence) for i, t in enumerate(tangles)}
     for g in knots.analyse(codes, closed, confidence):
-        entries = {sid: list(by_id[sid].crossings) for sid in g.strands}
-        lengths = {sid: by_id[sid].length_px for sid in g.strands}
         if g.verdict == "unknown":  # too many crossings to reduce (`knots.KNOT_MAX_CROSSINGS`): no plan either
             groups.append(g)
             continue
+        entries = {sid: list(by_id[sid].crossings) for sid in g.strands}
+        lengths = {sid: by_id[sid].length_px for sid in g.strands}
         groups.append(replace(g, plan=tuple(knots.plan(entries, closed, position, lengths))))
     return tuple(groups)
 

@@ -28,11 +28,12 @@ class StrandsLogger(TraceLogger):
         """The stages run on the image enlarged to `width` x `height`: drawn shrunk back onto it."""
         self.working_size = (width, height)
 
-    def _to_image(self, x: float, y: float) -> tuple[float, float]:
-        """A length or a position (pixel edges) of the working size in the image's pixels."""
+    @property
+    def _scale(self) -> tuple[float, float]:
+        """(x, y): image px per px of the working size (1, 1 where the stages ran at the image's size)."""
         if self.working_size is None:
-            return x, y
-        return x * self.image_size[0] / self.working_size[0], y * self.image_size[1] / self.working_size[1]
+            return 1.0, 1.0
+        return self.image_size[0] / self.working_size[0], self.image_size[1] / self.working_size[1]
 
     def on_strand_mask(
         self,
@@ -48,7 +49,7 @@ class StrandsLogger(TraceLogger):
     ):
         self._at_image_start()
         # every stage's entity in the image's pixels (the previous image's scale must not stay)
-        self.rec.log("strands", rr.Transform3D(scale=[*self._to_image(1.0, 1.0), 1.0]))
+        self.rec.log("strands", rr.Transform3D(scale=[*self._scale, 1.0]))
         self.rec.log("strands/mask", binary_png(mask))
         # what this image does not compute is cleared: in a recording of several images the
         # previous image's would show on the `image` timeline
@@ -175,7 +176,7 @@ class StrandsLogger(TraceLogger):
             )
         else:
             self.rec.log("strands/wires/regions", rr.Clear(recursive=False))
-        k = self._to_image(1.0, 1.0)[0]  # lengths in the image's pixels
+        k = self._scale[0]  # lengths in the image's pixels
         rows = "\n".join(
             f"| {i} | {int(b.length_px * k)} | {b.width_px * k:.1f} | {b.tube_contrast:.1f} | {b.probability:.2f} "
             f"| {b.why} |"
@@ -230,7 +231,7 @@ class StrandsLogger(TraceLogger):
         at = "" if self.working_size is None else f" ({width:.1f} px at the working size)"
         self.rec.log(
             "strands/skeleton/width",
-            rr.TextDocument(f"median tube width {width * self._to_image(1.0, 1.0)[0]:.1f} px{at}"),
+            rr.TextDocument(f"median tube width {width * self._scale[0]:.1f} px{at}"),
         )
 
     def on_junctions(self, clusters, degrees, candidates, rejected, bands=()):
@@ -361,7 +362,7 @@ class StrandsLogger(TraceLogger):
         if crossing_confidence is not None:
             self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
-        x, y = (v - 0.5 for v in self._to_image(c.x + 0.5, c.y + 0.5))  # in the image's pixels, as the JSON's
+        x, y = ((v + 0.5) * k - 0.5 for v, k in zip((c.x, c.y), self._scale))  # in the image's pixels, as the JSON's
         head = (
             f"### crossing #{index} at ({x:.1f}, {y:.1f}), {c.angle_deg:.0f} deg\n\n"
             f"P(A on top) = {probability:.3f}: strand **{top}** on top "
