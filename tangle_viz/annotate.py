@@ -6,7 +6,8 @@ label per crossing with its number and confidence placed where it overlaps no ot
 no strand mark, the warnings written along the bottom. The photo is dimmed and every mark has a
 dark outline, so that it stays readable on a busy background.
 
-`failure_picture` is eval's review picture (truth left, detector right) from the same pieces.
+`failure_picture` is eval's review picture (truth left, detector right) from the same pieces,
+a small image enlarged as in `draw_result`.
 `write_picture` encodes by the file's suffix and replaces the file only when complete.
 """
 
@@ -218,30 +219,40 @@ def draw_warnings(img, warnings, k: float) -> tuple[int, int, int, int] | None:
 # a picture of an image with a shorter diagonal is drawn on the image enlarged to this one: at a
 # 168x224 image's own size the header covered a third of it and the labels one another
 DRAW_MIN_DIAGONAL_PX = 800.0
+TANGLE_FIELDS = ("over_angle_deg", "under_angle_deg", "confidence")
+TRUTH_FIELDS = ("over", "over_angle_deg", "under_angle_deg", "branch_angles_deg")
+
+
+def enlarged(image) -> tuple[np.ndarray, float, float]:
+    """`image` enlarged (bicubic) to a diagonal of `DRAW_MIN_DIAGONAL_PX` where it is smaller, and
+    the factors (x, y) it was enlarged by (1, 1: as it is)."""
+    h, w = image.shape[:2]
+    f = DRAW_MIN_DIAGONAL_PX / math.hypot(w, h)
+    if f <= 1.0:
+        return image, 1.0, 1.0
+    size = (round(w * f), round(h * f))
+    return cv2.resize(image, size, interpolation=cv2.INTER_CUBIC), size[0] / w, size[1] / h
+
+
+def moved(items, sx: float, sy: float, fields) -> tuple:
+    """Points with an x and a y (objects or dicts) in the pixels of their image enlarged by `sx`,
+    `sy` (pixel centres to pixel centres), each with its `fields` kept."""
+    if sx == sy == 1.0:
+        return tuple(items)
+    return tuple(
+        SimpleNamespace(
+            x=(_get(t, "x") + 0.5) * sx - 0.5, y=(_get(t, "y") + 0.5) * sy - 0.5, **{n: _get(t, n) for n in fields}
+        )
+        for t in items
+    )
 
 
 def draw_result(image, result, title: str | None = None) -> np.ndarray:
     """`image` with the result drawn on it (see the module docstring); BGR uint8, the image's
-    size, or enlarged (bicubic) to a diagonal of `DRAW_MIN_DIAGONAL_PX` where it is smaller.
-    `result` is a `detector.Result` (or anything with `tangles`, `warnings` and `method`)."""
-    img = dimmed(image)
-    tangles = tuple(_get(result, "tangles", ()))
-    h, w = img.shape[:2]
-    f = DRAW_MIN_DIAGONAL_PX / math.hypot(w, h)
-    if f > 1.0:
-        size = (round(w * f), round(h * f))
-        img = cv2.resize(img, size, interpolation=cv2.INTER_CUBIC)
-        sx, sy = size[0] / w, size[1] / h
-        tangles = tuple(
-            SimpleNamespace(
-                x=(t.x + 0.5) * sx - 0.5,
-                y=(t.y + 0.5) * sy - 0.5,
-                over_angle_deg=t.over_angle_deg,
-                under_angle_deg=t.under_angle_deg,
-                confidence=t.confidence,
-            )
-            for t in tangles
-        )
+    size, or `enlarged` where it is small. `result` is a `detector.Result` (or anything with
+    `tangles`, `warnings` and `method`)."""
+    img, sx, sy = enlarged(dimmed(image))
+    tangles = moved(_get(result, "tangles", ()), sx, sy, TANGLE_FIELDS)
     k = scale_of(img.shape)
     method = _get(result, "method", "")
     name = "P(top)" if method == "strands" else "confidence"
@@ -271,8 +282,12 @@ def summary_line(name: str, result) -> str:
 
 def failure_picture(image, truth, tangles, score, max_width: int = 1400) -> np.ndarray:
     """The input twice, side by side: left the ground truth, right the detector's tangles;
-    rings mark missed (red), false (orange) and wrong-top (violet) crossings. BGR uint8."""
-    left, right = dimmed(image, 0.25), dimmed(image, 0.25)
+    rings mark missed (red), false (orange) and wrong-top (violet) crossings. BGR uint8; a small
+    image is `enlarged` first, as in `draw_result`."""
+    left, sx, sy = enlarged(dimmed(image, 0.25))
+    right = left.copy()
+    truth, tangles = moved(truth, sx, sy, TRUTH_FIELDS), moved(tangles, sx, sy, TANGLE_FIELDS)
+    radius = score.radius_px * 0.5 * (sx + sy)
     h, w = left.shape[:2]
     k = scale_of(left.shape)
     half, thick, thin = 30 * k, max(2, round(4 * k)), max(1, round(1.5 * k))
@@ -286,9 +301,9 @@ def failure_picture(image, truth, tangles, score, max_width: int = 1400) -> np.n
             angles = _get(t, "branch_angles_deg") or (_get(t, "over_angle_deg"), _get(t, "under_angle_deg"))
             for a in (a for a in angles if a is not None):
                 draw_segment(left, x, y, a, half, color, thin, outline=False)
-        cv2.circle(left, _pt((x, y)), round(score.radius_px), color, 1, cv2.LINE_AA)
+        cv2.circle(left, _pt((x, y)), round(radius), color, 1, cv2.LINE_AA)
     draw_tangles(right, tuple(tangles), k, numbered=False)
-    ring = round(score.radius_px * 1.2)
+    ring = round(radius * 1.2)
     marks = (
         [(_get(truth[i], "x"), _get(truth[i], "y"), palette.MISSED) for i in score.missed]
         + [(tangles[j].x, tangles[j].y, palette.FALSE) for j in score.false]

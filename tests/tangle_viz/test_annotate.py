@@ -95,3 +95,18 @@ def test_write_picture_refuses_other_suffixes_and_is_atomic(tmp_path):
         annotate.write_picture(tmp_path / "a.gif", np.zeros((4, 4, 3), np.uint8))
     annotate.write_picture(tmp_path / "a.jpg", np.zeros((4, 4, 3), np.uint8))
     assert [p.name for p in tmp_path.iterdir()] == ["a.jpg"]
+
+
+def test_a_small_images_failure_picture_is_drawn_enlarged_with_its_rings_where_they_are():
+    """eval --review's picture of a 160x120 image: each half at 640x480, as `draw_result` draws it;
+    the missed crossing at (40, 90) ringed at four times that, with four times the match radius."""
+    from types import SimpleNamespace
+
+    image = np.full((120, 160, 3), 120, np.uint8)
+    truth = [{"x": 40.0, "y": 90.0, "over": None, "branch_angles_deg": [0.0, 90.0]}]
+    score = SimpleNamespace(radius_px=5.0, missed=[0], false=[], wrong_top=[])
+    pic = annotate.failure_picture(image, truth, (), score)
+    assert pic.shape[0] == 480 and pic.shape[1] > 2 * 640
+    x, y, ring = 40.5 * 4 - 0.5, 90.5 * 4 - 0.5, 5.0 * 4 * 1.2
+    ys, xs = np.nonzero((np.abs(pic[:, :640].astype(int) - palette.bgr(palette.MISSED)) <= 10).all(axis=2))
+    assert len(xs) > 300 and np.abs(np.hypot(xs - x, ys - y) - ring).max() <= 4  # on the ring, and only there
