@@ -28,6 +28,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import detector  # noqa: E402
+from detector.strands.method import working_px, working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
 from tangle_viz.evaluation.metrics import match_radius_px  # noqa: E402
 
@@ -47,10 +48,11 @@ def main() -> int:
             rec = Recorder()
             detector.detect(img, trace=rec)
             asked = rec.of("strand_mask")[0]["probability"] is not None
-            radius = match_radius_px(img.shape[1], img.shape[0])
+            radius = match_radius_px(*working_size(img.shape))  # the trace's pixels: the truths are taken there
+            at = [working_px(c["x"], c["y"], img.shape) for c in truth]
             for b in rec.of("junctions")[0]["bands"]:
                 if b.kept:
-                    real = any(np.hypot(c["x"] - b.x, c["y"] - b.y) <= radius for c in truth)
+                    real = any(np.hypot(x - b.x, y - b.y) <= radius for x, y in at)
                     counts[asked][0] += int(real)
                     counts[asked][1] += 1
     for asked, (real, kept) in counts.items():

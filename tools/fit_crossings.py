@@ -31,6 +31,7 @@ from fit_wires import auc, fit_logistic  # noqa: E402
 
 import detector  # noqa: E402
 from detector.strands import crossing  # noqa: E402
+from detector.strands.method import working_px, working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
 from tangle_viz.evaluation import metrics  # noqa: E402
 
@@ -47,11 +48,10 @@ def collect(folders, limit):
             rec = Recorder()
             detector.detect(img, params, trace=rec)
             cues = rec.of("cues")
-            h, w = img.shape[:2]
+            w, h = working_size(img.shape)  # the trace's pixels: the truths are taken there
             pts = [(c["candidate"].x, c["candidate"].y) for c in cues]
-            matched = {
-                m.tangle for m in metrics.match([(t["x"], t["y"]) for t in truth], pts, metrics.match_radius_px(w, h))
-            }
+            at = [working_px(t["x"], t["y"], img.shape) for t in truth]
+            matched = {m.tangle for m in metrics.match(at, pts, metrics.match_radius_px(w, h))}
             for j, c in enumerate(cues):
                 X.append(crossing.feature_vector(c["crossing_features"]))
                 y.append(1 if j in matched else 0)

@@ -33,6 +33,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import detector  # noqa: E402
 from detector.strands import wires  # noqa: E402
+from detector.strands.method import working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
 
 
@@ -46,10 +47,12 @@ def collect(folders, limit):
         for e in index["images"][:limit]:
             img = cv2.imread(os.path.join(folder, e["image"]))
             label = cv2.imread(os.path.join(folder, e["label"]), cv2.IMREAD_UNCHANGED)
+            label = cv2.resize(label, working_size(img.shape), interpolation=cv2.INTER_NEAREST)  # the trace's pixels
             near = cv2.dilate((label > 0).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
             rec = Recorder()
             detector.detect(img, params, trace=rec)
-            for v in rec.of("wires")[0]["branches"]:
+            judged = rec.of("wires")  # none where the network's mask was used: its branches are not judged
+            for v in judged[0]["branches"] if judged else ():
                 on = near[v.path[:, 1], v.path[:, 0]].mean()
                 if 0.2 < on < 0.8:
                     continue

@@ -23,6 +23,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import detector  # noqa: E402
+from detector.strands.method import working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
 
 
@@ -32,12 +33,14 @@ def branch_rows(folder: str, limit: int, params):
     for e in index["images"][:limit]:
         img = cv2.imread(os.path.join(folder, e["image"]))
         label = cv2.imread(os.path.join(folder, e["label"]), cv2.IMREAD_UNCHANGED)
+        label = cv2.resize(label, working_size(img.shape), interpolation=cv2.INTER_NEAREST)  # the trace's pixels
         truth = label > 0
         # a pixel near a strand counts as on it: the mask's rim is a pixel or two off the label's
         near = cv2.dilate(truth.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
         rec = Recorder()
         detector.detect(img, params, trace=rec)
-        for v in rec.of("wires")[0]["branches"]:
+        judged = rec.of("wires")  # none where the network's mask was used: its branches are not judged
+        for v in judged[0]["branches"] if judged else ():
             on = near[v.path[:, 1], v.path[:, 0]].mean()
             cls = 1 if on >= 0.8 else 0 if on <= 0.2 else None
             if cls is None:

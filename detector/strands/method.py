@@ -140,6 +140,13 @@ def working_size(shape) -> tuple[int, int]:
     return (w, h) if f <= 1 else (round(w * f), round(h * f))
 
 
+def working_px(x, y, shape) -> tuple[float, float]:
+    """A point (x, y) of an image of `shape` (h, w, ...) in the pixels of its `working_size`, where
+    the trace's events are (the inverse of `to_image_px`'s mapping; as it is at the image's own size)."""
+    (ww, wh), (h, w) = working_size(shape), shape[:2]
+    return (x + 0.5) * ww / w - 0.5, (y + 0.5) * wh / h - 0.5
+
+
 def enlarge_mask(mask: np.ndarray, size) -> np.ndarray:
     """A bool mask enlarged to `size` (w, h) with its staircase smoothed away: interpolated, blurred
     by one of its own pixels, and thresholded at half. Every sixth mBEST photograph shrunk to half

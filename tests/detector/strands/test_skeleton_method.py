@@ -27,6 +27,7 @@ from detector.strands.cues import (
 )
 from detector.strands.junctions import _least_squares_poly, candidates
 from detector.strands.mask import strand_mask
+from detector.strands.method import working_px
 from detector.strands.skeleton import (
     POPCOUNT,
     RING,
@@ -283,6 +284,9 @@ def test_a_small_image_is_found_enlarged_and_mapped_back(first_on_top):
     assert angle_diff(t.over_angle_deg, 30.0 if first_on_top else 125.0) < 10
     assert rec.of("tangles")[0]["tangles"] == result.tangles
     assert rec.of("strands")[0]["strands"] == result.strands
+    # the trace's candidate, in working pixels, is the tangle taken there (`working_px`, for the fit tools)
+    (cue,) = rec.of("cues")
+    assert working_px(t.x, t.y, (240, 320)) == pytest.approx((cue["candidate"].x, cue["candidate"].y))
     # the two tubes run across the image: their traced strands lie in it, chords of it
     assert len(result.strands) == 2
     for st in result.strands:
