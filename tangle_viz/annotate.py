@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from detector.common.convert import as_bgr8
+from detector.strands.method import scaled_px
 from tangle_viz import palette
 from tangle_viz.errors import shown
 from tangle_viz.imageio import atomic_path
@@ -241,7 +242,7 @@ def moved(items, sx: float, sy: float, fields) -> tuple:
         return tuple(items)
     return tuple(
         SimpleNamespace(
-            x=(_get(t, "x") + 0.5) * sx - 0.5, y=(_get(t, "y") + 0.5) * sy - 0.5, **{n: _get(t, n) for n in fields}
+            **dict(zip("xy", scaled_px(_get(t, "x"), _get(t, "y"), sx, sy))), **{n: _get(t, n) for n in fields}
         )
         for t in items
     )

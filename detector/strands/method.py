@@ -119,7 +119,7 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
     if trace is not None:
         gaps = held.strands.get("gaps", ())
         sx, sy = w / size[0], h / size[1]
-        gaps = [(*_px(x0, y0, sx, sy), *_px(x1, y1, sx, sy)) for x0, y0, x1, y1 in gaps]
+        gaps = [(*scaled_px(x0, y0, sx, sy), *scaled_px(x1, y1, sx, sy)) for x0, y0, x1, y1 in gaps]
         trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, gaps=gaps)
         trace("tangles", tangles=out.tangles)
     return out
@@ -144,7 +144,7 @@ def working_px(x, y, shape) -> tuple[float, float]:
     """A point (x, y) of an image of `shape` (h, w, ...) in the pixels of its `working_size`, where
     the trace's events are (the inverse of `to_image_px`'s mapping; as it is at the image's own size)."""
     (ww, wh), (h, w) = working_size(shape), shape[:2]
-    return (x + 0.5) * ww / w - 0.5, (y + 0.5) * wh / h - 0.5
+    return scaled_px(x, y, ww / w, wh / h)
 
 
 def enlarge_mask(mask: np.ndarray, size) -> np.ndarray:
@@ -182,9 +182,10 @@ class _Held:
             self.trace(event, **data)
 
 
-def _px(x, y, sx, sy) -> tuple[float, float]:
-    """A point (x, y) of the working size in the image's own pixels (both in pixel-centre coordinates:
-    the working image's pixel edges are the image's scaled by 1 / `sx`, 1 / `sy`)."""
+def scaled_px(x, y, sx, sy) -> tuple[float, float]:
+    """A point (x, y) of an image in the pixels of that image scaled `sx`, `sy` times (both in
+    pixel-centre coordinates: the scaled image's pixel edges are the image's times `sx`, `sy`).
+    From the working size to the image's own pixels: `sx`, `sy` under 1."""
     return (x + 0.5) * sx - 0.5, (y + 0.5) * sy - 0.5
 
 
@@ -193,11 +194,11 @@ def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
     positions, the strands' points, lengths and crossings, the plan's ends and pulls."""
     sx, sy = w / r.width, h / r.height
     k = 0.5 * (sx + sy)  # lengths (the two differ by the rounding of the working size only)
-    tangles = tuple(replace(t, **dict(zip("xy", _px(t.x, t.y, sx, sy)))) for t in r.tangles)
+    tangles = tuple(replace(t, **dict(zip("xy", scaled_px(t.x, t.y, sx, sy)))) for t in r.tangles)
     strands = tuple(
         replace(
             s,
-            points=np.stack(_px(s.points[:, 0], s.points[:, 1], sx, sy), axis=1),
+            points=np.stack(scaled_px(s.points[:, 0], s.points[:, 1], sx, sy), axis=1),
             length_px=s.length_px * k,
             crossings=tuple((t, o, a * k) for t, o, a in s.crossings),
         )
@@ -206,7 +207,10 @@ def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
     groups = tuple(
         replace(
             g,
-            plan=tuple(replace(m, at=_px(*m.at, sx, sy), to=_px(*m.to, sx, sy), pull_px=m.pull_px * k) for m in g.plan),
+            plan=tuple(
+                replace(m, at=scaled_px(*m.at, sx, sy), to=scaled_px(*m.to, sx, sy), pull_px=m.pull_px * k)
+                for m in g.plan
+            ),
         )
         for g in r.groups
     )

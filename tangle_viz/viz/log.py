@@ -43,7 +43,8 @@ MARK_HALF_PX = 30.0  # half the length of a tangle's over and under lines
 def mark_scale(size) -> float:
     """How much the marks and labels drawn in image px shrink on an image of `size` (w, h; zeros:
     unknown) smaller than 640x480, which the viewer shows enlarged to fit: its diagonal over 800,
-    at most 1 (as the review's truth marks, `review_view.log_truth`)."""
+    at most 1 (the review's truth marks, `review_view.log_truth`, shrink by the same ratio
+    but are not capped at 1)."""
     return min(1.0, math.hypot(*size) / 800.0) if size[0] and size[1] else 1.0
 
 

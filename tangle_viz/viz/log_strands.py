@@ -10,6 +10,7 @@ import numpy as np
 import rerun as rr
 
 from detector.strands.knots import DOUBT_MAX_CROSSINGS, DOUBT_MAX_FLIPS
+from detector.strands.method import scaled_px
 from tangle_viz.viz import style
 from tangle_viz.viz.log import TraceLogger, binary_png
 
@@ -362,7 +363,7 @@ class StrandsLogger(TraceLogger):
         if crossing_confidence is not None:
             self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
-        x, y = ((v + 0.5) * k - 0.5 for v, k in zip((c.x, c.y), self._scale))  # in the image's pixels, as the JSON's
+        x, y = scaled_px(c.x, c.y, *self._scale)  # in the image's pixels, as the JSON's
         head = (
             f"### crossing #{index} at ({x:.1f}, {y:.1f}), {c.angle_deg:.0f} deg\n\n"
             f"P(A on top) = {probability:.3f}: strand **{top}** on top "
