@@ -39,7 +39,7 @@ from detector.common.timing import Clock
 from detector.result import Result, Tangle
 from detector.strands.bands import shared_bands
 from detector.strands.combine import cue_weights, features, probability
-from detector.strands.crossing import crossing_confidence, crossing_features
+from detector.strands.crossing import crossing_confidence, crossing_features, scene
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
@@ -240,13 +240,14 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
             boxes = [parmar_box(f, params, w, h) for f in frames]
             binaries = parmar_binaries(img, params, mask, boxes, sm.colored, ws)
         images = Images(img, binaries, ws)
+        sc = scene(sm, images, cands, width)
         clock.lap("edge maps")
         weights = cue_weights(params)
         for i, (cand, cues) in enumerate(zip(cands, all_cues(images, cands, params, frames))):
             scores = {k: c.score for k, c in cues.items()}
             p_a = probability(scores, weights)
             over = 0 if p_a >= 0.5 else 1
-            xf = crossing_features(cand, prob_map, width, p_a)
+            xf = crossing_features(cand, prob_map, width, p_a, scores, sc)
             pc = crossing_confidence(xf)
             if trace is not None:
                 trace(

@@ -89,26 +89,57 @@ def test_an_external_mask_is_taken_as_it_is():
     assert rec.of("wires") == []
 
 
-def test_crossing_confidence_is_a_probability_ordered_by_its_evidence():
-    good = {
-        "arm_wire": 0.95,
-        "arm_width_ratio": 0.05,
-        "strand_width_ratio": 0.1,
-        "bend": 5.0,
-        "angle": 70.0,
-        "top_margin": 0.9,
-    }
-    p_good = crossing.crossing_confidence(good)
-    worse = [
-        dict(good, arm_wire=0.1),
-        dict(good, arm_width_ratio=1.0),
-        dict(good, strand_width_ratio=1.5),
-        dict(good, top_margin=0.0),
-    ]
-    for f in worse:
-        assert 0.0 <= crossing.crossing_confidence(f) < p_good <= 1.0
-    extreme = {k: 1e9 for k in good}
-    assert 0.0 <= crossing.crossing_confidence(extreme) <= 1.0
+def _stumps(tmp_path, trees, baseline=0.0):
+    """A model file of `trees`, each {"feature", "threshold", "left", "right", "value"} lists."""
+    path = tmp_path / "trees.json"
+    depth = max(1 if len(t["feature"]) > 1 else 0 for t in trees)
+    model = {"features": list(crossing.FEATURES), "baseline": baseline, "depth": depth, "trees": trees}
+    path.write_text(json.dumps(model))
+    return crossing.trees(str(path))
+
+
+def test_the_trees_are_walked_left_at_or_below_the_threshold(tmp_path):
+    i = crossing.FEATURES.index("arm_wire")
+    j = crossing.FEATURES.index("angle")
+    stump = {"feature": [i, -1, -1], "threshold": [0.5, 0, 0], "left": [1, 0, 0], "right": [2, 0, 0]}
+    second = dict(stump, feature=[j, -1, -1], threshold=[30.0, 0, 0], value=[0, -1.0, 0.5])
+    model = _stumps(tmp_path, [dict(stump, value=[0.0, -2.0, 1.0]), second], baseline=0.25)
+    x = np.zeros(len(crossing.FEATURES))
+    x[i], x[j] = 0.5, 31.0  # at the threshold: left (-2); above it: right (0.5)
+    assert crossing.tree_logit(model, x) == pytest.approx(0.25 - 2.0 + 0.5)
+    x[i], x[j] = 0.51, 30.0
+    assert crossing.tree_logit(model, x) == pytest.approx(0.25 + 1.0 - 1.0)
+    feats = dict(zip(crossing.FEATURES, x))
+    assert crossing.crossing_confidence(feats, model) == pytest.approx(1 / (1 + np.exp(-0.25)))
+
+
+def test_trees_fitted_on_other_features_are_refused(tmp_path):
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps({"features": ["arm_wire"], "baseline": 0.0, "depth": 0, "trees": []}))
+    with pytest.raises(ValueError, match="other features"):
+        crossing.trees(str(path))
+
+
+def test_the_committed_trees_score_drawn_crossings_high_and_no_wire_low():
+    def cues(scene):
+        rec = Recorder()
+        detector.detect(scene.image, Params(min_crossing_confidence=0.0), trace=rec)
+        return rec.of("cues")
+
+    plain = cues(draw.x_crossing())
+    busy = cues(draw.x_crossing(background=_checker(), widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30))))
+    assert len(plain) == len(busy) == 1
+    assert plain[0]["crossing_confidence"] > 0.9 and busy[0]["crossing_confidence"] > 0.9
+    feats = plain[0]["crossing_features"]
+    assert set(feats) == set(crossing.FEATURES)
+    assert crossing.crossing_confidence(feats) == pytest.approx(plain[0]["crossing_confidence"])
+    # held monotone (tools/fit_crossings.py): arms of no wire, of unequal widths, bent back, cues split
+    worse = [dict(feats, arm_wire=0.0), dict(feats, arm_width_ratio=1.5, bend=90.0), dict(feats, top_margin=0.0)]
+    assert all(0.0 <= crossing.crossing_confidence(f) < plain[0]["crossing_confidence"] for f in worse)
+    # all of it, a "strand" far wider than the tubes and changing colour through the crossing: more
+    # likely false than real
+    fake = dict(worse[0], arm_width_ratio=1.5, bend=90.0, top_margin=0.0, strand_width_ratio=1.5, colour_within=60.0)
+    assert crossing.crossing_confidence(fake) < 0.5
 
 
 def test_min_crossing_confidence_drops_what_it_says():
