@@ -8,11 +8,11 @@ it (`crossing_features`, FEATURES):
 - the candidate's own arms: the lowest P(wire) (`detector.strands.wires`) of its four arms'
   branches (`arm_wire`: a crossing of two wires has four arms of wire); the wire network's
   P(wire) along each arm (`arm_net_*`, lowest first; the mask's 0 / 1 where the network's mask
-  is not the one used); each arm's length in tube widths (`arm_len_*`); how much the two arms of one strand
-  differ in width (`arm_width_ratio`, |log| of the ratio, the worse strand: a wire keeps its
-  width through a crossing) and in colour (`colour_within`, the larger Lab distance), and how
-  close in colour the two strands come (`colour_between`: a wire's printed shadow or a line
-  drawn in its colour crosses it with the same colour);
+  is not the one used); each arm's length in tube widths (`arm_len_*`); how much the two arms
+  of one strand differ in width (`arm_width_ratio`, |log| of the ratio, the worse strand: a
+  wire keeps its width through a crossing) and in colour (`colour_within`, the larger Lab
+  distance), and how close in colour the two strands come (`colour_between`: a wire's printed
+  shadow or a line drawn in its colour crosses it with the same colour);
 - its shape: `strand_width_ratio` (|log| of the two strands' widths against the image's median:
   a far wider "strand" is a region's skeleton), `bend` (how far the straighter pairing bends,
   degrees), `angle` (the crossing angle, 0..90), `bridge` (the bridge between two 3-way
@@ -24,9 +24,9 @@ it (`crossing_features`, FEATURES):
 - its surroundings: P(wire) within a tube width (`centre_net`), the mask's share and the mean
   P(wire) within five (`local_mask`, `local_net`: a crossing in the middle of a busy print), the
   other candidates there (`neighbours`);
-- the image's: the mask's share of it (`mask_cover`), how cleanly Otsu's threshold
-  split it (`separability`), whether the network made the mask (`net`) and how much of Otsu's mask
-  it saw as wire (`agreement`), the median tube width per 800 px of diagonal (`width`).
+- the image's: the mask's share of it (`mask_cover`), how cleanly Otsu's threshold split it
+  (`separability`), whether the network made the mask (`net`) and how much of Otsu's mask it saw
+  as wire (`agreement`), the median tube width per 800 px of diagonal (`width`).
 
 The trees, in `crossing_trees.json` beside this file, were fitted by `python
 tools/fit_crossings.py` (see there: the scenes, the seed, the held-out score) on synthetic scenes
