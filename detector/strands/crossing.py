@@ -26,7 +26,8 @@ it (`crossing_features`, FEATURES):
   other candidates there (`neighbours`);
 - the image's: the mask's share of it (`mask_cover`), how cleanly Otsu's threshold split it
   (`separability`), whether the network made the mask (`net`) and how much of Otsu's mask it saw
-  as wire (`agreement`), the median tube width per 800 px of diagonal (`width`).
+  as wire (`agreement`; 1 where it was not asked, Otsu's mask looking like wires), the median
+  tube width per 800 px of diagonal (`width`).
 
 The trees, in `crossing_trees.json` beside this file, were fitted by `python
 tools/fit_crossings.py` (see there: the scenes, the seed, the held-out score) on synthetic scenes
@@ -84,7 +85,7 @@ def scene(strand_mask, images, cands, width: float) -> Scene:
         "mask_cover": np.count_nonzero(sm.mask) / sm.mask.size,
         "separability": float(sm.separability or 0.0),
         "net": 1.0 if sm.source == "net" else 0.0,
-        "agreement": float(sm.agreement or 0.0),
+        "agreement": 1.0 if sm.agreement is None else float(sm.agreement),  # not asked: Otsu's mask looked clean
         "width": width / math.hypot(w, h) * 800.0,
     }
     net = sm.probability if sm.source == "net" else sm.mask  # asked but not followed: the mask
