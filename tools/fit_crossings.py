@@ -109,7 +109,7 @@ def collect(specs, jobs):
     return X[keep], y[keep], ids[keep], len(work)
 
 
-def export(model, n_features: int) -> dict:
+def export(model) -> dict:
     """The fitted trees as `crossing.trees` reads them."""
     out, depth = [], 0
     for (tree,) in model._predictors:
@@ -160,7 +160,7 @@ def main(argv=None) -> int:
             f"false (the logistic model: {(old[yt == 1] >= t).mean():.1%}, {(old[yt == 0] >= t).mean():.1%})"
         )
     model = fit(X, y)
-    trees = export(model, X.shape[1])
+    trees = export(model)
     tmp = args.out + ".tmp"
     with open(tmp, "w") as fh:
         json.dump(trees, fh, separators=(",", ":"))

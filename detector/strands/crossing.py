@@ -66,14 +66,13 @@ LOCAL_WIDTHS = 5.0  # the surroundings' half side, in tube widths
 class Scene:
     """What every candidate of one image shares: the wire network's P(wire) (float32 HxW; the
     mask where the network's mask is not the one used) and the mask (bool HxW); the cues'
-    images (`strands.cues.Images`: Lab); every candidate's position (N, 2); the median tube
-    width; the image's own features."""
+    images (`strands.cues.Images`: Lab); every candidate's position (N, 2); the image's own
+    features."""
 
     net: np.ndarray
     mask: np.ndarray
     images: object
     points: np.ndarray
-    width: float
     image: dict
 
 
@@ -90,7 +89,7 @@ def scene(strand_mask, images, cands, width: float) -> Scene:
     }
     net = sm.probability if sm.source == "net" else sm.mask  # asked but not followed: the mask
     points = np.array([(c.x, c.y) for c in cands], float).reshape(-1, 2)
-    return Scene(net, sm.mask, images, points, width, image)
+    return Scene(net, sm.mask, images, points, image)
 
 
 def _float32(a: np.ndarray) -> np.ndarray:
