@@ -194,6 +194,14 @@ class Params:
         lo=-2.0,
         hi=2.01,
     )
+    strands_tee_confidence: float = _knob(
+        0.5,
+        "0..1",
+        "strands: a 3-way junction where the wire below is lost on one side (a T) is reported as a crossing "
+        "from this crossing_confidence up, and from min_crossing_confidence (detector/strands/tees.py; above 1: never)",
+        lo=0.0,
+        hi=1.01,
+    )
     strands_min_wire_probability: float = _knob(
         0.3,
         "0..1",

@@ -57,16 +57,16 @@ class SharedBand:
     crossing_confidence: float  # P(a real crossing): by the floor, plain or busy
 
 
-def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> list[SharedBand]:
+def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=None) -> list[SharedBand]:
     """Every 3-way junction of `graph` not among the clusters in `used` whose widest arm is
     `WIDE` tube widths across, judged; `image` BGR uint8, `width` the median tube width, `prob`
     the wire network's P(wire) where it was asked: there both halves of the shared arm must be
     wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor, and a
-    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`)."""
+    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`); `lab`, a callable giving
+    the image in float32 CIE L*a*b*, when it is made already."""
     if params.strands_band_swap > 2.0 or width <= 0:
         return []
     lo, hi = int(FROM_TO[0] * width), int(FROM_TO[1] * width) + 1
-    lab = None
     out = []
     for c, at in enumerate(branch_ends(graph)):
         branches = [(graph.branches[bi], rev) for bi, rev in at]
@@ -89,6 +89,8 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None) -> li
             continue
         if lab is None:
             lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB).astype(np.float32)
+        elif callable(lab):
+            lab = lab()
         n = np.array([-ds[1], ds[0]], np.float32)  # the shared arm's left
         if float(np.dot(da, n)) < float(np.dot(db, n)):  # a: the single arm on that side
             sa, sb, da, db = sb, sa, db, da

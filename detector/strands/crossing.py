@@ -158,13 +158,14 @@ def crossing_features(cand, prob_map, width: float, p_top: float, scores: dict, 
 
 
 @functools.cache
-def trees(path: str = TREES_PATH) -> dict:
-    """The boosted trees of `path` as arrays: "feature" (T, N) int (-1 at a leaf), "threshold",
-    "left", "right", "value" (T, N), "baseline" (the log-odds before any tree), "depth"."""
+def trees(path: str = TREES_PATH, features: tuple = FEATURES) -> dict:
+    """The boosted trees of `path`, fitted on `features`, as arrays: "feature" (T, N) int (-1 at
+    a leaf), "threshold", "left", "right", "value" (T, N), "baseline" (the log-odds before any
+    tree), "depth"."""
     with open(path) as fh:
         m = json.load(fh)
-    if tuple(m["features"]) != FEATURES:
-        raise ValueError(f"{path} was fitted on other features than crossing.FEATURES")
+    if tuple(m["features"]) != tuple(features):
+        raise ValueError(f"{path} was fitted on other features than these: {', '.join(features)}")
     t, n = len(m["trees"]), max(len(tr["feature"]) for tr in m["trees"])
     out = {"baseline": float(m["baseline"]), "depth": int(m["depth"])}
     for key, dtype, fill in (("feature", np.int64, -1), ("left", np.int64, 0), ("right", np.int64, 0)):

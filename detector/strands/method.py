@@ -26,6 +26,7 @@ the seconds spent per stage (STAGES).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -44,6 +45,7 @@ from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parm
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
+from detector.strands.tees import tees
 from detector.strands.tracing import strands_of
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
@@ -82,6 +84,7 @@ class WireGraph:
     prob_map: np.ndarray | None
     warnings: list
     bands: list = ()  # `strands.bands.SharedBand`: the 3-way junctions whose widest arm holds two wires
+    tees: list = ()  # `strands.tees.Tee`: the 3-way junctions where the wire below is lost on one side
 
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
@@ -272,6 +275,10 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
         if b.kept and b.crossing_confidence >= params.min_crossing_confidence:
             tangles.append(_tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, b.crossing_confidence))
             kept.append((None, None))
+    for t in g.tees:  # crossings whose wire below is lost on one side (`strands.tees`): no candidate, no cues
+        if t.kept:
+            tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
+            kept.append((None, None))
     one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
@@ -395,7 +402,11 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
         prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
     cands, rejected = candidates(graph, radius_map, params)
     used = {c for cand in cands for c in cand.clusters}
-    bands = shared_bands(img, graph, radius_map, width, used, params, sm.probability)
+    lab = functools.cache(lambda: cv2.cvtColor(img, cv2.COLOR_BGR2LAB).astype(np.float32))
+    bands = shared_bands(img, graph, radius_map, width, used, params, sm.probability, lab=lab)
+    near = [(c.x, c.y) for c in cands] + [(b.x, b.y) for b in bands if b.kept]
+    prob = prob_map if prob_map is not None else sm.probability
+    found = tees(lab, graph, radius_map, width, used, near, prob, sm, params)
     clock.lap("junctions")
     if trace is not None:
         trace(
@@ -405,8 +416,9 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
             candidates=cands,
             rejected=rejected,
             bands=bands,
+            tees=found,
         )
-    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands)
+    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands, found)
 
 
 def busy_warning(sm, params) -> str:

@@ -235,7 +235,7 @@ class StrandsLogger(TraceLogger):
             rr.TextDocument(f"median tube width {width * self._scale[0]:.1f} px{at}"),
         )
 
-    def on_junctions(self, clusters, degrees, candidates, rejected, bands=()):
+    def on_junctions(self, clusters, degrees, candidates, rejected, bands=(), tees=()):
         self._at_image_start()
         self.rec.log(
             "strands/junctions/clusters",
@@ -301,6 +301,34 @@ class StrandsLogger(TraceLogger):
             )
         else:
             self.rec.log("strands/junctions/bands", rr.Clear(recursive=False))
+        if tees:  # 3-way junctions where the wire below is lost on one side (detector/strands/tees.py)
+            colors = [(60, 255, 60) if t.kept else (150, 150, 150) for t in tees]
+            self.rec.log(
+                "strands/junctions/tees",
+                rr.Points2D(
+                    [[t.x + 0.5, t.y + 0.5] for t in tees],
+                    colors=colors,
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=[
+                        f"T-junction: a crossing, the wire below lost on one side (crossing_confidence "
+                        f"{t.crossing_confidence:.2f})"
+                        if t.kept
+                        else f"T-junction: {t.why}"
+                        for t in tees
+                    ],
+                    show_labels=False,
+                ),
+            )
+            self.rec.log(
+                "strands/junctions/tees/sought",
+                rr.LineStrips2D(
+                    [np.asarray(t.sought, np.float32) + 0.5 for t in tees],
+                    colors=colors,
+                    radii=rr.Radius.ui_points(1.5),
+                ),
+            )  # where the lost wire was looked for, beyond the wire that runs on
+        else:
+            self.rec.log("strands/junctions/tees", rr.Clear(recursive=True))
 
     def on_cues(
         self,

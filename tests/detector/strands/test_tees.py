@@ -1,0 +1,120 @@
+"""Crossings whose wire below is lost on one side of the wire on top (detector/strands/tees.py)."""
+
+import cv2
+import numpy as np
+import pytest
+
+import detector
+from detector import Params
+from detector.strands import tees
+from detector.trace import Recorder
+
+FLOOR, BLUE, RED = (200, 200, 200), (200, 90, 30), (40, 40, 200)
+
+
+def _tee_scene(lost=FLOOR) -> np.ndarray:
+    """A blue wire on top from left to right; below it a red one from the bottom up, which is red
+    below the blue wire and `lost` above it (the floor's colour: it is gone from the picture)."""
+    img = np.full((480, 640, 3), FLOOR, np.uint8)
+    cv2.line(img, (330, 470), (310, 10), lost, 14)
+    cv2.line(img, (330, 470), (320, 240), RED, 14)
+    cv2.line(img, (20, 250), (620, 230), BLUE, 16)
+    return img
+
+
+def _tees(img, params=None):
+    rec = Recorder()
+    result = detector.detect(img, params or Params(), trace=rec)
+    return result, rec.of("junctions")[0]["tees"]
+
+
+def _angle_gap(a, b):
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def test_a_t_junction_is_read_as_the_wire_that_runs_on_over_the_stem():
+    result, (tee,) = _tees(_tee_scene(), Params(min_crossing_confidence=0.0, strands_tee_confidence=0.0))
+    assert np.hypot(tee.x - 320, tee.y - 240) < 3  # where the stem's line meets the blue wire's
+    assert _angle_gap(tee.over_angle_deg, 178.1) < 3 and _angle_gap(tee.under_angle_deg, 92.5) < 3
+    assert tee.kept and tee.features["mid_margin"] > 0.5  # the middle is blue: the wire that runs on is on top
+    assert tee.over_angle_deg == tee.runs_on_deg and 0.5 < tee.confidence <= 1.0
+    (t,) = result.tangles  # reported as a tangle: the wire that runs on is on top
+    assert (t.x, t.y, t.over_angle_deg, t.crossing_confidence) == (
+        tee.x,
+        tee.y,
+        tee.over_angle_deg,
+        tee.crossing_confidence,
+    )
+    # the stretch sought runs from the blue wire's rim up the stem's line
+    (x0, y0), (x1, y1) = tee.sought
+    assert 240 - 30 < y0 < 240 - 8 and y1 < y0 - 25 and abs(x1 - 320) < 6
+    # ... and not reported below `min_crossing_confidence` or `strands_tee_confidence`
+    result, (tee,) = _tees(_tee_scene(), Params(min_crossing_confidence=1.0, strands_tee_confidence=0.0))
+    assert not tee.kept and "below min_crossing_confidence" in tee.why and result.tangles == ()
+    result, (tee,) = _tees(_tee_scene(), Params(min_crossing_confidence=0.0, strands_tee_confidence=1.0))
+    assert not tee.kept and "below strands_tee_confidence" in tee.why and result.tangles == ()
+    assert _tees(_tee_scene(), Params(strands_tee_confidence=1.01))[1] == []  # turned off
+
+
+def test_what_is_measured_beyond_the_wire_on_top_follows_how_much_of_the_lost_wire_shows():
+    measured = [_tees(_tee_scene(lost))[1][0].features for lost in (FLOOR, (185, 185, 195), (150, 150, 190))]
+    for name in ("beyond_floor", "beyond_edge", "edge_ratio", "swap"):  # rise as the lost wire shows
+        assert measured[0][name] < measured[1][name] < measured[2][name], name
+    assert measured[0]["beyond_stem"] > measured[1]["beyond_stem"] > measured[2]["beyond_stem"]
+    f = measured[0]
+    assert f["beyond_mask"] == 0.0 and f["inside"] == 1.0 and f["through_width_ratio"] < 0.1
+    assert f["angle"] > 80 and f["bend"] < 10 and f["net"] == 0.0 and f["agreement"] == 1.0
+
+
+def test_a_junction_where_no_wire_runs_on_or_the_stem_runs_along_is_no_tee():
+    _, (tee,) = _tees(_tee_scene(), Params(strands_max_bend_deg=2.0))
+    assert not tee.kept and "no wire runs on" in tee.why
+    _, (tee,) = _tees(_tee_scene(), Params(strands_min_angle_deg=89.0))
+    assert not tee.kept and "the stem meets" in tee.why
+
+
+def test_two_tees_of_one_crossing_are_reported_once():
+    a = tees.Tee(100.0, 100.0, True, "", 0.0, 90.0, 0.9, 0.8, ((0, 0), (1, 1)), 0.0, {})
+    b = tees.Tee(110.0, 100.0, True, "", 0.0, 90.0, 0.9, 0.6, ((0, 0), (1, 1)), 0.0, {})
+    c = tees.Tee(200.0, 100.0, True, "", 0.0, 90.0, 0.9, 0.5, ((0, 0), (1, 1)), 0.0, {})
+    out = tees._one_each([b, a, c], 20.0)
+    assert [t.kept for t in out] == [False, True, True] and "likelier T-junction" in out[0].why
+
+
+def test_the_committed_trees_read_the_lost_wire_as_the_monotone_measurements_say():
+    model = tees.trees()
+    base = _tees(_tee_scene((185, 185, 195)))[1][0].features
+
+    def p(**change):
+        x = np.array([float({**base, **change}[n]) for n in tees.FEATURES])
+        return tees.crossing.tree_logit(model, x)
+
+    for name, sign in tees.MONOTONE.items():
+        values = np.linspace(0, 2 * max(abs(base[name]), 1.0), 9)
+        logits = [p(**{name: v}) for v in values]
+        assert all(sign * (b - a) >= -1e-12 for a, b in zip(logits, logits[1:])), name
+
+
+def test_trees_fitted_on_other_features_are_refused(tmp_path):
+    import json
+
+    path = tmp_path / "trees.json"
+    with open(tees.TREES_PATH) as fh:
+        data = json.load(fh)
+    data["features"] = data["features"][:-1] + ["something else"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="other features"):
+        tees.crossing.trees(str(path), tees.FEATURES)
+
+
+def test_the_recording_shows_each_tee_and_its_verdict(tmp_path):
+    from tangle_viz.viz.rrdio import read_entities
+    from tangle_viz.viz.stream import write_recording
+
+    path = tmp_path / "tee.rrd"
+    write_recording(path, _tee_scene(), Params(strands_min_angle_deg=89.0), method="strands")
+    ents = read_entities(path)
+    labels = ents["/strands/junctions/tees"][0]["Points2D:labels"]
+    assert any("T-junction: the stem meets" in label for label in labels)
+    assert "/strands/junctions/tees/sought" in ents
