@@ -9,6 +9,8 @@
    leaves the mask and the skeleton, which is then pruned afresh;
 3. crossing candidates (`strands.junctions`): 4-way junctions and pairs of 3-way junctions
    joined by a short bridge, their four arms paired into two strands by direction continuity;
+   at the other 3-way junctions, crossings in a band two wires share (`strands.bands`) and
+   crossings whose wire below is lost on one side (`strands.tees`);
 4. cues (`strands.cues`): colour, core shading, axis profile, T-junction edges, shadow and
    Parmar's nearest-patch rule, each a signed score;
 5. a logistic combination (`strands.combine`) gives P(A on top); the tangle reports the more

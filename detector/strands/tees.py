@@ -7,7 +7,7 @@ wire below on the side where it was kept. `strands.junctions` finds no four arms
 and `strands.bands` no shared arm unless the top wire is wide. On the photo development set (photo
 seed 11) such junctions were most of the crossings missed with both wires in the picture
 (docs/evaluation.md, rounds 12, 16 and 18). This is the T-junction of occlusion (the wire that runs
-on through it is the one in front), so:
+on through it is mostly the one in front), so:
 
 - at every 3-way junction that no candidate used, the two arms that bend least are the wire on top
   (`through`), and the third is the stem; the crossing is where the stem's line meets the top
