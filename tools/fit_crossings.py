@@ -92,12 +92,18 @@ def candidates(job):
     return X, y
 
 
-def collect(specs, jobs):
+def images(specs) -> list:
+    """(folder, index entry) of every image of the `tangle-viz synth` folders, FOLDER or FOLDER:START."""
     work = []
     for spec in specs:
         folder, _, start = spec.partition(":")
         index = json.load(open(os.path.join(folder, "dataset.json")))["images"]
         work += [(folder, e) for e in index[int(start or 0) :]]
+    return work
+
+
+def collect(specs, jobs):
+    work = images(specs)
     X, y, ids = [], [], []
     with Pool(jobs, initializer=_start) as pool:
         for k, (xs, ys) in enumerate(pool.imap(candidates, work, chunksize=4)):
@@ -109,8 +115,8 @@ def collect(specs, jobs):
     return X[keep], y[keep], ids[keep], len(work)
 
 
-def export(model) -> dict:
-    """The fitted trees as `crossing.trees` reads them."""
+def export(model, features=crossing.FEATURES) -> dict:
+    """The fitted trees, on `features`, as `crossing.trees` reads them."""
     out, depth = [], 0
     for (tree,) in model._predictors:
         nodes = tree.nodes
@@ -126,27 +132,42 @@ def export(model) -> dict:
             }
         )
     baseline = float(np.ravel(model._baseline_prediction)[0])
-    return {"features": list(crossing.FEATURES), "baseline": baseline, "depth": depth, "trees": out}
+    return {"features": list(features), "baseline": baseline, "depth": depth, "trees": out}
+
+
+def boosted(X, y, features, monotone):
+    """scikit-learn's histogram gradient boosting with `MODEL`'s settings fitted to (X, y), the
+    features of `monotone` ({name: +1 or -1}) held monotone."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    held = [monotone.get(f, 0) for f in features]
+    model = HistGradientBoostingClassifier(**MODEL, monotonic_cst=held, early_stopping=False, random_state=0)
+    return model.fit(X, y)
+
+
+def arguments(doc: str, out: str) -> argparse.ArgumentParser:
+    """The command line both fitting tools share: folders, --out (by default `out`), --jobs, --seed."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("folders", nargs="+", help="tangle-viz synth folders, FOLDER or FOLDER:START")
+    ap.add_argument("--out", default=out)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0, help="which third of the images is held out")
+    return ap
+
+
+def held_out(ids: np.ndarray, seed: int) -> np.ndarray:
+    """Which rows belong to the held-out third of the images (`ids`: each row's image)."""
+    return np.isin(ids, np.random.default_rng(seed).permutation(ids.max() + 1)[: (ids.max() + 1) // 3])
 
 
 def main(argv=None) -> int:
-    from sklearn.ensemble import HistGradientBoostingClassifier
-
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("folders", nargs="+", help="tangle-viz synth folders, FOLDER or FOLDER:START")
-    ap.add_argument("--out", default=crossing.TREES_PATH)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0, help="which third of the images is held out")
-    args = ap.parse_args(argv)
+    args = arguments(__doc__, crossing.TREES_PATH).parse_args(argv)
     X, y, ids, n_images = collect(args.folders, args.jobs)
 
     def fit(X, y):
-        monotone = [MONOTONE.get(f, 0) for f in crossing.FEATURES]
-        model = HistGradientBoostingClassifier(**MODEL, monotonic_cst=monotone, early_stopping=False, random_state=0)
-        return model.fit(X, y)
+        return boosted(X, y, crossing.FEATURES, MONOTONE)
 
-    held = np.random.default_rng(args.seed).permutation(ids.max() + 1)[: (ids.max() + 1) // 3]
-    test = np.isin(ids, held)
+    test = held_out(ids, args.seed)
     p = fit(X[~test], y[~test]).predict_proba(X[test])[:, 1]
     old = 1 / (1 + np.exp(-(OLD[0] + X[test][:, :6] @ np.array(OLD[1]))))
     yt, ones = y[test], np.ones(int(test.sum()))

@@ -27,7 +27,6 @@ wire network's training seeds, the scenes it was not trained on; never the measu
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -39,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from fit_crossings import MODEL, export  # noqa: E402
+from fit_crossings import arguments, boosted, export, held_out, images  # noqa: E402
 from fit_wires import auc  # noqa: E402
 
 import detector  # noqa: E402
@@ -99,11 +98,7 @@ def junctions(job):
 
 
 def collect(specs, jobs):
-    work = []
-    for spec in specs:
-        folder, _, start = spec.partition(":")
-        index = json.load(open(os.path.join(folder, "dataset.json")))["images"]
-        work += [(folder, e) for e in index[int(start or 0) :]]
+    work = images(specs)
     X, y, top, ids = [], [], [], []
     with Pool(jobs, initializer=_start) as pool:
         for k, (xs, ys, ts) in enumerate(pool.imap(junctions, work, chunksize=4)):
@@ -116,14 +111,9 @@ def collect(specs, jobs):
 
 
 def main(argv=None) -> int:
-    from sklearn.ensemble import HistGradientBoostingClassifier
     from sklearn.linear_model import LogisticRegression
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("folders", nargs="+", help="tangle-viz synth folders, FOLDER or FOLDER:START")
-    ap.add_argument("--out", default=tees.TREES_PATH)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0, help="which third of the images is held out")
+    ap = arguments(__doc__, tees.TREES_PATH)
     ap.add_argument("--save", help="also write the data as .npz here")
     args = ap.parse_args(argv)
     X, y, top, ids, n_images = collect(args.folders, args.jobs)
@@ -131,12 +121,9 @@ def main(argv=None) -> int:
         np.savez(args.save, X=X, y=y, top=top, ids=ids, features=np.array(tees.FEATURES))
 
     def fit(X, y):
-        monotone = [tees.MONOTONE.get(f, 0) for f in tees.FEATURES]
-        model = HistGradientBoostingClassifier(**MODEL, monotonic_cst=monotone, early_stopping=False, random_state=0)
-        return model.fit(X, y)
+        return boosted(X, y, tees.FEATURES, tees.MONOTONE)
 
-    held = np.random.default_rng(args.seed).permutation(ids.max() + 1)[: (ids.max() + 1) // 3]
-    test = np.isin(ids, held)
+    test = held_out(ids, args.seed)
     p = fit(X[~test], y[~test]).predict_proba(X[test])[:, 1]
     yt = y[test]
     print(
@@ -147,8 +134,7 @@ def main(argv=None) -> int:
         k = p >= t
         print(f"  P >= {t}: {int(yt[k].sum())} real kept of {int(yt.sum())}, {int((yt[k] == 0).sum())} false")
     model = fit(X, y)
-    data = export(model)
-    data["features"] = list(tees.FEATURES)
+    data = export(model, tees.FEATURES)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "trees.json")
         with open(path, "w") as fh:

@@ -282,43 +282,27 @@ class StrandsLogger(TraceLogger):
             )
         else:
             self.rec.log("strands/junctions/rejected", rr.Clear(recursive=False))
-        if bands:  # 3-way junctions whose widest arm holds two wires (detector/strands/bands.py)
-            self.rec.log(
-                "strands/junctions/bands",
-                rr.Points2D(
-                    [[b.x + 0.5, b.y + 0.5] for b in bands],
-                    colors=[(60, 255, 60) if b.kept else (150, 150, 150) for b in bands],
-                    radii=rr.Radius.ui_points(5.0),
-                    labels=[
-                        f"shared band: a crossing (colours swap sides: {b.swap:.2f}; "
-                        f"crossing_confidence {b.crossing_confidence:.2f})"
-                        if b.kept
-                        else f"shared band: {b.why}"
-                        for b in bands
-                    ],
-                    show_labels=False,
-                ),
-            )
-        else:
-            self.rec.log("strands/junctions/bands", rr.Clear(recursive=False))
-        if tees:  # 3-way junctions where the wire below is lost on one side (detector/strands/tees.py)
-            colors = [(60, 255, 60) if t.kept else (150, 150, 150) for t in tees]
-            self.rec.log(
-                "strands/junctions/tees",
-                rr.Points2D(
-                    [[t.x + 0.5, t.y + 0.5] for t in tees],
-                    colors=colors,
-                    radii=rr.Radius.ui_points(5.0),
-                    labels=[
-                        f"T-junction: a crossing, the wire below lost on one side (crossing_confidence "
-                        f"{t.crossing_confidence:.2f})"
-                        if t.kept
-                        else f"T-junction: {t.why}"
-                        for t in tees
-                    ],
-                    show_labels=False,
-                ),
-            )
+        # 3-way junctions whose widest arm holds two wires (detector/strands/bands.py)
+        self._verdicts(
+            "strands/junctions/bands",
+            bands,
+            lambda b: (
+                f"shared band: a crossing (colours swap sides: {b.swap:.2f}; "
+                f"crossing_confidence {b.crossing_confidence:.2f})"
+            ),
+            "shared band",
+        )
+        # 3-way junctions where the wire below is lost on one side (detector/strands/tees.py)
+        colors = self._verdicts(
+            "strands/junctions/tees",
+            tees,
+            lambda t: (
+                "T-junction: a crossing, the wire below lost on one side (crossing_confidence "
+                f"{t.crossing_confidence:.2f})"
+            ),
+            "T-junction",
+        )
+        if tees:
             self.rec.log(
                 "strands/junctions/tees/sought",
                 rr.LineStrips2D(
@@ -328,7 +312,26 @@ class StrandsLogger(TraceLogger):
                 ),
             )  # where the lost wire was looked for, beyond the wire that runs on
         else:
-            self.rec.log("strands/junctions/tees", rr.Clear(recursive=True))
+            self.rec.log("strands/junctions/tees/sought", rr.Clear(recursive=False))
+
+    def _verdicts(self, path, judged, kept_label, name):
+        """Points of judged junctions at `path`: green the kept (labelled by `kept_label`), grey the
+        others (labelled with why); cleared when there are none. Returns their colours."""
+        colors = [(60, 255, 60) if j.kept else (150, 150, 150) for j in judged]
+        if not judged:
+            self.rec.log(path, rr.Clear(recursive=False))
+            return colors
+        self.rec.log(
+            path,
+            rr.Points2D(
+                [[j.x + 0.5, j.y + 0.5] for j in judged],
+                colors=colors,
+                radii=rr.Radius.ui_points(5.0),
+                labels=[kept_label(j) if j.kept else f"{name}: {j.why}" for j in judged],
+                show_labels=False,
+            ),
+        )
+        return colors
 
     def on_cues(
         self,

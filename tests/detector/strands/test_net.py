@@ -279,7 +279,8 @@ def test_a_ropes_shadow_leaves_otsus_mask_and_the_crossing_beside_it_is_found(tm
     """The classic development set's image 35 (`synth --n 60 --seed 7`): a white rope and its soft
     shadow cross a green one on concrete; Otsu's mask (split 0.84: the network is asked) takes the
     shadow in, which joins the crossing to the floor. Without the shadow the crossing is found, and
-    the recording outlines what was dropped and says why."""
+    the recording outlines what was dropped and says why. (With the shadow left in, a
+    T-junction of the rope's skeleton finds it too: `strands.tees`, turned off here.)"""
     from tangle_viz.viz.rrdio import read_entities
     from tangle_viz.viz.stream import write_recording
 
@@ -290,15 +291,16 @@ def test_a_ropes_shadow_leaves_otsus_mask_and_the_crossing_beside_it_is_found(tm
     def found(res):
         return any(np.hypot(t.x - c["x"], t.y - c["y"]) < 20 for t in res.tangles)
 
+    no_tees = Params(strands_tee_confidence=1.01)
     sm = strand_mask(image, Params())
     assert sm.source == "otsu" and sm.shadow is not None and sm.shadow.mean() > 0.01
     path = tmp_path / "shadow.rrd"
-    assert found(write_recording(path, image, Params(), method="strands"))
+    assert found(write_recording(path, image, no_tees, method="strands"))
     ents = read_entities(path)
     assert "/strands/net_shadow" in ents
     assert "a wire's shadow" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
     monkeypatch.setattr(mask_module, "SHADOW_P", 0.0)  # no shadows
-    assert not found(detector.detect(image, Params()))
+    assert not found(detector.detect(image, no_tees))
 
 
 def test_the_floor_between_three_close_crossings_stays_open_in_the_networks_mask(monkeypatch):
