@@ -46,10 +46,14 @@ def recording_problem(path) -> str | None:
         return "empty file, not a recording"
     if head not in RRD_MAGIC:
         return "not a Rerun recording (.rrd)"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a file with no footer: "legacy format", scanned whole
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")  # a file with no footer: "legacy format", scanned whole
         try:
             recordings = rc.RrdReader(path).recordings()
         except (RuntimeError, OSError, ValueError) as e:
             return f"truncated or damaged recording ({' '.join(str(e).split())})"
+    if head == RRD_MAGIC[0] and any("no footer" in str(w.message) for w in said):
+        # a recording of this format ends with a footer once it is complete (`rec.disconnect()`);
+        # cut short between two messages, what is left reads as a whole
+        return "truncated or damaged recording (no footer: it was not written to the end)"
     return None if recordings else "holds no recording"

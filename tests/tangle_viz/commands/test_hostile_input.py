@@ -173,6 +173,22 @@ def test_view_refuses_what_is_no_recording(recording, tmp_path, content, words):
     one_line_error(run_cli("view", bad, "--web"), str(bad), words, code=1)
 
 
+def test_view_refuses_a_recording_cut_between_two_messages(recording, tmp_path):
+    """Cut inside a message's header, what is left reads as a whole recording, with no footer:
+    `view` served such a file (the half cut above landed there now and then)."""
+    import re
+
+    from tangle_viz.viz.rrdio import recording_problem
+
+    data = recording.read_bytes()
+    bad = tmp_path / "cut.rrd"
+    bad.write_bytes(data[: len(data) // 2])
+    cut_in = re.search(r"start (\d+)", recording_problem(bad))  # the message the half cut is in
+    if cut_in:  # its payload's start: its 16-byte header ends there
+        bad.write_bytes(data[: int(cut_in.group(1)) - 8])
+    one_line_error(run_cli("view", bad, "--web"), str(bad), "not written to the end", code=1)
+
+
 def test_view_on_localhost_serves_and_sigterm_exits_143(recording):
     """`--bind localhost` (rerun takes only addresses) serves; SIGTERM stops it with 143, as
     every command (it exited 0). The test waits for the URL line, not for a time."""
