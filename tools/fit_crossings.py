@@ -180,20 +180,25 @@ def main(argv=None) -> int:
             f"  P >= {t}: keeps {(p[yt == 1] >= t).mean():.1%} of the real, {(p[yt == 0] >= t).mean():.1%} of the "
             f"false (the logistic model: {(old[yt == 1] >= t).mean():.1%}, {(old[yt == 0] >= t).mean():.1%})"
         )
-    model = fit(X, y)
-    trees = export(model)
-    tmp = args.out + ".tmp"
+    write_trees(fit(X, y), X, crossing.FEATURES, args.out)
+    return 0
+
+
+def write_trees(model, X, features, out: str) -> None:
+    """The fitted trees written to `out` as `crossing.trees` reads them, once their walk gives
+    scikit-learn's own probabilities at every row of `X`."""
+    trees = export(model, features)
+    tmp = out + ".tmp"
     with open(tmp, "w") as fh:
         json.dump(trees, fh, separators=(",", ":"))
     crossing.trees.cache_clear()
-    walked = np.array([crossing.tree_logit(crossing.trees(tmp), x) for x in X])
+    walked = np.array([crossing.tree_logit(crossing.trees(tmp, tuple(features)), x) for x in X])
     gap = np.abs(1 / (1 + np.exp(-walked)) - model.predict_proba(X)[:, 1]).max()
     if gap > 1e-6:
         os.unlink(tmp)
         raise SystemExit(f"the exported trees differ from scikit-learn's by {gap:.2g}")
-    os.replace(tmp, args.out)
-    print(f"{len(trees['trees'])} trees of depth {trees['depth']} -> {args.out} (gap to scikit-learn {gap:.1g})")
-    return 0
+    os.replace(tmp, out)
+    print(f"{len(trees['trees'])} trees of depth {trees['depth']} -> {out} (gap to scikit-learn {gap:.1g})")
 
 
 if __name__ == "__main__":

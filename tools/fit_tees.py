@@ -15,9 +15,10 @@ training scenes, scored by image in three folds, ROC AUC 0.883 against 0.872 wit
 depth 3). Fitted on two thirds of the images and scored on the held-out third (ROC AUC, and how
 many real and false T-junctions a threshold keeps), then refitted on all and written as JSON
 (`--out`, by default `detector/strands/tee_trees.json`) in `strands.crossing`'s format, each
-tree's walk checked against scikit-learn's probabilities. It also prints how often the wire that
-runs on is the one on top at the real T-junctions, and fits `tees.TOP` there (a logistic model
-on `mid_margin`: is the crossing's middle the colour of the wire that runs on, or the stem's?).
+tree's walk checked against scikit-learn's probabilities (`fit_crossings.write_trees`). It also
+prints how often the wire that runs on is the one on top at the real T-junctions, and fits
+`tees.TOP` there (a logistic model on `mid_margin`: is the crossing's middle the colour of the
+wire that runs on, or the stem's?).
 
 The committed trees (issue 16, round 18) came from the scenes `tools/fit_crossings.py` uses (the
 wire network's training seeds, the scenes it was not trained on; never the measured sets):
@@ -30,7 +31,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from multiprocessing import Pool
 
 import cv2
@@ -38,11 +38,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from fit_crossings import arguments, boosted, export, held_out, images  # noqa: E402
+from fit_crossings import arguments, boosted, held_out, images, write_trees  # noqa: E402
 from fit_wires import auc  # noqa: E402
 
 import detector  # noqa: E402
-from detector.strands import crossing, tees  # noqa: E402
+from detector.strands import tees  # noqa: E402
 from detector.strands.method import working_px, working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
 from tangle_viz.evaluation import metrics  # noqa: E402
@@ -133,15 +133,7 @@ def main(argv=None) -> int:
     for t in (0.25, 0.4, 0.5):
         k = p >= t
         print(f"  P >= {t}: {int(yt[k].sum())} real kept of {int(yt.sum())}, {int((yt[k] == 0).sum())} false")
-    model = fit(X, y)
-    data = export(model, tees.FEATURES)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "trees.json")
-        with open(path, "w") as fh:
-            json.dump(data, fh)
-        walked = np.array([crossing.tree_logit(crossing.trees(path, tees.FEATURES), x) for x in X])
-    gap = float(np.abs(1 / (1 + np.exp(-walked)) - model.predict_proba(X)[:, 1]).max())
-    print(f"the walk against scikit-learn: largest gap in P {gap:.2e}")
+    write_trees(fit(X, y), X, tees.FEATURES, args.out)
     known = (y == 1) & (top >= 0)
     margin = X[known, list(tees.FEATURES).index("mid_margin")]
     on_top = LogisticRegression(C=1e4).fit(margin[:, None], top[known])
@@ -151,9 +143,6 @@ def main(argv=None) -> int:
         f"the wire that runs on is on top at {int(top[known].sum())} of {int(known.sum())} real T-junctions; "
         f"by mid_margin: TOP = ({a:.4f}, {b:.4f}), right at {int(said.sum())}"
     )
-    with open(args.out, "w") as fh:
-        json.dump(data, fh, separators=(",", ":"))
-    print(f"wrote {args.out}")
     return 0
 
 

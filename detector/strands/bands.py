@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from detector.strands.junctions import branch_ends
+from detector.strands.pixels import inside, lazy_lab, mean_inside
 
 WIDE = 1.3  # tube widths: the shared arm holds two wires
 MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
@@ -62,11 +62,12 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
     `WIDE` tube widths across, judged; `image` BGR uint8, `width` the median tube width, `prob`
     the wire network's P(wire) where it was asked: there both halves of the shared arm must be
     wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor, and a
-    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`); `lab`, a callable giving
-    the image in float32 CIE L*a*b*, when it is made already."""
+    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`); `lab`: a callable giving
+    the image in float32 CIE L*a*b* (`pixels.lazy_lab`), when the caller has one."""
     if params.strands_band_swap > 2.0 or width <= 0:
         return []
     lo, hi = int(FROM_TO[0] * width), int(FROM_TO[1] * width) + 1
+    lab = lazy_lab(image) if lab is None else lab
     out = []
     for c, at in enumerate(branch_ends(graph)):
         branches = [(graph.branches[bi], rev) for bi, rev in at]
@@ -87,23 +88,20 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
         (ws, shared, ds), (_, sa, da), (_, sb, db) = arms
         if ws < WIDE * width:
             continue
-        if lab is None:
-            lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB).astype(np.float32)
-        elif callable(lab):
-            lab = lab()
+        img = lab()
         n = np.array([-ds[1], ds[0]], np.float32)  # the shared arm's left
         if float(np.dot(da, n)) < float(np.dot(db, n)):  # a: the single arm on that side
             sa, sb, da, db = sb, sa, db, da
         halves = shared + n * ws / 4, shared - n * ws / 4
-        left, right = (_colour(lab, half) for half in halves)
-        ca, cb = _colour(lab, sa), _colour(lab, sb)
+        left, right = (mean_inside(img, half) for half in halves)
+        ca, cb = mean_inside(img, sa), mean_inside(img, sb)
         contrast = float(np.linalg.norm(ca - cb))
         kept_sides = np.linalg.norm(left - ca) + np.linalg.norm(right - cb)
         crossed = np.linalg.norm(left - cb) + np.linalg.norm(right - ca)
         swap = float(kept_sides - crossed) / max(contrast, 1.0)
         x, y = (float(v) for v in graph.cluster_centres[c])
         grid = np.mgrid[-3:4, -3:4].reshape(2, -1).T[:, ::-1] * (width / 9.0)
-        mid = _colour(lab, grid + (x, y))
+        mid = mean_inside(img, grid + (x, y))
         to_a, to_b = float(np.linalg.norm(mid - ca)), float(np.linalg.norm(mid - cb))
         over, under = (da, db) if to_a <= to_b else (db, da)
         net = None if prob is None else min(_median(prob, half) for half in halves)
@@ -132,23 +130,9 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
     return out
 
 
-def _at(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """The image's values at the points (x, y), rounded, that lie inside it."""
-    h, w = img.shape[:2]
-    p = np.round(pts).astype(np.int64)
-    p = p[(p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)]
-    return img[p[:, 1], p[:, 0]]
-
-
-def _colour(lab: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """The mean L*a*b* colour at the points inside the image (0 where none is)."""
-    v = _at(lab, pts)
-    return v.mean(axis=0) if len(v) else np.zeros(3, np.float32)
-
-
 def _median(img: np.ndarray, pts: np.ndarray) -> float:
     """The median of a one-channel image at the points inside it (0 where none is)."""
-    v = _at(img, pts)
+    v, _ = inside(img, pts)
     return float(np.median(v)) if len(v) else 0.0
 
 

@@ -48,6 +48,7 @@ import numpy as np
 
 from detector.common.small_arrays import median
 from detector.strands.combine import features as clipped_cues
+from detector.strands.pixels import at_all
 
 TREES_PATH = os.path.join(os.path.dirname(__file__), "crossing_trees.json")
 CUES = ("colour", "core_shading", "axis_profile", "edges", "shadow")  # the cues weighed (not "parmar")
@@ -97,8 +98,7 @@ def _float32(a: np.ndarray) -> np.ndarray:
 
 
 def _along(a: np.ndarray, pts) -> np.ndarray:
-    p = np.asarray(pts).round().astype(int)
-    return _float32(a[p[:, 1].clip(0, a.shape[0] - 1), p[:, 0].clip(0, a.shape[1] - 1)])
+    return _float32(at_all(a, pts)[0])
 
 
 def _median_along(a: np.ndarray, arm) -> float:

@@ -28,7 +28,6 @@ the seconds spent per stage (STAGES).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -46,6 +45,7 @@ from detector.strands.crossing import crossing_confidence, crossing_features, sc
 from detector.strands.cues import Images, all_cues, frame, parmar_binaries, parmar_box
 from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
+from detector.strands.pixels import lazy_lab
 from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
 from detector.strands.tees import tees
 from detector.strands.tracing import strands_of
@@ -404,7 +404,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
         prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
     cands, rejected = candidates(graph, radius_map, params)
     used = {c for cand in cands for c in cand.clusters}
-    lab = functools.cache(lambda: cv2.cvtColor(img, cv2.COLOR_BGR2LAB).astype(np.float32))
+    lab = lazy_lab(img)  # shared by the bands and the T-junctions, made where one needs it
     bands = shared_bands(img, graph, radius_map, width, used, params, sm.probability, lab=lab)
     near = [(c.x, c.y) for c in cands] + [(b.x, b.y) for b in bands if b.kept]
     prob = prob_map if prob_map is not None else sm.probability

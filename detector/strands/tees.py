@@ -37,6 +37,7 @@ import numpy as np
 
 from detector.strands import crossing
 from detector.strands.junctions import branch_ends, fit_strand, make_arms
+from detector.strands.pixels import at_all, inside, mean_inside
 
 TREES_PATH = os.path.join(os.path.dirname(__file__), "tee_trees.json")
 FEATURES = (
@@ -103,26 +104,6 @@ def trees(path: str = TREES_PATH) -> dict:
     return crossing.trees(path, FEATURES)
 
 
-def _at_all(img: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The image's values at every point (x, y), rounded (the nearest edge's outside), and which
-    points are inside."""
-    h, w = img.shape[:2]
-    p = np.round(pts).astype(np.int64)
-    ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
-    return img[p[:, 1].clip(0, h - 1), p[:, 0].clip(0, w - 1)], ok
-
-
-def _at(img: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, float]:
-    """The image's values at the points inside it, and their share of the points."""
-    v, ok = _at_all(img, pts)
-    return v[ok], float(ok.mean())
-
-
-def _mean(img: np.ndarray, pts: np.ndarray):
-    v, _ = _at(img, pts)
-    return v.mean(axis=0) if len(v) else np.zeros(img.shape[2:], np.float32)
-
-
 def _dist(a, b) -> float:
     return float(np.linalg.norm(a - b))
 
@@ -135,8 +116,8 @@ def _rim_step(gx, gy, line, radius, n) -> float:
         best = np.zeros(len(line), np.float32)
         for k in RIM:
             q = line + side * k * radius * n
-            vx, ok = _at_all(gx, q)
-            vy, _ = _at_all(gy, q)
+            vx, ok = at_all(gx, q)
+            vy, _ = at_all(gy, q)
             best = np.maximum(best, np.abs(vx * n[0] + vy * n[1]) * ok)
         steps.append(float(best.mean()))
     return min(steps)
@@ -197,16 +178,16 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
         beyond, stem = p0 - t[:, None] * s, p0 + t[:, None] * s
         n = np.array([-s[1], s[0]])
         off = rs + 0.75 * width
-        c_beyond, c_stem = _mean(img, beyond), _mean(img, stem)
-        floor_beyond = 0.5 * (_mean(img, beyond + off * n) + _mean(img, beyond - off * n))
-        floor_stem = 0.5 * (_mean(img, stem + off * n) + _mean(img, stem - off * n))
+        c_beyond, c_stem = mean_inside(img, beyond), mean_inside(img, stem)
+        floor_beyond = 0.5 * (mean_inside(img, beyond + off * n) + mean_inside(img, beyond - off * n))
+        floor_stem = 0.5 * (mean_inside(img, stem + off * n) + mean_inside(img, stem - off * n))
         top_pts = np.vstack([arms[i].points, arms[j].points])
-        c_top = _mean(img, top_pts)
+        c_top = mean_inside(img, top_pts)
         grid = np.mgrid[-2:3, -2:3].reshape(2, -1).T[:, ::-1] * (min(rt, rs) / 3.0)
-        c_mid = _mean(img, grid + p0)  # what shows where the two cross: the top wire's colour
+        c_mid = mean_inside(img, grid + p0)  # what shows where the two cross: the top wire's colour
 
-        b_mask, inside = _at(wire, beyond)
-        b_net, _ = _at(dense, beyond)
+        b_mask, share = inside(wire, beyond)
+        b_net, _ = inside(dense, beyond)
         r5, xi, yi = int(5 * width), int(p0[0]), int(p0[1])
         f = {
             "bend": bend,
@@ -223,13 +204,13 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
             "stem_through": _dist(c_stem, c_top),
             "beyond_mask": float(b_mask.mean()) if len(b_mask) else 0.0,
             "beyond_net": float(b_net.mean()) if len(b_net) else 0.0,
-            "stem_net": float(_at(pm, arms[k].points)[0].mean()),
+            "stem_net": float(inside(pm, arms[k].points)[0].mean()),
             "swap": (_dist(c_beyond, floor_beyond) - _dist(c_beyond, c_stem)) / max(_dist(c_stem, floor_stem), 1.0),
-            "through_net": float(_at(pm, top_pts)[0].mean()),
+            "through_net": float(inside(pm, top_pts)[0].mean()),
             "beyond_edge": _rim_step(gx, gy, beyond, rs, n),
             "stem_edge": _rim_step(gx, gy, stem, rs, n),
             "local_mask": float(wire[max(0, yi - r5) : yi + r5 + 1, max(0, xi - r5) : xi + r5 + 1].mean()),
-            "inside": inside,
+            "inside": share,
             **image,
         }
         f["edge_ratio"] = f["beyond_edge"] / max(f["stem_edge"], 1.0)
