@@ -277,18 +277,18 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
         if b.kept and b.crossing_confidence >= params.min_crossing_confidence:
             tangles.append(_tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, b.crossing_confidence))
             kept.append((None, None))
-    for t in g.tees:  # crossings whose wire below is lost on one side (`strands.tees`): no candidate, no cues
+    for n, t in enumerate(g.tees):  # crossings whose wire below is lost on one side (`strands.tees`): no cues
         if t.kept:
             tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
-            kept.append((None, None))
+            kept.append((("tee", n), 0 if t.runs_on_top else 1))  # traced: slot 0 the wire that runs on, 1 the stem
     one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)
     clock.lap("cues")
-    # candidate -> (tangle, strand on top); a band's tangle has no candidate and is not traced
+    # candidate (or ("tee", n)) -> (tangle, strand on top); a band's tangle is not traced
     overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order) if kept[j][0] is not None}
-    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace)
+    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, g.tees)
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)

@@ -97,6 +97,9 @@ class Tee:
     sought: tuple  # ((x0, y0), (x1, y1)): the stretch beyond the wire on top where the lost wire was sought
     runs_on_deg: float  # the direction of the wire that runs on through the junction, [0, 180)
     features: dict
+    cluster: int = -1  # the junction cluster (`Graph.cluster_centres`)
+    ports: tuple = ()  # (branch, from_end) of the arms: the two of the wire that runs on, then the stem
+    runs_on_top: bool = True  # the wire named on top is the one that runs on (else the stem)
 
 
 def trees(path: str = TREES_PATH) -> dict:
@@ -248,6 +251,9 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
                 (tuple(map(float, beyond[0])), tuple(map(float, beyond[-1]))),
                 runs_on,
                 f,
+                c,
+                tuple((arms[q].branch, bool(arms[q].from_end)) for q in (i, j, k)),
+                p_top >= 0.5,
             )
         )
     return _one_each(out, APART * width)

@@ -8,7 +8,11 @@ linked, and a strand is a maximal chain of branches joined by links:
   made by direction continuity links the two arms of each strand; the bridge between two 3-way
   junctions belongs to the crossing and to no strand. Candidates that were not reported (below
   `min_crossing_confidence`) are passed through the same way but leave no crossing;
-- at any other junction (a T, a rejected crossing), the branch ends are paired greedily by
+- at a reported T-junction (`strands.tees.Tee`: the wire below lost on one side), the two arms
+  of the wire that runs on are linked through its crossing, and the stem's strand has the
+  crossing at its end (or, where a gap join below carries it on past the wire on top, on that
+  gap);
+- at any other junction (a rejected crossing or T), the branch ends are paired greedily by
   direction continuity, straightest first, while they bend less than `strands_max_bend_deg`;
   the rest are strand ends;
 - a strand end that faces another across a short gap (the part of a lower tube an upper one
@@ -76,7 +80,7 @@ class Strand:
 @dataclass(frozen=True)
 class Tracing:
     strands: tuple[Strand, ...]
-    slots: dict  # candidate index -> (strand id of its strand 0, strand id of its strand 1)
+    slots: dict  # candidate index or ("tee", n) -> (strand id of its strand 0, strand id of its strand 1)
     gaps: tuple[tuple[float, float, float, float], ...] = ()  # (x0, y0, x1, y1) gaps jumped
 
 
@@ -108,17 +112,21 @@ def _pair_greedy(dirs: list[np.ndarray], max_bend_deg: float) -> list[tuple[int,
     return pairs
 
 
-def links(graph, cands, kept: dict, radius_map, width: float, params):
-    """The links between ports: {port: (port, crossing)} (symmetric), crossing = (candidate index,
-    strand 0/1) where a reported crossing is passed, else None; and the bridge branches (inside
-    crossings)."""
+def links(graph, cands, kept: dict, radius_map, width: float, params, tees=()):
+    """The links between ports: {port: (port, crossings)}, crossings = the (key, strand 0/1) of
+    the reported crossings passed on the way from one port to the other (key: a candidate index,
+    or ("tee", n) for `tees[n]`); the bridge branches (inside crossings); and the ports where a
+    strand ends at a reported T-junction's crossing: {port: (("tee", n), 1)}."""
     link: dict = {}
     inside: set[int] = set()
     in_cand: set[int] = set()
+    ends: dict = {}
 
-    def join(p, q, x):
-        link[p] = (q, x)
-        link[q] = (p, x)
+    def join(p, q, xs=()):
+        link[p] = (q, xs)
+        link[q] = (p, xs[::-1])
+
+    tee_at = {tees[key[1]].cluster: key for key in kept if isinstance(key, tuple) and key[0] == "tee"}
 
     between: dict = {}  # (cluster, cluster) -> branches joining them
     for bi, br in enumerate(graph.branches):
@@ -137,21 +145,28 @@ def links(graph, cands, kept: dict, radius_map, width: float, params):
             i, j = cand.strands[s].arms
             pi = (cand.arms[i].branch, int(cand.arms[i].from_end))
             pj = (cand.arms[j].branch, int(cand.arms[j].from_end))
-            join(pi, pj, (ci, s) if ci in kept else None)
+            join(pi, pj, ((ci, s),) if ci in kept else ())
     d0, d1 = params.strands_arm_from_widths * width, params.strands_arm_to_widths * width
     for c, at in enumerate(branch_ends(graph)):
         ports = [(bi, int(from_end)) for bi, from_end in at if bi not in inside]
         if c in in_cand or not ports:
             continue
+        if c in tee_at:
+            key = tee_at[c]
+            a, b, stem = ((bi, int(from_end)) for bi, from_end in tees[key[1]].ports)
+            join(a, b, ((key, 0),))
+            ends[stem] = (key, 1)
+            continue
         centre = graph.cluster_centres[c]
         arms = make_arms(graph, [(bi, bool(e)) for bi, e in ports], centre, radius_map, d0, d1, d1)
         for i, j in _pair_greedy([a.direction for a in arms], params.strands_max_bend_deg):
-            join(ports[i], ports[j], None)
-    return link, inside
+            join(ports[i], ports[j])
+    return link, inside, ends
 
 
-def _gap_joins(graph, link, inside, width: float):
-    """Join strand ends that face each other across a short gap; returns the gaps jumped."""
+def _gap_joins(graph, link, inside, width: float, ends: dict):
+    """Join strand ends that face each other across a short gap (a T-junction's crossing at an
+    end moves onto the gap); returns the gaps jumped."""
     free = []
     for bi, br in enumerate(graph.branches):
         if bi in inside or br.length < 3:
@@ -187,29 +202,32 @@ def _gap_joins(graph, link, inside, width: float):
         if a in used or b in used:
             continue
         used.update((a, b))
-        link[free[a][0]] = (free[b][0], None)
-        link[free[b][0]] = (free[a][0], None)
+        pa, pb = free[a][0], free[b][0]
+        xs = tuple(x for x in (ends.pop(pa, None), ends.pop(pb, None)) if x is not None)
+        link[pa] = (pb, xs)
+        link[pb] = (pa, xs[::-1])
         gaps.append((*free[a][1].tolist(), *free[b][1].tolist()))
     return gaps
 
 
-def _walk(link, first_port, stop_branch):
+def _walk(link, first_port, stop_branch, ends=None):
     """Items from `first_port` on: ('x', crossing) and ('b', branch, forward); and whether it
-    came back to `stop_branch` (a loop)."""
+    came back to `stop_branch` (a loop). A walk that stops at a port of `ends` has that crossing last."""
     items = []
     cur = first_port
     seen = {stop_branch}
     while cur in link:
-        (nb, ne), x = link[cur]
-        if x is not None:
-            items.append(("x", x))
+        (nb, ne), xs = link[cur]
+        items.extend(("x", x) for x in xs)
         if nb == stop_branch:
             return items, True
         if nb in seen:  # should not happen: links are one per port
-            break
+            return items, False
         seen.add(nb)
         items.append(("b", nb, ne == 0))
         cur = (nb, 1 - ne)
+    if ends and cur in ends:
+        items.append(("x", ends[cur]))
     return items, False
 
 
@@ -221,20 +239,23 @@ def _resample(pts: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1), s
 
 
-def trace_strands(graph, cands, kept: dict, radius_map, width: float, params) -> Tracing:
-    """Strands of a skeleton graph. `cands`: every crossing candidate; `kept`: candidate index ->
-    (tangle index, strand on top 0/1) for the reported ones."""
-    link, inside = links(graph, cands, kept, radius_map, width, params)
-    gaps = _gap_joins(graph, link, inside, width)
+def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, tees=()) -> Tracing:
+    """Strands of a skeleton graph. `cands`: every crossing candidate; `kept`: candidate index
+    (or ("tee", n) for `tees[n]`, a `strands.tees.Tee`) -> (tangle index, strand on top 0/1) for
+    the reported ones."""
+    link, inside, ends = links(graph, cands, kept, radius_map, width, params, tees)
+    gaps = _gap_joins(graph, link, inside, width, ends)
+    where = {ci: (c.x, c.y) for ci, c in enumerate(cands)}
+    where.update({key: (tees[key[1]].x, tees[key[1]].y) for key in kept if isinstance(key, tuple)})
     used: set[int] = set()
     raw = []
     for bi in range(len(graph.branches)):
         if bi in used or bi in inside:
             continue
-        fwd, closed = _walk(link, (bi, 1), bi)
+        fwd, closed = _walk(link, (bi, 1), bi, ends)
         items = [("b", bi, True)] + fwd
         if not closed:
-            back, _ = _walk(link, (bi, 0), bi)
+            back, _ = _walk(link, (bi, 0), bi, ends)
             items = [(it[0], it[1], not it[2]) if it[0] == "b" else it for it in reversed(back)] + items
         for it in items:
             if it[0] == "b":
@@ -248,9 +269,8 @@ def trace_strands(graph, cands, kept: dict, radius_map, width: float, params) ->
                 p = graph.branches[it[1]].path
                 pts.extend((p if it[2] else p[::-1]).astype(float).tolist())
             else:
-                ci, s = it[1]
                 marks.append((it[1], len(pts)))
-                pts.append([cands[ci].x, cands[ci].y])
+                pts.append(list(where[it[1][0]]))
         if closed and pts:
             pts.append(pts[0])
         arr = np.asarray(pts, float).reshape(-1, 2)
@@ -338,10 +358,10 @@ def analyse(strands, tangles=()) -> tuple:
     return tuple(groups)
 
 
-def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None):
+def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, tees=()):
     """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
     strands, groups). Emits the `strands` trace event."""
-    tracing = trace_strands(graph, cands, kept, radius_map, width, params)
+    tracing = trace_strands(graph, cands, kept, radius_map, width, params, tees)
     tangles = label_tangles(tangles, tracing, kept)
     groups = analyse(tracing.strands, tangles)
     if trace is not None:

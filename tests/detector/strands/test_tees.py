@@ -118,3 +118,60 @@ def test_the_recording_shows_each_tee_and_its_verdict(tmp_path):
     labels = ents["/strands/junctions/tees"][0]["Points2D:labels"]
     assert any("T-junction: the stem meets" in label for label in labels)
     assert "/strands/junctions/tees/sought" in ents
+
+
+def test_a_t_junctions_crossing_is_traced_on_both_strands():
+    result, (tee,) = _tees(_tee_scene(), Params(min_crossing_confidence=0.0, strands_tee_confidence=0.0))
+    (t,) = result.tangles
+    by_id = {s.id: s for s in result.strands}
+    top, stem = by_id[t.over_strand], by_id[t.under_strand]  # the blue wire runs on, on top
+    assert top.id != stem.id and top.crossings[0][:2] == (0, True) and len(top.crossings) == 1
+    assert abs(top.points[0, 1] - 250) < 6 and abs(top.points[-1, 1] - 230) < 6  # from left to right
+    # the red stem ends at the crossing, under: its first end (the one further left), arc 0
+    ((ti, over, arc),) = stem.crossings
+    assert (ti, over, arc) == (0, False, 0.0) and stem.length_px > 220
+    assert np.hypot(*(stem.points[0] - (tee.x, tee.y))) < 1 and stem.points[-1, 1] > 450
+    (group,) = result.groups
+    assert group.gauss == {top.id: "O0", stem.id: "U0"}
+
+
+def test_a_t_junctions_crossing_moves_onto_the_gap_where_the_stem_goes_on_past_the_top_wire():
+    from detector.strands.skeleton import build_graph, distance_to_background
+    from detector.strands.tracing import trace_strands
+
+    mask = np.zeros((200, 300), np.uint8)
+    cv2.line(mask, (20, 100), (280, 100), 1, 15)  # the wire on top
+    cv2.line(mask, (150, 190), (150, 100), 1, 9)  # the stem, from below up to it
+    cv2.line(mask, (150, 80), (150, 10), 1, 9)  # the wire below seen again past it, 20 px on
+    skel = np.zeros((200, 300), bool)
+    skel[100, 20:281] = skel[101:191, 150] = skel[10:81, 150] = True
+    graph = build_graph(skel)
+    (c,) = [i for i in range(len(graph.cluster_centres)) if graph.degree(i) == 3]
+    at = {}  # the junction's three branches: which end of each lies at it
+    for bi, b in enumerate(graph.branches):
+        for from_end, end in ((False, b.start), (True, b.end)):
+            if end == c:
+                at[bi] = from_end
+    (stem,) = [bi for bi in at if graph.branches[bi].path[:, 0].min() == 150]
+    left, right = sorted((bi for bi in at if bi != stem), key=lambda bi: graph.branches[bi].path[:, 0].min())
+    tee = tees.Tee(
+        150.0,
+        100.0,
+        True,
+        "",
+        0.0,
+        90.0,
+        0.9,
+        0.8,
+        ((0, 0), (1, 1)),
+        0.0,
+        {},
+        c,
+        ((left, at[left]), (right, at[right]), (stem, at[stem])),
+    )
+    tr = trace_strands(graph, [], {("tee", 0): (0, 0)}, distance_to_background(mask > 0), 9.0, Params(), [tee])
+    by_len = sorted(tr.strands, key=lambda s: s.length_px)
+    below, top = by_len
+    assert [x[:2] for x in top.crossings] == [(0, True)] and [x[:2] for x in below.crossings] == [(0, False)]
+    assert 80 < below.crossings[0][2] < 100 and below.length_px > 170  # joined across the gap, the crossing on it
+    assert tr.slots == {("tee", 0): (top.id, below.id)} and len(tr.gaps) == 1
