@@ -15,7 +15,8 @@ makes such floors:
 
 plus a cast shadow across the floor (an off-frame object: a soft dark polygon), and
 *distractors* painted on the floor that are not wires: blobs (solid, shaded ellipses of a
-wire's size and colour) and printed thin lines (1-3 px, straight or curved, some crossing).
+wire's size and colour) and printed lines (OpenCV's anti-aliased thickness 1-3: 1.3-5.4 px of
+colour across, the widest as wide as the thinnest wires; straight or curved, some crossing).
 
 scikit-image is an optional extra (``pip install 'tangle-viz[photos]'``); `available()` says
 whether it is installed. Everything is drawn from the `rng` given, so a seed gives the same
@@ -272,7 +273,8 @@ def distractors(rng, img: np.ndarray, size, wire_rgbs=()) -> tuple[np.ndarray, d
     """Paint blobs and printed thin lines on the floor `img` (float32 BGR, in place and returned).
 
     Blobs are solid shaded ellipses 14-90 px across, aspect up to 3, some in a wire's colour
-    (`wire_rgbs`, RGB); lines are 1-3 px wide, straight or gently curved, dark or coloured.
+    (`wire_rgbs`, RGB); lines are drawn 1-3 px thick (anti-aliased: 1.3, 3.4 and 5.4 px of colour
+    across), straight or gently curved, dark or coloured.
     """
     w, h = size
     scale = w / 640.0
