@@ -55,6 +55,12 @@ class SharedBand:
     under_angle_deg: float
     confidence: float  # P(the wire named on top is on top): the junction's colour against the two
     crossing_confidence: float  # P(a real crossing): by the floor, plain or busy
+    cluster: int = -1  # the junction cluster (`Graph.cluster_centres`)
+    # (branch, from_end) of the single arm that runs on most nearly straight into the shared arm,
+    # of the shared arm, and of the other single arm (`strands.tracing`: the strand through the
+    # first two passes the crossing, the other ends there)
+    ports: tuple = ()
+    through_on_top: bool = True  # the wire of the first single arm is the one named on top
 
 
 def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=None) -> list[SharedBand]:
@@ -74,24 +80,24 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
         if c in used or len(at) != 3 or any(b.start == b.end for b, _ in branches):
             continue
         arms = []
-        for b, rev in branches:
+        for (b, rev), (bi, _) in zip(branches, at):
             path = (b.path[::-1] if rev else b.path).astype(np.float32)
             if len(path) < lo + 3:
                 break
             seg = path[lo:hi]
             wide = 2.0 * float(np.median(radius_map[seg[:, 1].astype(int), seg[:, 0].astype(int)]))
             d = seg[-1] - path[0]
-            arms.append((wide, seg, d / max(float(np.hypot(*d)), 1e-6)))
+            arms.append((wide, seg, d / max(float(np.hypot(*d)), 1e-6), (bi, bool(rev))))
         if len(arms) != 3:
             continue
         arms.sort(key=lambda a: -a[0])
-        (ws, shared, ds), (_, sa, da), (_, sb, db) = arms
+        (ws, shared, ds, ps), (_, sa, da, pa), (_, sb, db, pb) = arms
         if ws < WIDE * width:
             continue
         img = lab()
         n = np.array([-ds[1], ds[0]], np.float32)  # the shared arm's left
         if float(np.dot(da, n)) < float(np.dot(db, n)):  # a: the single arm on that side
-            sa, sb, da, db = sb, sa, db, da
+            sa, sb, da, db, pa, pb = sb, sa, db, da, pb, pa
         halves = shared + n * ws / 4, shared - n * ws / 4
         left, right = (mean_inside(img, half) for half in halves)
         ca, cb = mean_inside(img, sa), mean_inside(img, sb)
@@ -104,6 +110,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
         mid = mean_inside(img, grid + (x, y))
         to_a, to_b = float(np.linalg.norm(mid - ca)), float(np.linalg.norm(mid - cb))
         over, under = (da, db) if to_a <= to_b else (db, da)
+        a_on = float(np.dot(da, ds)) <= float(np.dot(db, ds))  # a runs on into the shared arm
         net = None if prob is None else min(_median(prob, half) for half in halves)
         if contrast < MIN_CONTRAST:
             why = f"the two wires' colours are alike (L*a*b* distance {contrast:.0f} < {MIN_CONTRAST:g}): cannot tell"
@@ -125,6 +132,9 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
                 _angle(under),
                 0.5 + 0.5 * abs(to_b - to_a) / max(to_a + to_b, 1e-6),
                 BAND_CROSSING_CONFIDENCE if prob is None else BAND_CROSSING_CONFIDENCE_BUSY,
+                c,
+                (pa, ps, pb) if a_on else (pb, ps, pa),
+                a_on == (to_a <= to_b),
             )
         )
     return out

@@ -273,22 +273,23 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
             angles = [cand.strands[k].angle_deg(cand.u[k]) for k in (0, 1)]
             tangles.append(_tangle(cand.x, cand.y, max(p_a, 1.0 - p_a), angles[over], angles[1 - over], pc))
             kept.append((i, over))
-    for b in g.bands:  # crossings inside a band two wires share (`strands.bands`): no candidate, no cues
-        if b.kept and b.crossing_confidence >= params.min_crossing_confidence:
-            tangles.append(_tangle(b.x, b.y, b.confidence, b.over_angle_deg, b.under_angle_deg, b.crossing_confidence))
-            kept.append((None, None))
-    for n, t in enumerate(g.tees):  # crossings whose wire below is lost on one side (`strands.tees`): no cues
-        if t.kept:
+    # crossings at a 3-way junction, no cues: inside a band two wires share (`strands.bands`), or
+    # where the wire below is lost on one side (`strands.tees`); traced with slot 0 the wire that
+    # runs on through the junction, slot 1 the one that ends there (`strands.tracing.links`)
+    threes = {("band", n): b for n, b in enumerate(g.bands) if b.kept}
+    threes.update({("tee", n): t for n, t in enumerate(g.tees) if t.kept})
+    for key, t in threes.items():
+        if t.crossing_confidence >= params.min_crossing_confidence:
             tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
-            kept.append((("tee", n), 0 if t.runs_on_top else 1))  # traced: slot 0 the wire that runs on, 1 the stem
+            kept.append((key, 0 if t.through_on_top else 1))
     one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)
     clock.lap("cues")
-    # candidate (or ("tee", n)) -> (tangle, strand on top); a band's tangle is not traced
-    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order) if kept[j][0] is not None}
-    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, g.tees)
+    # candidate (or the key of `threes`) -> (tangle, strand on top)
+    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}
+    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes)
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)

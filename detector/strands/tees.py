@@ -99,7 +99,7 @@ class Tee:
     features: dict
     cluster: int = -1  # the junction cluster (`Graph.cluster_centres`)
     ports: tuple = ()  # (branch, from_end) of the arms: the two of the wire that runs on, then the stem
-    runs_on_top: bool = True  # the wire named on top is the one that runs on (else the stem)
+    through_on_top: bool = True  # the wire named on top is the one that runs on (else the stem)
 
 
 def trees(path: str = TREES_PATH) -> dict:

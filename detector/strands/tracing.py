@@ -8,10 +8,11 @@ linked, and a strand is a maximal chain of branches joined by links:
   made by direction continuity links the two arms of each strand; the bridge between two 3-way
   junctions belongs to the crossing and to no strand. Candidates that were not reported (below
   `min_crossing_confidence`) are passed through the same way but leave no crossing;
-- at a reported T-junction (`strands.tees.Tee`: the wire below lost on one side), the two arms
-  of the wire that runs on are linked through its crossing, and the stem's strand has the
-  crossing at its end (or, where a gap join below carries it on past the wire on top, on that
-  gap);
+- at a crossing reported at a 3-way junction (`strands.tees.Tee`: the wire below lost on one
+  side; `strands.bands.SharedBand`: two wires merged into one band), the two arms that run on
+  through it are linked through its crossing, and the strand of the third arm (the T's stem, the
+  band's other wire) has the crossing at its end (or, where a gap join below carries it on past
+  the wire on top, on that gap);
 - at any other junction (a rejected crossing or T), the branch ends are paired greedily by
   direction continuity, straightest first, while they bend less than `strands_max_bend_deg`;
   the rest are strand ends;
@@ -80,7 +81,7 @@ class Strand:
 @dataclass(frozen=True)
 class Tracing:
     strands: tuple[Strand, ...]
-    slots: dict  # candidate index or ("tee", n) -> (strand id of its strand 0, strand id of its strand 1)
+    slots: dict  # candidate index or a 3-way junction's key -> (strand id of its strand 0, of its strand 1)
     gaps: tuple[tuple[float, float, float, float], ...] = ()  # (x0, y0, x1, y1) gaps jumped
 
 
@@ -112,11 +113,12 @@ def _pair_greedy(dirs: list[np.ndarray], max_bend_deg: float) -> list[tuple[int,
     return pairs
 
 
-def links(graph, cands, kept: dict, radius_map, width: float, params, tees=()):
+def links(graph, cands, kept: dict, radius_map, width: float, params, threes=None):
     """The links between ports: {port: (port, crossings)}, crossings = the (key, strand 0/1) of
     the reported crossings passed on the way from one port to the other (key: a candidate index,
-    or ("tee", n) for `tees[n]`); the bridge branches (inside crossings); and the ports where a
-    strand ends at a reported T-junction's crossing: {port: (("tee", n), 1)}."""
+    or a key of `threes`: the crossings at 3-way junctions, each with its `cluster` and `ports`);
+    the bridge branches (inside crossings); and the ports where a strand ends at a crossing:
+    {port: (key, 1)}."""
     link: dict = {}
     inside: set[int] = set()
     in_cand: set[int] = set()
@@ -126,7 +128,7 @@ def links(graph, cands, kept: dict, radius_map, width: float, params, tees=()):
         link[p] = (q, xs)
         link[q] = (p, xs[::-1])
 
-    tee_at = {tees[key[1]].cluster: key for key in kept if isinstance(key, tuple) and key[0] == "tee"}
+    three_at = {threes[key].cluster: key for key in kept if threes and key in threes}
 
     between: dict = {}  # (cluster, cluster) -> branches joining them
     for bi, br in enumerate(graph.branches):
@@ -151,11 +153,11 @@ def links(graph, cands, kept: dict, radius_map, width: float, params, tees=()):
         ports = [(bi, int(from_end)) for bi, from_end in at if bi not in inside]
         if c in in_cand or not ports:
             continue
-        if c in tee_at:
-            key = tee_at[c]
-            a, b, stem = ((bi, int(from_end)) for bi, from_end in tees[key[1]].ports)
+        if c in three_at:
+            key = three_at[c]
+            a, b, end = ((bi, int(from_end)) for bi, from_end in threes[key].ports)
             join(a, b, ((key, 0),))
-            ends[stem] = (key, 1)
+            ends[end] = (key, 1)
             continue
         centre = graph.cluster_centres[c]
         arms = make_arms(graph, [(bi, bool(e)) for bi, e in ports], centre, radius_map, d0, d1, d1)
@@ -239,14 +241,14 @@ def _resample(pts: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1), s
 
 
-def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, tees=()) -> Tracing:
-    """Strands of a skeleton graph. `cands`: every crossing candidate; `kept`: candidate index
-    (or ("tee", n) for `tees[n]`, a `strands.tees.Tee`) -> (tangle index, strand on top 0/1) for
-    the reported ones."""
-    link, inside, ends = links(graph, cands, kept, radius_map, width, params, tees)
+def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, threes=None) -> Tracing:
+    """Strands of a skeleton graph. `cands`: every crossing candidate; `threes`: the crossings
+    found at 3-way junctions (`strands.tees.Tee`, `strands.bands.SharedBand`) by key; `kept`:
+    candidate index or key -> (tangle index, strand on top 0/1) for the reported ones."""
+    link, inside, ends = links(graph, cands, kept, radius_map, width, params, threes)
     gaps = _gap_joins(graph, link, inside, width, ends)
     where = {ci: (c.x, c.y) for ci, c in enumerate(cands)}
-    where.update({key: (tees[key[1]].x, tees[key[1]].y) for key in kept if isinstance(key, tuple)})
+    where.update({key: (t.x, t.y) for key, t in (threes or {}).items()})
     used: set[int] = set()
     raw = []
     for bi in range(len(graph.branches)):
@@ -358,10 +360,10 @@ def analyse(strands, tangles=()) -> tuple:
     return tuple(groups)
 
 
-def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, tees=()):
+def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, threes=None):
     """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
     strands, groups). Emits the `strands` trace event."""
-    tracing = trace_strands(graph, cands, kept, radius_map, width, params, tees)
+    tracing = trace_strands(graph, cands, kept, radius_map, width, params, threes)
     tangles = label_tangles(tangles, tracing, kept)
     groups = analyse(tracing.strands, tangles)
     if trace is not None:

@@ -1,5 +1,7 @@
 """Crossings inside a band two wires share (detector/strands/bands.py)."""
 
+import math
+
 import cv2
 import numpy as np
 
@@ -67,3 +69,20 @@ def test_the_recording_shows_each_shared_band_and_its_verdict(tmp_path):
     ents = read_entities(path)
     labels = ents["/strands/junctions/bands"][0]["Points2D:labels"]
     assert any("touch, not cross" in label for label in labels)
+
+
+def test_a_shared_bands_crossing_is_traced_on_both_wires():
+    r = detector.detect(_shared_band(True))
+    (t,) = r.tangles
+    by_id = {s.id: s for s in r.strands}
+    assert t.over_strand is not None and t.under_strand is not None and t.over_strand != t.under_strand
+    on, ending = sorted((by_id[t.over_strand], by_id[t.under_strand]), key=lambda s: -s.length_px)
+    assert on.points[:, 1].max() > 450 and on.points[:, 1].min() < 40  # from the top on down the band
+    ((ti, over, arc),) = ending.crossings  # the other wire's strand ends at the crossing
+    assert ti == 0 and over == (ending.id == t.over_strand) and min(arc, ending.length_px - arc) < 1e-6
+    assert min(np.hypot(*(ending.points[[0, -1]] - (t.x, t.y)).T)) < 1
+    # the strand named on top leaves the crossing upwards in the direction named on top
+    top = by_id[t.over_strand].points
+    far = top[np.argmin(np.abs(np.hypot(*(top - (t.x, t.y)).T) - 80) + 1000 * (top[:, 1] > t.y))]
+    d = math.degrees(math.atan2(far[1] - t.y, far[0] - t.x)) % 180.0
+    assert min(abs(d - t.over_angle_deg), 180 - abs(d - t.over_angle_deg)) < 12

@@ -169,7 +169,9 @@ def test_a_t_junctions_crossing_moves_onto_the_gap_where_the_stem_goes_on_past_t
         c,
         ((left, at[left]), (right, at[right]), (stem, at[stem])),
     )
-    tr = trace_strands(graph, [], {("tee", 0): (0, 0)}, distance_to_background(mask > 0), 9.0, Params(), [tee])
+    tr = trace_strands(
+        graph, [], {("tee", 0): (0, 0)}, distance_to_background(mask > 0), 9.0, Params(), {("tee", 0): tee}
+    )
     by_len = sorted(tr.strands, key=lambda s: s.length_px)
     below, top = by_len
     assert [x[:2] for x in top.crossings] == [(0, True)] and [x[:2] for x in below.crossings] == [(0, False)]
