@@ -167,8 +167,8 @@ def links(graph, cands, kept: dict, radius_map, width: float, params, threes=Non
 
 
 def _gap_joins(graph, link, inside, width: float, ends: dict):
-    """Join strand ends that face each other across a short gap (a T-junction's crossing at an
-    end moves onto the gap); returns the gaps jumped."""
+    """Join strand ends that face each other across a short gap (a crossing at such an end, of
+    `ends`, moves onto the gap); returns the gaps jumped."""
     free = []
     for bi, br in enumerate(graph.branches):
         if bi in inside or br.length < 3:
