@@ -57,7 +57,6 @@ _NONE = {
     "baseline": -100.0,
     "depth": 0,
 }
-GATES = ("its straightest arms bend", "the stem meets", "tube widths from a crossing candidate")
 
 
 def _start():
@@ -84,7 +83,7 @@ def junctions(job):
     matched = {m.truth for m in metrics.match([tuple(p) for p in at], [tuple(p) for p in found], radius)}
     X, y, top = [], [], []
     for t in rec.of("junctions")[0]["tees"]:
-        if any(g in t.why for g in GATES):
+        if not t.judged:  # failed a geometric test: the trees never see it
             continue
         d = np.hypot(at[:, 0] - t.x, at[:, 1] - t.y) if len(at) else np.array([np.inf])
         k = int(np.argmin(d))

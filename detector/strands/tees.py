@@ -100,6 +100,7 @@ class Tee:
     cluster: int = -1  # the junction cluster (`Graph.cluster_centres`)
     ports: tuple = ()  # (branch, from_end) of the arms: the two of the wire that runs on, then the stem
     through_on_top: bool = True  # the wire named on top is the one that runs on (else the stem)
+    judged: bool = True  # it passed the geometric tests (bend, angle, apart): P(real crossing) decided
 
 
 def trees(path: str = TREES_PATH) -> dict:
@@ -254,6 +255,7 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
                 c,
                 tuple((arms[q].branch, bool(arms[q].from_end)) for q in (i, j, k)),
                 p_top >= 0.5,
+                not (bend > params.strands_max_bend_deg or angle < params.strands_min_angle_deg or gap < APART),
             )
         )
     return _one_each(out, APART * width)

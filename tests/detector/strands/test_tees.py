@@ -177,3 +177,12 @@ def test_a_t_junctions_crossing_moves_onto_the_gap_where_the_stem_goes_on_past_t
     assert [x[:2] for x in top.crossings] == [(0, True)] and [x[:2] for x in below.crossings] == [(0, False)]
     assert 80 < below.crossings[0][2] < 100 and below.length_px > 170  # joined across the gap, the crossing on it
     assert tr.slots == {("tee", 0): (top.id, below.id)} and len(tr.gaps) == 1
+
+
+def test_only_a_t_junction_that_passes_the_geometric_tests_is_judged():
+    _, (tee,) = _tees(_tee_scene(), Params(strands_max_bend_deg=2.0))
+    assert not tee.judged
+    _, (tee,) = _tees(_tee_scene(), Params(strands_min_angle_deg=89.0))
+    assert not tee.judged
+    _, (tee,) = _tees(_tee_scene(), Params(min_crossing_confidence=1.0, strands_tee_confidence=0.0))
+    assert tee.judged and not tee.kept  # judged, and not likely enough
