@@ -24,7 +24,9 @@ def pause_point(done: int, env: str = ENV) -> None:
     count, _, ready = spec.partition(":")
     if done != int(count):
         return
-    Path(ready).write_text(str(os.getpid()))
+    part = Path(f"{ready}.{os.getpid()}.part")  # then renamed: a test never reads the file half written
+    part.write_text(str(os.getpid()))
+    os.replace(part, ready)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and os.path.exists(ready):  # signal handlers run here
         time.sleep(0.01)
