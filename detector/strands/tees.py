@@ -227,18 +227,19 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
         runs_on, stem_deg = through.angle_deg(0.0), _angle(s)
         over, under = (runs_on, stem_deg) if p_top >= 0.5 else (stem_deg, runs_on)
         gap = float(np.hypot(*(near - (x, y)).T).min()) / width if len(near) else math.inf
-        if bend > params.strands_max_bend_deg:
+        if bend > params.strands_max_bend_deg:  # the geometric tests: no P(real crossing) decides
             why = f"its straightest arms bend {bend:.0f} deg > {params.strands_max_bend_deg:g}: no wire runs on"
         elif angle < params.strands_min_angle_deg:
             why = f"the stem meets the wire that runs on at {angle:.0f} deg < {params.strands_min_angle_deg:g}"
         elif gap < APART:
             why = f"{gap:.1f} tube widths from a crossing candidate (< {APART:g}): that crossing again"
-        elif pc < params.strands_tee_confidence:
-            why = f"P(real crossing) = {pc:.2f}: below strands_tee_confidence ({params.strands_tee_confidence:g})"
-        elif pc < params.min_crossing_confidence:
-            why = f"P(real crossing) = {pc:.2f}: below min_crossing_confidence"
         else:
             why = ""
+        judged = not why
+        if judged and pc < params.strands_tee_confidence:
+            why = f"P(real crossing) = {pc:.2f}: below strands_tee_confidence ({params.strands_tee_confidence:g})"
+        elif judged and pc < params.min_crossing_confidence:
+            why = f"P(real crossing) = {pc:.2f}: below min_crossing_confidence"
         out.append(
             Tee(
                 x,
@@ -255,7 +256,7 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
                 c,
                 tuple((arms[q].branch, bool(arms[q].from_end)) for q in (i, j, k)),
                 p_top >= 0.5,
-                not (bend > params.strands_max_bend_deg or angle < params.strands_min_angle_deg or gap < APART),
+                judged,
             )
         )
     return _one_each(out, APART * width)
