@@ -161,8 +161,12 @@ def held_out(ids: np.ndarray, seed: int) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    args = arguments(__doc__, crossing.TREES_PATH).parse_args(argv)
+    ap = arguments(__doc__, crossing.TREES_PATH)
+    ap.add_argument("--save", help="also write the data as .npz here")
+    args = ap.parse_args(argv)
     X, y, ids, n_images = collect(args.folders, args.jobs)
+    if args.save:
+        np.savez(args.save, X=X, y=y, ids=ids, features=np.array(crossing.FEATURES))
 
     def fit(X, y):
         return boosted(X, y, crossing.FEATURES, MONOTONE)
