@@ -87,14 +87,14 @@ class StrandMask:
 
 
 def background(image: np.ndarray) -> np.ndarray:
-    """The image without its wires: a median over windows 40 % of the image's shorter side
-    (far wider than a wire, so that wires stay a minority in every window, even at a
-    crossing), computed at quarter resolution and scaled back up."""
+    """The image without its wires, in OpenCV's 8-bit Lab: a median over windows 40 % of the
+    image's shorter side (far wider than a wire, so that wires stay a minority in every window,
+    even at a crossing), computed at quarter resolution, converted there, and scaled back up."""
     h, w = image.shape[:2]
     f = 0.25 if min(h, w) >= 64 else 1.0
     small = quarter(image) if f < 1 else image
     k = max(3, int(min(small.shape[:2]) * 0.4) | 1)
-    bg = cv2.medianBlur(small, min(k, 255))
+    bg = cv2.cvtColor(cv2.medianBlur(small, min(k, 255)), cv2.COLOR_BGR2LAB)
     return cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR) if f < 1 else bg
 
 
@@ -110,11 +110,12 @@ def foreground_score(image: np.ndarray, lab=None, ws=DEFAULT, floor=None) -> np.
     is slow at sums over an axis of three. `floor`: the image's `background`, if made already."""
     bg = background(image) if floor is None else floor
     if ws.lib is not None:
-        (ia, la), (ib, lb) = lab if lab is not None else lab_table(image, ws), lab_table(bg, ws)
+        ia, la = lab if lab is not None else lab_table(image, ws)
         score = np.empty(image.shape[:2], np.float32)
-        ws.lib.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), score.size, score)
+        n = score.size
+        ws.lib.foreground_distance_indexed(ia, la, len(la), np.zeros(0, np.uint16), bg.reshape(n, 3), n, n, score)
     else:
-        score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), cv2.cvtColor(bg, cv2.COLOR_BGR2LAB))
+        score = _distance_numpy(cv2.cvtColor(image, cv2.COLOR_BGR2LAB), bg)
     out = cv2.GaussianBlur(score, (0, 0), 1.0)
     return np.clip(out, 0, 255, out=out).astype(np.uint8)
 
@@ -204,11 +205,11 @@ def missing_wires(net: np.ndarray, otsu: np.ndarray, min_area_px: int) -> np.nda
 
 
 def shadows(image: np.ndarray, probability: np.ndarray, floor=None) -> np.ndarray:
-    """bool HxW: where `image` (BGR uint8) is darker than its background estimate (`floor`, made
-    here if not given) in the same colour (`SHADOW_DARKER`, `SHADOW_CHROMA`) and the network's
+    """bool HxW: where `image` (BGR uint8) is darker than its background estimate (`floor`, Lab,
+    made here if not given) in the same colour (`SHADOW_DARKER`, `SHADOW_CHROMA`) and the network's
     P(wire) is under `SHADOW_P`."""
     lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
-    floor = cv2.cvtColor(background(image) if floor is None else floor, cv2.COLOR_BGR2LAB)
+    floor = background(image) if floor is None else floor
     d = [cv2.subtract(p, q, dtype=cv2.CV_16S) for p, q in zip(cv2.split(lab), cv2.split(floor))]
     chroma = np.abs(d[1]) + np.abs(d[2])
     return (d[0] < -SHADOW_DARKER) & (chroma < SHADOW_CHROMA) & (probability < SHADOW_P)

@@ -139,7 +139,7 @@ def test_lab_tables_hold_what_converting_every_pixel_gives():
     rng = np.random.default_rng(3)
     noise = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)  # too many colours for a table
     images = [noise, np.full((7, 9, 3), 77, np.uint8)] + list(_scenes())
-    images += [strands_mask.background(img) for img in _scenes()]
+    images += [cv2.resize(img, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA) for img in _scenes()]
     for img in images:
         index, table = color.lab_table(img)
         if not len(index):  # every pixel its own row
@@ -156,13 +156,28 @@ def test_foreground_distance_matches_numpy():
         (rng.integers(0, 256, (31, 45, 3), dtype=np.uint8), rng.integers(0, 256, (31, 45, 3), dtype=np.uint8))
         for _ in range(20)
     ]
-    pairs += [(img, strands_mask.background(img)) for img in _scenes()]
     for a, b in pairs:
         (ia, la), (ib, lb) = color.lab_table(a), color.lab_table(b)
         got = np.empty(a.shape[:2], np.float32)
         workspace.COMPILED.foreground_distance_indexed(ia, la, len(la), ib, lb, len(lb), got.size, got)
         want = strands_mask._distance_numpy(cv2.cvtColor(a, cv2.COLOR_BGR2LAB), cv2.cvtColor(b, cv2.COLOR_BGR2LAB))
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    # as the mask stage calls it: the image by its table, its background estimate (Lab) whole
+    for img in _scenes():
+        (ia, la), floor = color.lab_table(img), strands_mask.background(img)
+        n = floor.shape[0] * floor.shape[1]
+        got = np.empty(img.shape[:2], np.float32)
+        workspace.COMPILED.foreground_distance_indexed(ia, la, len(la), np.zeros(0, np.uint16), floor.reshape(n, 3), n, n, got)
+        want = strands_mask._distance_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2LAB), floor)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+@needs_native
+def test_foreground_score_is_the_numpy_codes():
+    for img in _scenes():
+        fast = strands_mask.foreground_score(img)
+        assert np.array_equal(fast, strands_mask.foreground_score(img, ws=workspace.Workspace(native=False)))
+        assert fast.max() > 3 * np.median(fast)  # the wires stand out
 
 
 @needs_native

@@ -45,16 +45,17 @@ def test_a_drawn_crossing_on_a_checkerboard_is_found_with_its_strand_on_top():
 
 
 def test_a_drawn_crossing_on_a_photograph_is_found():
-    # by the wire network's mask: in Otsu's the tubes merge with the cup's regions and are dropped with them
+    # by the wire network's mask: the one crossing and nothing else; in Otsu's, the cup's regions
+    # pass with the tubes and give a false crossing
     pytest.importorskip("skimage")
     photo = backgrounds.load_photo("coffee")
     bg = backgrounds.cv2.resize(photo, (640, 480)).astype(np.float32)
     scene = draw.x_crossing(background=bg, widths=(14.0, 14.0), colors=((40, 40, 210), (210, 120, 30)))
     res = detector.detect(scene.image)
     c = scene.crossings[0]
-    assert any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in res.tangles)
+    assert len(res.tangles) == 1 and np.hypot(res.tangles[0].x - c.x, res.tangles[0].y - c.y) < 20
     otsu = detector.detect(scene.image, Params(strands_wire_mask="otsu"))
-    assert not any(np.hypot(t.x - c.x, t.y - c.y) < 20 for t in otsu.tangles)
+    assert any(np.hypot(t.x - c.x, t.y - c.y) > 40 for t in otsu.tangles)
 
 
 @pytest.mark.xfail(
