@@ -113,7 +113,7 @@ _MAX_COLOURS = 16384  # a table of twice as many 8-byte slots: 256 KB; indices f
 
 def lab_table(image: np.ndarray, ws=DEFAULT) -> tuple[np.ndarray, np.ndarray] | None:
     """(index, table): pixel i's Lab colour (OpenCV's 8-bit Lab) is table[index[i]]. A photo
-    has far fewer colours than pixels (a few thousand in 300,000, its background estimate a
+    has far fewer colours than pixels (a few thousand in 300,000, a smooth image a
     few hundred): each distinct colour is converted once (C, `detector.workspace`), the same
     values as converting every pixel. With more than `_MAX_COLOURS` (the look-up table would
     no longer stay in the cache, and converting every pixel is faster) the image is converted
