@@ -167,7 +167,8 @@ def test_foreground_distance_matches_numpy():
         (ia, la), floor = color.lab_table(img), strands_mask.background(img)
         n = floor.shape[0] * floor.shape[1]
         got = np.empty(img.shape[:2], np.float32)
-        workspace.COMPILED.foreground_distance_indexed(ia, la, len(la), np.zeros(0, np.uint16), floor.reshape(n, 3), n, n, got)
+        whole = np.zeros(0, np.uint16)  # no index: a row per pixel
+        workspace.COMPILED.foreground_distance_indexed(ia, la, len(la), whole, floor.reshape(n, 3), n, n, got)
         want = strands_mask._distance_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2LAB), floor)
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
 
