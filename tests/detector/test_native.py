@@ -139,7 +139,7 @@ def test_lab_tables_hold_what_converting_every_pixel_gives():
     rng = np.random.default_rng(3)
     noise = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)  # too many colours for a table
     images = [noise, np.full((7, 9, 3), 77, np.uint8)] + list(_scenes())
-    images += [cv2.resize(img, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA) for img in _scenes()]
+    images += [strands_mask.background(img) for img in _scenes()]  # smooth: a few hundred colours
     for img in images:
         index, table = color.lab_table(img)
         if not len(index):  # every pixel its own row
@@ -174,7 +174,7 @@ def test_foreground_distance_matches_numpy():
 
 
 @needs_native
-def test_foreground_score_is_the_numpy_codes():
+def test_foreground_score_gives_what_the_numpy_code_gives():
     for img in _scenes():
         fast = strands_mask.foreground_score(img)
         assert np.array_equal(fast, strands_mask.foreground_score(img, ws=workspace.Workspace(native=False)))
