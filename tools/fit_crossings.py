@@ -146,12 +146,14 @@ def boosted(X, y, features, monotone):
 
 
 def arguments(doc: str, out: str) -> argparse.ArgumentParser:
-    """The command line both fitting tools share: folders, --out (by default `out`), --jobs, --seed."""
+    """The command line both fitting tools share: folders, --out (by default `out`), --jobs, --seed,
+    --save."""
     ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("folders", nargs="+", help="tangle-viz synth folders, FOLDER or FOLDER:START")
     ap.add_argument("--out", default=out)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0, help="which third of the images is held out")
+    ap.add_argument("--save", help="also write the collected measurements as .npz here")
     return ap
 
 
@@ -161,9 +163,7 @@ def held_out(ids: np.ndarray, seed: int) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    ap = arguments(__doc__, crossing.TREES_PATH)
-    ap.add_argument("--save", help="also write the data as .npz here")
-    args = ap.parse_args(argv)
+    args = arguments(__doc__, crossing.TREES_PATH).parse_args(argv)
     X, y, ids, n_images = collect(args.folders, args.jobs)
     if args.save:
         np.savez(args.save, X=X, y=y, ids=ids, features=np.array(crossing.FEATURES))

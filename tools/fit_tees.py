@@ -112,9 +112,7 @@ def collect(specs, jobs):
 def main(argv=None) -> int:
     from sklearn.linear_model import LogisticRegression
 
-    ap = arguments(__doc__, tees.TREES_PATH)
-    ap.add_argument("--save", help="also write the data as .npz here")
-    args = ap.parse_args(argv)
+    args = arguments(__doc__, tees.TREES_PATH).parse_args(argv)
     X, y, top, ids, n_images = collect(args.folders, args.jobs)
     if args.save:
         np.savez(args.save, X=X, y=y, top=top, ids=ids, features=np.array(tees.FEATURES))
