@@ -45,7 +45,11 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
 - `cues`        one per candidate: index, candidate (`Candidate`), cues (dict cue name ->
                 `CueResult`, see `detector.strands.cues`: score > 0 says strand A on top, and
                 the samples it looked at), features (dict cue name -> clipped score), probability
-                (P(strand A on top) from `detector.strands.combine`), over (0: A, 1: B on top)
+                (P(strand A on top) from `detector.strands.combine`), over (0: A, 1: B on top),
+                crossing_features, crossing_confidence, kept (at least `min_crossing_confidence`),
+                tangle (the index of the tangle it became in the result, or None: below
+                `min_crossing_confidence`, or one crossing with a tangle of higher
+                crossing_confidence within half a tube width); emitted once all are decided
 - `strands`     strands (tuple of `detector.strands.tracing.Strand`), groups (tuple of
                 `detector.strands.knots.Group`: Gauss codes, the Reidemeister moves, verdict, plan),
                 tangles (labelled with over_strand / under_strand), gaps (list of (x0, y0, x1, y1):

@@ -32,11 +32,9 @@ FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
 # P(real crossing) of a kept band, by the floor: `python tools/fit_bands.py` on synthetic scenes
 # of the wire network's training seeds (3: 640 on photo backgrounds, 5: 300 classic; never the
 # measured sets), Laplace's rule. Where the network was not asked (Otsu's mask looked like wires:
-# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2); where it was (a busy floor), with
-# round 11's network and mask, 37 of 53, (37 + 1) / (53 + 2) (round 10: 37 of 60; round 9: 35 of
-# 54; round 8: 34 of 51; round 7's network: 44 of 110, 0.40, below the default
-# `min_crossing_confidence`). Since round 9 the network is asked on every one of these scenes with
-# a kept band, so the plain floor's value is round 8's.
+# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2) (fitted in issue 16, round 8); where
+# it was (a busy floor), with the committed network and mask, 37 of 53, (37 + 1) / (53 + 2)
+# (round 11; each earlier network had its own value, docs/evaluation.md).
 BAND_CROSSING_CONFIDENCE = 0.77
 BAND_CROSSING_CONFIDENCE_BUSY = 0.69
 

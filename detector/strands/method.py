@@ -237,7 +237,7 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
         g.prob_map,
         g.warnings,
     )
-    tangles, kept = [], []
+    tangles, kept, cue_events = [], [], []
     if cands:
         frames = [frame(c) for c in cands]
         binaries = None
@@ -254,19 +254,20 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
             over = 0 if p_a >= 0.5 else 1
             xf = crossing_features(cand, prob_map, width, p_a, scores, sc)
             pc = crossing_confidence(xf)
-            if trace is not None:
-                trace(
-                    "cues",
-                    index=i,
-                    candidate=cand,
-                    cues=cues,
-                    features=features(scores),
-                    weights=weights,
-                    probability=p_a,
-                    over=over,
-                    crossing_features=xf,
-                    crossing_confidence=pc,
-                    kept=pc >= params.min_crossing_confidence,
+            if trace is not None:  # emitted once the tangles are ordered, with the tangle each became
+                cue_events.append(
+                    dict(
+                        index=i,
+                        candidate=cand,
+                        cues=cues,
+                        features=features(scores),
+                        weights=weights,
+                        probability=p_a,
+                        over=over,
+                        crossing_features=xf,
+                        crossing_confidence=pc,
+                        kept=pc >= params.min_crossing_confidence,
+                    )
                 )
             if pc < params.min_crossing_confidence:
                 continue
@@ -289,6 +290,8 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     clock.lap("cues")
     # candidate (or the key of `threes`) -> (tangle, strand on top)
     overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}
+    for e in cue_events:
+        trace("cues", **e, tangle=overs[e["index"]][0] if e["index"] in overs else None)
     tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes)
     clock.lap("tracing")
     if trace is not None:

@@ -345,6 +345,7 @@ class StrandsLogger(TraceLogger):
         crossing_confidence=None,
         kept=True,
         weights=None,
+        tangle=None,
     ):
         from detector.strands.combine import WEIGHTS
 
@@ -395,8 +396,14 @@ class StrandsLogger(TraceLogger):
             self.rec.log("plots/strands/crossing_confidence", rr.Scalars(crossing_confidence))
         top = "A" if over == 0 else "B"
         x, y = scaled_px(c.x, c.y, *self._scale)  # in the image's pixels, as the JSON's
+        if tangle is not None:  # numbered as the overlay's labels and `detect --draw`
+            became = f"reported as **tangle {tangle + 1}** (JSON index {tangle})"
+        elif not kept:
+            became = "not reported: below min_crossing_confidence"
+        else:
+            became = "not reported: the same crossing as a tangle of higher crossing confidence"
         head = (
-            f"### crossing #{index} at ({x:.1f}, {y:.1f}), {c.angle_deg:.0f} deg\n\n"
+            f"### candidate #{index} at ({x:.1f}, {y:.1f}), {c.angle_deg:.0f} deg: {became}\n\n"
             f"P(A on top) = {probability:.3f}: strand **{top}** on top "
             f"(confidence {max(probability, 1 - probability):.3f}). Score > 0 favours A.\n\n"
             "| cue | score | clipped | weight | weight x clipped |\n|---|---|---|---|---|\n"
@@ -405,7 +412,7 @@ class StrandsLogger(TraceLogger):
         if crossing_confidence is not None:
             tail = (
                 f"\n\n**crossing confidence** P(real crossing) = {crossing_confidence:.3f}"
-                f"{'' if kept else ': below min_crossing_confidence, not reported'}\n\n"
+                f"{'' if kept else ': below min_crossing_confidence'}\n\n"
                 "| measurement | value |\n|---|---|\n"
                 + "\n".join(f"| {k} | {v:.3f} |" for k, v in (crossing_features or {}).items())
             )
@@ -416,8 +423,8 @@ class StrandsLogger(TraceLogger):
         self.rec.log(
             "decisions",
             rr.TextLog(
-                f"strands #{index} ({x:.1f}, {y:.1f}): {top} on top, P(A)={probability:.3f}; "
-                + ", ".join(f"{k} {v:+.2f}" for k, v in features.items()),
+                f"strands candidate #{index} ({x:.1f}, {y:.1f}), {became.replace('**', '')}: "
+                f"{top} on top, P(A)={probability:.3f}; " + ", ".join(f"{k} {v:+.2f}" for k, v in features.items()),
                 level="INFO",
             ),
         )

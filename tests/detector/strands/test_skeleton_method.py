@@ -243,6 +243,26 @@ def test_trace_events_come_in_order_and_agree_with_the_result():
     assert rec.of("tangles")[0]["tangles"] == result.tangles
 
 
+def test_each_candidates_cue_event_names_the_tangle_it_became():
+    """The tangles are ordered by position after every candidate is decided; each `cues` event
+    says which of them its candidate became (the recording's cue table names it), or None."""
+    image, _ = synth_image(60, 7, 12)  # 7 candidates, 2 below min_crossing_confidence
+    rec = Recorder()
+    result = detector.detect(image, Params(), rec)
+    events = rec.of("cues")
+    became = [e["tangle"] for e in events if e["tangle"] is not None]
+    assert became != sorted(became)  # the candidates' order is not the tangles'
+    assert len(set(became)) == len(became)
+    for e in events:
+        c = e["candidate"]
+        if e["tangle"] is None:
+            assert not e["kept"] or any(math.hypot(t.x - c.x, t.y - c.y) < 20 for t in result.tangles)
+        else:
+            t = result.tangles[e["tangle"]]
+            assert (t.x, t.y) == pytest.approx((c.x, c.y), abs=0.01)
+            assert e["kept"] and t.crossing_confidence == pytest.approx(e["crossing_confidence"], abs=1e-4)
+
+
 def test_colour_hint_replaces_otsu():
     scene = crossing_scene()
     params = Params(colors=("#1e78c8",))  # the blue tube's colour (RGB of BGR (200, 120, 30))

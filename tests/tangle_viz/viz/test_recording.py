@@ -325,8 +325,10 @@ def test_a_small_images_stages_are_drawn_on_it(tmp_path, x_crossing):
         info = str(entities["/strands/mask_info"][0]["TextDocument:text"])
         assert ("enlarged to 640x480" in info) == (scale != 1.0)
         cues = str(entities["/strands/cues/summary"][0]["TextDocument:text"])
-        assert f"crossing #0 at ({t.x:.1f}, {t.y:.1f})" in cues  # the JSON's pixels
-        assert f"strands #0 ({t.x:.1f}, {t.y:.1f}):" in str(entities["/decisions"][0]["TextLog:text"])
+        assert f"candidate #0 at ({t.x:.1f}, {t.y:.1f})" in cues  # the JSON's pixels
+        assert "reported as **tangle 1** (JSON index 0)" in cues  # as the overlay labels it
+        log = str(entities["/decisions"][0]["TextLog:text"])
+        assert f"strands candidate #0 ({t.x:.1f}, {t.y:.1f}), reported as tangle 1 (JSON index 0):" in log
         width = str(entities["/strands/skeleton/width"][0]["TextDocument:text"])
         image_px = float(width.split()[3])
         assert ("at the working size" in width) == (scale != 1.0)
