@@ -287,11 +287,11 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
     tangles = tuple(tangles[j] for j in order)
-    clock.lap("cues")
     # candidate (or the key of `threes`) -> (tangle, strand on top)
     overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}
     for e in cue_events:
         trace("cues", **e, tangle=overs[e["index"]][0] if e["index"] in overs else None)
+    clock.lap("cues")
     tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes)
     clock.lap("tracing")
     if trace is not None:
