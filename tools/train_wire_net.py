@@ -7,17 +7,19 @@
 
 The data: every image of the folders (their `*_label.png`: wire pixels are labelled > 0) at the
 network's working size (`detector.strands.net.working_scale`), random crops with flips, quarter
-turns and a gain. Seeds 3 and 5 are training data only: the development sets are seeds 1 and 11
-(photo backgrounds) and 7 (classic), the results' sets are seeds 2 (photo backgrounds) and 0
-(classic), the mbest photographs are never seen. Fixed seed, one thread: the same data give the
-same weights on the same torch and machine. The committed weights: these defaults (45000 steps of
-8 crops of 128 px; 55 minutes on one core of an AMD EPYC shared with another training), torch 2.13
-CPU, the scenes of the two `synth` commands above; loss 0.169 at the end. Issue 16, round 11: 15000
-steps before (loss 0.199), where the network underfitted: its pixel F1 at P 0.5 on its 400
-photo-background training scenes was 0.916, now 0.938. Run again in round 11 it gave the committed
-ONNX bytes (as it did twice in round 10). Another machine sums floats in another order inside torch's kernels and gives
-other weights: round 9's network, trained elsewhere, could not be reproduced (docs/evaluation.md,
-rounds 9 and 10), and training runs spread over several points of development F1.
+turns, a gain, the hue turned and the saturation scaled, and half of them blurred (real tubes
+look like none of the drawn ones: issue 16, round 22). Seeds 3 and 5 are training data only: the
+development sets are seeds 1 and 11 (photo backgrounds) and 7 (classic), the results' sets are
+seeds 2 (photo backgrounds) and 0 (classic), the mbest photographs are never seen. Fixed seed,
+one thread: the same data give the same weights on the same torch and machine. The committed
+weights: these defaults (45000 steps of 8 crops of 128 px, hue +-20 deg, saturation x 0.6-1.4,
+blur sigma 0.3-1.2 on half; 96 minutes on one core of a machine running another training), torch
+2.13 CPU, the scenes of the two `synth` commands above; loss 0.188 at the end. `--hue 0
+--saturation 0 --blur 0` is round 11's recipe (loss 0.169), which gave the committed ONNX bytes
+when run again (twice in round 10, once in round 11). Another machine sums floats in another
+order inside torch's kernels and gives other weights: round 9's network, trained elsewhere, could
+not be reproduced (docs/evaluation.md, rounds 9 and 10), and training runs spread over several
+points of development F1.
 
 The network (`detector.strands.net`) is written to ONNX by hand from its weights (no exporter
 needed) and checked against torch's own output before it is saved.
@@ -53,9 +55,12 @@ def load(folders):
     return images, labels
 
 
-def batches(images, labels, rng, n, crop):
+def batches(images, labels, rng, n, crop, hue=0.0, saturation=0.0, blur=0.0):
     """Random crops of `crop` px (a multiple of MULTIPLE) from regions 0.75-1.33 times as large
-    (wires of other widths than the scenes draw), turned, flipped, with a gain and an offset."""
+    (wires of other widths than the scenes draw), turned, flipped, with a gain and an offset.
+    The crop's hue turned by up to `hue` degrees either way, its saturation scaled by 1 -+
+    `saturation`, and half the crops blurred with a sigma of up to `blur` working pixels (each 0:
+    not done, and no random number drawn for it)."""
     while True:
         xs, ys = [], []
         for _ in range(n):
@@ -66,6 +71,13 @@ def batches(images, labels, rng, n, crop):
             y0, x0 = int(rng.integers(0, h - src + 1)), int(rng.integers(0, w - src + 1))
             x = cv2.resize(img[y0 : y0 + src, x0 : x0 + src], (crop, crop), interpolation=cv2.INTER_AREA)
             y = cv2.resize(lab[y0 : y0 + src, x0 : x0 + src], (crop, crop), interpolation=cv2.INTER_AREA)
+            if hue or saturation:
+                hsv = cv2.cvtColor(x, cv2.COLOR_BGR2HSV_FULL).astype(np.float32)
+                hsv[..., 0] = (hsv[..., 0] + rng.uniform(-hue, hue) * 256 / 360) % 256
+                hsv[..., 1] = np.clip(hsv[..., 1] * rng.uniform(1 - saturation, 1 + saturation), 0, 255)
+                x = cv2.cvtColor(hsv.round().astype(np.uint8), cv2.COLOR_HSV2BGR_FULL)
+            if blur and rng.random() < 0.5:
+                x = cv2.GaussianBlur(x, (0, 0), rng.uniform(0.3, blur))
             x = x.astype(np.float32) / 255.0 - 0.5
             x = x * rng.uniform(0.7, 1.3) + rng.uniform(-0.15, 0.15)
             k = int(rng.integers(4))
@@ -114,6 +126,9 @@ def main():
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--crop", type=int, default=128)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hue", type=float, default=20.0, help="turn each crop's hue by up to this many degrees")
+    ap.add_argument("--saturation", type=float, default=0.4, help="scale each crop's saturation by 1 -+ this")
+    ap.add_argument("--blur", type=float, default=1.2, help="blur half the crops, sigma up to this (working px)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the same weights only with the same number)")
     here = os.path.dirname(__file__)
     ap.add_argument("--out", default=os.path.join(here, "..", "detector", "strands", "wire_net.onnx"))
@@ -129,7 +144,7 @@ def main():
     net = build(torch)
     opt = torch.optim.Adam(net.parameters(), lr=3e-3)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=3e-3, total_steps=args.steps, pct_start=0.1)
-    data = batches(images, labels, rng, args.batch, args.crop)
+    data = batches(images, labels, rng, args.batch, args.crop, args.hue, args.saturation, args.blur)
     t0, run = time.time(), 0.0
     for step in range(args.steps):
         x, y = next(data)
