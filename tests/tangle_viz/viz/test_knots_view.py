@@ -69,3 +69,16 @@ def test_the_summary_of_a_group_too_large_to_flip_says_so():
         text
     )
     assert "the other way round" not in text
+
+
+def test_the_summary_counts_strands_and_tangles_in_words():
+    """ "1 strand, 1 tangle", "2 strands, 0 tangles": the count's noun agrees with it."""
+    import numpy as np
+
+    from detector.strands.tracing import Strand
+    from tangle_viz.viz.log_strands import knots_summary
+
+    one = [Strand(0, np.zeros((2, 2)), 1.0, False)]
+    assert knots_summary(one, (), (object(),)).splitlines()[2].startswith("1 strand, 1 tangle. Gauss code")
+    two = one + [Strand(1, np.zeros((2, 2)), 1.0, False)]
+    assert knots_summary(two, (), ()).splitlines()[2].startswith("2 strands, 0 tangles. Gauss code")
