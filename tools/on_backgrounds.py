@@ -24,6 +24,7 @@ import glob
 import json
 import os
 import sys
+from collections import Counter
 
 import cv2
 import numpy as np
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
         os.makedirs(os.path.join(args.out, name, "images"), exist_ok=True)
         os.makedirs(os.path.join(args.out, name, "labels"), exist_ok=True)
         files = sorted(glob.glob(os.path.join(d, "images", "*")))[:: args.every]
-        kinds, floors = {}, {}
+        floors = {}
         for i, f in enumerate(files):
             stem = os.path.splitext(os.path.basename(f))[0]
             labels = cv2.imread(os.path.join(d, "labels", stem + ".png"), cv2.IMREAD_UNCHANGED)
@@ -84,12 +85,12 @@ def main(argv=None) -> int:
             labels = labels if labels.ndim == 2 else labels[..., 0]
             rng = np.random.default_rng([args.seed, k, i])
             out, info = composite(rng, img, labels)
-            kinds[info["kind"]] = kinds.get(info["kind"], 0) + 1
             floors[stem] = info
             cv2.imwrite(os.path.join(args.out, name, "images", stem + ".jpg"), out, [cv2.IMWRITE_JPEG_QUALITY, 92])
             cv2.imwrite(os.path.join(args.out, name, "labels", stem + ".png"), labels)
         with open(os.path.join(args.out, name, "floors.json"), "w") as fh:
             json.dump(floors, fh, indent=1, default=float)
+        kinds = Counter(info["kind"] for info in floors.values())
         print(f"{name}: {len(files)} photographs, floors {dict(sorted(kinds.items()))}")
     return 0
 

@@ -59,8 +59,8 @@ def batches(images, labels, rng, n, crop, hue=0.0, saturation=0.0, blur=0.0):
     """Random crops of `crop` px (a multiple of MULTIPLE) from regions 0.75-1.33 times as large
     (wires of other widths than the scenes draw), turned, flipped, with a gain and an offset.
     The crop's hue turned by up to `hue` degrees either way, its saturation scaled by 1 -+
-    `saturation`, and half the crops blurred with a sigma of up to `blur` working pixels (each 0:
-    not done, and no random number drawn for it)."""
+    `saturation`, and half the crops blurred with a sigma of up to `blur` working pixels (`hue` and
+    `saturation` both 0, or `blur` 0: not done, and no random number drawn for it)."""
     while True:
         xs, ys = [], []
         for _ in range(n):

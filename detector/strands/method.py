@@ -290,7 +290,7 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     # candidate (or the key of `threes`) -> (tangle, strand on top)
     overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}
     for e in cue_events:
-        trace("cues", **e, tangle=overs[e["index"]][0] if e["index"] in overs else None)
+        trace("cues", **e, tangle=overs.get(e["index"], (None,))[0])
     clock.lap("cues")
     tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes)
     clock.lap("tracing")
