@@ -14,9 +14,10 @@ six features used before), then refitted on all and written as JSON (`--out`, by
 `detector/strands/crossing_trees.json`), each tree's walk checked against scikit-learn's own
 probabilities.
 
-The committed trees (issue 16, round 17) came from scenes of the wire network's training seeds,
-the scenes it was not trained on (`tools/train_wire_net.py` uses the first 400 of seed 3 and the
-first 60 of seed 5), never the measured sets:
+The committed trees (issue 16, round 17; refitted in round 23, with round 22's wire network) came
+from scenes of the wire network's training seeds, the scenes it was not trained on
+(`tools/train_wire_net.py` uses the first 400 of seed 3 and the first 60 of seed 5), never the
+measured sets (16236 candidates, 1079 false; held-out third ROC AUC 0.974):
 
     tangle-viz synth /tmp/train_photo --n 1600 --seed 3 --backgrounds photo
     tangle-viz synth /tmp/train_photo23 --n 3000 --seed 23 --backgrounds photo

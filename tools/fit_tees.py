@@ -20,8 +20,10 @@ prints how often the wire that runs on is the one on top at the real T-junctions
 `tees.TOP` there (a logistic model on `mid_margin`: is the crossing's middle the colour of the
 wire that runs on, or the stem's?).
 
-The committed trees (issue 16, round 18) came from the scenes `tools/fit_crossings.py` uses (the
-wire network's training seeds, the scenes it was not trained on; never the measured sets):
+The committed trees and `tees.TOP` (issue 16, round 18; refitted in round 23, with round 22's wire
+network and the refitted crossing trees) came from the scenes `tools/fit_crossings.py` uses (the wire
+network's training seeds, the scenes it was not trained on; never the measured sets; 4686
+T-junctions, 922 real; held-out third ROC AUC 0.855):
 
     python tools/fit_tees.py /tmp/train_photo:400 /tmp/train_photo23 /tmp/train_classic:60 /tmp/train_classic25
 """

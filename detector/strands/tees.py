@@ -77,9 +77,9 @@ BEYOND = 3.0  # tube widths past the top wire's rim: how far the lost wire is so
 RIM = (0.6, 0.8, 1.0, 1.2, 1.4)  # radii from the centre line where a wire's rim is looked for
 APART = 2.0  # tube widths: a T-junction this near a crossing candidate is that crossing
 # P(the wire that runs on is on top) = 1 / (1 + exp(-(a + b mid_margin))): a logistic model fitted
-# by tools/fit_tees.py on the real T-junctions of its scenes (right at 666 of 843, where naming
-# the wire that runs on is right at 590)
-TOP = (0.0829, 2.0382)
+# by tools/fit_tees.py on the real T-junctions of its scenes (right at 722 of 922, where naming
+# the wire that runs on is right at 648)
+TOP = (0.1889, 1.8558)
 
 
 @dataclass(frozen=True)
