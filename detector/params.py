@@ -220,7 +220,7 @@ class Params:
         hi=10000,
     )
     min_crossing_confidence: float = _knob(
-        0.25,
+        0.5,
         "0..1",
         "strands: crossing candidates less likely than this to be a real crossing "
         "(crossing_confidence, detector/strands/crossing.py) are not reported",

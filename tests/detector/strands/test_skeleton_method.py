@@ -246,7 +246,7 @@ def test_trace_events_come_in_order_and_agree_with_the_result():
 def test_each_candidates_cue_event_names_the_tangle_it_became():
     """The tangles are ordered by position after every candidate is decided; each `cues` event
     says which of them its candidate became (the recording's cue table names it), or None."""
-    image, _ = synth_image(60, 7, 12)  # 7 candidates, 2 below min_crossing_confidence
+    image, _ = synth_image(60, 7, 12)  # 8 candidates, 5 below min_crossing_confidence
     rec = Recorder()
     result = detector.detect(image, Params(), rec)
     events = rec.of("cues")
