@@ -33,8 +33,10 @@ FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
 # of the wire network's training seeds (3: 640 on photo backgrounds, 5: 300 classic; never the
 # measured sets), Laplace's rule. Where the network was not asked (Otsu's mask looked like wires:
 # a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2) (fitted in issue 16, round 8); where
-# it was (a busy floor), with the committed network and mask, 37 of 53, (37 + 1) / (53 + 2)
-# (round 11; each earlier network had its own value, docs/evaluation.md).
+# it was (a busy floor), with the committed network and mask, 30 of 43, (30 + 1) / (43 + 2) (round
+# 24; round 11's network gave 37 of 53, the same 0.69; each earlier one had its own value,
+# docs/evaluation.md). With round 22's network no kept band of these scenes lies where the
+# network was not asked: the plain floor's value could not be fitted again.
 BAND_CROSSING_CONFIDENCE = 0.77
 BAND_CROSSING_CONFIDENCE_BUSY = 0.69
 
