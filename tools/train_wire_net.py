@@ -73,9 +73,9 @@ def batches(images, labels, rng, n, crop, hue=0.0, saturation=0.0, blur=0.0):
             y = cv2.resize(lab[y0 : y0 + src, x0 : x0 + src], (crop, crop), interpolation=cv2.INTER_AREA)
             if hue or saturation:
                 hsv = cv2.cvtColor(x, cv2.COLOR_BGR2HSV_FULL).astype(np.float32)
-                hsv[..., 0] = (hsv[..., 0] + rng.uniform(-hue, hue) * 256 / 360) % 256
+                hsv[..., 0] += rng.uniform(-hue, hue) * 256 / 360
                 hsv[..., 1] = np.clip(hsv[..., 1] * rng.uniform(1 - saturation, 1 + saturation), 0, 255)
-                x = cv2.cvtColor((hsv.round() % 256).astype(np.uint8), cv2.COLOR_HSV2BGR_FULL)  # a hue of 256 is 0
+                x = cv2.cvtColor((hsv.round() % 256).astype(np.uint8), cv2.COLOR_HSV2BGR_FULL)  # the hue turns round
             if blur and rng.random() < 0.5:
                 x = cv2.GaussianBlur(x, (0, 0), rng.uniform(0.3, blur))
             x = x.astype(np.float32) / 255.0 - 0.5

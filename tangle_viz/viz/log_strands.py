@@ -441,7 +441,8 @@ def knots_summary(strands, groups, tangles) -> str:
     if not strands:
         return "\n".join(lines + ["no strand traced"])
     lines += [
-        f"{len(strands)} strand{'s' * (len(strands) != 1)}, {len(tangles)} tangle{'s' * (len(tangles) != 1)}. "
+        f"{len(strands)} strand{'s' if len(strands) != 1 else ''}, "
+        f"{len(tangles)} tangle{'s' if len(tangles) != 1 else ''}. "
         "Gauss code: the tangles a strand passes "
         "from its first end, O on top, U below. Crossing k is the JSON's tangle index k, labelled "
         "`tangle k+1` on the overlay.",
