@@ -129,7 +129,8 @@ class Params:
         300,
         "px",
         "strands: holes in the wire mask smaller than this (highlights, rope grooves) are filled (in the wire "
-        "network's mask: half this; its holes are mostly floor between wires crossing close together); both "
+        "network's mask: half this; its holes are mostly floor between wires crossing close together; in an "
+        "external mask: a tenth, the seams instance labels leave where one tube hides another); all "
         "scaled down on images under 480 px on the shorter side",
         lo=0,
         hi=10**7,

@@ -48,6 +48,14 @@ CLEAN_SPLIT = 0.91
 # there only holes under this share of `strands_max_hole_px` are filled (a speck of doubt inside
 # a wire). Photo development set F1 86.6% filling up to 300 px, 88.4% up to 150 (issue 16, round 9)
 NET_HOLE_SHARE = 0.5
+# An external mask is taken as it is, but for its holes under this share of `strands_max_hole_px`:
+# instance labels leave a seam of a few unlabelled pixels where one tube hides another, which
+# skeletonises into small rings at the crossing. The mBEST photographs with their own labels as
+# the mask: S2 317 found / 17 false / 21 missed, S3 385 / 21 / 19 as taken, 338 / 1 / 0 and
+# 404 / 0 / 0 (as with no mask) filling up to 18 or 30 px; at 9 px S3 keeps 2 false. Synthetic
+# labels have no seams: photo seed 2 324 / 6 / 4 -> 324 / 5 / 4, photo seed 1 235 / 4 / 3 ->
+# 234 / 4 / 4 (issue 16, round 25)
+MASK_HOLE_SHARE = 0.1
 # Where the network was asked and Otsu's mask is kept, Otsu's pixels darker than the background
 # estimate by more than SHADOW_DARKER (OpenCV's 8-bit Lab lightness, 0-255) with its colour (a and b
 # within SHADOW_CHROMA together) where P(wire) is under SHADOW_P are a wire's shadow, which Otsu's
@@ -135,7 +143,9 @@ def _distance_numpy(lab: np.ndarray, lab_bg: np.ndarray) -> np.ndarray:
 def strand_mask(image: np.ndarray, params, mask=None, ws=DEFAULT) -> StrandMask:
     """The wire mask of `image` (BGR uint8), cleaned up."""
     if mask is not None:
-        return StrandMask(external_mask(mask, image.shape), None, float("nan"), "mask")
+        s = pixel_scale(image.shape)
+        holes = int(params.strands_max_hole_px * s * s * MASK_HOLE_SHARE)
+        return StrandMask(clean(external_mask(mask, image.shape), 0, 0, 0, holes), None, float("nan"), "mask")
     lab = lab_table(image, ws)  # for the score and the colour filter (None without the C code)
     floor = background(image)
     score = foreground_score(image, lab, ws, floor)

@@ -411,6 +411,28 @@ def test_external_mask_wins():
     assert len(result.tangles) == 1
 
 
+def test_an_external_masks_small_holes_are_filled_and_its_large_ones_kept():
+    # instance labels leave a seam of unlabelled pixels where one tube hides another
+    scene = crossing_scene()
+    tubes = scene.owner >= 0
+    cx, cy = SIZE[0] // 2, SIZE[1] // 2
+    deep = cv2.erode(tubes.view(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    ys, xs = np.nonzero(deep)
+    far = np.argmax(np.hypot(xs - cx, ys - cy) * (xs > 40) * (xs < SIZE[0] - 40))
+    holes = np.zeros_like(tubes)
+    for x, y in ((cx, cy), (xs[far], ys[far])):
+        assert deep[y, x]
+        holes[y - 1 : y + 2, x - 1 : x + 2] = True  # 9 px each
+    floor = np.zeros_like(tubes)
+    floor[2:32, 2:32] = True  # 900 px of floor a ring of wire encloses
+    ring = np.zeros_like(tubes)
+    ring[0:34, 0:34] = True
+    mask = (tubes | ring) & ~holes & ~floor
+    got = strand_mask(scene.image, Params(), mask=mask.astype(np.uint8)).mask
+    assert (got == (mask | holes)).all()
+    assert not got[floor].any()
+
+
 # --- the cues, one by one (score > 0 must mean the true top strand) ------------------------------
 
 
@@ -612,6 +634,20 @@ def test_strand_on_top_of_a_tube_crossing_itself_in_photographs():
                 )
     assert found >= 0.95 * len(labelled)
     assert right >= 0.95 * found
+
+
+@needs_mbest
+def test_a_photograph_with_its_own_instance_labels_as_the_mask_finds_every_crossing():
+    # S3 img20: its labels' seams at two of the nine crossings made rings in the skeleton there
+    from tangle_viz.evaluation.datasets import crossings_from_labels, read_labels
+    from tangle_viz.evaluation.metrics import match
+    from tangle_viz.imageio import read_image
+
+    labels = read_labels(str(MBEST / "S3" / "labels" / "img20.png"))
+    truth = [(c.x, c.y) for c in crossings_from_labels(labels)]
+    tangles = detector.detect(read_image(str(MBEST / "S3" / "images" / "img20.jpg")), Params(), mask=labels > 0).tangles
+    assert len(truth) == 9
+    assert len(match(truth, [(t.x, t.y) for t in tangles], 20.0)) == len(tangles) == 9
 
 
 def test_distance_over_the_bounding_box_is_the_whole_images():
