@@ -115,15 +115,29 @@ def _run_one(job: _Job):
 def _strand_row(truth, crossings, result, radius: float, max_megapixels: float) -> dict | None:
     """The traced strands against the truth's wire labels (`metrics.strand_row`); None when the
     truth has no label image."""
-    label_path = _get(truth, "label_path")
-    if not label_path or not os.path.isfile(label_path) or str(label_path).endswith(".json"):
-        return None  # no wire labels (a crossings.json names crossings, not wires)
-    from tangle_viz.evaluation.datasets import read_labels
-
-    labels = read_labels(label_path, max_megapixels)
+    labels = truth_labels(truth, max_megapixels)
+    if labels is None:
+        return None
     n_wires = len(_get(truth, "strand_ids", ()) or ())
     knot = (_get(truth, "extra", None) or {}).get("knot")
     return M.strand_row(crossings, result, labels, n_wires, radius, knot)
+
+
+def truth_labels(truth, max_megapixels: float):
+    """The instance-label image (0 background, else the wire id) a sample's truth comes from, or
+    None where it has none (a crossings.json names crossings, not wires): the label image of a
+    synthetic or an mBEST-style set, or one's own masks put together (`own_labels`)."""
+    masks = (_get(truth, "extra", None) or {}).get("masks")
+    if masks:
+        from tangle_viz.evaluation.own_labels import instance_labels, read_masks
+
+        return instance_labels(read_masks(masks, max_megapixels))
+    label_path = _get(truth, "label_path")
+    if not label_path or not os.path.isfile(label_path) or str(label_path).endswith(".json"):
+        return None
+    from tangle_viz.evaluation.datasets import read_labels
+
+    return read_labels(label_path, max_megapixels)
 
 
 def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:

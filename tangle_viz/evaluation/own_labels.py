@@ -100,14 +100,22 @@ def truth_from_masks(files, min_area: int = 30, max_megapixels: float | None = N
     if len(masks) > 254:
         raise ValueError(f"{len(masks)} masks: at most 254 wires per image")
     h, w = masks[0].shape
+    labels = instance_labels(masks)
+    crossings = list(D.crossings_from_labels(labels, min_area))
+    crossings += _overlap_crossings(masks, np.sum(masks, axis=0) >= 2, min_area)
+    ids = tuple(k + 1 for k, m in enumerate(masks) if m.any())
+    return D.Truth(w, h, tuple(crossings), ids, "labels", files[0], {"masks": tuple(files)})
+
+
+def instance_labels(masks) -> np.ndarray:
+    """The instance-label image of one image's wire masks (bool HxW each), as mBEST's labels:
+    0 background, k + 1 where mask k alone is wire; where two or more overlap (a hidden part under
+    another wire), 0."""
     count = np.sum(masks, axis=0)
-    labels = np.zeros((h, w), np.uint8)
+    labels = np.zeros(masks[0].shape, np.uint8)
     for k, m in enumerate(masks):
         labels[m & (count == 1)] = k + 1
-    crossings = list(D.crossings_from_labels(labels, min_area))
-    crossings += _overlap_crossings(masks, count >= 2, min_area)
-    ids = tuple(k + 1 for k, m in enumerate(masks) if m.any())
-    return D.Truth(w, h, tuple(crossings), ids, "labels", files[0])
+    return labels
 
 
 def _overlap_crossings(masks, both, min_area) -> list[D.TruthCrossing]:

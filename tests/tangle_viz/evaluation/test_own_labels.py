@@ -67,6 +67,18 @@ def test_eval_scores_both_formats(tmp_path, capsys, kind):
     assert totals["over_under"]["matched_with_known_top"] == totals["over_under"]["correct"] == 1
 
 
+def test_the_strands_are_scored_against_every_wires_mask(tmp_path, capsys):
+    # not the first mask alone: x_mask_1.png, the blue tube on top, is a wire of its own
+    write_mask_set(tmp_path, SCENES)
+    report = tmp_path / "report.json"
+    code, _, err = _eval(capsys, tmp_path, "--json", str(report))
+    assert code == 0, err
+    strands = json.loads(report.read_text())["totals"]["strands"]
+    counts = [strands[k] for k in ("matched_crossings", "pair_right", "top_known", "top_right")]
+    assert counts == [1, 1, 1, 1]
+    assert strands["end_to_end"] == strands["strands"] == 3  # two tubes here, one in straight.png
+
+
 def test_bad_labels_are_one_line_each_and_the_rest_is_scored(tmp_path, capsys):
     write_mask_set(tmp_path, SCENES)
     (tmp_path / "x_mask_1.png").write_bytes((tmp_path / "x_mask_0.png").read_bytes()[:50])  # cut short
