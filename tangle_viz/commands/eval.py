@@ -72,6 +72,12 @@ def parser() -> Parser:
         help="select each image's wires by the colours its ground truth gives (synthetic sets): "
         "the paper's setting, where the wires of interest are known by colour",
     )
+    p.add_argument(
+        "--mask-from-truth",
+        action="store_true",
+        help="give each image its own wire labels as the mask (label images, mask sets; not a "
+        "crossings.json): what the method does where the wire mask is right",
+    )
     p.add_argument("--config", metavar="FILE.toml", help="parameters file (see 'tangle-viz params')")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     return p
@@ -118,6 +124,7 @@ def main(argv) -> int:
             radius=args.match_radius,
             colors_from_truth=args.colors_from_truth,
             cluster=cluster,
+            mask_from_truth=args.mask_from_truth,
         )
     report["dataset"] = str(args.dataset)
     print(format_table(report, str(args.dataset)))

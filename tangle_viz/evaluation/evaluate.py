@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 import detector
 from tangle_viz import memory, testhook
@@ -56,6 +57,7 @@ class _Job:
     radius: float
     review_dir: str | None
     root: str = ""  # relative image paths are read from here: a cluster's workers run elsewhere
+    mask_from_truth: bool = False  # the truth's wire labels given as the mask
 
 
 def _review_name(index: int, image_path: str) -> str:
@@ -71,8 +73,9 @@ def _run_one(job: _Job):
     path = os.path.join(job.root, job.image_path)
     try:
         image = read_image(path, job.params.max_megapixels)
+        mask = truth_mask(job.truth, job.params.max_megapixels) if job.mask_from_truth else None
         t0 = time.perf_counter()
-        result = detector.detect(image, job.params, method=job.method, workspace=memory.workspace())
+        result = detector.detect(image, job.params, method=job.method, mask=mask, workspace=memory.workspace())
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
     except (InputError, ValueError) as e:
         name = shown(job.image_path)
@@ -102,7 +105,15 @@ def _run_one(job: _Job):
 
         name = _review_name(job.index, job.image_path)
         same = write_review_recording(
-            Path(job.review_dir) / name, image, job.image_path, job.params, job.method, truth, score, result.tangles
+            Path(job.review_dir) / name,
+            image,
+            job.image_path,
+            job.params,
+            job.method,
+            truth,
+            score,
+            result.tangles,
+            mask,
         )
         row["review"] = name
         row["picture"] = name[:-4] + ".jpg"  # truth beside result, for the index
@@ -138,6 +149,20 @@ def truth_labels(truth, max_megapixels: float):
     from tangle_viz.evaluation.datasets import read_labels
 
     return read_labels(label_path, max_megapixels)
+
+
+def truth_mask(truth, max_megapixels: float):
+    """The wire pixels of a sample's truth (bool HxW: every wire's mask, hidden parts too where
+    one's own masks have them), for `--mask-from-truth`; ValueError where it has no wire labels."""
+    masks = (_get(truth, "extra", None) or {}).get("masks")
+    if masks:
+        from tangle_viz.evaluation.own_labels import read_masks
+
+        return np.any(read_masks(masks, max_megapixels), axis=0)
+    labels = truth_labels(truth, max_megapixels)
+    if labels is None:
+        raise ValueError("no wire labels to give as the mask (its truth names crossings only)")
+    return labels > 0
 
 
 def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
@@ -218,6 +243,7 @@ def evaluate(
     bins: int = 10,
     colors_from_truth: bool = False,
     cluster=None,
+    mask_from_truth: bool = False,
 ) -> dict:
     """Run and score every sample (objects with `image_path` and `truth`); see the module doc.
 
@@ -256,6 +282,7 @@ def evaluate(
             float(radius),
             review_to,
             root,
+            mask_from_truth,
         )
         for i, s in enumerate(samples)
     ]

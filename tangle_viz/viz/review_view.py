@@ -162,14 +162,15 @@ def write_failure_picture(path, image, truth, tangles, score) -> None:
     write_picture(path, failure_picture(image, truth, tangles, score))
 
 
-def write_review_recording(path, image, name: str, params, method, truth, score, tangles) -> bool:
-    """Write the full trace of one image plus its ground truth to `path` (atomically).
+def write_review_recording(path, image, name: str, params, method, truth, score, tangles, mask=None) -> bool:
+    """Write the full trace of one image plus its ground truth to `path` (atomically); `mask`:
+    the wire mask the scored run was given, if any.
 
     Returns whether the traced run found the same tangles as the scored run.
     """
     with Stream(Path(path), blueprint=review_blueprint()) as stream:
         rec = ImageRecording(stream, name, params, method, own_stream=False)
-        traced = detector.detect(image, params, rec.trace, method=method, workspace=memory.workspace())
+        traced = detector.detect(image, params, rec.trace, method=method, mask=mask, workspace=memory.workspace())
         log_truth(
             stream.rec,
             truth,

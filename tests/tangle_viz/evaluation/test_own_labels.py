@@ -5,11 +5,14 @@ tubes, the blue one on top at 125 degrees) and straight.png (one tube, no crossi
 
 import json
 
+import cv2
+import numpy as np
 import pytest
 
 from helpers import straight_wire, write_crossings_set, write_mask_set, x_crossing
 from tangle_viz.cli import main as cli_main
 from tangle_viz.evaluation.datasets import load_dataset
+from tangle_viz.scenes import draw
 
 SCENES = {"x": x_crossing(), "straight": straight_wire()}
 
@@ -77,6 +80,37 @@ def test_the_strands_are_scored_against_every_wires_mask(tmp_path, capsys):
     counts = [strands[k] for k in ("matched_crossings", "pair_right", "top_known", "top_right")]
     assert counts == [1, 1, 1, 1]
     assert strands["end_to_end"] == strands["strands"] == 3  # two tubes here, one in straight.png
+
+
+def test_mask_from_truth_gives_each_image_its_wires_masks(tmp_path, capsys):
+    # a third tube crosses both labelled ones but has no mask: with its labels as the mask,
+    # only the labelled crossing is found
+    size = (640, 480)
+    strands = [
+        draw.Strand(draw.line((320, 240), a, 600), 16.0, col)
+        for a, col in ((30.0, (200, 60, 60)), (125.0, (60, 60, 200)))
+    ] + [draw.Strand(draw.line((320, 120), 0.0, 600), 16.0, (60, 200, 60))]
+    scene = draw.render(strands, size, (25, 25, 25))
+    cv2.imwrite(str(tmp_path / "x.png"), scene.image)
+    for k in (0, 1):
+        cv2.imwrite(str(tmp_path / f"x_mask_{k}.png"), (scene.owner == k).astype(np.uint8) * 255)
+    found = {}
+    for flag in ((), ("--mask-from-truth",)):
+        report = tmp_path / "report.json"
+        code, _, err = _eval(capsys, tmp_path, "--json", str(report), *flag)
+        assert code == 0, err
+        c = json.loads(report.read_text())["totals"]["per_crossing"]
+        found[flag] = (c["tp"], c["fp"], c["fn"])
+    assert found[()][:2] == (1, 2)  # the green tube's two crossings are no labelled crossing
+    assert found[("--mask-from-truth",)] == (1, 0, 0)
+
+
+def test_mask_from_truth_of_crossings_by_hand_is_each_images_error(tmp_path, capsys):
+    write_crossings_set(tmp_path, SCENES)
+    code, _, err = _eval(capsys, tmp_path, "--mask-from-truth")
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and all("no wire labels to give as the mask" in line for line in lines)
 
 
 def test_bad_labels_are_one_line_each_and_the_rest_is_scored(tmp_path, capsys):
