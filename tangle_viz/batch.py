@@ -126,6 +126,9 @@ class MaskSource:
 
 
 def size_warnings(result, params) -> list[str]:
+    """The paper method's windows on an image smaller than one (the strands method has none)."""
+    if result.method != "paper":
+        return []
     if result.width < params.window_width or result.height < params.window_height:
         return [
             f"{result.width}x{result.height} px is smaller than one {params.window_width}x"

@@ -116,3 +116,14 @@ def test_bad_color_is_a_usage_error_and_writes_nothing(images, tmp_path):
     err = done.stderr.strip().splitlines()
     assert len(err) == 1 and "nosuch" in err[0] and "Traceback" not in done.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("method", ["paper", "strands"])
+def test_an_image_smaller_than_a_window_is_said_so_by_the_method_of_windows_only(tmp_path, capsys, method):
+    from tangle_viz.cli import main as cli_main
+
+    assert cv2.imwrite(str(tmp_path / "strip.png"), cv2.resize(x_crossing().image, (640, 50)))
+    assert cli_main(["detect", str(tmp_path / "strip.png"), "--method", method, "--no-progress"]) == 0
+    (record,) = lines(capsys.readouterr().out)
+    windows = [w for w in record.get("warnings", []) if "window" in w]
+    assert len(windows) == (method == "paper")
