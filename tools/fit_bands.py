@@ -2,25 +2,29 @@
 
 Every kept shared band of each image of `tangle-viz synth` folders is a real crossing when a true
 crossing lies within the evaluation's matching radius (20 px at 640x480, scaled by the diagonal).
-Their share of real crossings, with one real and one false added (Laplace's rule: a handful of
-bands moves it little), is printed for the images where the wire network was not asked (a plain
-floor) and for those where it was (a busy floor).
+Where the wire network was asked (a busy floor), P(real) is fitted as a logistic function of the
+band's `swap` (how far its colours swap sides through the junction; Newton's method, no
+penalty): `BAND_BUSY`. Where it was not (a plain floor), the share of real bands, with one real
+and one false added (Laplace's rule: a handful of bands moves it little), is printed.
 
-The committed values (`BAND_CROSSING_CONFIDENCE` where the network was not asked,
-`BAND_CROSSING_CONFIDENCE_BUSY` where it was) came from scenes of the wire network's training
-seeds, more of them than it was trained on (never the measured sets):
+The committed `BAND_BUSY` (issue 16, round 25) came from scenes the wire network was never
+trained on, those `tools/fit_crossings.py` documents (never the measured sets; 191 kept bands,
+all where the network was asked, 132 real):
 
-    tangle-viz synth /tmp/train_photo --n 640 --seed 3 --backgrounds photo
-    tangle-viz synth /tmp/train_classic --n 300 --seed 5
-    python tools/fit_bands.py /tmp/train_photo /tmp/train_classic
+    python tools/fit_bands.py /tmp/train_photo23 /tmp/train_classic25
+
+`BAND_CROSSING_CONFIDENCE` (the plain floor) came from round 8's scenes (seeds 3, 640 photo, and
+5, 300 classic); with round 22's network no kept band of those lies where it was not asked.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+from multiprocessing import Pool
 
 import cv2
 import numpy as np
@@ -33,32 +37,68 @@ from detector.trace import Recorder  # noqa: E402
 from tangle_viz.evaluation.metrics import match_radius_px  # noqa: E402
 
 
+def bands_of(job) -> list[tuple[bool, bool, float]]:
+    """(network asked, real, swap) of every kept band of one image."""
+    folder, e = job
+    img = cv2.imread(os.path.join(folder, e["image"]), cv2.IMREAD_COLOR)
+    with open(os.path.join(folder, e["truth"])) as f:
+        truth = json.load(f)["crossings"]
+    rec = Recorder()
+    detector.detect(img, trace=rec)
+    asked = rec.of("strand_mask")[0]["probability"] is not None
+    radius = match_radius_px(*working_size(img.shape))  # the trace's pixels: the truths are taken there
+    at = [working_px(c["x"], c["y"], img.shape) for c in truth]
+    return [
+        (asked, any(np.hypot(x - b.x, y - b.y) <= radius for x, y in at), b.swap)
+        for b in rec.of("junctions")[0]["bands"]
+        if b.kept
+    ]
+
+
+def logistic(x: np.ndarray, y: np.ndarray, steps: int = 50) -> tuple[float, float]:
+    """(a, b) of P(y) = 1 / (1 + exp(-(a + b x))) by maximum likelihood (Newton's method)."""
+    X = np.column_stack([np.ones_like(x), x])
+    w = np.zeros(2)
+    for _ in range(steps):
+        p = 1.0 / (1.0 + np.exp(-X @ w))
+        step = np.linalg.solve(X.T @ (X * (p * (1 - p))[:, None]) + 1e-9 * np.eye(2), X.T @ (y - p))
+        w += step
+        if np.abs(step).max() < 1e-10:
+            break
+    return float(w[0]), float(w[1])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+", help="tangle-viz synth folders")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count(), help="processes (default: every core)")
     args = ap.parse_args()
-    counts = {True: [0, 0], False: [0, 0]}  # network asked: [real, kept]
+    work = []
     for folder in args.folders:
         with open(os.path.join(folder, "dataset.json")) as f:
-            entries = json.load(f)["images"]
-        for e in entries:
-            img = cv2.imread(os.path.join(folder, e["image"]), cv2.IMREAD_COLOR)
-            with open(os.path.join(folder, e["truth"])) as f:
-                truth = json.load(f)["crossings"]
-            rec = Recorder()
-            detector.detect(img, trace=rec)
-            asked = rec.of("strand_mask")[0]["probability"] is not None
-            radius = match_radius_px(*working_size(img.shape))  # the trace's pixels: the truths are taken there
-            at = [working_px(c["x"], c["y"], img.shape) for c in truth]
-            for b in rec.of("junctions")[0]["bands"]:
-                if b.kept:
-                    real = any(np.hypot(x - b.x, y - b.y) <= radius for x, y in at)
-                    counts[asked][0] += int(real)
-                    counts[asked][1] += 1
-    for asked, (real, kept) in counts.items():
-        name = "BAND_CROSSING_CONFIDENCE" + ("_BUSY" if asked else "")
-        where = "the network asked" if asked else "the network not asked"
-        print(f"{name} = {(real + 1) / (kept + 2):.2f}  # {where}: {real} of {kept} kept bands real")
+            work += [(folder, e) for e in json.load(f)["images"]]
+    with Pool(args.jobs) as pool:
+        found = [b for bands in pool.imap(bands_of, work, chunksize=4) for b in bands]
+    plain = [real for asked, real, _ in found if not asked]
+    if plain:
+        real, kept = sum(plain), len(plain)
+        share = (real + 1) / (kept + 2)
+        print(f"BAND_CROSSING_CONFIDENCE = {share:.2f}  # the network not asked: {real} of {kept} real")
+    else:
+        print("BAND_CROSSING_CONFIDENCE: no kept band where the network was not asked")
+    busy = np.array([(real, swap) for asked, real, swap in found if asked], float).reshape(-1, 2)
+    if len(busy) < 2 or busy[:, 0].min() == busy[:, 0].max():
+        print(f"BAND_BUSY: {len(busy)} kept bands where the network was asked: too few to fit")
+        return 0
+    a, b = logistic(busy[:, 1], busy[:, 0])
+    p = 1.0 / (1.0 + np.exp(-(a + b * busy[:, 1])))
+    keep = p >= 0.5
+    print(
+        f"BAND_BUSY = ({a:.4f}, {b:.4f})  # the network asked: {len(busy)} kept bands, {int(busy[:, 0].sum())} real;"
+        f" P >= 0.5 from swap {-a / b:.2f}: {int(busy[keep, 0].sum())} real and {int((1 - busy[keep, 0]).sum())}"
+        " false kept"
+    )
+    print(f"  P at swap 0.3, 1.0, 2.0: {', '.join(f'{1 / (1 + math.exp(-(a + b * s))):.2f}' for s in (0.3, 1.0, 2.0))}")
     return 0
 
 

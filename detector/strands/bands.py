@@ -19,6 +19,7 @@ there). Measured on the development sets (docs/evaluation.md, issue 16 round 6).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,16 +30,16 @@ from detector.strands.pixels import inside, lazy_lab, mean_inside
 WIDE = 1.3  # tube widths: the shared arm holds two wires
 MIN_CONTRAST = 15.0  # L*a*b* distance between the two wires' colours
 FROM_TO = (1.0, 2.5)  # tube widths from the junction: where each arm is sampled
-# P(real crossing) of a kept band, by the floor: `python tools/fit_bands.py` on synthetic scenes
-# of the wire network's training seeds (3: 640 on photo backgrounds, 5: 300 classic; never the
-# measured sets), Laplace's rule. Where the network was not asked (Otsu's mask looked like wires:
-# a plain floor) 9 of 11 kept bands real, (9 + 1) / (11 + 2) (fitted in issue 16, round 8); where
-# it was (a busy floor), with the committed network and mask, 30 of 43, (30 + 1) / (43 + 2) (round
-# 24; round 11's network gave 37 of 53, the same 0.69; each earlier one had its own value,
-# docs/evaluation.md). With round 22's network no kept band of these scenes lies where the
-# network was not asked: the plain floor's value could not be fitted again.
+# P(real crossing) of a kept band. Where the network was not asked (Otsu's mask looked like wires:
+# a plain floor) 9 of 11 kept bands of round 8's scenes were real, (9 + 1) / (11 + 2) by Laplace's
+# rule (`python tools/fit_bands.py`; with round 22's network no kept band of the training scenes
+# lies there, and it could not be fitted again). Where it was (a busy floor), by the band's swap:
+# 1 / (1 + exp(-(a + b swap))), fitted by `tools/fit_bands.py` on the 191 kept bands (132 real) of
+# scenes the network never saw (never the measured sets): 0.29 at swap 0.3, 0.75 at 1, 0.98 at 2.
+# It replaced one value for all, 0.69 (issue 16, round 25): with `min_crossing_confidence` 0.5
+# the bands under swap 0.62 are not reported (on those scenes 20 real and 36 false)
 BAND_CROSSING_CONFIDENCE = 0.77
-BAND_CROSSING_CONFIDENCE_BUSY = 0.69
+BAND_BUSY = (-1.7465, 2.8330)
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class SharedBand:
     over_angle_deg: float  # direction of the wire on top, [0, 180)
     under_angle_deg: float
     confidence: float  # P(the wire named on top is on top): the junction's colour against the two
-    crossing_confidence: float  # P(a real crossing): by the floor, plain or busy
+    crossing_confidence: float  # P(a real crossing): by the floor, plain, or busy and then by its swap
     cluster: int = -1  # the junction cluster (`Graph.cluster_centres`)
     # (branch, from_end) of the single arm that runs on most nearly straight into the shared arm,
     # of the shared arm, and of the other single arm (`strands.tracing`: the strand through the
@@ -68,7 +69,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
     `WIDE` tube widths across, judged; `image` BGR uint8, `width` the median tube width, `prob`
     the wire network's P(wire) where it was asked: there both halves of the shared arm must be
     wire to it (at least `strands_net_threshold`), not a wire beside a patch of the floor, and a
-    kept band is less likely a crossing (`BAND_CROSSING_CONFIDENCE_BUSY`); `lab`: a callable giving
+    kept band's P(real crossing) comes from its swap (`busy_confidence`); `lab`: a callable giving
     the image in float32 CIE L*a*b* (`pixels.lazy_lab`), when the caller has one."""
     if params.strands_band_swap > 2.0 or width <= 0:
         return []
@@ -131,7 +132,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
                 _angle(over),
                 _angle(under),
                 0.5 + 0.5 * abs(to_b - to_a) / max(to_a + to_b, 1e-6),
-                BAND_CROSSING_CONFIDENCE if prob is None else BAND_CROSSING_CONFIDENCE_BUSY,
+                BAND_CROSSING_CONFIDENCE if prob is None else busy_confidence(swap),
                 c,
                 (pa, ps, pb) if a_on else (pb, ps, pa),
                 a_on == (to_a <= to_b),
@@ -148,3 +149,9 @@ def _median(img: np.ndarray, pts: np.ndarray) -> float:
 
 def _angle(d: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(d[1], d[0])) % 180.0)
+
+
+def busy_confidence(swap: float) -> float:
+    """P(real crossing) of a kept band where the wire network was asked, from its swap (`BAND_BUSY`)."""
+    a, b = BAND_BUSY
+    return 1.0 / (1.0 + math.exp(-(a + b * swap)))

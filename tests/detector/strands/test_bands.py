@@ -7,7 +7,7 @@ import numpy as np
 
 import detector
 from detector import Params
-from detector.strands.bands import BAND_CROSSING_CONFIDENCE, BAND_CROSSING_CONFIDENCE_BUSY, shared_bands
+from detector.strands.bands import BAND_CROSSING_CONFIDENCE, busy_confidence, shared_bands
 from detector.strands.method import wire_graph
 from detector.trace import Recorder
 from detector.workspace import DEFAULT
@@ -44,20 +44,26 @@ def test_wires_that_swap_sides_in_a_shared_band_cross_and_those_that_keep_them_t
     assert detector.detect(_shared_band(True), Params(strands_band_swap=2.01)).tangles == ()  # turned off
 
 
-def test_a_band_on_a_busy_floor_is_less_likely_a_crossing():
+def test_a_band_on_a_busy_floor_is_as_likely_a_crossing_as_its_colours_swap():
     img = _shared_band(True)
     g = wire_graph(img, Params(), None, DEFAULT)
     used = {c for cand in g.candidates for c in cand.clusters}
     (plain,) = shared_bands(img, g.graph, g.radius_map, g.width, used, Params())
-    # the wire network asked (a busy floor), and sure of both wires: the same verdict, a lower P
+    # the wire network asked (a busy floor), and sure of both wires: the same verdict, P by the swap
     (busy,) = shared_bands(img, g.graph, g.radius_map, g.width, used, Params(), np.ones(img.shape[:2], np.float32))
     assert plain.kept and busy.kept and (busy.x, busy.y, busy.swap) == (plain.x, plain.y, plain.swap)
     assert plain.crossing_confidence == BAND_CROSSING_CONFIDENCE >= Params().min_crossing_confidence
-    assert busy.crossing_confidence == BAND_CROSSING_CONFIDENCE_BUSY < BAND_CROSSING_CONFIDENCE
+    assert busy.crossing_confidence == busy_confidence(busy.swap)
     # the method reports a band where its crossing_confidence reaches min_crossing_confidence
-    between = (BAND_CROSSING_CONFIDENCE_BUSY + BAND_CROSSING_CONFIDENCE) / 2
-    assert len(detector.detect(img, Params(min_crossing_confidence=between)).tangles) == 1  # the plain floor's
+    assert len(detector.detect(img, Params(min_crossing_confidence=BAND_CROSSING_CONFIDENCE)).tangles) == 1
     assert detector.detect(img, Params(min_crossing_confidence=BAND_CROSSING_CONFIDENCE + 0.01)).tangles == ()
+
+
+def test_a_busy_floors_band_is_likelier_a_crossing_the_more_its_colours_swap():
+    swaps = np.linspace(0.3, 2.0, 18)
+    p = [busy_confidence(s) for s in swaps]
+    assert all(0 < a < b < 1 for a, b in zip(p, p[1:]))
+    assert p[0] < Params().min_crossing_confidence < p[-1]  # a barely swapping band is not reported
 
 
 def test_the_recording_shows_each_shared_band_and_its_verdict(tmp_path):
