@@ -12,9 +12,10 @@ across (measured 1 to 2.5 widths from the junction): the colours a quarter of th
 to either side of its centre line, against the colours along the two single arms. `swap`, the
 cost of pairing them side for side less the cost of pairing them crosswise, over the distance
 between the two single arms' colours (CIE L*a*b*), is in [-2, 2]; at least `strands_band_swap`
-is a crossing. Two wires of one colour cannot be told apart: under `MIN_CONTRAST` nothing is
-said. On top: the wire whose colour the junction's middle has (the top wire hides the other
-there). Measured on the development sets (docs/evaluation.md, issue 16 round 6).
+is a crossing, kept where its P(real crossing) reaches `min_crossing_confidence`. Two wires of
+one colour cannot be told apart: under `MIN_CONTRAST` nothing is said. On top: the wire whose
+colour the junction's middle has (the top wire hides the other there). Measured on the
+development sets (docs/evaluation.md, issue 16 round 6).
 """
 
 from __future__ import annotations
@@ -121,6 +122,9 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
             why = f"half of the shared arm is no wire to the wire network (P {net:.2f}): a wire beside the floor"
         else:
             why = ""
+        pc = BAND_CROSSING_CONFIDENCE if prob is None else busy_confidence(swap)
+        if not why and pc < params.min_crossing_confidence:
+            why = f"P(real crossing) = {pc:.2f} (swap {swap:.2f}): below min_crossing_confidence"
         out.append(
             SharedBand(
                 x,
@@ -132,7 +136,7 @@ def shared_bands(image, graph, radius_map, width, used, params, prob=None, lab=N
                 _angle(over),
                 _angle(under),
                 0.5 + 0.5 * abs(to_b - to_a) / max(to_a + to_b, 1e-6),
-                BAND_CROSSING_CONFIDENCE if prob is None else busy_confidence(swap),
+                pc,
                 c,
                 (pa, ps, pb) if a_on else (pb, ps, pa),
                 a_on == (to_a <= to_b),
