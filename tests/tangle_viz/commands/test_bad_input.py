@@ -265,13 +265,18 @@ def test_garbled_png(batch, files):
 
 
 def test_image_smaller_than_one_window(files):
-    """Accepted (searched as one clipped window), with a one-line warning and a JSON warning."""
-    proc = run_cli("detect", files / "small.png")
+    """Accepted by the paper method (searched as one clipped window), with a one-line warning and
+    a JSON warning; the strands method, which has no windows, says the image is small."""
+    proc = run_cli("detect", files / "small.png", "--method", "paper")
     assert proc.returncode == 0, proc.stderr
     line = one_line(proc, str(files / "small.png"), "warning", "50x40", "64x64 window")
     (record,) = json_lines(proc)
     assert "error" not in record and (record["width"], record["height"]) == (50, 40)
     assert any(w in line for w in record["warnings"])
+    proc = run_cli("detect", files / "small.png")
+    assert proc.returncode == 0, proc.stderr
+    (record,) = json_lines(proc)
+    assert [w for w in record["warnings"] if "50x40" in w and "window" not in w]
 
 
 def test_one_pixel_high_image(batch, files):
