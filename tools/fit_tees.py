@@ -26,6 +26,12 @@ network's training seeds, the scenes it was not trained on; never the measured s
 T-junctions, 922 real; held-out third ROC AUC 0.855):
 
     python tools/fit_tees.py /tmp/train_photo:400 /tmp/train_photo23 /tmp/train_classic:60 /tmp/train_classic25
+
+Since round 25 the shared bands under `min_crossing_confidence` are not reported, so more of
+these T-junctions count as real: the same command now collects 4765 (960 real; held-out ROC AUC
+0.859) and gives other trees and TOP = (0.1619, 1.8986). Refitted so, the development sets moved
+from 836 found / 31 false / 61 missed to 837 / 33 / 60 (docs/evaluation.md): round 23's trees
+were kept.
 """
 
 from __future__ import annotations
