@@ -321,12 +321,16 @@ def evaluate(
         "totals": totals,
         "rows": rows,
     }
+    if mask_from_truth:
+        report["mask_from_truth"] = True
     if cluster is not None:
         report["cluster"] = cluster.address
     if review_dir is not None:
         from tangle_viz.evaluation.review import write_index
 
         meta = {"method": method, "images": len(rows), "match_radius_at_640x480": float(radius)}
+        if mask_from_truth:
+            meta["mask_from_truth"] = True
         report["review"] = {
             "dir": str(review_dir),
             "failures": len(write_index(review_dir, rows, {**meta, **_dataset_meta(samples)})),

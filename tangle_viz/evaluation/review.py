@@ -106,8 +106,9 @@ def index_markdown(entries, meta) -> str:
     lines = [
         "# Failure cases",
         "",
-        f"Data set `{meta.get('dataset', '?')}`, method `{meta.get('method', '?')}`, "
-        f"matching radius {meta.get('match_radius_at_640x480', '?')} px at 640x480. "
+        f"Data set `{meta.get('dataset', '?')}`, method `{meta.get('method', '?')}`"
+        + (", each image's own wire labels given as the mask" if meta.get("mask_from_truth") else "")
+        + f", matching radius {meta.get('match_radius_at_640x480', '?')} px at 640x480. "
         f"{len(entries)} of {meta.get('images', '?')} images have a missed crossing, a false tangle or a "
         "wrong strand on top; the worst come first.",
         "",

@@ -103,6 +103,13 @@ def test_mask_from_truth_gives_each_image_its_wires_masks(tmp_path, capsys):
         found[flag] = (c["tp"], c["fp"], c["fn"])
     assert found[()][:2] == (1, 2)  # the green tube's two crossings are no labelled crossing
     assert found[("--mask-from-truth",)] == (1, 0, 0)
+    assert json.loads(report.read_text())["mask_from_truth"] is True
+    code, _, err = _eval(capsys, tmp_path, "--review", str(tmp_path / "review"))  # without: 2 false tangles
+    assert code == 0, err
+    assert "given as the mask" not in (tmp_path / "review" / "index.md").read_text()
+    code, _, err = _eval(capsys, tmp_path, "--review", str(tmp_path / "review_masked"), "--mask-from-truth")
+    assert code == 0, err
+    assert "own wire labels given as the mask" in (tmp_path / "review_masked" / "index.md").read_text()
 
 
 def test_mask_from_truth_of_crossings_by_hand_is_each_images_error(tmp_path, capsys):
