@@ -3,9 +3,9 @@
 Every kept shared band of each image of `tangle-viz synth` folders is a real crossing when a true
 crossing lies within the evaluation's matching radius (20 px at 640x480, scaled by the diagonal).
 Where the wire network was asked (a busy floor), P(real) is fitted as a logistic function of the
-band's `swap` (how far its colours swap sides through the junction; Newton's method, no
-penalty): `BAND_BUSY`. Where it was not (a plain floor), the share of real bands, with one real
-and one false added (Laplace's rule: a handful of bands moves it little), is printed.
+band's `swap` (how far its colours swap sides through the junction; `fit_wires.fit_logistic`,
+no penalty): `BAND_BUSY`. Where it was not (a plain floor), the share of real bands, with one
+real and one false added (Laplace's rule: a handful of bands moves it little), is printed.
 
 The committed `BAND_BUSY` (issue 16, round 25) came from scenes the wire network was never
 trained on, those `tools/fit_crossings.py` documents (never the measured sets; 191 kept bands,
@@ -31,6 +31,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from fit_wires import fit_logistic  # noqa: E402
+
 import detector  # noqa: E402
 from detector.strands.method import working_px, working_size  # noqa: E402
 from detector.trace import Recorder  # noqa: E402
@@ -55,19 +57,6 @@ def bands_of(job) -> list[tuple[bool, bool, float]]:
     ]
 
 
-def logistic(x: np.ndarray, y: np.ndarray, steps: int = 50) -> tuple[float, float]:
-    """(a, b) of P(y) = 1 / (1 + exp(-(a + b x))) by maximum likelihood (Newton's method)."""
-    X = np.column_stack([np.ones_like(x), x])
-    w = np.zeros(2)
-    for _ in range(steps):
-        p = 1.0 / (1.0 + np.exp(-X @ w))
-        step = np.linalg.solve(X.T @ (X * (p * (1 - p))[:, None]) + 1e-9 * np.eye(2), X.T @ (y - p))
-        w += step
-        if np.abs(step).max() < 1e-10:
-            break
-    return float(w[0]), float(w[1])
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+", help="tangle-viz synth folders")
@@ -90,7 +79,7 @@ def main() -> int:
     if len(busy) < 2 or busy[:, 0].min() == busy[:, 0].max():
         print(f"BAND_BUSY: {len(busy)} kept bands where the network was asked: too few to fit")
         return 0
-    a, b = logistic(busy[:, 1], busy[:, 0])
+    a, (b,) = fit_logistic(busy[:, 1:], busy[:, 0], np.ones(len(busy)), l2=0.0)
     p = 1.0 / (1.0 + np.exp(-(a + b * busy[:, 1])))
     keep = p >= 0.5
     print(

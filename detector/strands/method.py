@@ -279,10 +279,9 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     # runs on through the junction, slot 1 the one that ends there (`strands.tracing.links`)
     threes = {("band", n): b for n, b in enumerate(g.bands) if b.kept}
     threes.update({("tee", n): t for n, t in enumerate(g.tees) if t.kept})
-    for key, t in threes.items():
-        if t.crossing_confidence >= params.min_crossing_confidence:
-            tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
-            kept.append((key, 0 if t.through_on_top else 1))
+    for key, t in threes.items():  # kept: at least min_crossing_confidence already
+        tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
+        kept.append((key, 0 if t.through_on_top else 1))
     one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
     order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))

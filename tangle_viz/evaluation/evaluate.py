@@ -73,7 +73,10 @@ def _run_one(job: _Job):
     path = os.path.join(job.root, job.image_path)
     try:
         image = read_image(path, job.params.max_megapixels)
-        mask = truth_mask(job.truth, job.params.max_megapixels) if job.mask_from_truth else None
+        wires = truth_wires(job.truth, job.params.max_megapixels) if job.mask_from_truth else None
+        if job.mask_from_truth and wires is None:
+            raise ValueError("no wire labels to give as the mask (its truth names crossings only)")
+        mask = wires[1] if wires else None
         t0 = time.perf_counter()
         result = detector.detect(image, job.params, method=job.method, mask=mask, workspace=memory.workspace())
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
@@ -99,7 +102,7 @@ def _run_one(job: _Job):
     boxes = window_boxes(result.width, result.height, p.window_width, p.window_height, p.window_stride)
     score = M.score_image(truth, result.tangles, result.width, result.height, job.radius, boxes)
     row.update(_row(score, result, elapsed_ms))
-    row["strands"] = _strand_row(job.truth, truth, result, score.radius_px, job.params.max_megapixels)
+    row["strands"] = _strand_row(job.truth, truth, result, score.radius_px, job.params.max_megapixels, wires)
     if job.review_dir and score.errors:
         from tangle_viz.viz.review_view import write_failure_picture, write_review_recording
 
@@ -123,46 +126,36 @@ def _run_one(job: _Job):
     return row, score
 
 
-def _strand_row(truth, crossings, result, radius: float, max_megapixels: float) -> dict | None:
+def _strand_row(truth, crossings, result, radius: float, max_megapixels: float, wires=None) -> dict | None:
     """The traced strands against the truth's wire labels (`metrics.strand_row`); None when the
-    truth has no label image."""
-    labels = truth_labels(truth, max_megapixels)
-    if labels is None:
+    truth has no label image. `wires`: `truth_wires` of it, when read already."""
+    wires = wires or truth_wires(truth, max_megapixels)
+    if wires is None:
         return None
     n_wires = len(_get(truth, "strand_ids", ()) or ())
     knot = (_get(truth, "extra", None) or {}).get("knot")
-    return M.strand_row(crossings, result, labels, n_wires, radius, knot)
+    return M.strand_row(crossings, result, wires[0], n_wires, radius, knot)
 
 
-def truth_labels(truth, max_megapixels: float):
-    """The instance-label image (0 background, else the wire id) a sample's truth comes from, or
-    None where it has none (a crossings.json names crossings, not wires): the label image of a
-    synthetic or an mBEST-style set, or one's own masks put together (`own_labels`)."""
+def truth_wires(truth, max_megapixels: float):
+    """The wires a sample's truth comes from, or None where it has none (a crossings.json names
+    crossings, not wires): (its instance-label image, 0 background, else the wire id; its wire
+    pixels, bool HxW, for `--mask-from-truth`) from the label image of a synthetic or an
+    mBEST-style set, or from one's own masks (`own_labels`: put together, and their union, hidden
+    parts too where they have them)."""
     masks = (_get(truth, "extra", None) or {}).get("masks")
     if masks:
         from tangle_viz.evaluation.own_labels import instance_labels, read_masks
 
-        return instance_labels(read_masks(masks, max_megapixels))
+        read = read_masks(masks, max_megapixels)
+        return instance_labels(read), np.any(read, axis=0)
     label_path = _get(truth, "label_path")
     if not label_path or not os.path.isfile(label_path) or str(label_path).endswith(".json"):
         return None
     from tangle_viz.evaluation.datasets import read_labels
 
-    return read_labels(label_path, max_megapixels)
-
-
-def truth_mask(truth, max_megapixels: float):
-    """The wire pixels of a sample's truth (bool HxW: every wire's mask, hidden parts too where
-    one's own masks have them), for `--mask-from-truth`; ValueError where it has no wire labels."""
-    masks = (_get(truth, "extra", None) or {}).get("masks")
-    if masks:
-        from tangle_viz.evaluation.own_labels import read_masks
-
-        return np.any(read_masks(masks, max_megapixels), axis=0)
-    labels = truth_labels(truth, max_megapixels)
-    if labels is None:
-        raise ValueError("no wire labels to give as the mask (its truth names crossings only)")
-    return labels > 0
+    labels = read_labels(label_path, max_megapixels)
+    return labels, labels > 0
 
 
 def _row(score: M.ImageScore, result, elapsed_ms: float) -> dict:
