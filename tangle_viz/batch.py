@@ -1,6 +1,9 @@
 """`tangle-viz detect` over a batch of images: where each output goes, and the per-image loop.
 
 - `picture_targets`: the `--draw` file of each image (one file; a folder; a `{stem}` pattern).
+- `mask_targets`: the `--write-mask` file of each image (one file; a `{stem}` pattern relative
+  to each image's folder, as `--mask` reads it back), and `WireMaskCatch`, the trace that keeps
+  the wire mask the method found.
 - `MaskSource`: the `--mask` of each image (one file for all, or a `{stem}` pattern relative to
   each image's folder), read and checked per image: a missing or wrong-sized mask is that
   image's error, and the rest of the batch runs.
@@ -15,6 +18,9 @@ import os
 import re
 import sys
 from pathlib import Path
+
+import cv2
+import numpy as np
 
 import detector
 from tangle_viz import memory, progress, testhook
@@ -84,6 +90,63 @@ def picture_targets(option: str, where: str, images) -> list[Path]:
         seen[key] = image
         check_output(target, option)
     return targets
+
+
+def mask_targets(option: str, where: str, images) -> list[Path]:
+    """Where `--write-mask` writes each image's wire mask: `where` itself for one image; with
+    several a pattern with `{stem}`, relative to each image's folder as `--mask` reads it (so that
+    `--mask` with the same pattern reads back what was written). PNG only: a JPEG's artefacts
+    would read back as wire. Clashes and unwritable places are bad usage, found before any work."""
+    _check_pattern(option, where)
+    if STEM in where:
+        targets = [Path(image).parent / where.replace(STEM, _stem(image)) for image in images]
+    elif len(images) == 1:
+        targets = [Path(where)]
+    else:
+        raise UsageError(
+            f"{option} {where}: {len(images)} images need a pattern such as '{STEM}_mask.png' "
+            "(beside each image, where --mask reads it)"
+        )
+    seen: dict[Path, str] = {}
+    for image, target in zip(images, targets):
+        if target.suffix.lower() != ".png":
+            raise UsageError(f"{option} {target}: a mask is written as PNG (a name ending in .png)")
+        key = Path(os.path.abspath(target))
+        if key == Path(os.path.abspath(image)):
+            raise UsageError(f"{option} {target}: would overwrite the input image")
+        if key in seen:
+            raise UsageError(f"{option}: {seen[key]} and {image} would both write {target}")
+        seen[key] = image
+        check_output(target, option)
+    return targets
+
+
+class WireMaskCatch:
+    """A trace that keeps the last wire mask the strands method reports (`strand_mask`, then
+    `wires` where its branches were judged as wires: the mask the skeleton and the crossings
+    come from) and passes every event on to `trace`."""
+
+    def __init__(self, trace=None):
+        self.trace, self.mask = trace, None
+
+    def __call__(self, event, **data):
+        if event in ("strand_mask", "wires"):
+            self.mask = data["mask"]
+        if self.trace is not None:
+            self.trace(event, **data)
+
+
+def write_mask(path, mask: np.ndarray, size) -> None:
+    """`mask` (bool, at the size the method worked at) as a PNG of `size` (w, h), 255 = wire,
+    replacing `path` only when the whole file is written."""
+    m = mask.view(np.uint8) * np.uint8(255)
+    if (m.shape[1], m.shape[0]) != tuple(size):  # an image found enlarged (`strands.method.working_size`)
+        m = np.where(cv2.resize(m, tuple(size), interpolation=cv2.INTER_AREA) > 127, 255, 0).astype(np.uint8)
+    ok, data = cv2.imencode(".png", m)
+    if not ok:
+        raise OSError(f"cannot encode {path}")
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data.tobytes())
 
 
 class MaskSource:
@@ -158,9 +221,11 @@ def json_out(where: str):
         yield fh
 
 
-def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures=None, show=None) -> int:
-    """Detect on every image in turn (see the module docstring). `pictures`: a target per image
-    or None; `show`: progress and summaries on stderr (None: only on a terminal)."""
+def run(
+    images, params, method, *, json_to="-", sinks=None, masks=None, pictures=None, wire_masks=None, show=None
+) -> int:
+    """Detect on every image in turn (see the module docstring). `pictures`, `wire_masks`: a
+    target per image or None; `show`: progress and summaries on stderr (None: only on a terminal)."""
     sinks = sinks or NoRecording()
     masks = masks or MaskSource("--mask", None, params.max_megapixels)
     human = progress.wanted(show)
@@ -175,6 +240,8 @@ def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures
                     mask = masks.for_image(path, image)
                     rec = sinks.begin(index, path)
                     trace = rec.trace if rec else None
+                    if wire_masks:
+                        trace = WireMaskCatch(trace)
                     result = detector.detect(
                         image, params, trace, method=method, mask=mask, workspace=memory.workspace()
                     )
@@ -189,6 +256,8 @@ def run(images, params, method, *, json_to="-", sinks=None, masks=None, pictures
                             "warnings": [*result.warnings, *notes],
                         }
                         write_picture(pictures[index], draw_result(image, drawn))
+                    if wire_masks:
+                        write_mask(wire_masks[index], trace.mask, (result.width, result.height))
                 except (InputError, ValueError) as e:
                     msg = str(e) if str(e).startswith(shown(path)) else f"{shown(path)}: {e}"
                     bar.line(f"tangle-viz detect: error: {one_line(msg)}")

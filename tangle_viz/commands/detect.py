@@ -28,6 +28,13 @@ def parser() -> Parser:
         help="the result drawn on the image (PNG or JPEG): a file for one image; for several a folder "
         "(FOLDER/<stem>.png) or a pattern such as 'drawn/{stem}.jpg'",
     )
+    p.add_argument(
+        "--write-mask",
+        metavar="PATH",
+        help="the wire mask the method found (PNG, 255 = wire), to correct and give back with --mask: "
+        "a file for one image; for several a pattern beside each image, as --mask reads it, e.g. "
+        "'{stem}_mask.png' (strands method only)",
+    )
     shown = p.add_mutually_exclusive_group()
     shown.add_argument(
         "--progress",
@@ -59,6 +66,11 @@ def main(argv) -> int:
     method = method_name(args.method)
     masks = batch.MaskSource("--mask", args.mask, params.max_megapixels)
     pictures = batch.picture_targets("--draw", args.draw, args.images) if args.draw else None
+    wire_masks = None
+    if args.write_mask:
+        if method == "paper":
+            raise UsageError("--write-mask: the strands method's wire mask; Parmar's method (--method paper) has none")
+        wire_masks = batch.mask_targets("--write-mask", args.write_mask, args.images)
     if args.json != "-":
         batch.check_output(args.json, "--json")
     if args.save:
@@ -76,6 +88,7 @@ def main(argv) -> int:
         sinks=sinks,
         masks=masks,
         pictures=pictures,
+        wire_masks=wire_masks,
         show=args.progress,
     )
 

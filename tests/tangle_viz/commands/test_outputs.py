@@ -171,6 +171,14 @@ def test_file_too_large_detect(image, tmp_path, option):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_file_too_large_detect_write_mask(image, tmp_path):
+    out = tmp_path / "x_mask.png"
+    proc = run_cli("detect", image, "--write-mask", out, file_limit=200)
+    assert proc.returncode == 1
+    assert one_line(proc) == f"tangle-viz detect: error: {out}: file too large"
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_file_too_large_detect_record(image, tmp_path):
     proc = run_cli("detect", image, "--record", cwd=tmp_path, file_limit=1000)
     assert proc.returncode == 1
