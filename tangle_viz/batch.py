@@ -266,7 +266,10 @@ def run(
                     if rec:
                         rec.abandon()
                 rec = None
-                for note in notes:
+                said = list(notes)  # the reader's notes always; the method's (in the JSON) for a person too
+                if human and "error" not in record:
+                    said += result.warnings
+                for note in said:
                     bar.line(one_line(f"tangle-viz detect: warning: {shown(path)}: {note}"))
                 if notes and "error" not in record:
                     record["warnings"] = record.get("warnings", []) + notes

@@ -111,6 +111,17 @@ def test_progress_on_request_and_never_in_the_json(images):
     assert len(done.stdout.splitlines()) == 2
 
 
+def test_a_person_sees_the_methods_warnings_and_a_script_only_in_the_json(tmp_path):
+    assert cv2.imwrite(str(tmp_path / "tiny.png"), x_crossing(size=(90, 80), length=70, widths=(5.0, 5.0)).image)
+    for shown in (True, False):
+        done = tangle_viz("detect", "tiny.png", "--progress" if shown else "--no-progress", cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        (warning,) = json.loads(done.stdout)["warnings"]
+        assert "the image is only 90x80 px" in warning
+        line = f"tangle-viz detect: warning: tiny.png: {warning}"
+        assert (line in done.stderr.splitlines()) is shown, done.stderr
+
+
 # --- --mask FILE or PATTERN -----------------------------------------------------------------------
 
 
