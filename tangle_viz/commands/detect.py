@@ -3,6 +3,7 @@ recorded to Rerun. The loop and the output paths live in `tangle_viz.batch`."""
 
 from __future__ import annotations
 
+import os
 import sys
 
 from tangle_viz import batch
@@ -71,6 +72,10 @@ def main(argv) -> int:
         if method == "paper":
             raise UsageError("--write-mask: the strands method's wire mask; Parmar's method (--method paper) has none")
         wire_masks = batch.mask_targets("--write-mask", args.write_mask, args.images)
+        for image, target in zip(args.images, wire_masks):
+            given = masks.path_for(image)
+            if given is not None and os.path.abspath(given) == os.path.abspath(target):
+                raise UsageError(f"--write-mask {target}: would overwrite the --mask it reads")
     if args.json != "-":
         batch.check_output(args.json, "--json")
     if args.save:

@@ -90,6 +90,7 @@ def test_an_unreadable_image_gets_no_mask_and_the_others_do(images):
         (["x.png", "--write-mask", "x.png"], "would overwrite the input image"),
         (["x.png", "sub/x.png", "--write-mask", "/tmp/{stem}.png"], "would both write"),
         (["x.png", "--write-mask", "{name}.png"], "unknown field {name}"),
+        (["x.png", "--mask", "straight.png", "--write-mask", "straight.png"], "would overwrite the --mask it reads"),
         (["x.png", "--write-mask", "m.png", "--method", "paper"], "Parmar's method (--method paper) has none"),
     ],
 )
