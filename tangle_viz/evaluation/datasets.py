@@ -186,13 +186,19 @@ def _synth_sample(folder: str, t: dict) -> Sample:
                 (over, under),
             )
         )
-    # a strand's description without its centre line: the points take about 100 KB an image as
-    # Python floats, and an evaluation of thousands of images would hold them all
-    strands = [{k: v for k, v in s.items() if k != "points"} for s in _objects(t, "strands", [])]
     label = os.path.join(folder, t["label"]) if t.get("label") else None
     width, height = _finite(t, "width"), _finite(t, "height")
     if not (width >= 1 and height >= 1 and width.is_integer() and height.is_integer()):
         raise ValueError(f"width and height must be whole numbers of pixels, got {width:g}x{height:g}")
+    # a strand's description without its centre line (the points take about 100 KB an image as
+    # Python floats, and an evaluation of thousands of images would hold them all), with the
+    # number of pieces of it the picture shows
+    strands = []
+    for s in _objects(t, "strands", []):
+        d = {k: v for k, v in s.items() if k != "points"}
+        if "points" in s and "thickness" in s:
+            d["pieces"] = pieces_in_frame(s["points"], _finite(s, "thickness"), int(width), int(height))
+        strands.append(d)
     truth = Truth(
         int(width),
         int(height),
@@ -203,6 +209,35 @@ def _synth_sample(folder: str, t: dict) -> Sample:
         {"scene": t.get("scene", {}), "strands": strands, **({"knot": t["knot"]} if "knot" in t else {})},
     )
     return Sample(os.path.join(folder, t["image"]), truth)
+
+
+MIN_PIECE_WIDTHS = 2.0  # a stretch of a wire in the picture shorter than this many widths is no piece
+
+
+def pieces_in_frame(points, thickness: float, width: int, height: int) -> int:
+    """How many pieces of a drawn wire (its centre line `points`, (x, y) px) the picture shows:
+    the runs of its centre line inside the image, each at least `MIN_PIECE_WIDTHS` times its
+    `thickness` long. A wire that leaves the picture and comes back is two; a closed one (its
+    last point its first) that the edge cuts, one run fewer."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    if not len(p):
+        return 0
+    inside = (p[:, 0] >= -0.5) & (p[:, 0] < width - 0.5) & (p[:, 1] >= -0.5) & (p[:, 1] < height - 0.5)
+    step = np.r_[0.0, np.hypot(*np.diff(p, axis=0).T)]
+    runs, start = [], None  # (first, last) point index of each run inside
+    for i, ok in enumerate(inside.tolist()):
+        if ok and start is None:
+            start = i
+        if not ok and start is not None:
+            runs.append((start, i - 1))
+            start = None
+    if start is not None:
+        runs.append((start, len(p) - 1))
+    lengths = [float(step[a + 1 : b + 1].sum()) for a, b in runs]
+    closed = len(p) > 2 and np.hypot(*(p[0] - p[-1])) <= 1.0
+    if closed and len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == len(p) - 1:
+        lengths = [lengths[0] + lengths[-1], *lengths[1:-1]]  # the run through the first point is one
+    return sum(length >= MIN_PIECE_WIDTHS * thickness for length in lengths)
 
 
 def _is_label_set(folder: str) -> bool:

@@ -133,8 +133,10 @@ def _strand_row(truth, crossings, result, radius: float, max_megapixels: float, 
     if wires is None:
         return None
     n_wires = len(_get(truth, "strand_ids", ()) or ())
-    knot = (_get(truth, "extra", None) or {}).get("knot")
-    return M.strand_row(crossings, result, wires[0], n_wires, radius, knot)
+    extra = _get(truth, "extra", None) or {}
+    drawn = extra.get("strands") or ()  # a synthetic scene's: with the pieces the picture shows
+    pieces = sum(d["pieces"] for d in drawn) if drawn and all("pieces" in d for d in drawn) else None
+    return M.strand_row(crossings, result, wires[0], n_wires, radius, extra.get("knot"), n_pieces=pieces)
 
 
 def truth_wires(truth, max_megapixels: float):

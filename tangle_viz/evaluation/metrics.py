@@ -545,15 +545,20 @@ def verdict_right(groups, knot_truth) -> bool:
     )
 
 
-def strand_row(truth_crossings, result, labels: np.ndarray, n_wires: int, radius: float, knot_truth=None) -> dict:
+def strand_row(
+    truth_crossings, result, labels: np.ndarray, n_wires: int, radius: float, knot_truth=None, n_pieces=None
+) -> dict:
     """One image's strand measurements: strands against labelled wires (`labels`: 0 background,
     else the wire id, as the mBEST labels and the synthetic `_label.png` files), strand identity
-    at the crossings, strands traced end to end, and the verdict where the truth has one."""
+    at the crossings, strands traced end to end, and the verdict where the truth has one.
+    `n_pieces`: the wires' pieces the picture shows (a wire that leaves it and comes back is
+    two: `datasets.pieces_in_frame`), where the truth has their centre lines; else the wires."""
     wire_of = strand_labels(result.strands, labels)
     good, n = strands_end_to_end(result.strands, labels)
     row = {
         "n_strands": len(result.strands),
         "n_wires": n_wires,
+        "n_pieces": n_wires if n_pieces is None else n_pieces,
         "end_to_end": good,
         **strand_identity(truth_crossings, result.tangles, wire_of, radius),
     }
@@ -568,7 +573,7 @@ def strand_row(truth_crossings, result, labels: np.ndarray, n_wires: int, radius
 
 
 def strand_totals(rows) -> dict:
-    """`strand_row`s summed: rates of strand count = wire count per image, identity at matched
+    """`strand_row`s summed: rates of strand count = the wires' pieces in the picture per image, identity at matched
     crossings (same or two strands, right pair, right one on top), strands traced end to end, and
     verdicts right."""
     rs = [r["strands"] for r in rows if r.get("strands")]
@@ -577,7 +582,7 @@ def strand_totals(rows) -> dict:
     s = lambda k: sum(int(r.get(k, 0)) for r in rs)  # noqa: E731
     out = {
         "images": len(rs),
-        "count_right": sum(r["n_strands"] == r["n_wires"] for r in rs),
+        "count_right": sum(r["n_strands"] == r.get("n_pieces", r["n_wires"]) for r in rs),
         "matched_crossings": s("matched"),
         "same_or_two_right": s("same_or_two"),
         "pair_right": s("pair"),

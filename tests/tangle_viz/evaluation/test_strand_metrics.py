@@ -89,6 +89,9 @@ def test_strand_totals_add_up_the_rows():
     ]
     t = M.strand_totals(rows)
     assert (t["images"], t["count_right"], t["count_rate"]) == (2, 1, 0.5)
+    # the second image's wires show three pieces (one leaves the picture and comes back): right too
+    rows[1]["strands"]["n_pieces"] = 3
+    assert M.strand_totals(rows)["count_right"] == 2
     assert (t["same_or_two_rate"], t["pair_rate"], t["top_rate"]) == (round(2 / 3, 4), round(1 / 3, 4), round(1 / 3, 4))
     assert (t["end_to_end"], t["strands"], t["verdict_rate"]) == (4, 5, 0.5)
 
