@@ -78,18 +78,8 @@ def picture_targets(option: str, where: str, images) -> list[Path]:
         )
     else:
         targets = [Path(where) / f"{_stem(p)}.png" for p in images]
-    seen: dict[Path, str] = {}
-    for image, target in zip(images, targets):
-        if target.suffix.lower() not in PICTURE_SUFFIXES:
-            raise UsageError(f"{option} {target}: a picture must end in {', '.join(PICTURE_SUFFIXES)}")
-        key = Path(os.path.abspath(target))
-        if key == Path(os.path.abspath(image)):
-            raise UsageError(f"{option} {target}: would overwrite the input image")
-        if key in seen:
-            raise UsageError(f"{option}: {seen[key]} and {image} would both be drawn to {target}")
-        seen[key] = image
-        check_output(target, option)
-    return targets
+    wrong = f"a picture must end in {', '.join(PICTURE_SUFFIXES)}"
+    return _checked_targets(option, images, targets, PICTURE_SUFFIXES, wrong, "be drawn to")
 
 
 def mask_targets(option: str, where: str, images) -> list[Path]:
@@ -107,15 +97,22 @@ def mask_targets(option: str, where: str, images) -> list[Path]:
             f"{option} {where}: {len(images)} images need a pattern such as '{STEM}_mask.png' "
             "(beside each image, where --mask reads it)"
         )
+    wrong = "a mask is written as PNG (a name ending in .png)"
+    return _checked_targets(option, images, targets, (".png",), wrong, "write")
+
+
+def _checked_targets(option, images, targets, suffixes, wrong_suffix: str, clash: str) -> list[Path]:
+    """`targets` (one per image), each checked: its suffix among `suffixes`, not the image itself,
+    not another image's target, and writable (`check_output`); else bad usage."""
     seen: dict[Path, str] = {}
     for image, target in zip(images, targets):
-        if target.suffix.lower() != ".png":
-            raise UsageError(f"{option} {target}: a mask is written as PNG (a name ending in .png)")
+        if target.suffix.lower() not in suffixes:
+            raise UsageError(f"{option} {target}: {wrong_suffix}")
         key = Path(os.path.abspath(target))
         if key == Path(os.path.abspath(image)):
             raise UsageError(f"{option} {target}: would overwrite the input image")
         if key in seen:
-            raise UsageError(f"{option}: {seen[key]} and {image} would both write {target}")
+            raise UsageError(f"{option}: {seen[key]} and {image} would both {clash} {target}")
         seen[key] = image
         check_output(target, option)
     return targets

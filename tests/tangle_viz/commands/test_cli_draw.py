@@ -60,9 +60,17 @@ def test_several_images_into_a_folder_or_a_pattern(images, tmp_path):
         (["x.png", "--draw", "x.png"], "would overwrite the input image"),
         (["x.png", "--draw", "x.gif"], "a picture must end in .png, .jpg, .jpeg"),
         (["x.png", "--draw", "{name}.png"], "unknown field {name}"),
+        # --write-mask (tests/tangle_viz/commands/test_write_mask.py)
+        (["x.png", "straight.png", "--write-mask", "m.png"], "2 images need a pattern such as '{stem}_mask.png'"),
+        (["x.png", "--write-mask", "x_mask.jpg"], "a mask is written as PNG"),
+        (["x.png", "--write-mask", "x.png"], "would overwrite the input image"),
+        (["x.png", "sub/x.png", "--write-mask", "/tmp/{stem}.png"], "would both write"),
+        (["x.png", "--write-mask", "{name}.png"], "unknown field {name}"),
+        (["x.png", "--mask", "straight.png", "--write-mask", "straight.png"], "would overwrite the --mask it reads"),
+        (["x.png", "--write-mask", "m.png", "--method", "paper"], "Parmar's method (--method paper) has none"),
     ],
 )
-def test_bad_draw_targets_are_one_line_usage_errors_before_any_work(images, args, message):
+def test_bad_draw_and_mask_targets_are_one_line_usage_errors_before_any_work(images, args, message):
     before = _files(images)
     done = tangle_viz("detect", *args, cwd=images)
     assert done.returncode == 2, done.stderr

@@ -80,23 +80,3 @@ def test_an_unreadable_image_gets_no_mask_and_the_others_do(images):
     assert done.returncode == 1
     assert "x_mask.png" in _files(images) and "nosuch_mask.png" not in _files(images)
     assert done.stderr.count("\n") == 1 and "nosuch.png" in done.stderr
-
-
-@pytest.mark.parametrize(
-    "args, message",
-    [
-        (["x.png", "straight.png", "--write-mask", "m.png"], "2 images need a pattern such as '{stem}_mask.png'"),
-        (["x.png", "--write-mask", "x_mask.jpg"], "a mask is written as PNG"),
-        (["x.png", "--write-mask", "x.png"], "would overwrite the input image"),
-        (["x.png", "sub/x.png", "--write-mask", "/tmp/{stem}.png"], "would both write"),
-        (["x.png", "--write-mask", "{name}.png"], "unknown field {name}"),
-        (["x.png", "--mask", "straight.png", "--write-mask", "straight.png"], "would overwrite the --mask it reads"),
-        (["x.png", "--write-mask", "m.png", "--method", "paper"], "Parmar's method (--method paper) has none"),
-    ],
-)
-def test_bad_targets_are_one_line_usage_errors_before_any_work(images, args, message):
-    before = _files(images)
-    done = tangle_viz("detect", *args, cwd=images)
-    assert done.returncode == 2, done.stderr
-    assert done.stdout == "" and done.stderr.count("\n") == 1 and message in done.stderr, done.stderr
-    assert _files(images) == before
