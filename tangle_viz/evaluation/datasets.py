@@ -216,13 +216,17 @@ MIN_PIECE_WIDTHS = 2.0  # a stretch of a wire in the picture shorter than this m
 
 def pieces_in_frame(points, thickness: float, width: int, height: int) -> int:
     """How many pieces of a drawn wire (its centre line `points`, (x, y) px) the picture shows:
-    the runs of its centre line inside the image, each at least `MIN_PIECE_WIDTHS` times its
-    `thickness` long. A wire that leaves the picture and comes back is two; a closed one (its
-    last point its first) that the edge cuts, one run fewer."""
+    the runs of its centre line where some of the tube is inside the image (the centre line
+    within half the `thickness` of it), each at least `MIN_PIECE_WIDTHS` times the thickness
+    long. A wire that leaves the picture and comes back is two; one that runs along the edge,
+    its centre line just outside, stays one; a closed one (its last point its first) that the
+    edge cuts, one run fewer."""
     p = np.asarray(points, float).reshape(-1, 2)
     if not len(p):
         return 0
-    inside = (p[:, 0] >= -0.5) & (p[:, 0] < width - 0.5) & (p[:, 1] >= -0.5) & (p[:, 1] < height - 0.5)
+    r = 0.5 * thickness
+    x, y = p[:, 0], p[:, 1]
+    inside = (x > -0.5 - r) & (x < width - 0.5 + r) & (y > -0.5 - r) & (y < height - 0.5 + r)
     step = np.r_[0.0, np.hypot(*np.diff(p, axis=0).T)]
     runs, start = [], None  # (first, last) point index of each run inside
     for i, ok in enumerate(inside.tolist()):

@@ -224,12 +224,14 @@ def test_a_wire_that_leaves_the_picture_and_comes_back_is_two_pieces():
     w, h = 200, 100
     straight = [[x, 50.0] for x in range(10, 190, 4)]
     out_and_back = [[x, 20.0] for x in range(100, 260, 4)] + [[x, 80.0] for x in range(260, 100, -4)]
-    corner = [[x, 95.0 + 0.5 * (x - 180)] for x in range(180, 240, 2)]  # 10 px inside the corner
+    corner = [[x, 96.0 + (x - 186)] for x in range(186, 240, 2)]  # 11 px of it by the corner
+    along_the_edge = [[x, -2.0 + 3.0 * (x % 8 == 0)] for x in range(10, 190, 4)]  # in and out by 2 px
     ring = [[100 + 40 * math.cos(a), 50 + 40 * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 80)]
     # from x 150 to 230, starting inside at (150, 50): the right edge cuts it twice
     cut_ring = [[190 + 40 * math.cos(a), 50 + 40 * math.sin(a)] for a in np.linspace(math.pi, 3 * math.pi, 80)]
     assert datasets.pieces_in_frame(straight, 10.0, w, h) == 1
     assert datasets.pieces_in_frame(out_and_back, 10.0, w, h) == 2
     assert datasets.pieces_in_frame(corner, 10.0, w, h) == 0  # shorter than two widths
+    assert datasets.pieces_in_frame(along_the_edge, 10.0, w, h) == 1  # half the tube shows all along
     assert datasets.pieces_in_frame(ring, 10.0, w, h) == 1
     assert datasets.pieces_in_frame(cut_ring, 10.0, w, h) == 1  # one arc inside, through its first point
