@@ -135,15 +135,11 @@ class WireMaskCatch:
 
 def write_mask(path, mask: np.ndarray, size) -> None:
     """`mask` (bool, at the size the method worked at) as a PNG of `size` (w, h), 255 = wire,
-    replacing `path` only when the whole file is written."""
+    written as a picture is (`write_picture`: `path` replaced only when the whole file is written)."""
     m = mask.view(np.uint8) * np.uint8(255)
     if (m.shape[1], m.shape[0]) != tuple(size):  # an image found enlarged (`strands.method.working_size`)
         m = np.where(cv2.resize(m, tuple(size), interpolation=cv2.INTER_AREA) > 127, 255, 0).astype(np.uint8)
-    ok, data = cv2.imencode(".png", m)
-    if not ok:
-        raise OSError(f"cannot encode {path}")
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(data.tobytes())
+    write_picture(path, m)
 
 
 class MaskSource:
