@@ -212,6 +212,15 @@ class Params:
         lo=0,
         hi=1,
     )
+    strands_min_strand_confidence: float = _knob(
+        0.5,
+        "0..1",
+        "strands: a traced strand that crosses nothing is not reported when its wire_confidence (P(it is a "
+        "wire): P(wire) along it, its length and width, detector/strands/tracing.py) is below this "
+        "(0 = report every strand)",
+        lo=0,
+        hi=1,
+    )
     strands_max_wire_width_px: float = _knob(
         40.0,
         "px at 640x480 (scaled by the image diagonal)",

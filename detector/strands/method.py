@@ -125,7 +125,8 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         gaps = held.strands.get("gaps", ())
         sx, sy = w / size[0], h / size[1]
         gaps = [(*scaled_px(x0, y0, sx, sy), *scaled_px(x1, y1, sx, sy)) for x0, y0, x1, y1 in gaps]
-        trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, gaps=gaps)
+        dropped = strands_to_px(held.strands.get("dropped", ()), sx, sy)
+        trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, gaps=gaps, dropped=dropped)
         trace("tangles", tangles=out.tangles)
     return out
 
@@ -194,21 +195,28 @@ def scaled_px(x, y, sx, sy) -> tuple[float, float]:
     return (x + 0.5) * sx - 0.5, (y + 0.5) * sy - 0.5
 
 
-def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
-    """`r`, found at the working size, in the pixels of the caller's `w` x `h` image: the tangles'
-    positions, the strands' points, lengths and crossings, the plan's ends and pulls."""
-    sx, sy = w / r.width, h / r.height
+def strands_to_px(strands, sx: float, sy: float) -> tuple:
+    """Traced strands in the pixels of the image scaled `sx`, `sy` times: points, lengths and
+    crossings' arc lengths."""
     k = 0.5 * (sx + sy)  # lengths (the two differ by the rounding of the working size only)
-    tangles = tuple(replace(t, **dict(zip("xy", scaled_px(t.x, t.y, sx, sy)))) for t in r.tangles)
-    strands = tuple(
+    return tuple(
         replace(
             s,
             points=np.stack(scaled_px(s.points[:, 0], s.points[:, 1], sx, sy), axis=1),
             length_px=s.length_px * k,
             crossings=tuple((t, o, a * k) for t, o, a in s.crossings),
         )
-        for s in r.strands
+        for s in strands
     )
+
+
+def to_image_px(r: Result, w: int, h: int, warnings=()) -> Result:
+    """`r`, found at the working size, in the pixels of the caller's `w` x `h` image: the tangles'
+    positions, the strands' points, lengths and crossings, the plan's ends and pulls."""
+    sx, sy = w / r.width, h / r.height
+    k = 0.5 * (sx + sy)  # lengths (the two differ by the rounding of the working size only)
+    tangles = tuple(replace(t, **dict(zip("xy", scaled_px(t.x, t.y, sx, sy)))) for t in r.tangles)
+    strands = strands_to_px(r.strands, sx, sy)
     groups = tuple(
         replace(
             g,
@@ -291,7 +299,8 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     for e in cue_events:
         trace("cues", **e, tangle=overs.get(e["index"], (None,))[0])
     clock.lap("cues")
-    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes)
+    prob = prob_map if prob_map is not None else sm.probability  # None with an external mask
+    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes, prob)
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)

@@ -22,16 +22,25 @@ linked, and a strand is a maximal chain of branches joined by links:
 
 Following the links from a branch both ways gives an open strand (two ends) or, when it comes
 back to where it began, a closed loop. Strands shorter than `MIN_WIDTHS` tube widths that
-cross nothing are dropped (specks). Pure functions of the graph and the candidates.
+cross nothing are dropped (specks).
+
+Each strand's `wire_confidence` is P(it is a wire), from the mean P(wire) along it (the wire
+network's or the wire stage's), its length and the mask's width along it, against the tube width
+(`strand_features`, `STRAND_MODEL`). A strand that crosses nothing is not reported below
+`strands_min_strand_confidence`: on busy floors the mask keeps printed lines and edges of the
+floor's pattern, short and unsure, which a robot would take for wires (issue 16, round 27). With an
+external mask no P(wire) is known: its strands are taken as wires (confidence 1). Pure functions
+of the graph, the candidates and the maps.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from detector.common.small_arrays import median
 from detector.strands import knots
 from detector.strands.junctions import branch_ends, make_arms
 
@@ -39,6 +48,11 @@ STEP_PX = 5.0  # spacing of a strand's points in the JSON
 GAP_WIDTHS = 4.0  # strand ends at most this many tube widths apart may be joined across a gap
 GAP_MAX_DEG = 35.0  # ... when each heads within this angle of the other
 MIN_WIDTHS = 3.0  # shorter strands with no crossing are dropped
+# P(a traced strand is a wire) = 1 / (1 + exp(-(intercept + model . strand_features))): a logistic
+# model fitted by `python tools/fit_strand_wires.py` (its docstring: the scenes)
+STRAND_FEATURES = ("p_wire", "log_widths", "width_ratio", "width_spread")
+STRAND_INTERCEPT = -14.4991
+STRAND_MODEL = (10.0161, 1.5376, 3.9309, -2.7612)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,15 +65,18 @@ class Strand:
     length_px: float
     closed: bool
     crossings: tuple[tuple[int, bool, float], ...] = ()
+    wire_confidence: float = 1.0  # P(it is a wire): `strand_features`, `STRAND_MODEL`
+    features: dict = field(default_factory=dict)  # its `strand_features` (none with an external mask)
 
     def __eq__(self, other) -> bool:  # the points are an array: compared as one
         if not isinstance(other, Strand):
             return NotImplemented
-        return (self.id, self.length_px, self.closed, self.crossings) == (
+        return (self.id, self.length_px, self.closed, self.crossings, self.wire_confidence) == (
             other.id,
             other.length_px,
             other.closed,
             other.crossings,
+            other.wire_confidence,
         ) and np.array_equal(self.points, other.points)
 
     __hash__ = None
@@ -75,6 +92,7 @@ class Strand:
             "length_px": round(self.length_px, 1),
             "ends": [[round(float(x), 1), round(float(y), 1)] for x, y in self.ends],
             "crossings": [{"tangle": t, "over": bool(o)} for t, o, _ in self.crossings],
+            "wire_confidence": round(float(self.wire_confidence), 4),
         }
 
 
@@ -83,6 +101,35 @@ class Tracing:
     strands: tuple[Strand, ...]
     slots: dict  # candidate index or a 3-way junction's key -> (strand id of its strand 0, of its strand 1)
     gaps: tuple[tuple[float, float, float, float], ...] = ()  # (x0, y0, x1, y1) gaps jumped
+    dropped: tuple[Strand, ...] = ()  # strands crossing nothing, below strands_min_strand_confidence (id -1)
+
+
+def strand_features(points: np.ndarray, length: float, prob: np.ndarray, radius_map: np.ndarray, width: float) -> dict:
+    """The measurements `STRAND_MODEL` weighs, of a strand's `points` (N, 2) float (x, y) on its
+    skeleton, `length` px long: the mean P(wire) at them (`prob`; each point's largest within a
+    pixel, as the wire stage's P is on its own skeleton only), the log of its length in tube widths,
+    and the mask's width along it (twice `radius_map`) as its median against the tube width and
+    its spread (standard deviation over median)."""
+    h, w = prob.shape
+    q = points.round().astype(int)
+    xi, yi = q[:, 0].clip(0, w - 1), q[:, 1].clip(0, h - 1)
+    wide = 2.0 * radius_map[yi, xi].astype(float)
+    mid = float(median(wide))
+    near = [prob[(yi + dy).clip(0, h - 1), (xi + dx).clip(0, w - 1)] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    return {
+        "p_wire": float(np.max(near, axis=0).mean()),
+        "log_widths": math.log(max(length, 1.0) / max(width, 1.0)),
+        "width_ratio": min(mid / max(width, 1.0), 3.0),
+        "width_spread": min(float(wide.std()) / max(mid, 1.0), 2.0),
+    }
+
+
+def wire_confidence(features: dict, intercept: float = None, model=None) -> float:
+    """P(a strand is a wire) from its `strand_features`."""
+    intercept = STRAND_INTERCEPT if intercept is None else intercept
+    model = STRAND_MODEL if model is None else model
+    z = intercept + sum(m * features[k] for m, k in zip(model, STRAND_FEATURES))
+    return 1.0 / (1.0 + math.exp(-z)) if z > -50 else 0.0
 
 
 def _port_heading(graph, port, width: float):
@@ -241,10 +288,11 @@ def _resample(pts: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1), s
 
 
-def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, threes=None) -> Tracing:
+def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, threes=None, prob=None) -> Tracing:
     """Strands of a skeleton graph. `cands`: every crossing candidate; `threes`: the crossings
     found at 3-way junctions (`strands.tees.Tee`, `strands.bands.SharedBand`) by key; `kept`:
-    candidate index or key -> (tangle index, strand on top 0/1) for the reported ones."""
+    candidate index or key -> (tangle index, strand on top 0/1) for the reported ones; `prob`:
+    P(wire) (HxW float), or None (an external mask: every strand taken as a wire)."""
     link, inside, ends = links(graph, cands, kept, radius_map, width, params, threes)
     gaps = _gap_joins(graph, link, inside, width, ends)
     where = {ci: (c.x, c.y) for ci, c in enumerate(cands)}
@@ -263,7 +311,7 @@ def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, th
             if it[0] == "b":
                 used.add(it[1])
         raw.append((items, closed))
-    strands, slots = [], {}
+    strands, slots, dropped = [], {}, []
     for items, closed in raw:
         pts, marks = [], []  # marks: (crossing, index into pts)
         for it in items:
@@ -286,14 +334,21 @@ def trace_strands(graph, cands, kept: dict, radius_map, width: float, params, th
         length = float(s[-1])
         if not marks and length < MIN_WIDTHS * width:
             continue
+        pc, f = 1.0, {}
+        if prob is not None:
+            f = strand_features(points, length, prob, radius_map, width)
+            pc = wire_confidence(f)
+        if not marks and pc < params.strands_min_strand_confidence:
+            dropped.append(Strand(-1, points, length, closed, (), pc, f))
+            continue
         sid = len(strands)
         crossings = []
         for (ci, slot), k in marks:
             ti, over = kept[ci]
             crossings.append((ti, slot == over, float(s[k])))
             slots.setdefault(ci, [None, None])[slot] = sid
-        strands.append(Strand(sid, points, length, closed, tuple(crossings)))
-    return Tracing(tuple(strands), {k: tuple(v) for k, v in slots.items()}, tuple(gaps))
+        strands.append(Strand(sid, points, length, closed, tuple(crossings), pc, f))
+    return Tracing(tuple(strands), {k: tuple(v) for k, v in slots.items()}, tuple(gaps), tuple(dropped))
 
 
 def label_tangles(tangles, tracing: Tracing, kept: dict) -> tuple:
@@ -360,14 +415,15 @@ def analyse(strands, tangles=()) -> tuple:
     return tuple(groups)
 
 
-def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, threes=None):
+def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, threes=None, prob=None):
     """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
     strands, groups). Emits the `strands` trace event."""
-    tracing = trace_strands(graph, cands, kept, radius_map, width, params, threes)
+    tracing = trace_strands(graph, cands, kept, radius_map, width, params, threes, prob)
     tangles = label_tangles(tangles, tracing, kept)
     groups = analyse(tracing.strands, tangles)
     if trace is not None:
-        trace("strands", strands=tracing.strands, groups=groups, tangles=tangles, gaps=tracing.gaps)
+        kw = {"gaps": tracing.gaps, "dropped": tracing.dropped}
+        trace("strands", strands=tracing.strands, groups=groups, tangles=tangles, **kw)
     return tangles, tracing.strands, groups
 
 
@@ -384,4 +440,5 @@ def for_tangles(image, params, tangles, mask=None, ws=None, trace=None):
     g = wire_graph(img, params, mask, ws or DEFAULT)  # the strands method's steps up to its candidates
     graph, cands, radius_map, width = g.graph, g.candidates, g.radius_map, g.width
     kept = nearest_candidates(tangles, cands, max(params.merge_radius_px, 2.0 * width))
-    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace)
+    prob = g.prob_map if g.prob_map is not None else g.strand_mask.probability
+    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace, prob=prob)

@@ -5,6 +5,8 @@ of each crossing candidate, one step each. A small image's are at its working si
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import rerun as rr
@@ -198,8 +200,8 @@ class StrandsLogger(TraceLogger):
         )
         self.rec.log("strands/wires/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
-    def on_strands(self, strands, groups, tangles, gaps=()):
-        log_knots(self, strands, groups, tangles, gaps)
+    def on_strands(self, strands, groups, tangles, gaps=(), dropped=()):
+        log_knots(self, strands, groups, tangles, gaps, dropped)
 
     def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
@@ -434,10 +436,25 @@ def _strand_color(sid: int):
     return style.STRAND_COLORS[sid % len(style.STRAND_COLORS)]
 
 
-def knots_summary(strands, groups, tangles) -> str:
+def knots_summary(strands, groups, tangles, dropped=()) -> str:
     """The knot diagram as markdown: per group its strands' Gauss codes, the moves, the verdict
-    and why, and the plan."""
+    and why, and the plan; the strands not reported and why."""
     lines = ["# strands, knot diagram and plan", ""]
+    if dropped:
+        lines += [
+            f"{len(dropped)} traced strand{'s' if len(dropped) != 1 else ''} not reported (black on the overlay): "
+            "each crosses nothing and its wire_confidence, from P(wire) along it, its length in tube widths "
+            "and its width against the tube's, is below strands_min_strand_confidence.",
+            "",
+            "| length px | wire_confidence | P(wire) | length / width | width / tube |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {s.length_px:.0f} | {s.wire_confidence:.2f} | {f['p_wire']:.2f} | {math.exp(f['log_widths']):.1f} | "
+            f"{f['width_ratio']:.2f} |"
+            for s, f in ((s, s.features) for s in dropped)
+        ]
+        lines.append("")
     if not strands:
         return "\n".join(lines + ["no strand traced"])
     lines += [
@@ -507,10 +524,11 @@ def knots_summary(strands, groups, tangles) -> str:
     return "\n".join(lines)
 
 
-def log_knots(logger, strands, groups, tangles, gaps) -> None:
+def log_knots(logger, strands, groups, tangles, gaps, dropped=()) -> None:
     """`knots/...`: the strands coloured by id with their ids, ends and direction, the crossing
-    numbers, the knot diagram's summary, the plan as arrows, and on the `reduction` timeline each
-    move with the crossings it removes."""
+    numbers, the strands not reported (`knots/dropped`, black, with their wire_confidence), the knot
+    diagram's summary, the plan as arrows, and on the `reduction` timeline each move with the
+    crossings it removes."""
     rec = logger.rec
     logger._at_image_start()
     rec.log("knots", rr.Clear(recursive=True))
@@ -569,6 +587,16 @@ def log_knots(logger, strands, groups, tangles, gaps) -> None:
                 show_labels=False,
             ),
         )
+    if dropped:
+        rec.log(
+            "knots/dropped",
+            rr.LineStrips2D(
+                [s.points.astype(np.float32) + 0.5 for s in dropped],
+                colors=[style.DROPPED],
+                radii=rr.Radius.ui_points(1.5),
+                labels=[f"not reported: wire_confidence {s.wire_confidence:.2f}" for s in dropped],
+            ),
+        )
     plan = [(gi, m) for gi, g in enumerate(groups) for m in g.plan]
     if plan:
         rec.log(
@@ -585,7 +613,10 @@ def log_knots(logger, strands, groups, tangles, gaps) -> None:
                 ],
             ),
         )
-    rec.log("knots/summary", rr.TextDocument(knots_summary(strands, groups, tangles), media_type=rr.MediaType.MARKDOWN))
+    rec.log(
+        "knots/summary",
+        rr.TextDocument(knots_summary(strands, groups, tangles, dropped), media_type=rr.MediaType.MARKDOWN),
+    )
     _log_reduction(logger, groups, tangles)
 
 

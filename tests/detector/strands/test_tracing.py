@@ -12,8 +12,9 @@ import detector
 from detector import Params
 from detector.result import Tangle
 from detector.strands.skeleton import build_graph, distance_to_background
-from detector.strands.tracing import STEP_PX, nearest_candidates, trace_strands
-from helpers import demo_scene, x_crossing
+from detector.strands.tracing import STEP_PX, STRAND_FEATURES, nearest_candidates, trace_strands, wire_confidence
+from detector.trace import Recorder
+from helpers import demo_scene, synth_image, x_crossing
 from tangle_viz.report import result_record
 from tangle_viz.scenes import knots
 
@@ -101,6 +102,64 @@ def test_a_gap_the_skeleton_left_is_jumped_when_the_ends_face_each_other():
     assert len(tr.gaps) == 1
 
 
+def _two_pieces():
+    """A long tube (260 px) and a short one (60 px), 9 px wide, apart: mask, skeleton, radius."""
+    mask = np.zeros((200, 300), bool)
+    cv2.line(mask.view(np.uint8), (20, 60), (280, 60), 1, 9)
+    cv2.line(mask.view(np.uint8), (120, 150), (180, 150), 1, 9)
+    skel = np.zeros_like(mask)
+    skel[60, 20:281] = skel[150, 120:181] = True
+    return mask, skel, distance_to_background(mask)
+
+
+def test_a_strand_crossing_nothing_is_not_reported_where_it_is_unlikely_a_wire():
+    mask, skel, radius = _two_pieces()
+    prob = np.zeros(mask.shape, np.float32)
+    prob[40:80] = 0.95  # the long tube: the network sure it is a wire; the short one: 0
+    tr = trace_strands(build_graph(skel), [], {}, radius, 9.0, Params(), prob=prob)
+    ((kept,), (gone,)) = tr.strands, tr.dropped
+    assert round(kept.length_px) == 260 and kept.id == 0 and kept.wire_confidence > 0.9
+    assert round(gone.length_px) == 60 and gone.id == -1 and gone.wire_confidence < 0.05
+    assert set(gone.features) == set(STRAND_FEATURES) and gone.features["p_wire"] == 0.0
+    assert gone.wire_confidence == wire_confidence(gone.features)
+    # at 0 every strand is reported; with no P(wire) (an external mask) every strand is a wire
+    every = trace_strands(build_graph(skel), [], {}, radius, 9.0, Params(strands_min_strand_confidence=0.0), prob=prob)
+    assert len(every.strands) == 2 and every.dropped == ()
+    blind = trace_strands(build_graph(skel), [], {}, radius, 9.0, Params())
+    assert [s.wire_confidence for s in blind.strands] == [1.0, 1.0] and blind.dropped == ()
+
+
+def test_a_longer_and_surer_strand_is_likelier_a_wire():
+    base = {"p_wire": 0.7, "log_widths": math.log(10.0), "width_ratio": 1.0, "width_spread": 0.2}
+    p = wire_confidence(base)
+    assert wire_confidence({**base, "p_wire": 0.9}) > p
+    assert wire_confidence({**base, "log_widths": math.log(30.0)}) > p
+    assert wire_confidence({**base, "width_ratio": 0.3}) < p  # much thinner than the tubes: a printed line
+    assert wire_confidence({**base, "width_spread": 1.0}) < p  # its width all over the place
+
+
+def test_a_printed_line_on_a_photo_floor_is_traced_but_not_reported():
+    # photo development image 4 (seed 1): two wires on a foliage print, and a thin white printed
+    # line crossing the floor, which the mask keeps in three pieces; before round 27 of issue 16
+    # they were three more strands (five for two wires)
+    pytest.importorskip("skimage")  # `synth --backgrounds photo` draws from its photographs too
+    img, truth = synth_image(60, 1, 4, backgrounds="photo")
+    rec = Recorder()
+    r = detector.detect(img, trace=rec)
+    (ev,) = rec.of("strands")
+    assert len(r.strands) == len(truth["strands"]) == 2 and all(s.wire_confidence > 0.9 for s in r.strands)
+    assert len(ev["dropped"]) == 3 and all(s.wire_confidence < 0.2 and not s.crossings for s in ev["dropped"])
+    every = detector.detect(img, Params(strands_min_strand_confidence=0.0))
+    assert len(every.strands) == 5
+    assert [(t.x, t.y, t.confidence) for t in every.tangles] == [(t.x, t.y, t.confidence) for t in r.tangles]
+
+
+def test_with_an_external_mask_every_strand_is_taken_as_a_wire():
+    scene = x_crossing()
+    r = detector.detect(scene.image, mask=scene.owner >= 0)
+    assert len(r.strands) == 2 and [s.wire_confidence for s in r.strands] == [1.0, 1.0]
+
+
 def test_paper_tangles_are_attached_to_the_nearest_traced_crossing():
     r = detector.detect(x_crossing().image, method="paper")
     assert len(r.strands) == 2
@@ -131,7 +190,8 @@ def test_the_json_gains_strands_groups_and_each_tangle_its_strands(x_result):
     assert {"x", "y", "confidence", "over_angle_deg", "pass", "window"} <= set(t)  # the old keys stay
     assert (t["over_strand"], t["under_strand"]) in ((0, 1), (1, 0))
     s = rec["strands"][0]
-    assert set(s) == {"id", "points", "length_px", "ends", "crossings"}
+    assert set(s) == {"id", "points", "length_px", "ends", "crossings", "wire_confidence"}
+    assert 0.5 < s["wire_confidence"] <= 1.0
     assert s["crossings"][0]["tangle"] == 0 and isinstance(s["crossings"][0]["over"], bool)
     (g,) = rec["groups"]
     assert g["strands"] == [0, 1] and g["crossings"] == 1

@@ -82,3 +82,28 @@ def test_the_summary_counts_strands_and_tangles_in_words():
     assert knots_summary(one, (), (object(),)).splitlines()[2].startswith("1 strand, 1 tangle. Gauss code")
     two = one + [Strand(1, np.zeros((2, 2)), 1.0, False)]
     assert knots_summary(two, (), ()).splitlines()[2].startswith("2 strands, 0 tangles. Gauss code")
+
+
+def test_strands_not_reported_are_drawn_grey_with_their_wire_confidence(tmp_path):
+    """A printed line's pieces the tracing left out (photo development image 4, seed 1:
+    `tests/detector/strands/test_tracing.py`) are on the overlay, black, and in the summary's table."""
+    pytest.importorskip("skimage")
+    from detector.trace import Recorder
+    from helpers import synth_image
+    from tangle_viz.viz import style
+
+    img, _ = synth_image(60, 1, 4, backgrounds="photo")
+    rec = Recorder()
+    detector.detect(img, trace=rec)
+    (ev,) = rec.of("strands")
+    write_recording(tmp_path / "floor.rrd", img, detector.Params())
+    ents = read_entities(tmp_path / "floor.rrd")
+    (row,) = ents["/knots/dropped"]
+    assert len(row["LineStrips2D:strips"]) == len(ev["dropped"]) == 3
+    labels = [f"not reported: wire_confidence {s.wire_confidence:.2f}" for s in ev["dropped"]]
+    assert row["LineStrips2D:labels"] == labels
+    assert row["LineStrips2D:colors"] == [int.from_bytes(bytes([*style.DROPPED, 255]), "big")]  # RGBA
+    summary = ents["/knots/summary"][0]["TextDocument:text"][0]
+    assert "3 traced strands not reported (black on the overlay)" in summary
+    for s in ev["dropped"]:
+        assert f"| {s.length_px:.0f} | {s.wire_confidence:.2f} | {s.features['p_wire']:.2f} |" in summary
