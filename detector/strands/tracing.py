@@ -115,9 +115,10 @@ def strand_features(points: np.ndarray, length: float, prob: np.ndarray, radius_
     xi, yi = q[:, 0].clip(0, w - 1), q[:, 1].clip(0, h - 1)
     wide = 2.0 * radius_map[yi, xi].astype(float)
     mid = float(median(wide))
-    near = [prob[(yi + dy).clip(0, h - 1), (xi + dx).clip(0, w - 1)] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    d = np.array([-1, 0, 1])
+    near = prob[(yi[:, None, None] + d[:, None]).clip(0, h - 1), (xi[:, None, None] + d).clip(0, w - 1)]  # N x 3 x 3
     return {
-        "p_wire": float(np.max(near, axis=0).mean()),
+        "p_wire": float(near.max(axis=(1, 2)).mean()),
         "log_widths": math.log(max(length, 1.0) / max(width, 1.0)),
         "width_ratio": min(mid / max(width, 1.0), 3.0),
         "width_spread": min(float(wide.std()) / max(mid, 1.0), 2.0),
