@@ -125,7 +125,7 @@ def strand_features(points: np.ndarray, length: float, prob: np.ndarray, radius_
     }
 
 
-def wire_confidence(features: dict, intercept: float = None, model=None) -> float:
+def wire_confidence(features: dict, intercept: float | None = None, model=None) -> float:
     """P(a strand is a wire) from its `strand_features`."""
     intercept = STRAND_INTERCEPT if intercept is None else intercept
     model = STRAND_MODEL if model is None else model

@@ -449,11 +449,12 @@ def knots_summary(strands, groups, tangles, dropped=()) -> str:
             "| length px | wire_confidence | P(wire) | length / width | width / tube |",
             "|---|---|---|---|---|",
         ]
-        lines += [
-            f"| {s.length_px:.0f} | {s.wire_confidence:.2f} | {f['p_wire']:.2f} | {math.exp(f['log_widths']):.1f} | "
-            f"{f['width_ratio']:.2f} |"
-            for s, f in ((s, s.features) for s in dropped)
-        ]
+        for s in dropped:
+            f = s.features
+            lines.append(
+                f"| {s.length_px:.0f} | {s.wire_confidence:.2f} | {f['p_wire']:.2f} | "
+                f"{math.exp(f['log_widths']):.1f} | {f['width_ratio']:.2f} |"
+            )
         lines.append("")
     if not strands:
         return "\n".join(lines + ["no strand traced"])
