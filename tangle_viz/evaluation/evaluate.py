@@ -489,6 +489,8 @@ def format_table(report: dict, dataset: str = "") -> str:
                 f"[{b['lo']:.1f}, {b['hi']:.1f}]: {_pct(b['right'])} of {b['n']}" for b in xc["bins"] if b["n"]
             ),
         ]
+    if t.get("strands"):
+        lines.append(f"strands                 {strands_line(t['strands'])}")
     if t["failed_images"]:
         lines.append(
             f"{t['failed_images']} image(s) left out: unreadable, not the size of their truth, "
@@ -500,6 +502,20 @@ def format_table(report: dict, dataset: str = "") -> str:
             f"{Path(report['review']['dir']) / 'index.md'}"
         )
     return "\n".join(lines)
+
+
+def strands_line(st: dict) -> str:
+    """`totals.strands` in a sentence: the strand count, identity at the matched crossings, the
+    strands without a switch, the verdicts (docs/evaluation.md, strands and knots)."""
+    m = st["matched_crossings"]
+    text = (
+        f"count right on {st['count_right']} of {st['images']} images; at {m} matched "
+        f"crossing{'' if m == 1 else 's'} the right pair {st['pair_right']}, the right one on top "
+        f"{st['top_right']} of {st['top_known']}; {st['end_to_end']} of {st['strands']} strands without a switch"
+    )
+    if "verdicts" in st:
+        text += f"; verdicts right {st['verdicts_right']} of {st['verdicts']}"
+    return text
 
 
 # --- the totals as markdown (the text of the metrics recording) -------------------------------
@@ -535,4 +551,6 @@ def totals_markdown(report: dict, dataset: str = "") -> str:
         "|---|---:|---:|",
     ]
     lines += [f"| {b['lo']:.2f} - {b['hi']:.2f} | {b['n']} | {_pct(b['right'])} |" for b in cf["bins"]]
+    if t.get("strands"):
+        lines += ["", f"strands: {strands_line(t['strands'])}"]
     return "\n".join(lines) + "\n"

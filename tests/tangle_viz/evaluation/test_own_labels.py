@@ -74,12 +74,19 @@ def test_the_strands_are_scored_against_every_wires_mask(tmp_path, capsys):
     # not the first mask alone: x_mask_1.png, the blue tube on top, is a wire of its own
     write_mask_set(tmp_path, SCENES)
     report = tmp_path / "report.json"
-    code, _, err = _eval(capsys, tmp_path, "--json", str(report))
+    code, out, err = _eval(capsys, tmp_path, "--json", str(report))
     assert code == 0, err
     strands = json.loads(report.read_text())["totals"]["strands"]
     counts = [strands[k] for k in ("matched_crossings", "pair_right", "top_known", "top_right")]
     assert counts == [1, 1, 1, 1]
     assert strands["end_to_end"] == strands["strands"] == 3  # two tubes here, one in straight.png
+    # the printed report says it too
+    line = next(x for x in out.splitlines() if x.startswith("strands "))
+    n = strands["images"]
+    assert line.split(None, 1)[1] == (
+        f"count right on {strands['count_right']} of {n} images; at 1 matched crossing the right pair 1, "
+        "the right one on top 1 of 1; 3 of 3 strands without a switch"
+    )
 
 
 def test_mask_from_truth_gives_each_image_its_wires_masks(tmp_path, capsys):
