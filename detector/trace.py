@@ -53,8 +53,10 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
 - `strands`     strands (tuple of `detector.strands.tracing.Strand`), groups (tuple of
                 `detector.strands.knots.Group`: Gauss codes, the Reidemeister moves, verdict, plan),
                 tangles (labelled with over_strand / under_strand), gaps (list of (x0, y0, x1, y1):
-                strand ends joined across a gap). Emitted before `tangles` by `strands`; not by
-                `paper` (its tangles are attached to the strands' tracing after its trace ends)
+                strand ends joined across a gap), dropped (tuple of `Strand`, id -1: traced, crossing
+                nothing, below `strands_min_strand_confidence`, not reported). Emitted before
+                `tangles` by `strands`; not by `paper` (its tangles are attached to the strands'
+                tracing after its trace ends)
 """
 
 from __future__ import annotations
