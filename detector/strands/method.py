@@ -88,6 +88,12 @@ class WireGraph:
     bands: list = ()  # `strands.bands.SharedBand`: the 3-way junctions whose widest arm holds two wires
     tees: list = ()  # `strands.tees.Tee`: the 3-way junctions where the wire below is lost on one side
 
+    @property
+    def probability(self) -> np.ndarray | None:
+        """P(wire) as the tracing reads it: `prob_map`, else the mask stage's (None with an
+        external mask)."""
+        return self.prob_map if self.prob_map is not None else self.strand_mask.probability
+
 
 def detect(image, params, trace=None, mask=None, *, timings: dict | None = None, workspace=None) -> Result:
     """Find the tangles; with `timings` (a dict), also add the seconds spent in each stage to it.
@@ -299,8 +305,9 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     for e in cue_events:
         trace("cues", **e, tangle=overs.get(e["index"], (None,))[0])
     clock.lap("cues")
-    prob = prob_map if prob_map is not None else sm.probability  # None with an external mask
-    tangles, strands, groups = strands_of(graph, cands, overs, tangles, radius_map, width, params, trace, threes, prob)
+    tangles, strands, groups = strands_of(
+        graph, cands, overs, tangles, radius_map, width, params, trace, threes, g.probability
+    )
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)

@@ -441,5 +441,4 @@ def for_tangles(image, params, tangles, mask=None, ws=None, trace=None):
     g = wire_graph(img, params, mask, ws or DEFAULT)  # the strands method's steps up to its candidates
     graph, cands, radius_map, width = g.graph, g.candidates, g.radius_map, g.width
     kept = nearest_candidates(tangles, cands, max(params.merge_radius_px, 2.0 * width))
-    prob = g.prob_map if g.prob_map is not None else g.strand_mask.probability
-    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace, prob=prob)
+    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace, prob=g.probability)
