@@ -41,7 +41,10 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
 - `junctions`   clusters ((C, 2) float: junction cluster centres), degrees (branches at each),
                 candidates (list of `Candidate`, see `detector.strands.junctions`: the crossing,
                 its four arms and the two fitted strand axes), rejected (list of dicts x, y,
-                clusters, why: junctions that looked like a crossing but were not taken)
+                clusters, why: junctions that looked like a crossing but were not taken), bands
+                (`detector.strands.bands.SharedBand`), tees (`detector.strands.tees.Tee`);
+                emitted once the candidates' crossing_confidence is known (a T-junction beside
+                candidates that are all rejected is judged then: `tees.beside_rejected`)
 - `cues`        one per candidate: index, candidate (`Candidate`), cues (dict cue name ->
                 `CueResult`, see `detector.strands.cues`: score > 0 says strand A on top, and
                 the samples it looked at), features (dict cue name -> clipped score), probability

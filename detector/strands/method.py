@@ -47,7 +47,7 @@ from detector.strands.junctions import candidates
 from detector.strands.mask import strand_mask
 from detector.strands.pixels import lazy_lab
 from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
-from detector.strands.tees import tees
+from detector.strands.tees import beside_rejected, tees
 from detector.strands.tracing import strands_of
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
@@ -76,7 +76,8 @@ STAGES = ("mask", "skeleton", "wires", "junctions", "edge maps", "cues", "tracin
 class WireGraph:
     """What `wire_graph` found: the wire mask's stage, the skeleton graph, the crossing candidates,
     each pixel's distance to background, the median tube width, P(wire) on the skeleton (None
-    with an external mask), the warnings so far and the shared bands judged."""
+    with an external mask), the warnings so far, the shared bands and T-junctions judged and the
+    junctions not taken as candidates (`strands.junctions.candidates`)."""
 
     strand_mask: object
     graph: object
@@ -87,6 +88,7 @@ class WireGraph:
     warnings: list
     bands: list = ()  # `strands.bands.SharedBand`: the 3-way junctions whose widest arm holds two wires
     tees: list = ()  # `strands.tees.Tee`: the 3-way junctions where the wire below is lost on one side
+    rejected: list = ()  # dicts x, y, why
 
     @property
     def probability(self) -> np.ndarray | None:
@@ -251,7 +253,7 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
         g.prob_map,
         g.warnings,
     )
-    tangles, kept, cue_events = [], [], []
+    tangles, kept, cue_events = [], [], []  # kept: (candidate, strand on top) of each tangle
     if cands:
         frames = [frame(c) for c in cands]
         binaries = None
@@ -292,7 +294,19 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     # where the wire below is lost on one side (`strands.tees`); traced with slot 0 the wire that
     # runs on through the junction, slot 1 the one that ends there (`strands.tracing.links`)
     threes = {("band", n): b for n, b in enumerate(g.bands) if b.kept}
-    threes.update({("tee", n): t for n, t in enumerate(g.tees) if t.kept})
+    kept_at = [(cands[i].x, cands[i].y) for i, _ in kept] + [(b.x, b.y) for b in threes.values()]
+    found = beside_rejected(g.tees, kept_at + [(t.x, t.y) for t in g.tees if t.kept], width, params)
+    threes.update({("tee", n): t for n, t in enumerate(found) if t.kept})
+    if trace is not None:
+        trace(
+            "junctions",
+            clusters=graph.cluster_centres,
+            degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
+            candidates=cands,
+            rejected=g.rejected,
+            bands=g.bands,
+            tees=found,
+        )
     for key, t in threes.items():  # kept: at least min_crossing_confidence already
         tangles.append(_tangle(t.x, t.y, t.confidence, t.over_angle_deg, t.under_angle_deg, t.crossing_confidence))
         kept.append((key, 0 if t.through_on_top else 1))
@@ -429,17 +443,7 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
     prob = prob_map if prob_map is not None else sm.probability
     found = tees(lab, graph, radius_map, width, used, near, prob, sm, params)
     clock.lap("junctions")
-    if trace is not None:
-        trace(
-            "junctions",
-            clusters=graph.cluster_centres,
-            degrees=[graph.degree(c) for c in range(len(graph.cluster_centres))],
-            candidates=cands,
-            rejected=rejected,
-            bands=bands,
-            tees=found,
-        )
-    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands, found)
+    return WireGraph(sm, graph, cands, radius_map, width, prob_map, warnings, bands, found, rejected)
 
 
 def busy_warning(sm, params) -> str:

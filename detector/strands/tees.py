@@ -23,7 +23,10 @@ on through it is mostly the one in front), so:
   top at only 70% of the real T-junctions (the wire on top can be lost on one side too, and then
   the one below seems to run on), the model is right at 79%;
 - a T-junction within `APART` tube widths of a crossing candidate is that crossing seen again
-  (a 3-way junction beside a 4-way one, or one end of a long bridge), and is not reported.
+  (a 3-way junction beside a 4-way one, or one end of a long bridge), and is not reported,
+  unless no crossing is reported within `APART` widths of it: every candidate there judged less
+  likely a crossing than `min_crossing_confidence` (`beside_rejected`). Then it is judged as the
+  others are (on the development sets 2 more crossings found, none false; held out, 2 more).
 """
 
 from __future__ import annotations
@@ -101,6 +104,7 @@ class Tee:
     ports: tuple = ()  # (branch, from_end) of the arms: the two of the wire that runs on, then the stem
     through_on_top: bool = True  # the wire named on top is the one that runs on (else the stem)
     judged: bool = True  # it passed the geometric tests (bend, angle, apart): P(real crossing) decided
+    beside: bool = False  # failed only the test of lying apart from the crossing candidates
 
 
 def trees(path: str = TREES_PATH) -> dict:
@@ -227,12 +231,14 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
         runs_on, stem_deg = through.angle_deg(0.0), _angle(s)
         over, under = (runs_on, stem_deg) if p_top >= 0.5 else (stem_deg, runs_on)
         gap = float(np.hypot(*(near - (x, y)).T).min()) / width if len(near) else math.inf
+        beside = False
         if bend > params.strands_max_bend_deg:  # the geometric tests: no P(real crossing) decides
             why = f"its straightest arms bend {bend:.0f} deg > {params.strands_max_bend_deg:g}: no wire runs on"
         elif angle < params.strands_min_angle_deg:
             why = f"the stem meets the wire that runs on at {angle:.0f} deg < {params.strands_min_angle_deg:g}"
         elif gap < APART:
             why = f"{gap:.1f} tube widths from a crossing candidate (< {APART:g}): that crossing again"
+            beside = True
         else:
             why = ""
         judged = not why
@@ -257,6 +263,7 @@ def tees(lab, graph, radius_map, width, used, near, prob, sm, params) -> list[Te
                 tuple((arms[q].branch, bool(arms[q].from_end)) for q in (i, j, k)),
                 p_top >= 0.5,
                 judged,
+                beside,
             )
         )
     return _one_each(out, APART * width)
@@ -277,4 +284,26 @@ def _one_each(found: list[Tee], min_px: float) -> list[Tee]:
             )
         else:
             kept.append(t)
+    return out
+
+
+def beside_rejected(found: list[Tee], kept_at, width: float, params) -> list[Tee]:
+    """`found` with the T-junctions not judged only for lying beside a crossing candidate
+    (`Tee.beside`) judged after all where no crossing is reported within `APART` tube widths of
+    them (`kept_at`: the kept candidates', shared bands' and T-junctions' positions): the
+    candidates beside such a T-junction were all judged no crossing, so it is not one of them seen
+    again. Judged likeliest first, each kept one counting for the next."""
+    lo = max(params.strands_tee_confidence, params.min_crossing_confidence)
+    kept = [tuple(p) for p in kept_at]
+    out = list(found)
+    for k in sorted(range(len(found)), key=lambda k: -found[k].crossing_confidence):
+        t = found[k]
+        if not t.beside or any(math.hypot(t.x - x, t.y - y) < APART * width for x, y in kept):
+            continue
+        if t.crossing_confidence >= lo:
+            out[k] = replace(t, kept=True, why="")
+            kept.append((t.x, t.y))
+        else:
+            pc = t.crossing_confidence
+            out[k] = replace(t, why=f"P(real crossing) = {pc:.2f}: below {lo:g}, and the candidates beside it too")
     return out

@@ -82,6 +82,23 @@ def test_two_tees_of_one_crossing_are_reported_once():
     assert [t.kept for t in out] == [False, True, True] and "likelier T-junction" in out[0].why
 
 
+def test_a_tee_beside_rejected_candidates_only_is_judged_as_a_crossing():
+    def beside(x, pc):
+        why = "1.0 tube widths from a crossing candidate (< 2): that crossing again"
+        return tees.Tee(x, 100.0, False, why, 0.0, 90.0, 0.9, pc, ((0, 0), (1, 1)), 0.0, {}, judged=False, beside=True)
+
+    width = 10.0  # APART: 20 px
+    a, b, c, d = beside(100.0, 0.8), beside(110.0, 0.9), beside(200.0, 0.4), beside(300.0, 0.9)
+    away = tees.Tee(400.0, 100.0, False, "P(real crossing) = 0.90: ...", 0.0, 90.0, 0.9, 0.9, ((0, 0), (1, 1)), 0.0, {})
+    out = tees.beside_rejected([a, b, c, d, away], [(310.0, 100.0)], width, Params())
+    assert [t.kept for t in out] == [False, True, False, False, False]  # b before a: the likelier
+    assert out[0].why == a.why and out[3].why == d.why  # a kept crossing beside them: that one again
+    assert "0.40: below 0.5, and the candidates beside it too" in out[2].why
+    assert out[4] is away  # not beside a candidate: as tees() judged it
+    out = tees.beside_rejected([a], [], width, Params(strands_tee_confidence=0.85))
+    assert not out[0].kept and "below 0.85" in out[0].why
+
+
 def test_the_committed_trees_read_the_lost_wire_as_the_monotone_measurements_say():
     model = tees.trees()
     base = _tees(_tee_scene((185, 185, 195)))[1][0].features
