@@ -221,6 +221,14 @@ class Params:
         lo=0,
         hi=1,
     )
+    strands_thin_strand_confidence: float = _knob(
+        0.3,
+        "0..1",
+        "strands: a tangle on a traced strand thinner than 0.8 tube widths whose wire_confidence is below this "
+        "is a printed line crossing a wire, and is not reported (detector/strands/tracing.py; 0 = report it)",
+        lo=0,
+        hi=1,
+    )
     strands_max_wire_width_px: float = _knob(
         40.0,
         "px at 640x480 (scaled by the image diagonal)",

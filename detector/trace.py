@@ -51,13 +51,18 @@ Method `strands` (`detector.strands.method`) emits `input`, then these, then `ta
                 (P(strand A on top) from `detector.strands.combine`), over (0: A, 1: B on top),
                 crossing_features, crossing_confidence, kept (at least `min_crossing_confidence`),
                 tangle (the index of the tangle it became in the result, or None: below
-                `min_crossing_confidence`, or one crossing with a tangle of higher
-                crossing_confidence within half a tube width); emitted once all are decided
+                `min_crossing_confidence`, a printed line through it, or one crossing with a
+                tangle of higher crossing_confidence within half a tube width), line (True: kept,
+                but a strand through it is a printed line, `strands.tracing.printed_lines`);
+                emitted once all are decided and the strands traced
 - `strands`     strands (tuple of `detector.strands.tracing.Strand`), groups (tuple of
                 `detector.strands.knots.Group`: Gauss codes, the Reidemeister moves, verdict, plan),
                 tangles (labelled with over_strand / under_strand), gaps (list of (x0, y0, x1, y1):
                 strand ends joined across a gap), dropped (tuple of `Strand`, id -1: traced, crossing
-                nothing, below `strands_min_strand_confidence`, not reported). Emitted before
+                nothing, below `strands_min_strand_confidence`, not reported), lines (list of dicts
+                x, y, wire_confidence, width_ratio: tangles not reported, a strand through them a
+                printed line: thinner than `tracing.THIN_WIDTHS` tube widths and below
+                `strands_thin_strand_confidence`; the strands traced again without them). Emitted before
                 `tangles` by `strands`; not by `paper` (its tangles are attached to the strands'
                 tracing after its trace ends)
 """

@@ -1,7 +1,8 @@
 """Fit the traced strands' wire_confidence, P(a strand is a wire) (`detector.strands.tracing`; developer tool).
 
 Data: every traced strand of each image of `tangle-viz synth` folders (with their `_label.png`
-files), none dropped (`strands_min_strand_confidence` 0); a strand is a *wire* when at least half
+files), none dropped (`strands_min_strand_confidence` 0) and no tangle left out for a printed
+line (`strands_thin_strand_confidence` 0, as when the weights were fitted); a strand is a *wire* when at least half
 its points lie within 2 px of a drawn wire's label, *not a wire* when at most a fifth do (mixed
 ones are left out). The model: a logistic regression on `tracing.strand_features`
 (`fit_wires.fit_logistic`, a small L2 penalty, each strand weighted alike), fitted on two thirds of
@@ -47,7 +48,11 @@ def strands_of(job) -> list[tuple[list[float], int, bool]]:
     near = cv2.dilate((label > 0).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     h, w = near.shape
     rec = Recorder()
-    detector.detect(img, detector.Params().with_updates(strands_min_strand_confidence=0.0), trace=rec)
+    detector.detect(
+        img,
+        detector.Params().with_updates(strands_min_strand_confidence=0.0, strands_thin_strand_confidence=0.0),
+        trace=rec,
+    )
     ev = rec.of("strands")
     out = []
     for s in ev[0]["strands"] if ev else ():

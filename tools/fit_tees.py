@@ -5,7 +5,8 @@ used) that passes its geometric tests (the arms that run on bend at most `strand
 the stem meets them at `strands_min_angle_deg` or more, no crossing candidate within
 `tees.APART` tube widths), on the images of `tangle-viz synth` folders (FOLDER or FOLDER:START to
 skip the first images). The method runs with no T-junction kept, so its tangles are those of the
-candidates and shared bands alone. A T-junction is *real* when a true crossing lies within the
+candidates and shared bands alone (none left out for a printed line, `strands_thin_strand_confidence`
+0, as when the trees were fitted). A T-junction is *real* when a true crossing lies within the
 evaluation's match radius (`tangle_viz.evaluation.metrics`, 20 px at 640x480) and none of those
 tangles matched it; *false* otherwise (no true crossing there, or one already found: reporting it
 would be a false tangle). The model: scikit-learn's histogram gradient boosting on
@@ -83,7 +84,7 @@ def junctions(job):
     img = cv2.imread(os.path.join(folder, e["image"]))
     truth = json.load(open(os.path.join(folder, e["truth"])))["crossings"]
     rec = Recorder()
-    r = detector.detect(img, detector.Params(), trace=rec)
+    r = detector.detect(img, detector.Params().with_updates(strands_thin_strand_confidence=0.0), trace=rec)
     w, h = working_size(img.shape)  # the trace's pixels: the truths are taken there
     at = np.array([working_px(t["x"], t["y"], img.shape) for t in truth]).reshape(-1, 2)
     found = np.array([working_px(t.x, t.y, img.shape) for t in r.tangles]).reshape(-1, 2)

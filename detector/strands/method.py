@@ -48,7 +48,7 @@ from detector.strands.mask import strand_mask
 from detector.strands.pixels import lazy_lab
 from detector.strands.skeleton import bridge_gaps, build_graph, distance_to_background, prune_spurs, thin
 from detector.strands.tees import beside_rejected, tees
-from detector.strands.tracing import strands_of
+from detector.strands.tracing import knot_diagram, label_tangles, printed_lines, trace_strands
 from detector.strands.wires import drop_wide_regions, trace_maps, wire_mask, wire_warnings
 from detector.workspace import DEFAULT
 
@@ -134,7 +134,9 @@ def detect(image, params, trace=None, mask=None, *, timings: dict | None = None,
         sx, sy = w / size[0], h / size[1]
         gaps = [(*scaled_px(x0, y0, sx, sy), *scaled_px(x1, y1, sx, sy)) for x0, y0, x1, y1 in gaps]
         dropped = strands_to_px(held.strands.get("dropped", ()), sx, sy)
-        trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, gaps=gaps, dropped=dropped)
+        lines = [{**d, **dict(zip("xy", scaled_px(d["x"], d["y"], sx, sy)))} for d in held.strands.get("lines", ())]
+        kw = dict(gaps=gaps, dropped=dropped, lines=lines)
+        trace("strands", strands=out.strands, groups=out.groups, tangles=out.tangles, **kw)
         trace("tangles", tangles=out.tangles)
     return out
 
@@ -244,15 +246,7 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
     """`detect` on a BGR uint8 image at the size it is found at."""
     h, w = img.shape[:2]
     g = wire_graph(img, params, mask, ws, trace, clock)
-    sm, graph, cands, radius_map, width, prob_map, warnings = (
-        g.strand_mask,
-        g.graph,
-        g.candidates,
-        g.radius_map,
-        g.width,
-        g.prob_map,
-        g.warnings,
-    )
+    sm, graph, cands, width, prob_map, warnings = g.strand_mask, g.graph, g.candidates, g.width, g.prob_map, g.warnings
     tangles, kept, cue_events = [], [], []  # kept: (candidate, strand on top) of each tangle
     if cands:
         frames = [frame(c) for c in cands]
@@ -312,20 +306,52 @@ def _detect(img, params, trace, mask, clock, ws) -> Result:
         kept.append((key, 0 if t.through_on_top else 1))
     one = one_per_crossing(tangles, ONE_CROSSING_WIDTHS * width)
     tangles, kept = [tangles[j] for j in one], [kept[j] for j in one]
-    order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
-    tangles = tuple(tangles[j] for j in order)
-    # candidate (or the key of `threes`) -> (tangle, strand on top)
-    overs = {kept[j][0]: (k, kept[j][1]) for k, j in enumerate(order)}
-    for e in cue_events:
-        trace("cues", **e, tangle=overs.get(e["index"], (None,))[0])
     clock.lap("cues")
-    tangles, strands, groups = strands_of(
-        graph, cands, overs, tangles, radius_map, width, params, trace, threes, g.probability
-    )
+    tangles, overs, tracing, lines = _traced(g, tangles, kept, threes, params)
+    off = {d["key"] for d in lines}
+    for e in cue_events:
+        trace("cues", **e, tangle=overs.get(e["index"], (None,))[0], line=e["index"] in off)
+    tangles, strands, groups = knot_diagram(tracing, tangles, trace, [{k: d[k] for k in LINE_KEYS} for d in lines])
     clock.lap("tracing")
     if trace is not None:
         trace("tangles", tangles=tangles)
     return Result(w, h, NAME, tangles, tuple(warnings), strands=strands, groups=groups)
+
+
+LINE_KEYS = ("x", "y", "wire_confidence", "width_ratio")  # of a tangle not reported for a printed line
+
+
+def _traced(g: WireGraph, tangles: list, kept: list, threes: dict, params):
+    """The tangles ordered by position, the strands traced through them and named on them
+    (`strands.tracing`); a tangle on a printed line (`tracing.printed_lines`) is taken out and the
+    strands traced again without it. Returns (tangles, overs, tracing, lines): `overs`, candidate
+    (or the key of `threes`) -> (tangle, strand on top); `lines`, a dict per tangle taken out: its
+    x, y, key, and the line's wire_confidence and width_ratio (`LINE_KEYS`)."""
+    lines = []
+    while True:
+        order = sorted(range(len(tangles)), key=lambda j: (tangles[j].y, tangles[j].x))
+        tangles, kept = [tangles[j] for j in order], [kept[j] for j in order]
+        overs = {key: (k, over) for k, (key, over) in enumerate(kept)}
+        tracing = trace_strands(g.graph, g.candidates, overs, g.radius_map, g.width, params, threes, g.probability)
+        named = label_tangles(tuple(tangles), tracing, overs)
+        thin = {s.id: s for s in tracing.strands if s.id in printed_lines(tracing.strands, params)}
+        off = [k for k, t in enumerate(named) if t.over_strand in thin or t.under_strand in thin]
+        if not off:
+            return named, overs, tracing, lines
+        for k in off:
+            t = named[k]
+            line = thin[t.over_strand if t.over_strand in thin else t.under_strand]
+            lines.append(
+                dict(
+                    x=t.x,
+                    y=t.y,
+                    key=kept[k][0],
+                    wire_confidence=line.wire_confidence,
+                    width_ratio=line.features["width_ratio"],
+                )
+            )
+        tangles = [t for k, t in enumerate(tangles) if k not in off]
+        kept = [c for k, c in enumerate(kept) if k not in off]
 
 
 def one_per_crossing(tangles, min_px: float) -> list[int]:

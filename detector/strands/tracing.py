@@ -48,6 +48,10 @@ STEP_PX = 5.0  # spacing of a strand's points in the JSON
 GAP_WIDTHS = 4.0  # strand ends at most this many tube widths apart may be joined across a gap
 GAP_MAX_DEG = 35.0  # ... when each heads within this angle of the other
 MIN_WIDTHS = 3.0  # shorter strands with no crossing are dropped
+# a strand whose mask is narrower than this many tube widths (its median) and whose wire_confidence
+# is below `strands_thin_strand_confidence` is a printed line: its tangles are not reported
+# (`printed_lines`; issue 16 round 28: 0.6 or 0.8 with 0.3, 0.5 lost real thin wires' crossings)
+THIN_WIDTHS = 0.8
 # P(a traced strand is a wire) = 1 / (1 + exp(-(intercept + model . strand_features))): a logistic
 # model fitted by `python tools/fit_strand_wires.py` (its docstring: the scenes)
 STRAND_FEATURES = ("p_wire", "log_widths", "width_ratio", "width_spread")
@@ -123,6 +127,14 @@ def strand_features(points: np.ndarray, length: float, prob: np.ndarray, radius_
         "width_ratio": min(mid / max(width, 1.0), 3.0),
         "width_spread": min(float(wide.std()) / max(mid, 1.0), 2.0),
     }
+
+
+def printed_lines(strands, params) -> set[int]:
+    """The ids of the traced `strands` that are thin lines, not wires: narrower than `THIN_WIDTHS`
+    tube widths and less likely a wire than `strands_thin_strand_confidence` (on busy floors, a
+    printed line the mask kept, crossing a wire). None with an external mask (no P(wire))."""
+    lo = params.strands_thin_strand_confidence
+    return {s.id for s in strands if s.features and s.features["width_ratio"] < THIN_WIDTHS and s.wire_confidence < lo}
 
 
 def wire_confidence(features: dict, intercept: float | None = None, model=None) -> float:
@@ -420,10 +432,16 @@ def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=Non
     """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
     strands, groups). Emits the `strands` trace event."""
     tracing = trace_strands(graph, cands, kept, radius_map, width, params, threes, prob)
-    tangles = label_tangles(tangles, tracing, kept)
+    return knot_diagram(tracing, label_tangles(tangles, tracing, kept), trace)
+
+
+def knot_diagram(tracing: Tracing, tangles, trace=None, lines=()):
+    """(tangles, strands, groups) of a tracing and the tangles labelled with it
+    (`label_tangles`): the knot analysis, and the `strands` trace event (`lines`: the tangles not
+    reported for a printed line through them, `printed_lines`)."""
     groups = analyse(tracing.strands, tangles)
     if trace is not None:
-        kw = {"gaps": tracing.gaps, "dropped": tracing.dropped}
+        kw = {"gaps": tracing.gaps, "dropped": tracing.dropped, "lines": tuple(lines)}
         trace("strands", strands=tracing.strands, groups=groups, tangles=tangles, **kw)
     return tangles, tracing.strands, groups
 

@@ -200,8 +200,8 @@ class StrandsLogger(TraceLogger):
         )
         self.rec.log("strands/wires/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
-    def on_strands(self, strands, groups, tangles, gaps=(), dropped=()):
-        log_knots(self, strands, groups, tangles, gaps, dropped)
+    def on_strands(self, strands, groups, tangles, gaps=(), dropped=(), lines=()):
+        log_knots(self, strands, groups, tangles, gaps, dropped, lines)
 
     def on_skeleton(self, skeleton, junctions, endpoints, width, bridges=()):
         self._at_image_start()
@@ -348,6 +348,7 @@ class StrandsLogger(TraceLogger):
         kept=True,
         weights=None,
         tangle=None,
+        line=False,
     ):
         from detector.strands.combine import WEIGHTS
 
@@ -402,6 +403,8 @@ class StrandsLogger(TraceLogger):
             became = f"reported as **tangle {tangle + 1}** (JSON index {tangle})"
         elif not kept:
             became = "not reported: below min_crossing_confidence"
+        elif line:
+            became = "not reported: a strand through it is a thin line, not a wire (strands_thin_strand_confidence)"
         else:
             became = "not reported: the same crossing as a tangle of higher crossing confidence"
         head = (
@@ -436,10 +439,22 @@ def _strand_color(sid: int):
     return style.STRAND_COLORS[sid % len(style.STRAND_COLORS)]
 
 
-def knots_summary(strands, groups, tangles, dropped=()) -> str:
+def knots_summary(strands, groups, tangles, dropped=(), off=()) -> str:
     """The knot diagram as markdown: per group its strands' Gauss codes, the moves, the verdict
-    and why, and the plan; the strands not reported and why."""
+    and why, and the plan; the strands not reported and why, and the tangles `off` (dicts x, y,
+    wire_confidence, width_ratio) not reported for a thin line through them."""
     lines = ["# strands, knot diagram and plan", ""]
+    if off:
+        lines += [
+            f"{len(off)} tangle{'s' if len(off) != 1 else ''} not reported (grey rings on the overlay): a strand "
+            "through each is thinner than the tube and its wire_confidence below strands_thin_strand_confidence, "
+            "a printed line rather than a wire.",
+            "",
+            "| x | y | the line's wire_confidence | width / tube |",
+            "|---|---|---|---|",
+        ]
+        lines += [f"| {d['x']:.0f} | {d['y']:.0f} | {d['wire_confidence']:.2f} | {d['width_ratio']:.2f} |" for d in off]
+        lines.append("")
     if dropped:
         lines += [
             f"{len(dropped)} traced strand{'s' if len(dropped) != 1 else ''} not reported (black on the overlay): "
@@ -525,9 +540,10 @@ def knots_summary(strands, groups, tangles, dropped=()) -> str:
     return "\n".join(lines)
 
 
-def log_knots(logger, strands, groups, tangles, gaps, dropped=()) -> None:
+def log_knots(logger, strands, groups, tangles, gaps, dropped=(), lines=()) -> None:
     """`knots/...`: the strands coloured by id with their ids, ends and direction, the crossing
-    numbers, the strands not reported (`knots/dropped`, black, with their wire_confidence), the knot
+    numbers, the strands not reported (`knots/dropped`, black, with their wire_confidence), the
+    tangles not reported for a printed line through them (`knots/lines`, grey rings), the knot
     diagram's summary, the plan as arrows, and on the `reduction` timeline each move with the
     crossings it removes."""
     rec = logger.rec
@@ -598,6 +614,20 @@ def log_knots(logger, strands, groups, tangles, gaps, dropped=()) -> None:
                 labels=[f"not reported: wire_confidence {s.wire_confidence:.2f}" for s in dropped],
             ),
         )
+    if lines:
+        rec.log(
+            "knots/lines",
+            rr.Points2D(
+                [[d["x"] + 0.5, d["y"] + 0.5] for d in lines],
+                colors=[(150, 150, 150)],
+                radii=rr.Radius.ui_points(6.0),
+                labels=[
+                    f"not reported: a thin line crosses here (wire_confidence {d['wire_confidence']:.2f}, "
+                    f"{d['width_ratio']:.2f} tube widths)"
+                    for d in lines
+                ],
+            ),
+        )
     plan = [(gi, m) for gi, g in enumerate(groups) for m in g.plan]
     if plan:
         rec.log(
@@ -616,7 +646,7 @@ def log_knots(logger, strands, groups, tangles, gaps, dropped=()) -> None:
         )
     rec.log(
         "knots/summary",
-        rr.TextDocument(knots_summary(strands, groups, tangles, dropped), media_type=rr.MediaType.MARKDOWN),
+        rr.TextDocument(knots_summary(strands, groups, tangles, dropped, lines), media_type=rr.MediaType.MARKDOWN),
     )
     _log_reduction(logger, groups, tangles)
 

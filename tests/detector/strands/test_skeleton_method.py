@@ -255,12 +255,35 @@ def test_each_candidates_cue_event_names_the_tangle_it_became():
     assert len(set(became)) == len(became)
     for e in events:
         c = e["candidate"]
-        if e["tangle"] is None:
-            assert not e["kept"] or any(math.hypot(t.x - c.x, t.y - c.y) < 20 for t in result.tangles)
+        if e["tangle"] is None:  # below the threshold, a printed line, or one crossing with a likelier tangle
+            assert not e["kept"] or e["line"] or any(math.hypot(t.x - c.x, t.y - c.y) < 20 for t in result.tangles)
         else:
             t = result.tangles[e["tangle"]]
             assert (t.x, t.y) == pytest.approx((c.x, c.y), abs=0.01)
             assert e["kept"] and t.crossing_confidence == pytest.approx(e["crossing_confidence"], abs=1e-4)
+
+
+def test_a_tangle_on_a_printed_line_is_not_reported():
+    """Classic seed 7's img0012: a thin line the mask kept crosses a wire at (373, 398), where the
+    truth has no crossing; its strand is thin and unlikely a wire (`tracing.printed_lines`)."""
+    image, truth = synth_image(60, 7, 12)
+    assert not any(math.hypot(c["x"] - 373, c["y"] - 398) < 30 for c in truth["crossings"])
+
+    def near(tangles):
+        return [t for t in tangles if math.hypot(t.x - 373, t.y - 398) < 5]
+
+    off = Params(strands_thin_strand_confidence=0.0)
+    assert near(detector.detect(image, off).tangles)  # reported when the rule is off
+    rec = Recorder()
+    result = detector.detect(image, Params(), rec)
+    assert not near(result.tangles) and len(result.tangles) == len(detector.detect(image, off).tangles) - 1
+    (line,) = rec.of("strands")[0]["lines"]
+    assert (
+        math.hypot(line["x"] - 373, line["y"] - 398) < 5 and line["wire_confidence"] < 0.3 and line["width_ratio"] < 0.8
+    )
+    (cue,) = [e for e in rec.of("cues") if e["line"]]
+    assert cue["kept"] and cue["tangle"] is None
+    assert all(t.over_strand is not None for t in result.tangles)  # traced again without it
 
 
 def test_colour_hint_replaces_otsu():

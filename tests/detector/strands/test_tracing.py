@@ -12,7 +12,15 @@ import detector
 from detector import Params
 from detector.result import Tangle
 from detector.strands.skeleton import build_graph, distance_to_background
-from detector.strands.tracing import STEP_PX, STRAND_FEATURES, nearest_candidates, trace_strands, wire_confidence
+from detector.strands.tracing import (
+    STEP_PX,
+    STRAND_FEATURES,
+    Strand,
+    nearest_candidates,
+    printed_lines,
+    trace_strands,
+    wire_confidence,
+)
 from detector.trace import Recorder
 from helpers import demo_scene, synth_image, x_crossing
 from tangle_viz.report import result_record
@@ -202,3 +210,20 @@ def test_results_with_strands_compare_by_value(x_result):
     assert again == x_result  # the strands' point arrays are compared as arrays
     moved = detector.detect(np.ascontiguousarray(x_crossing().image[:, ::-1]))
     assert moved.strands != x_result.strands
+
+
+def test_a_printed_line_is_a_thin_strand_unlikely_a_wire():
+    def strand(sid, pc, width_ratio):
+        f = {} if width_ratio is None else {"width_ratio": width_ratio}
+        return Strand(sid, np.zeros((2, 2)), 50.0, False, (), pc, f)
+
+    strands = [
+        strand(0, 0.2, 0.5),
+        strand(1, 0.6, 0.5),
+        strand(2, 0.2, 1.0),
+        strand(3, 0.2, None),
+        strand(4, 0.29, 0.79),
+    ]
+    assert printed_lines(strands, Params()) == {0, 4}  # thin and unsure; not a sure one, a wide one, or with no P(wire)
+    assert printed_lines(strands, Params(strands_thin_strand_confidence=0.7)) == {0, 1, 4}
+    assert printed_lines(strands, Params(strands_thin_strand_confidence=0.0)) == set()

@@ -107,3 +107,21 @@ def test_strands_not_reported_are_drawn_grey_with_their_wire_confidence(tmp_path
     assert "3 traced strands not reported (black on the overlay)" in summary
     for s in ev["dropped"]:
         assert f"| {s.length_px:.0f} | {s.wire_confidence:.2f} | {s.features['p_wire']:.2f} |" in summary
+
+
+def test_a_tangle_on_a_printed_line_is_a_grey_ring_with_why(tmp_path):
+    """Classic seed 7's img0012 (`test_a_tangle_on_a_printed_line_is_not_reported`): the tangle left
+    out for the thin line through it is on the overlay and in the summary; its cue table says why."""
+    from helpers import synth_image
+
+    img, _ = synth_image(60, 7, 12)
+    write_recording(tmp_path / "line.rrd", img, detector.Params())
+    ents = read_entities(tmp_path / "line.rrd")
+    (row,) = ents["/knots/lines"]
+    ((x, y),) = row["Points2D:positions"]
+    assert abs(x - 373.5) < 5 and abs(y - 398.5) < 5
+    assert row["Points2D:labels"][0].startswith("not reported: a thin line crosses here (wire_confidence 0.1")
+    summary = ents["/knots/summary"][0]["TextDocument:text"][0]
+    assert "1 tangle not reported (grey rings on the overlay)" in summary
+    cues = [r["TextDocument:text"][0] for r in ents["/strands/cues/summary"]]
+    assert any("not reported: a strand through it is a thin line" in t for t in cues)
