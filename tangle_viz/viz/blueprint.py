@@ -89,6 +89,7 @@ def strands_blueprint() -> rrb.Blueprint:
             "/strands/skeleton/**",
             "/strands/junctions/**",
             "/tangles/**",
+            "/knots/lines",  # the tangles left out for a printed line through them
             "/truth/**",
         ],  # the traced strands and the plan have a tab of their own: here they would hide the input
     )
