@@ -334,7 +334,8 @@ def _traced(g: WireGraph, tangles: list, kept: list, threes: dict, params):
         overs = {key: (k, over) for k, (key, over) in enumerate(kept)}
         tracing = trace_strands(g.graph, g.candidates, overs, g.radius_map, g.width, params, threes, g.probability)
         named = label_tangles(tuple(tangles), tracing, overs)
-        thin = {s.id: s for s in tracing.strands if s.id in printed_lines(tracing.strands, params)}
+        ids = printed_lines(tracing.strands, params)
+        thin = {s.id: s for s in tracing.strands if s.id in ids}
         off = [k for k, t in enumerate(named) if t.over_strand in thin or t.under_strand in thin]
         if not off:
             return named, overs, tracing, lines

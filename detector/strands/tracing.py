@@ -50,7 +50,7 @@ GAP_MAX_DEG = 35.0  # ... when each heads within this angle of the other
 MIN_WIDTHS = 3.0  # shorter strands with no crossing are dropped
 # a strand whose mask is narrower than this many tube widths (its median) and whose wire_confidence
 # is below `strands_thin_strand_confidence` is a printed line: its tangles are not reported
-# (`printed_lines`; issue 16 round 28: 0.6 or 0.8 with 0.3, 0.5 lost real thin wires' crossings)
+# (`printed_lines`; issue 16 round 29: 0.6 or 0.8 with 0.3, 0.5 lost real thin wires' crossings)
 THIN_WIDTHS = 0.8
 # P(a traced strand is a wire) = 1 / (1 + exp(-(intercept + model . strand_features))): a logistic
 # model fitted by `python tools/fit_strand_wires.py` (its docstring: the scenes)

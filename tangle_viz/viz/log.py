@@ -168,7 +168,7 @@ class TraceLogger:
         self.flush()
         self.log_tangles("tangles", tangles)
 
-    def on_strands(self, strands, groups, tangles, gaps, dropped=()):
+    def on_strands(self, strands, groups, tangles, gaps, dropped=(), lines=()):
         """The traced strands and their knot analysis: drawn by the strands logger (`log_strands`);
         the paper's recording leaves them out."""
 
