@@ -5,7 +5,8 @@ as two three-way junctions joined by a short *bridge* along the acute angle's bi
 thinning meets the two tubes' union as one fat band there). So a candidate crossing is a
 junction cluster of degree 4, or two clusters of degree 3 joined by a bridge shorter than
 `strands_bridge_widths` tube widths. Its four *arms* are paired into two strands by direction
-continuity (a strand runs on nearly straight through a crossing); each strand's centre line
+continuity (a strand runs on nearly straight through a crossing) and, across a bridge, by colour
+where that joins two colours and another pairing does not (`by_colour`); each strand's centre line
 through the crossing is a parabola fitted to its two arms, and the crossing is where the two
 parabolas meet.
 """
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector.common.small_arrays import median
+from detector.strands.pixels import mean_inside
 from detector.strands.skeleton import Graph
 
 
@@ -143,15 +145,20 @@ def make_arms(graph: Graph, ends: list[tuple[int, bool]], centre, radius_map, d0
     return arms
 
 
+PAIRINGS = (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2)))  # of four arms into two strands
+
+
+def _bend(arms: list[Arm], pair) -> float:
+    """How far a strand's two arms are from running straight on, degrees."""
+    (ax, ay), (bx, by) = arms[pair[0]].direction.tolist(), arms[pair[1]].direction.tolist()
+    return math.degrees(math.acos(min(1.0, max(-1.0, -(ax * bx + ay * by)))))
+
+
 def pair_arms(arms: list[Arm]) -> tuple[tuple[int, int], tuple[int, int], tuple[float, float]]:
     """The pairing of four arms into two strands that bends them least: ((a, b), (c, d), bends)."""
     best = None
-    dirs = [arm.direction.tolist() for arm in arms]
-    for (a, b), (c, d) in (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2))):
-        bends = tuple(
-            math.degrees(math.acos(min(1.0, max(-1.0, -(dirs[i][0] * dirs[j][0] + dirs[i][1] * dirs[j][1])))))
-            for i, j in ((a, b), (c, d))
-        )
+    for (a, b), (c, d) in PAIRINGS:
+        bends = (_bend(arms, (a, b)), _bend(arms, (c, d)))
         cost = sum(1.0 - math.cos(math.radians(x)) for x in bends)
         if best is None or cost < best[0]:
             best = (cost, (a, b), (c, d), bends)
@@ -252,10 +259,12 @@ def branch_ends(graph: Graph) -> list[list[tuple[int, bool]]]:
     return ends_at
 
 
-def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candidate], list[dict]]:
+def candidates(graph: Graph, radius_map: np.ndarray, params, lab=None) -> tuple[list[Candidate], list[dict]]:
     """Crossing candidates of a skeleton graph, and the rejected ones (with why) for the trace.
 
-    `radius_map` is the mask's distance transform (px to the nearest background pixel)."""
+    `radius_map` is the mask's distance transform (px to the nearest background pixel); `lab`, a
+    callable giving the image in CIE L*a*b* (`pixels.lazy_lab`): with it, arms are paired by
+    colour where the pairing that bends least joins arms of very different colours (`by_colour`)."""
     n = len(graph.cluster_centres)
     on_skel = radius_map[graph.skeleton]
     width = 2.0 * float(median(on_skel)) if on_skel.size else 10.0
@@ -288,7 +297,7 @@ def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candi
     found, rejected = [], []
     for clusters, ends, bridge in groups:
         centre = graph.cluster_centres[list(clusters)].mean(axis=0)
-        cand, why = _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width)
+        cand, why = _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width, lab)
         if cand is None:
             rejected.append({"x": float(centre[0]), "y": float(centre[1]), "clusters": clusters, "why": why})
         else:
@@ -296,7 +305,7 @@ def candidates(graph: Graph, radius_map: np.ndarray, params) -> tuple[list[Candi
     return found, rejected
 
 
-def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width):
+def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width, lab=None):
     d0, d1 = params.strands_arm_from_widths * width, params.strands_arm_to_widths * width
     d_fit = params.strands_fit_to_widths * width
     arms = make_arms(graph, ends, centre, radius_map, d0, d1, d_fit)
@@ -311,8 +320,13 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width)
             arms = make_arms(graph, ends, centre, radius_map, reach, reach + (d1 - d0), reach + (d_fit - d0))
             pa, pb, bends = pair_arms(arms)
             sa, sb = fit_strand(arms, pa, centre), fit_strand(arms, pb, centre)
+    paired = by_colour(arms, (pa, pb), lab) if lab is not None and bridge >= BY_COLOUR_BRIDGE * width else None
+    if paired is not None:
+        (pa, pb), bends = paired, (_bend(arms, paired[0]), _bend(arms, paired[1]))
+        sa, sb = fit_strand(arms, pa, centre), fit_strand(arms, pb, centre)
     if max(bends) > params.strands_max_bend_deg:
-        return None, f"arms bend {max(bends):.0f} deg > {params.strands_max_bend_deg:g}: not two strands through"
+        arms_of = "arms of one colour" if paired is not None else "arms"
+        return None, f"{arms_of} bend {max(bends):.0f} deg > {params.strands_max_bend_deg:g}: not two strands through"
     uv = meet(sa, sb, 2.5 * width + bridge)
     if uv is None:
         return None, "the two centre lines do not meet near the junction"
@@ -321,6 +335,29 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width)
     if cand.angle_deg < params.strands_min_angle_deg:
         return None, f"crossing angle {cand.angle_deg:.0f} deg < {params.strands_min_angle_deg:g}"
     return cand, ""
+
+
+APART_LAB, ALIKE_LAB = 60.0, 25.0  # Lab distances (OpenCV's 8-bit scale) of `by_colour`
+BY_COLOUR_BRIDGE = 1.0  # tube widths: `by_colour` asked of two 3-way junctions this far apart and more
+
+
+def by_colour(arms: list[Arm], pairing, lab):
+    """Another pairing of four arms than `pairing`, where `pairing` joins two arms of very
+    different colours (a strand's two arms further apart than APART_LAB in mean L*a*b*) and the
+    other joins arms of one colour each (ALIKE_LAB at most): a strand keeps its colour through a
+    crossing. Where one wire runs under another and back (a U), the skeleton meets the top wire in
+    two 3-way junctions joined along it, and the pairing that bends least joins the top wire's arm
+    to the U's: one false crossing between the two real ones. None: keep `pairing`."""
+    image = lab()
+    colours = [mean_inside(image, a.points) for a in arms]
+
+    def apart(p):
+        return max(float(np.linalg.norm(colours[i] - colours[j])) for i, j in p)
+
+    if apart(pairing) <= APART_LAB:
+        return None
+    best = min(PAIRINGS, key=apart)
+    return best if apart(best) <= ALIKE_LAB else None
 
 
 def _angle_between(a, b) -> float:

@@ -462,9 +462,9 @@ def wire_graph(img, params, mask, ws, trace=None, clock=None) -> WireGraph:
         prob_map = sm.probability
     elif prob_map is not None and bridges:  # the skeleton moved: a pixel's tolerance
         prob_map = cv2.dilate(prob_map, np.ones((3, 3), np.uint8))
-    cands, rejected = candidates(graph, radius_map, params)
+    lab = lazy_lab(img)  # shared by the candidates, bands and T-junctions, made where one needs it
+    cands, rejected = candidates(graph, radius_map, params, lab)
     used = {c for cand in cands for c in cand.clusters}
-    lab = lazy_lab(img)  # shared by the bands and the T-junctions, made where one needs it
     bands = shared_bands(img, graph, radius_map, width, used, params, sm.probability, lab=lab)
     near = [(c.x, c.y) for c in cands] + [(b.x, b.y) for b in bands if b.kept]
     prob = prob_map if prob_map is not None else sm.probability

@@ -121,6 +121,44 @@ def test_an_x_of_two_bands_is_one_candidate_with_four_arms(angle):
         assert len(c.clusters) == 2 and c.bridge_px > 0  # two forks joined by a bridge
 
 
+def _u_under_a_band():
+    """A blue wire running up under an orange band and back down (a U): the union's skeleton is
+    the band's centre line with two 3-way junctions 40 px apart, each leg slanting 25 degrees out."""
+    img = np.full((200, 260, 3), 230, np.uint8)
+    for x0, dx in ((110, -1), (150, 1)):
+        foot = (int(x0 + dx * 150 * math.sin(math.radians(25))), int(80 + 150 * math.cos(math.radians(25))))
+        cv2.line(img, (x0, 80), foot, (200, 60, 30), 14)  # BGR: blue
+    cv2.line(img, (0, 80), (259, 80), (30, 120, 240), 14)  # orange
+    mask = (img != 230).any(axis=2).astype(np.uint8)
+    return img, mask
+
+
+def test_a_pairing_that_joins_two_colours_gives_way_to_one_of_one_colour_each():
+    """A strand keeps its colour through a crossing: where the pairing that bends least joins the
+    orange band's arm to the blue U's, the arms are paired by colour, the blue legs then bend too
+    far to be one strand through, and the two 3-way junctions are no crossing candidate (they are
+    left to `strands.tees`). Without the image's colours the U is one false crossing between."""
+    img, mask = _u_under_a_band()
+    graph = build_graph(thin(mask.astype(bool)))
+    radius = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    found, rejected = candidates(graph, radius, Params())
+    assert len(found) == 1 and 110 < found[0].x < 150  # the false crossing, between the legs
+    lab = cv2.cvtColor(img, cv2.COLOR_BGR2LAB).astype(np.float32)
+    found, rejected = candidates(graph, radius, Params(), lambda: lab)
+    assert not found
+    assert len(rejected) == 1 and rejected[0]["why"].startswith("arms of one colour bend")
+    # an X of the same two colours: each strand's arms have one colour, and it stays a crossing
+    img = np.full((200, 240, 3), 230, np.uint8)
+    cv2.line(img, (10, 10), (230, 190), (200, 60, 30), 14)
+    cv2.line(img, (10, 190), (230, 10), (30, 120, 240), 14)
+    mask = (img != 230).any(axis=2).astype(np.uint8)
+    lab = cv2.cvtColor(img, cv2.COLOR_BGR2LAB).astype(np.float32)
+    found, _ = candidates(
+        build_graph(thin(mask.astype(bool))), cv2.distanceTransform(mask, cv2.DIST_L2, 5), Params(), lambda: lab
+    )
+    assert len(found) == 1 and math.hypot(found[0].x - 120, found[0].y - 100) < 3
+
+
 def test_strand_fits_are_least_squares_polynomials():
     """The strands' parabolas are solved from the normal equations: numpy's lstsq answer, to
     rounding, also where the points do not pin a parabola down (left to lstsq)."""
