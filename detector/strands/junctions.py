@@ -8,7 +8,8 @@ junction cluster of degree 4, or two clusters of degree 3 joined by a bridge sho
 continuity (a strand runs on nearly straight through a crossing) and, across a bridge, by colour
 where that joins two colours and another pairing does not (`by_colour`); each strand's centre line
 through the crossing is a parabola fitted to its two arms, and the crossing is where the two
-parabolas meet.
+parabolas meet. Across a bridge each strand must pass through it, one arm at each junction: a
+pairing that keeps both of a strand's arms at one junction is two wires that touch, not a crossing.
 """
 
 from __future__ import annotations
@@ -324,6 +325,8 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width,
     if paired is not None:
         (pa, pb), bends = paired, (_bend(arms, paired[0]), _bend(arms, paired[1]))
         sa, sb = fit_strand(arms, pa, centre), fit_strand(arms, pb, centre)
+    if bridge > 0 and {pa, pb} == set(PAIRINGS[0]):
+        return None, "each strand leaves from one junction of the bridge: two wires that touch"
     if max(bends) > params.strands_max_bend_deg:
         arms_of = "arms of one colour" if paired is not None else "arms"
         return None, f"{arms_of} bend {max(bends):.0f} deg > {params.strands_max_bend_deg:g}: not two strands through"

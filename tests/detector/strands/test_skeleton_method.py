@@ -159,6 +159,22 @@ def test_a_pairing_that_joins_two_colours_gives_way_to_one_of_one_colour_each():
     assert len(found) == 1 and math.hypot(found[0].x - 120, found[0].y - 100) < 3
 
 
+def test_two_strands_each_on_one_side_of_a_bridge_are_no_crossing():
+    """A strand through a crossing split over a bridge leaves from one junction of it and comes
+    out of the other. Here a wire runs straight through junction A, a bridge goes down to junction
+    B, and B's two arms turn up-left and down: the pairing that bends least keeps A's two arms as
+    one strand and B's as the other, whose lines then meet left of A, where nothing crosses."""
+    img = np.zeros((100, 120), np.uint8)
+    cv2.line(img, (10, 50), (110, 50), 1, 1)  # straight through A = (60, 50)
+    cv2.line(img, (60, 50), (60, 98), 1, 1)  # the bridge down to B = (60, 70), and on down
+    cv2.line(img, (60, 70), (47, 57), 1, 1)  # B's arm up to the left, 45 degrees
+    graph = build_graph(thin(img.astype(bool)))
+    assert sorted(graph.degree(c) for c in range(len(graph.cluster_centres))) == [3, 3]
+    found, rejected = candidates(graph, np.full(img.shape, 3.0, np.float32), Params())
+    assert not found
+    assert [r["why"] for r in rejected] == ["each strand leaves from one junction of the bridge: two wires that touch"]
+
+
 def test_strand_fits_are_least_squares_polynomials():
     """The strands' parabolas are solved from the normal equations: numpy's lstsq answer, to
     rounding, also where the points do not pin a parabola down (left to lstsq)."""
@@ -322,6 +338,21 @@ def test_a_tangle_on_a_printed_line_is_not_reported():
     (cue,) = [e for e in rec.of("cues") if e["line"]]
     assert cue["kept"] and cue["tangle"] is None
     assert all(t.over_strand is not None for t in result.tangles)  # traced again without it
+
+
+def test_crowded_crossings_of_touching_wires_are_each_found():
+    """Classic seed 7's img0037: a dark wire crosses a green and an orange one within three tube
+    widths of each other, and a bridged candidate there paired each strand's two arms at one of its
+    junctions (two wires that touch, `junctions.candidates`): taken for a crossing, it stood for
+    two real ones. Every one of the nine crossings is found, one tangle each."""
+    from tangle_viz.evaluation import metrics
+
+    image, truth = synth_image(60, 7, 37)
+    tangles = detector.detect(image, Params()).tangles
+    radius = metrics.match_radius_px(image.shape[1], image.shape[0])
+    at = [(c["x"], c["y"]) for c in truth["crossings"]]
+    matches = metrics.match(at, [(t.x, t.y) for t in tangles], radius)
+    assert len(at) == 9 and len(matches) == 9 and len(tangles) == 9
 
 
 def test_colour_hint_replaces_otsu():
