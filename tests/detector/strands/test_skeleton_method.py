@@ -355,6 +355,21 @@ def test_crowded_crossings_of_touching_wires_are_each_found():
     assert len(at) == 9 and len(matches) == 9 and len(tangles) == 9
 
 
+def test_centre_lines_that_meet_off_the_mask_are_no_crossing():
+    """Photo seed 11's img0128: two wires pass a tube width apart, a short link in the skeleton
+    joins them, and the two 3-way junctions paired across it give centre lines that meet on the
+    floor between the wires, at (452, 104): two wires cross where both are, on the mask."""
+    image, truth = synth_image(150, 11, 128, backgrounds="photo")
+    rec = Recorder()
+    tangles = detector.detect(image, Params(), rec).tangles
+    (off,) = [
+        r for r in rec.of("junctions")[0]["rejected"] if r["why"] == "the two centre lines meet off the wire mask"
+    ]
+    assert math.hypot(off["x"] - 452, off["y"] - 104) < 10
+    assert not [t for t in tangles if math.hypot(t.x - 452, t.y - 104) < 20]
+    assert len(tangles) == len(truth["crossings"]) == 7
+
+
 def test_colour_hint_replaces_otsu():
     scene = crossing_scene()
     params = Params(colors=("#1e78c8",))  # the blue tube's colour (RGB of BGR (200, 120, 30))
