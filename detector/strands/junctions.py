@@ -3,17 +3,20 @@
 On a skeleton an X crossing shows either as one junction with four branches or, more often,
 as two three-way junctions joined by a short *bridge* along the acute angle's bisector (the
 thinning meets the two tubes' union as one fat band there). So a candidate crossing is a
-junction cluster of degree 4, or two clusters of degree 3 joined by a bridge shorter than
-`strands_bridge_widths` tube widths. Its four *arms* are paired into two strands by direction
-continuity (a strand runs on nearly straight through a crossing) and, across a bridge, by colour
-where that joins two colours and another pairing does not (`by_colour`); each strand's centre line
-through the crossing is a parabola fitted to its two arms, and the crossing is where the two
-parabolas meet. Across a bridge each strand must pass through it, one arm at each junction: a
-pairing that keeps both of a strand's arms at one junction is two wires that touch, not a crossing.
+junction cluster of degree 4 (or of degree 5, where a third wire ends at the crossing or crosses
+close by: the four ends that pair straightest, `straightest_four`), or two clusters of degree 3
+joined by a bridge shorter than `strands_bridge_widths` tube widths. Its four *arms* are paired
+into two strands by direction continuity (a strand runs on nearly straight through a crossing)
+and, across a bridge, by colour where that joins two colours and another pairing does not
+(`by_colour`); each strand's centre line through the crossing is a parabola fitted to its two
+arms, and the crossing is where the two parabolas meet. Across a bridge each strand must pass
+through it, one arm at each junction: a pairing that keeps both of a strand's arms at one
+junction is two wires that touch, not a crossing.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -295,6 +298,9 @@ def candidates(graph: Graph, radius_map: np.ndarray, params, lab=None) -> tuple[
     for c in range(n):
         if c not in used and len(ends_at[c]) == 4:
             groups.append(((c,), ends_at[c], 0.0))
+        elif c not in used and len(ends_at[c]) == 5:
+            four = straightest_four(graph, ends_at[c], graph.cluster_centres[c], radius_map, params, width)
+            groups.append(((c,), four, 0.0))
     found, rejected = [], []
     for clusters, ends, bridge in groups:
         centre = graph.cluster_centres[list(clusters)].mean(axis=0)
@@ -304,6 +310,21 @@ def candidates(graph: Graph, radius_map: np.ndarray, params, lab=None) -> tuple[
         else:
             found.append(cand)
     return found, rejected
+
+
+def straightest_four(graph: Graph, ends, centre, radius_map, params, width: float) -> list:
+    """Of a 5-way junction's branch ends, the four whose pairing into two strands bends least:
+    where a third wire crosses near a crossing, or ends at it, the skeleton meets in five
+    branches, and the crossing is the two strands that run on straightest through it."""
+    d0, d1 = params.strands_arm_from_widths * width, params.strands_arm_to_widths * width
+    arms = make_arms(graph, ends, centre, radius_map, d0, d1, d1)
+
+    def cost(four):
+        _, _, bends = pair_arms([arms[k] for k in four])
+        return sum(1.0 - math.cos(math.radians(b)) for b in bends)
+
+    best = min(itertools.combinations(range(len(ends)), 4), key=cost)
+    return [ends[k] for k in best]
 
 
 def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width, lab=None):

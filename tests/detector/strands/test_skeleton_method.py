@@ -175,6 +175,21 @@ def test_two_strands_each_on_one_side_of_a_bridge_are_no_crossing():
     assert [r["why"] for r in rejected] == ["each strand leaves from one junction of the bridge: two wires that touch"]
 
 
+def test_a_five_way_junction_is_the_crossing_of_the_two_straightest_strands():
+    """Where a third wire ends at a crossing (or crosses close by), the skeleton meets in five
+    branches: the crossing is the four that pair into the two straightest strands."""
+    img = np.zeros((160, 160), np.uint8)
+    cv2.line(img, (10, 80), (150, 80), 1, 1)
+    cv2.line(img, (80, 10), (80, 150), 1, 1)
+    cv2.line(img, (80, 80), (128, 44), 1, 1)  # the third wire, up to the right
+    graph = build_graph(thin(img.astype(bool)))
+    assert [graph.degree(c) for c in range(len(graph.cluster_centres))] == [5]
+    found, rejected = candidates(graph, np.full(img.shape, 3.0, np.float32), Params())
+    assert len(found) == 1 and not rejected
+    c = found[0]
+    assert math.hypot(c.x - 80, c.y - 80) < 1.5 and c.angle_deg == pytest.approx(90, abs=2) and max(c.bend_deg) < 2
+
+
 def test_strand_fits_are_least_squares_polynomials():
     """The strands' parabolas are solved from the normal equations: numpy's lstsq answer, to
     rounding, also where the points do not pin a parabola down (left to lstsq)."""
