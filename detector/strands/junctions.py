@@ -346,7 +346,7 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width,
     if paired is not None:
         (pa, pb), bends = paired, (_bend(arms, paired[0]), _bend(arms, paired[1]))
         sa, sb = fit_strand(arms, pa, centre), fit_strand(arms, pb, centre)
-    if bridge > 0 and {pa, pb} == set(PAIRINGS[0]):
+    if bridge > 0 and {pa, pb} == set(PAIRINGS[0]):  # arms 0, 1 leave the bridge's one end, 2, 3 its other
         return None, "each strand leaves from one junction of the bridge: two wires that touch"
     if max(bends) > params.strands_max_bend_deg:
         arms_of = "arms of one colour" if paired is not None else "arms"
