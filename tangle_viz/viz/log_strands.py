@@ -280,8 +280,9 @@ class StrandsLogger(TraceLogger):
                     colors=[(200, 0, 255)],
                     radii=rr.Radius.ui_points(5.0),
                     labels=[r["why"] for r in rejected],
+                    show_labels=False,
                 ),
-            )
+            )  # on hover: drawn, the reasons covered the tangles' labels where crossings crowd
         else:
             self.rec.log("strands/junctions/rejected", rr.Clear(recursive=False))
         # 3-way junctions whose widest arm holds two wires (detector/strands/bands.py)

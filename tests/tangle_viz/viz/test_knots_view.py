@@ -125,3 +125,15 @@ def test_a_tangle_on_a_printed_line_is_a_grey_ring_with_why(tmp_path):
     assert "1 tangle not reported (grey rings on the overlay)" in summary
     cues = [r["TextDocument:text"][0] for r in ents["/strands/cues/summary"]]
     assert any("not reported: a strand through it is a thin line" in t for t in cues)
+
+
+def test_rejected_candidates_say_why_on_hover(tmp_path):
+    """Classic seed 7's img0037, where crossings crowd: each junction taken for no crossing is a
+    point with its reason, read on hover (drawn, the reasons covered the tangles' labels)."""
+    from helpers import synth_image
+
+    img, _ = synth_image(60, 7, 37)
+    write_recording(tmp_path / "crowded.rrd", img, detector.Params())
+    (row,) = read_entities(tmp_path / "crowded.rrd")["/strands/junctions/rejected"]
+    assert "each strand leaves from one junction of the bridge: two wires that touch" in row["Points2D:labels"]
+    assert row["Points2D:show_labels"] == [False]
