@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector.common.small_arrays import median
-from detector.strands.pixels import mean_inside
+from detector.strands.pixels import at_all, mean_inside
 from detector.strands.skeleton import Graph
 
 
@@ -355,8 +355,7 @@ def _candidate(graph, radius_map, params, clusters, ends, centre, bridge, width,
     if uv is None:
         return None, "the two centre lines do not meet near the junction"
     p = sa.point(uv[0])
-    h, w = radius_map.shape
-    if radius_map[min(max(round(float(p[1])), 0), h - 1), min(max(round(float(p[0])), 0), w - 1)] <= 0:
+    if at_all(radius_map, p[None])[0][0] <= 0:
         return None, "the two centre lines meet off the wire mask"
     cand = Candidate(float(p[0]), float(p[1]), tuple(clusters), centre, arms, (sa, sb), uv, bends, bridge)
     if cand.angle_deg < params.strands_min_angle_deg:

@@ -428,13 +428,6 @@ def analyse(strands, tangles=()) -> tuple:
     return tuple(groups)
 
 
-def strands_of(graph, cands, kept, tangles, radius_map, width, params, trace=None, threes=None, prob=None):
-    """Trace the strands, label the tangles with them, analyse their knot diagram: (tangles,
-    strands, groups). Emits the `strands` trace event."""
-    tracing = trace_strands(graph, cands, kept, radius_map, width, params, threes, prob)
-    return knot_diagram(tracing, label_tangles(tangles, tracing, kept), trace)
-
-
 def knot_diagram(tracing: Tracing, tangles, trace=None, lines=()):
     """(tangles, strands, groups) of a tracing and the tangles labelled with it
     (`label_tangles`): the knot analysis, and the `strands` trace event (`lines`: the tangles not
@@ -457,6 +450,6 @@ def for_tangles(image, params, tangles, mask=None, ws=None, trace=None):
 
     img = as_bgr8(image, params.max_megapixels)
     g = wire_graph(img, params, mask, ws or DEFAULT)  # the strands method's steps up to its candidates
-    graph, cands, radius_map, width = g.graph, g.candidates, g.radius_map, g.width
-    kept = nearest_candidates(tangles, cands, max(params.merge_radius_px, 2.0 * width))
-    return strands_of(graph, cands, kept, tangles, radius_map, width, params, trace, prob=g.probability)
+    kept = nearest_candidates(tangles, g.candidates, max(params.merge_radius_px, 2.0 * g.width))
+    tracing = trace_strands(g.graph, g.candidates, kept, g.radius_map, g.width, params, prob=g.probability)
+    return knot_diagram(tracing, label_tangles(tangles, tracing, kept), trace)
