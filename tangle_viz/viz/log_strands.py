@@ -620,13 +620,14 @@ def log_knots(logger, strands, groups, tangles, gaps, dropped=(), lines=()) -> N
             "knots/lines",
             rr.Points2D(
                 [[d["x"] + 0.5, d["y"] + 0.5] for d in lines],
-                colors=[(150, 150, 150)],
+                colors=[style.LINE_TANGLE],
                 radii=rr.Radius.ui_points(6.0),
                 labels=[
                     f"not reported: a thin line crosses here (wire_confidence {d['wire_confidence']:.2f}, "
                     f"{d['width_ratio']:.2f} tube widths)"
                     for d in lines
                 ],
+                show_labels=False,  # on hover: grey on a light floor it was hard to read, and long
             ),
         )
     plan = [(gi, m) for gi, g in enumerate(groups) for m in g.plan]

@@ -59,3 +59,4 @@ STRAND_COLORS = [
 REMOVED = (255, 40, 40)  # crossings a Reidemeister move removed
 PLAN = (255, 255, 255)  # the plan's arrows
 DROPPED = (0, 0, 0)  # traced strands not reported: on what stood out from the floor, mostly light
+LINE_TANGLE = (150, 150, 150)  # tangles not reported for a printed line through them

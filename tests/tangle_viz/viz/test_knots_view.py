@@ -113,6 +113,7 @@ def test_a_tangle_on_a_printed_line_is_a_grey_ring_with_why(tmp_path):
     """Classic seed 7's img0012 (`test_a_tangle_on_a_printed_line_is_not_reported`): the tangle left
     out for the thin line through it is on the overlay and in the summary; its cue table says why."""
     from helpers import synth_image
+    from tangle_viz.viz import style
 
     img, _ = synth_image(60, 7, 12)
     write_recording(tmp_path / "line.rrd", img, detector.Params())
@@ -121,6 +122,8 @@ def test_a_tangle_on_a_printed_line_is_a_grey_ring_with_why(tmp_path):
     ((x, y),) = row["Points2D:positions"]
     assert abs(x - 373.5) < 5 and abs(y - 398.5) < 5
     assert row["Points2D:labels"][0].startswith("not reported: a thin line crosses here (wire_confidence 0.1")
+    assert row["Points2D:show_labels"] == [False]  # on hover
+    assert row["Points2D:colors"] == [int.from_bytes(bytes([*style.LINE_TANGLE, 255]), "big")]
     summary = ents["/knots/summary"][0]["TextDocument:text"][0]
     assert "1 tangle not reported (grey rings on the overlay)" in summary
     cues = [r["TextDocument:text"][0] for r in ents["/strands/cues/summary"]]
