@@ -61,8 +61,10 @@ MASK_HOLE_SHARE = 0.1
 # within SHADOW_CHROMA together) where P(wire) is under SHADOW_P are a wire's shadow, which Otsu's
 # threshold passes (a dark difference to the floor) and which joins the wire's band to the floor
 # beside it: they leave the mask. Classic development F1 93.7 -> 94.3%, held-out 92.7 -> 94.8%
-# (eight false tangles fewer); photo sets and mBEST unchanged (issue 16, round 9)
-SHADOW_DARKER, SHADOW_CHROMA, SHADOW_P = 8, 8, 0.1
+# (eight false tangles fewer); photo sets and mBEST unchanged (issue 16, round 9). A deep shadow
+# greys the floor's colour as it darkens it (a and b 5-16 from a wood floor's, 47-110 darker): 24,
+# not 8, finds the four crossings such shadows hid on the classic development set (round 34)
+SHADOW_DARKER, SHADOW_CHROMA, SHADOW_P = 8, 24, 0.1
 # The mask's pixel knobs (`strands_close_px`, `strands_min_width_px`, `strands_max_hole_px`,
 # `strands_min_area_px`) were set on images whose shorter side is at least this (the synthetic
 # scenes, 640x480 and up; the mBEST photographs, 672x896); on smaller images they are scaled down

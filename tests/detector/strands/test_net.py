@@ -260,11 +260,13 @@ def test_the_pale_rope_otsus_mask_misses_is_joined_from_the_network(tmp_path):
 
 
 def test_shadows_are_darker_than_the_floor_in_its_colour_where_the_network_sees_no_wire():
-    """A brown floor with a band of its colour a third darker (a shadow), a dark blue band (a dark
-    wire the network misses) and a red wire: only the shadow band is a shadow; the red wire is not,
-    and neither is the shadow where the network sees a wire."""
+    """A brown floor with a band of its colour a third darker (a shadow), a deeper shadow whose
+    colour fades with its light, a dark blue band (a dark wire the network misses) and a red wire:
+    only the two shadow bands are shadows; the wires are not, and neither is the shadow where the
+    network sees a wire."""
     img = np.full((240, 320, 3), (100, 120, 150), np.uint8)
-    img[60:72] = (66, 80, 100)  # the shadow: the floor's colour, darker
+    img[60:72] = (66, 80, 100)  # the shadow: the floor's colour, darker (a and b within 6 of it)
+    img[90:102] = (45, 52, 62)  # a deep shadow, greyer: a and b 15 from the floor's
     img[120:132] = (90, 40, 20)  # dark blue
     img[180:192] = (30, 30, 200)  # red
     prob = np.zeros(img.shape[:2], np.float32)
@@ -272,6 +274,7 @@ def test_shadows_are_darker_than_the_floor_in_its_colour_where_the_network_sees_
     prob[60:72, 250:] = 0.9  # a wire the network sees there
     sh = mask_module.shadows(img, prob)
     assert sh[62:70, 20:240].all() and not sh[62:70, 260:].any()
+    assert sh[92:100].all()
     assert not sh[120:132].any() and not sh[180:192].any()
     assert not sh[:50].any() and not sh[200:].any()  # the floor
 
@@ -302,6 +305,21 @@ def test_a_ropes_shadow_leaves_otsus_mask_and_the_crossing_beside_it_is_found(tm
     assert "a wire's shadow" in ents["/strands/mask_info"][0]["TextDocument:text"][0]
     monkeypatch.setattr(mask_module, "SHADOW_P", 0.0)  # no shadows
     assert not found(detector.detect(image, no_tees))
+
+
+def test_the_deep_shadows_between_two_ropes_leave_the_mask_and_every_crossing_is_found():
+    """The classic development set's image 35 (`synth --n 60 --seed 7`): ropes on concrete whose
+    deep shadows, greyer than the floor, join two of them beside a crossing (`mask.shadows`: a and
+    b within 24 of the floor's; within 8 the shadow stayed and the crossing was lost, issue 16
+    round 34). All eight crossings are found, none false."""
+    from tangle_viz.evaluation import metrics
+
+    image, truth = synth_image(60, 7, 35)
+    res = detector.detect(image, Params())
+    at = [(c["x"], c["y"]) for c in truth["crossings"]]
+    assert len(at) == 8
+    near = [min(np.hypot(t.x - x, t.y - y) for t in res.tangles) for x, y in at]
+    assert max(near) < metrics.match_radius_px(image.shape[1], image.shape[0]) and len(res.tangles) == 8
 
 
 def test_the_floor_between_three_close_crossings_stays_open_in_the_networks_mask(monkeypatch):
