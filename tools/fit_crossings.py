@@ -24,6 +24,12 @@ measured sets (16236 candidates, 1079 false; held-out third ROC AUC 0.974):
     tangle-viz synth /tmp/train_classic --n 500 --seed 5
     tangle-viz synth /tmp/train_classic25 --n 600 --seed 25
     python tools/fit_crossings.py /tmp/train_photo:400 /tmp/train_photo23 /tmp/train_classic:60 /tmp/train_classic25
+
+Since then the candidates have changed (issue 16, rounds 28-34: pairs by colour, touching wires
+and off-mask meetings rejected, 5-way junctions, deeper shadows out of the mask): the same command
+now collects 16046 candidates (894 false; held-out third ROC AUC 0.9687) and gives other trees.
+Refitted so, the development sets moved from 848 found / 24 false / 49 missed to 848 / 31 / 48
+(docs/evaluation.md, round 34): round 23's trees were kept.
 """
 
 from __future__ import annotations

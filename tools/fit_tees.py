@@ -32,7 +32,9 @@ Since round 25 the shared bands under `min_crossing_confidence` are not reported
 these T-junctions count as real: the same command now collects 4765 (960 real; held-out ROC AUC
 0.859) and gives other trees and TOP = (0.1619, 1.8986). Refitted so, the development sets moved
 from 836 found / 31 false / 61 missed to 837 / 33 / 60 (docs/evaluation.md): round 23's trees
-were kept.
+were kept. After round 34 (the candidates and the mask changed again) it collects 5244 (1050
+real; held-out ROC AUC 0.854) and gives TOP = (0.1619, 1.8079); refitted so, the development sets
+moved from 848 / 24 / 49 to 843 / 26 / 54, and round 23's trees stay.
 """
 
 from __future__ import annotations
