@@ -158,12 +158,17 @@ def _bend(arms: list[Arm], pair) -> float:
     return math.degrees(math.acos(min(1.0, max(-1.0, -(ax * bx + ay * by)))))
 
 
+def bend_cost(bends) -> float:
+    """What a pairing's bends (degrees) cost: the sum of 1 - cos over its strands."""
+    return sum(1.0 - math.cos(math.radians(x)) for x in bends)
+
+
 def pair_arms(arms: list[Arm]) -> tuple[tuple[int, int], tuple[int, int], tuple[float, float]]:
-    """The pairing of four arms into two strands that bends them least: ((a, b), (c, d), bends)."""
+    """The pairing of four arms into two strands that bends them least (`bend_cost`): ((a, b), (c, d), bends)."""
     best = None
     for (a, b), (c, d) in PAIRINGS:
         bends = (_bend(arms, (a, b)), _bend(arms, (c, d)))
-        cost = sum(1.0 - math.cos(math.radians(x)) for x in bends)
+        cost = bend_cost(bends)
         if best is None or cost < best[0]:
             best = (cost, (a, b), (c, d), bends)
     return best[1], best[2], best[3]
@@ -320,8 +325,7 @@ def straightest_four(graph: Graph, ends, centre, radius_map, params, width: floa
     arms = make_arms(graph, ends, centre, radius_map, d0, d1, d1)
 
     def cost(four):
-        _, _, bends = pair_arms([arms[k] for k in four])
-        return sum(1.0 - math.cos(math.radians(b)) for b in bends)
+        return bend_cost(pair_arms([arms[k] for k in four])[2])
 
     best = min(itertools.combinations(range(len(ends)), 4), key=cost)
     return [ends[k] for k in best]
